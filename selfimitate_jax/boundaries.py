@@ -73,8 +73,8 @@ def default_params(dtype=jnp.float32) -> BoundaryParams:
     return make_params(dtype=dtype)
 
 
-def make_params(tau=0.2, hysteresis=0.5, noise_gate=4.0, noise_rate=0.05, noise_init=1.0,
-                onset_gate=1.5, min_duration=4, min_gap=2, smooth=2, join_gap=4,
+def make_params(tau=0.1, hysteresis=0.5, noise_gate=2.0, noise_rate=0.05, noise_init=1.0,
+                onset_gate=1.5, min_duration=6, min_gap=1, smooth=2, join_gap=2,
                 dtype=jnp.float32) -> BoundaryParams:
     """Build :class:`BoundaryParams`, checking ranges (InputError names the bad value)."""
     if np.any(np.asarray(tau) < 0) or not np.all(np.isfinite(np.asarray(tau, np.float64))):

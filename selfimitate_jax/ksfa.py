@@ -79,7 +79,7 @@ class KSFAConfig:
     frame_size: tuple[int, int] = (40, 30)
     capacity: int = 256
     rank: int = 32
-    num_slow: int = 8
+    num_slow: int = 16
     kernel: str = "rbf"
     full_policy: str = "replace_lru"
     delta_with: str = "previous"
@@ -177,7 +177,7 @@ def default_config() -> KSFAConfig:
 
 def default_params(dtype=jnp.float32) -> KSFAParams:
     """The hyper-parameters chosen once for all episodes (see results/table3.md for how)."""
-    return make_params(sigma=0.03, admit=0.8, noise_floor=1e-7, forget=1.0, dtype=dtype)
+    return make_params(sigma=0.025, admit=0.9, noise_floor=1e-7, forget=1.0, dtype=dtype)
 
 
 def make_params(sigma=0.1, admit=0.8, noise_floor=1e-7, forget=1.0, dtype=jnp.float32) -> KSFAParams:

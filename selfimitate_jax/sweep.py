@@ -244,10 +244,34 @@ def _read_csv(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+def package_defaults() -> dict:
+    """The package defaults a sweep uses where its config is silent (Inc-KSFA, boundary rule, library).
+
+    They are part of what a manifest must match: results made under other defaults are not resumed.
+    """
+    from selfimitate_jax import boundaries, ksfa, library
+
+    def plain(nt):
+        return {k: np.asarray(v).tolist() for k, v in nt._asdict().items()}
+
+    return {"ksfa_config": dataclasses.asdict(ksfa.default_config()), "ksfa_params": plain(ksfa.default_params()),
+            "boundary_params": plain(boundaries.default_params()),
+            "library_config": dataclasses.asdict(library.default_config()),
+            "library_params": plain(library.default_params())}
+
+
+def run_digest(cfg: SweepConfig) -> str:
+    """The config's digest, extended by the package defaults (:func:`package_defaults`)."""
+    import hashlib
+
+    blob = json.dumps({"config": cfg.digest(), "defaults": package_defaults()}, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
 def _prepare_out(out: Path, cfg: SweepConfig, restart: bool) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     manifest_path = out / "manifest.json"
-    digest = cfg.digest()
+    digest = run_digest(cfg)
     if manifest_path.exists():
         try:
             manifest = json.loads(manifest_path.read_text())
@@ -256,8 +280,9 @@ def _prepare_out(out: Path, cfg: SweepConfig, restart: bool) -> dict:
         if manifest.get("digest") != digest or manifest.get("version") != MANIFEST_VERSION:
             if not restart:
                 raise InputError(
-                    f"{out} holds results of a different config (digest {manifest.get('digest')}, this one "
-                    f"{digest}); pass --restart to discard them, or choose another --out")
+                    f"{out} holds results of a different config or package defaults (digest "
+                    f"{manifest.get('digest')}, this one {digest}); pass --restart to discard them, or "
+                    f"choose another --out")
             shutil.rmtree(out / "chunks", ignore_errors=True)
             for name in ("results.csv", "meta.json", "manifest.json"):
                 (out / name).unlink(missing_ok=True)

@@ -24,8 +24,13 @@ def series(num, actions, level=5.0, noise=NOISE, seed=0, dips=()):
     return z.astype(np.float32)
 
 
+# The rule's behaviour is tested at fixed values (not the calibrated defaults, which may change).
+RULE = dict(tau=0.2, hysteresis=0.5, noise_gate=4.0, onset_gate=1.5, min_duration=4, min_gap=2,
+            smooth=1, join_gap=0)
+
+
 def run(z, **kw):
-    p = bd.make_params(**{**dict(smooth=1, join_gap=0), **kw})
+    p = bd.make_params(**{**RULE, **kw})
     info = bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p)
     return bd.segments_from_info(info), info
 

@@ -128,6 +128,25 @@ def test_changed_config_is_refused_unless_restart(config, reference_run, tmp_pat
     assert any(r["rho"] == "0.98" for r in _rows(out / "results.csv"))
 
 
+def test_results_under_other_package_defaults_are_not_resumed(config, reference_run, tmp_path, monkeypatch):
+    """A manifest made under other Inc-KSFA defaults is refused like a changed config (no silent mix)."""
+    import shutil
+
+    from selfimitate_jax import ksfa, sweep
+    from selfimitate_jax.sweep_config import load_config
+
+    cfg = load_config(config)
+    out = tmp_path / "run"
+    shutil.copytree(reference_run, out)
+    sweep._prepare_out(out, cfg, restart=False)  # same defaults: accepted
+    before = sweep.run_digest(cfg)
+    base = ksfa.default_params()
+    monkeypatch.setattr(ksfa, "default_params", lambda dtype=None: base._replace(sigma=base.sigma * 2))
+    assert sweep.run_digest(cfg) != before
+    with pytest.raises(Exception, match="different config or package defaults"):
+        sweep._prepare_out(out, cfg, restart=False)
+
+
 def test_sharded_equals_unsharded(config, reference_run, tmp_path):
     env = _env(XLA_FLAGS="--xla_force_host_platform_device_count=4")
     _sweep(config, tmp_path / "four", "--devices", "4", env=env)

@@ -1,0 +1,208 @@
+"""How the one Inc-KSFA + boundary setting of Table 3 was chosen, and how it holds on unseen episodes.
+
+Calibration: the 2.5 rad/s episodes of both groups (sensor noise σ = 0.01, seed 0). For each Inc-KSFA
+setting of a small grid (RBF width σ × admission coherence × number of slow features J), ζ is computed
+once per episode; then every point of a decision grid (τ, hysteresis, noise gate, onset gate, min
+duration, min gap, ζ smoothing, join gap) is one row of one vmapped ``boundaries.detect``. The score is
+mean (start + end accuracy) / 200 + F1@±3 (DESIGN.md's metrics), averaged over the two episodes; the
+best point over both grids is the default (``ksfa.default_config/default_params``,
+``boundaries.default_params``).
+
+Held out (never used to choose): the 1.0 and 4.0 rad/s episodes (seed 0), all six with another noise
+seed (1), and six shuffled episodes at speeds no issue names (1.5, 2.0, 3.0 rad/s, seed 1). Each set is
+scored with the chosen setting and with the previous defaults (σ 0.03, admit 0.8, J 8; τ 0.2, hysteresis
+0.5, noise gate 4, onset gate 1.5, min duration 4, min gap 2, smoothing 2, join gap 4).
+
+Writes results/segmentation_calibration.csv (every Inc-KSFA setting with its best decision point) and
+results/segmentation_calibration.md. About 15 minutes on 2 CPU cores (the episodes are cached).
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+from pathlib import Path
+
+import numpy as np
+
+NAME = "segmentation_calibration"
+HELP = "how the Inc-KSFA/boundary defaults were chosen (2.5 rad/s) and their held-out scores"
+
+NOISE = 0.01
+KSFA_GRID = dict(sigma=(0.025, 0.03, 0.04), admit=(0.8, 0.9), num_slow=(8, 16))
+DECISION_GRID = dict(tau=(0.1, 0.2, 0.3, 0.5), hysteresis=(0.3, 0.5, 0.7), noise_gate=(2.0, 4.0, 8.0),
+                     onset_gate=(1.0, 1.5, 3.0), min_duration=(2, 4, 6), min_gap=(1, 2, 4),
+                     smooth=(1, 2, 4), join_gap=(2, 4, 8))
+PREVIOUS = dict(ksfa=dict(sigma=0.03, admit=0.8, num_slow=8),
+                decision=dict(tau=0.2, hysteresis=0.5, noise_gate=4.0, onset_gate=1.5, min_duration=4,
+                              min_gap=2, smooth=2, join_gap=4))
+CHUNK = 1024  # decision points per vmapped call
+
+
+def calibration_specs():
+    from selfimitate_jax.sim import ACTION_LABELS, EpisodeSpec
+
+    return [EpisodeSpec(ACTION_LABELS, 2.5, g, noise=NOISE, seed=0) for g in ("fixed", "fluid")]
+
+
+def heldout_sets():
+    from selfimitate_jax.sim import ACTION_LABELS, EpisodeSpec
+
+    groups = ("fixed", "fluid")
+    return {
+        "1.0 and 4.0 rad/s, seed 0": [EpisodeSpec(ACTION_LABELS, s, g, noise=NOISE, seed=0)
+                                      for g in groups for s in (1.0, 4.0)],
+        "all six, noise seed 1": [EpisodeSpec(ACTION_LABELS, s, g, noise=NOISE, seed=1)
+                                  for g in groups for s in (1.0, 2.5, 4.0)],
+        "shuffled, 1.5/2.0/3.0 rad/s, seed 1": [
+            EpisodeSpec(ACTION_LABELS, s, g, noise=NOISE, seed=1, shuffle=True)
+            for g in groups for s in (1.5, 2.0, 3.0)],
+    }
+
+
+def zeta_series(specs, sigma, admit, num_slow, progress=False):
+    """ζ of each episode with one Inc-KSFA setting (the CLI's chunked path), with its ground truth."""
+    import dataclasses
+
+    from selfimitate_jax import ksfa
+    from selfimitate_jax.commands.segment import segment_frames
+    from selfimitate_jax.sim import simulate
+
+    cfg = dataclasses.replace(ksfa.default_config(), num_slow=num_slow)
+    kp = ksfa.default_params()._replace(**{k: v for k, v in ksfa.make_params(
+        sigma=sigma, admit=admit)._asdict().items() if k in ("sigma", "admit")})
+    out = []
+    for spec in specs:
+        ep = simulate(spec)
+        r = segment_frames(ep.frames, cfg=cfg, kparams=kp, progress=progress)
+        out.append((np.asarray(r["zeta"]), np.asarray(ep.starts), np.asarray(ep.ends)))
+    return out
+
+
+def decision_points(grid=DECISION_GRID):
+    """All points of the decision grid as one batched ``BoundaryParams`` (and the list of dicts)."""
+    import jax
+    import jax.numpy as jnp
+
+    from selfimitate_jax import boundaries
+
+    names = list(grid)
+    points = [dict(zip(names, p)) for p in itertools.product(*grid.values())]
+    params = boundaries.make_params(**{n: np.array([p[n] for p in points]) for n in names})
+    params = jax.tree.map(lambda a: jnp.broadcast_to(a, (len(points),)), params)
+    return points, params
+
+
+def score_grid(series, params, num):
+    """Mean (start %, end %, F1@±3) over the episodes for each of ``num`` batched decision points."""
+    import jax
+    import jax.numpy as jnp
+
+    from selfimitate_jax import boundaries
+    from selfimitate_jax.metrics import score_segments
+
+    run = jax.jit(jax.vmap(boundaries.detect, in_axes=(None, None, 0)))
+    total = np.zeros((num, 3))
+    for zeta, starts, ends in series:
+        z, valid = jnp.asarray(zeta), jnp.ones(len(zeta), bool)
+        for c in range(0, num, CHUNK):
+            info = run(z, valid, jax.tree.map(lambda a: a[c:c + CHUNK], params))
+            is_start, is_end = np.asarray(info.is_start), np.asarray(info.is_end)
+            for k in range(is_start.shape[0]):
+                segs = list(zip(np.nonzero(is_start[k])[0], np.nonzero(is_end[k])[0]))
+                sc = score_segments(segs, starts, ends, margin=3)
+                total[c + k] += (sc.acc_start, sc.acc_end, sc.f1)
+    return total / len(series)
+
+
+def objective(scores):
+    scores = np.asarray(scores)
+    return (scores[..., 0] + scores[..., 1]) / 200.0 + scores[..., 2]
+
+
+def score_one(specs, ksfa_setting, decision):
+    import jax
+    import jax.numpy as jnp
+
+    from selfimitate_jax import boundaries
+
+    params = jax.tree.map(lambda a: jnp.reshape(a, (1,)), boundaries.make_params(**decision))
+    return score_grid(zeta_series(specs, **ksfa_setting), params, 1)[0]
+
+
+def run(args) -> list[Path]:
+    from selfimitate_jax.io import atomic_path, progress
+
+    out = Path(args.out)
+    quick = bool(getattr(args, "quick", False))
+    kgrid = {k: v[:1] for k, v in KSFA_GRID.items()} if quick else KSFA_GRID
+    dgrid = {k: v[:2] for k, v in DECISION_GRID.items()} if quick else DECISION_GRID
+    points, params = decision_points(dgrid)
+    cal = calibration_specs()[:1] if quick else calibration_specs()
+    rows = []
+    settings = [dict(zip(kgrid, v)) for v in itertools.product(*kgrid.values())]
+    with progress(total=len(settings), unit="setting", desc="calibration") as bar:
+        for ks in settings:
+            scores = score_grid(zeta_series(cal, **ks), params, len(points))
+            obj = objective(scores)
+            b = int(np.argmax(obj))
+            rows.append(dict(**ks, **points[b], acc_start=scores[b, 0], acc_end=scores[b, 1],
+                             f1=scores[b, 2], objective=obj[b]))
+            bar.update(1)
+    best = max(rows, key=lambda r: r["objective"])
+    chosen = dict(ksfa={k: best[k] for k in KSFA_GRID}, decision={k: best[k] for k in DECISION_GRID})
+
+    held = {}
+    if not quick:
+        for name, specs in heldout_sets().items():
+            held[name] = {label: score_one(specs, s["ksfa"], s["decision"])
+                          for label, s in (("chosen", chosen), ("previous", PREVIOUS))}
+
+    csv_path, md_path = out / "segmentation_calibration.csv", out / "segmentation_calibration.md"
+    cols = [*KSFA_GRID, *DECISION_GRID, "acc_start", "acc_end", "f1", "objective"]
+    with atomic_path(csv_path) as tmp:
+        with open(tmp, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(cols)
+            for r in rows:
+                w.writerow([f"{r[c]:.4f}" if isinstance(r[c], float) else r[c] for c in cols])
+    command = "selfimitate reproduce segmentation_calibration" + (" --quick" if quick else "")
+    lines = [
+        "# Segmentation calibration — how the one setting was chosen",
+        "",
+        f"Command: `{command}`",
+        "",
+        f"Calibration episodes: 2.5 rad/s, fixed and fluid, noise σ = {NOISE}, seed 0. "
+        f"{len(settings)} Inc-KSFA settings × {len(points)} decision points; score = "
+        "(start % + end %)/200 + F1@±3, mean over the episodes. Best decision point per Inc-KSFA setting:",
+        "",
+        "| σ | admit | J | τ | hyst. | noise gate | onset gate | min dur. | min gap | smooth | join "
+        "| start % | end % | F1 | score |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in sorted(rows, key=lambda r: -r["objective"]):
+        lines.append("| " + " | ".join(f"{r[c]:g}" for c in [*KSFA_GRID, *DECISION_GRID])
+                     + f" | {r['acc_start']:.2f} | {r['acc_end']:.2f} | {r['f1']:.3f} | "
+                     f"{r['objective']:.4f} |")
+    from selfimitate_jax import boundaries, ksfa
+
+    kcfg, kpar, bpar = ksfa.default_config(), ksfa.default_params(), boundaries.default_params()
+    package = dict(sigma=float(kpar.sigma), admit=float(kpar.admit), num_slow=kcfg.num_slow,
+                   **{k: float(getattr(bpar, k)) for k in DECISION_GRID})
+    same = all(np.isclose(package[k], v) for k, v in {**chosen["ksfa"], **chosen["decision"]}.items())
+    lines += ["", "Chosen: " + ", ".join(f"{k} {v:g}" for k, v in chosen["ksfa"].items())
+              + "; " + ", ".join(f"{k} {v:g}" for k, v in chosen["decision"].items()) + ". "
+              + ("These are the package defaults (`ksfa.default_config/default_params`, "
+                 "`boundaries.default_params`)." if same else
+                 "**The package defaults differ from this choice:** "
+                 + ", ".join(f"{k} {v:g}" for k, v in package.items()) + ".")]
+    if held:
+        lines += ["", "## Held out (never used to choose)", "",
+                  "| episodes | setting | start % | end % | F1@±3 | score |", "|---|---|---|---|---|---|"]
+        for name, by in held.items():
+            for label, s in by.items():
+                lines.append(f"| {name} | {label} | {s[0]:.2f} | {s[1]:.2f} | {s[2]:.3f} | "
+                             f"{objective(s):.4f} |")
+    with atomic_path(md_path) as tmp:
+        tmp.write_text("\n".join(lines) + "\n")
+    return [csv_path, md_path]
