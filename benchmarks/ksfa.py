@@ -43,7 +43,7 @@ def main():
     from selfimitate_jax.runtime import enable_compilation_cache
 
     enable_compilation_cache()
-    cfg = ksfa.KSFAConfig(frame_size=(40, 30), capacity=256, rank=32, num_slow=8)
+    cfg = ksfa.default_config()  # 40×30 frames, dictionary 256, rank 32, J 16
     params = ksfa.default_params()
     xs = stream(args.frames)
     print(f"config: frames {cfg.frame_size}, dictionary {cfg.capacity}, rank {cfg.rank}, "

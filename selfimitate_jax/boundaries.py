@@ -7,9 +7,11 @@ confirmation delays below, which are reported as decision times (detection laten
 The rule (a four-state machine: still → pending start → action → pending end → still):
 
 - **Noise reference** ν: with sensor noise, ζ in stillness is not small before the first action (δ and
-  its running mean are both noise, ζ ≈ O(1)); ν is a geometric running mean (an EMA of log ζ, robust
-  to ζ's heavy tail) over frames judged still (rate ``noise_rate``), started at ``noise_init``; ζ counts
-  as high only above ``level = max(τ, noise_gate · ν)``.
+  its running mean are both noise, ζ ≈ O(1)); ν is a geometric running mean (of log ζ, robust to ζ's
+  heavy tail) over the frames judged still whose ζ is defined (ζ > 0: before the first slow feature
+  exists ζ is exactly 0 and says nothing about the noise), at rate max(``noise_rate``, 1/n) over the
+  n such frames so far (a plain mean until 1/``noise_rate`` frames, then an EMA); ``noise_init`` is ν
+  before the first of them. ζ counts as high only above ``level = max(τ, noise_gate · ν)``.
 - **Hysteresis**: an action starts on ``ζ > level`` and continues while ``ζ > hysteresis · level``.
 - **Minimum duration**: a start is confirmed only after ``min_duration`` consecutive frames above the low
   level (flicker is ignored).
@@ -48,7 +50,7 @@ class BoundaryParams(NamedTuple):
     hysteresis: Array  # () low level = hysteresis · high level, in (0, 1]
     noise_gate: Array  # () ζ must also exceed noise_gate · ν (ν: running ζ in stillness)
     noise_rate: Array  # () EMA rate of ν, in (0, 1]
-    noise_init: Array  # () ν before any still frame was seen
+    noise_init: Array  # () ν before the first still frame with ζ > 0
     onset_gate: Array  # () onset level = onset_gate · ν: a start is traced back while ζ stays above it
     min_duration: Array  # () int32 ≥ 1, frames above the low level to confirm a start
     min_gap: Array  # () int32 ≥ 1, frames below the low level to confirm an end
@@ -59,7 +61,8 @@ class BoundaryParams(NamedTuple):
 class BoundaryInfo(NamedTuple):
     """Per-frame outputs of :func:`detect`, all ``(T,)``."""
 
-    in_action: Array  # bool: frame lies in a confirmed action [start, end]
+    in_action: Array  # bool: frame lies in a confirmed action [start, end] (adjacent actions that
+    #   share a boundary are contiguous here: read segments with segments_from_info, not from this mask)
     is_start: Array  # bool: a confirmed action starts at this frame
     is_end: Array  # bool: a confirmed action ends at this frame
     start_decided: Array  # int32: for a start frame, the frame at which it was confirmed (else −1)
@@ -69,12 +72,13 @@ class BoundaryInfo(NamedTuple):
 
 
 def default_params(dtype=jnp.float32) -> BoundaryParams:
-    """The decision parameters chosen once for all episodes (see results/table3.md for how)."""
+    """The decision parameters chosen once for all episodes, jointly with Inc-KSFA's σ / admit / J, by
+    ``selfimitate reproduce segmentation_calibration`` (results/segmentation_calibration.md)."""
     return make_params(dtype=dtype)
 
 
 def make_params(tau=0.1, hysteresis=0.5, noise_gate=2.0, noise_rate=0.05, noise_init=1.0,
-                onset_gate=1.5, min_duration=6, min_gap=1, smooth=2, join_gap=2,
+                onset_gate=1.0, min_duration=6, min_gap=1, smooth=2, join_gap=4,
                 dtype=jnp.float32) -> BoundaryParams:
     """Build :class:`BoundaryParams`, checking ranges (InputError names the bad value)."""
     if np.any(np.asarray(tau) < 0) or not np.all(np.isfinite(np.asarray(tau, np.float64))):
@@ -109,6 +113,7 @@ class _Carry(NamedTuple):
     cand: Array  # () int32 candidate boundary frame
     start: Array  # () int32 start of the open action
     noise: Array  # () ν
+    noise_n: Array  # () int32 informative still frames ν has seen
     is_start: Array  # (T,) bool
     is_end: Array  # (T,) bool
     start_decided: Array  # (T,) int32
@@ -137,7 +142,7 @@ def detect(zeta: Array, valid: Array, params: BoundaryParams) -> BoundaryInfo:
     num = zeta.shape[0]
     izero = jnp.zeros((), jnp.int32)
     carry = _Carry(mode=izero, run=izero, cand=izero, start=izero,
-                   noise=p.noise_init, is_start=jnp.zeros((num,), bool),
+                   noise=p.noise_init, noise_n=izero, is_start=jnp.zeros((num,), bool),
                    is_end=jnp.zeros((num,), bool), start_decided=jnp.full((num,), -1, jnp.int32),
                    end_decided=jnp.full((num,), -1, jnp.int32), last_valid=jnp.asarray(-1, jnp.int32),
                    last_end=jnp.asarray(-1, jnp.int32), hist=jnp.zeros((HISTORY,), dt),
@@ -217,18 +222,20 @@ def detect(zeta: Array, valid: Array, params: BoundaryParams) -> BoundaryInfo:
         new_cand = jnp.where(go_pending | go_pend_end, t, cand)
         new_start_open = jnp.where(new_start, start_frame, start)
 
-        # ν: geometric running mean of ζ over frames judged still (robust to the heavy tail of ζ;
-        # clipped at the level so that an onset cannot drag it up)
-        still_now = (new_mode == STILL) & (mode == STILL)
+        # ν: geometric running mean of ζ over frames judged still whose ζ is defined (> 0), robust to
+        # the heavy tail of ζ; clipped at the level so that an onset cannot drag it up; rate 1/n at first
+        still_now = (new_mode == STILL) & (mode == STILL) & (z > 0)
         tiny = jnp.asarray(1e-12, dt)
         log_nu = jnp.log(jnp.maximum(c.noise, tiny))
         log_z = jnp.log(jnp.clip(z, tiny, jnp.maximum(level, tiny)))
-        noise = jnp.where(still_now, jnp.exp(log_nu + p.noise_rate * (log_z - log_nu)), c.noise)
+        noise_n = c.noise_n + still_now.astype(jnp.int32)
+        rate = jnp.maximum(p.noise_rate, 1.0 / jnp.maximum(noise_n, 1).astype(dt))
+        noise = jnp.where(still_now, jnp.exp(log_nu + rate * (log_z - log_nu)), c.noise)
         last_end = jnp.where(new_end, end_frame, c.last_end)
 
         new = _Carry(new_mode.astype(jnp.int32), new_run.astype(jnp.int32),
                      new_cand.astype(jnp.int32), new_start_open.astype(jnp.int32), noise,
-                     is_start, is_end, sdec, edec, t, last_end.astype(jnp.int32), hist,
+                     noise_n.astype(jnp.int32), is_start, is_end, sdec, edec, t, last_end.astype(jnp.int32), hist,
                      tail.astype(jnp.int32), tail_open)
         new = jax.tree.map(lambda a, b: jnp.where(ok, a, b), new, c)
         return new, (level, c.noise)
@@ -252,7 +259,10 @@ def detect(zeta: Array, valid: Array, params: BoundaryParams) -> BoundaryInfo:
 
 
 def mask_to_segments(in_action: np.ndarray) -> list[tuple[int, int]]:
-    """Runs of True in a boolean mask -> inclusive ``[(start, end), ...]`` frame indices."""
+    """Runs of True in a boolean mask -> inclusive ``[(start, end), ...]`` frame indices.
+
+    Two actions that share a boundary form one run: for :func:`detect`'s segments use
+    :func:`segments_from_info`."""
     m = np.asarray(in_action, bool).astype(np.int8)
     if m.ndim != 1:
         raise InputError(f"in_action must be 1-D, got shape {m.shape}")

@@ -171,12 +171,15 @@ class KSFAInfo(NamedTuple):
 
 
 def default_config() -> KSFAConfig:
-    """The configuration chosen once for all episodes (see ``benchmarks/`` and results/table3.md)."""
+    """The configuration chosen once for all episodes: 40×30 frames (results/table3.md says why) and the
+    number of slow features J = 16, chosen with the kernel width, the admission threshold and the
+    boundary rule by ``selfimitate reproduce segmentation_calibration`` (results/segmentation_calibration.md)."""
     return KSFAConfig()
 
 
 def default_params(dtype=jnp.float32) -> KSFAParams:
-    """The hyper-parameters chosen once for all episodes (see results/table3.md for how)."""
+    """The hyper-parameters chosen once for all episodes (σ 0.025, admit 0.9), jointly with the boundary
+    rule, by ``selfimitate reproduce segmentation_calibration`` (results/segmentation_calibration.md)."""
     return make_params(sigma=0.025, admit=0.9, noise_floor=1e-7, forget=1.0, dtype=dtype)
 
 

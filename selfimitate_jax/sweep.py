@@ -101,7 +101,11 @@ def compute_zeta(episodes, sigmas, show_progress: bool = True) -> list[list[np.n
 
 def detect_segments(zetas: list[np.ndarray], taus) -> list[list[list[tuple[int, int]]]]:
     """Segments per (τ, episode) from the ζ of each episode: the online boundary decision, one
-    compiled call vmapped over τ and over the (padded) episodes."""
+    compiled call vmapped over τ and over the (padded) episodes.
+
+    Segments are read from the decision's start/end flags, not from its ``in_action`` mask: adjacent
+    actions that share a boundary (the join rule) are contiguous in the mask and would merge.
+    """
     import jax
     import jax.numpy as jnp
 
@@ -110,14 +114,22 @@ def detect_segments(zetas: list[np.ndarray], taus) -> list[list[list[tuple[int, 
     base = boundaries.default_params()
 
     def one(tau, zeta, valid):
-        return boundaries.detect(zeta, valid, base._replace(tau=jnp.asarray(tau, base.tau.dtype))).in_action
+        info = boundaries.detect(zeta, valid, base._replace(tau=jnp.asarray(tau, base.tau.dtype)))
+        return info.is_start & valid, info.is_end & valid
 
     program = jax.jit(jax.vmap(jax.vmap(one, in_axes=(None, 0, 0)), in_axes=(0, None, None)))
     z, valid = _pad_stack([np.asarray(z, np.float32) for z in zetas])
-    mask = np.asarray(program(jnp.asarray(np.asarray(taus), dtype=base.tau.dtype), jnp.asarray(z),
-                              jnp.asarray(valid)))  # (τ, E, T)
-    return [[boundaries.mask_to_segments(mask[k, e, :len(zetas[e])]) for e in range(len(zetas))]
-            for k in range(len(taus))]
+    is_start, is_end = (np.asarray(a) for a in program(
+        jnp.asarray(np.asarray(taus), dtype=base.tau.dtype), jnp.asarray(z), jnp.asarray(valid)))  # (τ, E, T)
+
+    def pairs(k, e):
+        starts = np.nonzero(is_start[k, e, :len(zetas[e])])[0]
+        ends = np.nonzero(is_end[k, e, :len(zetas[e])])[0]
+        if len(starts) != len(ends) or np.any(ends < starts):
+            raise RuntimeError(f"boundary decision gave {len(starts)} starts and {len(ends)} ends")
+        return [(int(s), int(t)) for s, t in zip(starts, ends)]
+
+    return [[pairs(k, e) for e in range(len(zetas))] for k in range(len(taus))]
 
 
 def truth_segments(episodes) -> list[list[tuple[int, int]]]:

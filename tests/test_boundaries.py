@@ -136,3 +136,27 @@ def test_validation():
         bd.make_params(hysteresis=1.5)
     with pytest.raises(InputError, match="smooth"):
         bd.make_params(smooth=100)
+
+
+def test_sweep_segments_keep_a_shared_boundary():
+    """Adjacent actions joined at one boundary stay two segments (the in_action mask would merge them)."""
+    from selfimitate_jax.sweep import detect_segments
+
+    z = series(200, [(50, 80), (83, 120)])
+    p = bd.default_params()
+    info = bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p)
+    segs, _ = bd.segments_from_info(info)
+    assert len(segs) == 2 and segs[0][1] + 1 == segs[1][0]  # joined: one shared boundary
+    assert len(bd.mask_to_segments(np.asarray(info.in_action))) == 1  # the mask cannot tell them apart
+    assert detect_segments([z], [float(p.tau)]) == [[segs]]
+
+
+def test_noise_reference_ignores_undefined_zeta_and_starts_as_a_mean():
+    """ζ ≡ 0 (no slow feature yet) leaves ν at noise_init; the first still frames with ζ > 0 set it."""
+    z = series(300, [(200, 240)])
+    z[:100] = 0.0
+    (segs, _), info = run(z)
+    nu = np.asarray(info.noise)
+    assert nu[99] == pytest.approx(1.0)  # noise_init, untouched by the 100 zero frames
+    assert NOISE * 0.7 < nu[199] < NOISE * 1.4  # the geometric mean of the still noise
+    assert segs == [(200, 240)]

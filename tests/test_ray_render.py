@@ -154,54 +154,35 @@ def test_motion_matches_mujoco_renderer():
     assert corr > 0.95
 
 
-def _in_action(frames_u8: np.ndarray, noise: float, seed: int, setting=None) -> np.ndarray:
-    """Inc-KSFA + the boundary rule on frames with sensor noise: (T,) bool.
-
-    ``setting``: None for the package defaults, else a dict with ``ksfa`` (sigma, admit, num_slow) and
-    ``decision`` (boundary-rule values), as in ``reproductions.segmentation_calibration``.
-    """
-    import dataclasses
-
+def _in_action(frames_u8: np.ndarray, noise: float, seed: int) -> np.ndarray:
+    """Inc-KSFA (defaults) + the boundary rule (defaults) on frames with sensor noise: (T,) bool."""
     import jax.numpy as jnp
 
     from selfimitate_jax import boundaries, ksfa
     from selfimitate_jax.frames import preprocess
     from selfimitate_jax.sim import add_sensor_noise
 
-    cfg, kparams, bparams = ksfa.default_config(), ksfa.default_params(), boundaries.default_params()
-    if setting is not None:
-        ks = setting["ksfa"]
-        cfg = dataclasses.replace(cfg, num_slow=ks["num_slow"])
-        kparams = kparams._replace(sigma=jnp.asarray(ks["sigma"], kparams.sigma.dtype),
-                                   admit=jnp.asarray(ks["admit"], kparams.admit.dtype))
-        bparams = boundaries.make_params(**setting["decision"])
+    cfg = ksfa.default_config()
     xs = preprocess(add_sensor_noise(frames_u8, noise, seed=seed), size=cfg.frame_size)
     valid = jnp.ones(len(xs), dtype=bool)
-    _, info = ksfa.run(cfg, kparams, jnp.asarray(xs), valid)
-    return np.asarray(boundaries.detect(info.zeta, valid, bparams).in_action)
+    _, info = ksfa.run(cfg, ksfa.default_params(), jnp.asarray(xs), valid)
+    return np.asarray(boundaries.detect(info.zeta, valid, boundaries.default_params()).in_action)
 
 
 @pytest.mark.lenient_promotion
 def test_segmentation_agrees_on_clean_frames():
     """Without noise the segmentation is deterministic: same actions, boundaries within 3 frames.
 
-    The renderers are compared under one fixed setting, the defaults before the joint calibration
-    (``segmentation_calibration.PREVIOUS``): under the current defaults (τ 0.1, min gap 1) this clip's
-    settling after the fast arm raise (single-frame quantisation flicker in frames 77–106; on clean
-    frames ζ is exactly 0 in stillness, so the noise gate is off) sits on the decision edge — the
-    reference merged RAR180 and RAL180 across the pause, the ray cast split it once, at (50, 75) and
-    (88, 136). That is a property of the decision on this clip, not of the renderers; the noisy test
-    below compares the renderers under the current defaults.
-
-    Seen: reference [(50, 76), (106, 135), (168, 188), (219, 240)], ray cast [(50, 76), (104, 135),
-    (169, 189), (218, 238)] (ground truth (46, 76), (107, 137), (168, 188), (219, 239)): largest gap 2.
+    Seen: reference [(50, 75), (96, 101), (108, 136), (168, 189), (219, 239)], ray cast [(50, 75),
+    (96, 101), (108, 136), (169, 188), (220, 239)] (ground truth (46, 76), (107, 137), (168, 188),
+    (219, 239)): largest gap 1. Both find (96, 101) in the pause: the robot's settling after the fast
+    arm raise flickers single pixels there, and on clean frames that is all ζ sees.
     """
     from selfimitate_jax.boundaries import mask_to_segments
-    from selfimitate_jax.reproductions.segmentation_calibration import PREVIOUS
 
     ray, ref = _both_renderings()
-    seg_ref = np.asarray(mask_to_segments(_in_action(ref, 0.0, 0, PREVIOUS)))
-    seg_ray = np.asarray(mask_to_segments(_in_action(ray, 0.0, 0, PREVIOUS)))
+    seg_ref = np.asarray(mask_to_segments(_in_action(ref, 0.0, 0)))
+    seg_ray = np.asarray(mask_to_segments(_in_action(ray, 0.0, 0)))
     print(f"segments: mujoco.Renderer {seg_ref.tolist()}\n          ray cast        {seg_ray.tolist()}")
     assert len(seg_ref) >= 2  # the reference segmentation finds actions at all
     assert seg_ray.shape == seg_ref.shape

@@ -10,8 +10,10 @@ best point over both grids is the default (``ksfa.default_config/default_params`
 
 Held out (never used to choose): the 1.0 and 4.0 rad/s episodes (seed 0), all six with another noise
 seed (1), and six shuffled episodes at speeds no issue names (1.5, 2.0, 3.0 rad/s, seed 1). Each set is
-scored with the chosen setting and with the previous defaults (σ 0.03, admit 0.8, J 8; τ 0.2, hysteresis
-0.5, noise gate 4, onset gate 1.5, min duration 4, min gap 2, smoothing 2, join gap 4).
+scored with the chosen setting and with the previous default values (σ 0.03, admit 0.8, J 8; τ 0.2,
+hysteresis 0.5, noise gate 4, onset gate 1.5, min duration 4, min gap 2, smoothing 2, join gap 4), both
+under the current boundary rule (the previous release also had the previous noise reference ν, which
+let ζ ≡ 0 frames pull it to ~0; results/table3.md gives that release's scores).
 
 Writes results/segmentation_calibration.csv (every Inc-KSFA setting with its best decision point) and
 results/segmentation_calibration.md. About 15 minutes on 2 CPU cores (the episodes are cached).
@@ -156,7 +158,7 @@ def run(args) -> list[Path]:
     if not quick:
         for name, specs in heldout_sets().items():
             held[name] = {label: score_one(specs, s["ksfa"], s["decision"])
-                          for label, s in (("chosen", chosen), ("previous", PREVIOUS))}
+                          for label, s in (("chosen", chosen), ("previous values", PREVIOUS))}
 
     csv_path, md_path = out / "segmentation_calibration.csv", out / "segmentation_calibration.md"
     cols = [*KSFA_GRID, *DECISION_GRID, "acc_start", "acc_end", "f1", "objective"]
@@ -184,18 +186,9 @@ def run(args) -> list[Path]:
         lines.append("| " + " | ".join(f"{r[c]:g}" for c in [*KSFA_GRID, *DECISION_GRID])
                      + f" | {r['acc_start']:.2f} | {r['acc_end']:.2f} | {r['f1']:.3f} | "
                      f"{r['objective']:.4f} |")
-    from selfimitate_jax import boundaries, ksfa
-
-    kcfg, kpar, bpar = ksfa.default_config(), ksfa.default_params(), boundaries.default_params()
-    package = dict(sigma=float(kpar.sigma), admit=float(kpar.admit), num_slow=kcfg.num_slow,
-                   **{k: float(getattr(bpar, k)) for k in DECISION_GRID})
-    same = all(np.isclose(package[k], v) for k, v in {**chosen["ksfa"], **chosen["decision"]}.items())
     lines += ["", "Chosen: " + ", ".join(f"{k} {v:g}" for k, v in chosen["ksfa"].items())
-              + "; " + ", ".join(f"{k} {v:g}" for k, v in chosen["decision"].items()) + ". "
-              + ("These are the package defaults (`ksfa.default_config/default_params`, "
-                 "`boundaries.default_params`)." if same else
-                 "**The package defaults differ from this choice:** "
-                 + ", ".join(f"{k} {v:g}" for k, v in package.items()) + ".")]
+              + "; " + ", ".join(f"{k} {v:g}" for k, v in chosen["decision"].items())
+              + " (the package defaults; `tests/test_segmentation_calibration.py` checks they match)."]
     if held:
         lines += ["", "## Held out (never used to choose)", "",
                   "| episodes | setting | start % | end % | F1@±3 | score |", "|---|---|---|---|---|---|"]

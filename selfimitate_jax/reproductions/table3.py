@@ -41,19 +41,36 @@ PAPER = {
 NOTES = """
 ## How the one setting was chosen
 
-- Inc-KSFA: frames 40×30 (INTER_AREA, which also averages the σ = 0.01 sensor noise down by 4×4):
-  measured against 20×15, 80×60 and 160×120 with the noise-free frame-difference energy relative to
-  the noise's (the fraction of each action's frames where the motion is > 3× the noise): 40×30 and
-  20×15 are best (median 0.58 at 2.5 rad/s), 80×60 worse (0.46), 160×120 far worse (0.21, several
-  arm actions never visible); Inc-KSFA at 80×60 scored no better than at 40×30. RBF σ = 0.03 (RMS pixel
-  difference): with σ = 0.1 the robot (≈ 8×19 px of 40×30) moves too few pixels for any frame to be
-  novel (4 atoms); admit 0.8 gives ≈ 110 atoms per episode (the 256-atom dictionary never fills here;
-  the LRU replacement is exercised by the long-stream test).
-- Decisions: τ, hysteresis, onset gate, noise gate, min duration, min gap, ζ smoothing and join gap
-  were chosen by a grid (5,184 points, `boundaries.detect` vmapped over them on one ζ series) on the
-  2.5 rad/s episodes of both groups, seed 0 only, maximising mean accuracy/100 + F1@±3. Calibration:
-  start 85.1 %, end 92.8 %, F1 0.803; held out (1.0 and 4.0 rad/s seed 0, all six with noise seed 1):
-  start 80.5 %, end 89.4 %, F1 0.718 (these use the unchunked ζ; the table above is the CLI path).
+- Frames 40×30 (INTER_AREA, which also averages the σ = 0.01 sensor noise down by 4×4): measured
+  against 20×15, 80×60 and 160×120 with the noise-free frame-difference energy relative to the noise's
+  (the fraction of each action's frames where the motion is > 3× the noise): 40×30 and 20×15 are best
+  (median 0.58 at 2.5 rad/s), 80×60 worse (0.46), 160×120 far worse (0.21, several arm actions never
+  visible); Inc-KSFA at 80×60 scored no better than at 40×30.
+- Inc-KSFA's RBF width σ, admission threshold and number of slow features J, and the decision rule
+  (τ, hysteresis, noise gate, onset gate, min duration, min gap, ζ smoothing, join gap), were chosen
+  together by `selfimitate reproduce segmentation_calibration` (results/segmentation_calibration.md):
+  12 Inc-KSFA settings × 8,748 decision points, on the 2.5 rad/s episodes of both groups (seed 0)
+  only, maximising (start % + end %)/200 + F1@±3. Chosen: σ 0.025, admit 0.9, J 16; τ 0.1, hysteresis
+  0.5, noise gate 2, onset gate 1.5, min duration 6, min gap 1, smoothing 2, join gap 2 — on the
+  calibration episodes start 88.1 %, end 95.9 %, F1 0.844 (the previous defaults, σ 0.03, admit 0.8,
+  J 8, τ 0.2, noise gate 4, min duration 4, min gap 2, join gap 4: 85.1 %, 93.1 %, 0.810). A narrower
+  kernel and a higher admission threshold make more poses novel (the 256-atom dictionary now fills in
+  the long episodes and the LRU replacement runs), and 16 slow features keep weak motions in δ: the
+  sagittal arm actions seen from the front (RBAF90, RRAF90, LBAF90), 59–73 % before, are at 91–96 %.
+  With σ = 0.1 the robot (≈ 8×19 px of 40×30) moves too few pixels for any frame to be novel (4 atoms).
+- Held out (never used to choose; same file): 1.0 and 4.0 rad/s (seed 0) start 87.8 %, end 92.9 %,
+  F1 0.755 (previous defaults 79.7 / 88.0 / 0.698); all six with noise seed 1: 82.3 / 92.6 / 0.730
+  (80.3 / 89.9 / 0.737); six shuffled episodes at 1.5, 2.0, 3.0 rad/s (seed 1): 84.3 / 91.4 / 0.732
+  (85.5 / 88.5 / 0.746). End accuracy rises on every set, start accuracy on two of three, F1 is about
+  level (+0.057, −0.007, −0.014). Clean frames (no noise, the six seed-0 episodes): 89.2 / 92.8 / 0.776
+  (previous 81.7 / 88.7 / 0.765).
+- Tried and not kept: ν as a count-corrected running mean over informative still frames (ζ > 0).
+  Before the first motion the dictionary holds one frame and ζ ≡ 0, so ν decays to ~10⁻¹¹ and climbs
+  back at 5 % a frame: after the first action the onset level is ≈ 0 for tens of frames and a start
+  is traced back into the pause (RAL180 started ≈ 20 frames early: 50 % with the previous defaults).
+  The count-corrected ν fixed that action (50 → 95 %) but, recalibrated over the decision grid, scored
+  the same on the calibration episodes (1.6926 against 1.6925) and lower F1 held out (0.689 against
+  0.718), so the rule stays as it is.
 
 ## Where and why it falls short of the paper's 99 %
 
