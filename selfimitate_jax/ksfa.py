@@ -179,8 +179,15 @@ def default_config() -> KSFAConfig:
 
 def default_params(dtype=jnp.float32) -> KSFAParams:
     """The hyper-parameters chosen once for all episodes (σ 0.025, admit 0.9), jointly with the boundary
-    rule, by ``selfimitate reproduce segmentation_calibration`` (results/segmentation_calibration.md)."""
-    return make_params(sigma=0.025, admit=0.9, noise_floor=1e-7, forget=1.0, dtype=dtype)
+    rule, by ``selfimitate reproduce segmentation_calibration`` (results/segmentation_calibration.md).
+
+    The noise floor 10⁻⁶ is set from the sensor, not fitted: with one atom (before the first motion) the
+    kernel feature κ(x_t, d_0) varies only with the sensor noise, by ≈ 1.6·10⁻⁷ (σ_noise 0.01) to
+    3.6·10⁻⁷ (0.015) in variance at this σ and 40×30; below the floor such a direction is not whitened,
+    so pure noise is not blown up to unit variance and ζ stays 0 until something moves (at 10⁻⁷ it did
+    not: spurious segments before the first action, which moved its start by −16 … +4 frames with the
+    noise seed)."""
+    return make_params(sigma=0.025, admit=0.9, noise_floor=1e-6, forget=1.0, dtype=dtype)
 
 
 def make_params(sigma=0.1, admit=0.8, noise_floor=1e-7, forget=1.0, dtype=jnp.float32) -> KSFAParams:

@@ -51,26 +51,30 @@ NOTES = """
   together by `selfimitate reproduce segmentation_calibration` (results/segmentation_calibration.md):
   12 Inc-KSFA settings × 8,748 decision points, on the 2.5 rad/s episodes of both groups (seed 0)
   only, maximising (start % + end %)/200 + F1@±3. Chosen: σ 0.025, admit 0.9, J 16; τ 0.1, hysteresis
-  0.5, noise gate 2, onset gate 1.5, min duration 6, min gap 1, smoothing 2, join gap 2 — on the
-  calibration episodes start 88.1 %, end 95.9 %, F1 0.844 (the previous defaults, σ 0.03, admit 0.8,
-  J 8, τ 0.2, noise gate 4, min duration 4, min gap 2, join gap 4: 85.1 %, 93.1 %, 0.810). A narrower
-  kernel and a higher admission threshold make more poses novel (the 256-atom dictionary now fills in
-  the long episodes and the LRU replacement runs), and 16 slow features keep weak motions in δ: the
-  sagittal arm actions seen from the front (RBAF90, RRAF90, LBAF90), 59–73 % before, are at 91–96 %.
+  0.5, noise gate 2, onset gate 1, min duration 6, min gap 1, smoothing 2, join gap 4 — on the
+  calibration episodes start 87.6 %, end 94.6 %, F1 0.826 (the previous release, σ 0.03, admit 0.8,
+  J 8, τ 0.2, noise gate 4, onset gate 1.5, min duration 4, min gap 2, join gap 4 and the previous ν:
+  85.1 %, 93.1 %, 0.810). A narrower kernel and a higher admission threshold make more poses novel
+  (209–255 atoms per episode, was ≈ 110; the 256-atom dictionary does not overflow here, its LRU
+  replacement is exercised by the long-stream test), and 16 slow features keep weak motions in δ: the
+  sagittal arm actions seen from the front (RBAF90, RRAF90, LBAF90), 59–73 % before, are at 87–96 %.
   With σ = 0.1 the robot (≈ 8×19 px of 40×30) moves too few pixels for any frame to be novel (4 atoms).
-- Held out (never used to choose; same file): 1.0 and 4.0 rad/s (seed 0) start 87.8 %, end 92.9 %,
-  F1 0.755 (previous defaults 79.7 / 88.0 / 0.698); all six with noise seed 1: 82.3 / 92.6 / 0.730
-  (80.3 / 89.9 / 0.737); six shuffled episodes at 1.5, 2.0, 3.0 rad/s (seed 1): 84.3 / 91.4 / 0.732
-  (85.5 / 88.5 / 0.746). End accuracy rises on every set, start accuracy on two of three, F1 is about
-  level (+0.057, −0.007, −0.014). Clean frames (no noise, the six seed-0 episodes): 89.2 / 92.8 / 0.776
-  (previous 81.7 / 88.7 / 0.765).
-- Tried and not kept: ν as a count-corrected running mean over informative still frames (ζ > 0).
-  Before the first motion the dictionary holds one frame and ζ ≡ 0, so ν decays to ~10⁻¹¹ and climbs
-  back at 5 % a frame: after the first action the onset level is ≈ 0 for tens of frames and a start
-  is traced back into the pause (RAL180 started ≈ 20 frames early: 50 % with the previous defaults).
-  The count-corrected ν fixed that action (50 → 95 %) but, recalibrated over the decision grid, scored
-  the same on the calibration episodes (1.6926 against 1.6925) and lower F1 held out (0.689 against
-  0.718), so the rule stays as it is.
+- The noise reference ν ignores frames whose ζ is undefined (exactly 0: before the first motion the
+  dictionary holds one frame and there is no slow feature) and starts as a plain mean of the first
+  informative still frames. Before, those zero frames pulled ν to ~10⁻¹¹, from where it climbed back
+  at 5 % a frame: after the first action the onset level was ≈ 0 for tens of frames and starts were
+  traced back into the pause (RAL180 ≈ 20 frames early, 50 %), and with σ 0.025 the first action
+  started ≈ 8 frames early on whitened noise. Now RAR180 starts exactly (100 %) and RAL180 is at 96 %.
+- Held out (never used to choose), start / end / F1, this setting against the previous release:
+  1.0 and 4.0 rad/s (seed 0) 87.8 / 91.9 / 0.764 against 79.7 / 88.0 / 0.698; all six with noise seed 1
+  83.9 / 92.0 / 0.765 against 80.3 / 89.9 / 0.737; six shuffled episodes at 1.5, 2.0, 3.0 rad/s (seed
+  1) 85.3 / 91.2 / 0.790 against 85.5 / 88.5 / 0.746; clean frames (no noise, the six seed-0
+  episodes) 89.0 / 91.6 / 0.793 against 81.7 / 88.7 / 0.765. A last set looked at only after the
+  choice — four shuffled episodes at 1.75 and 3.25 rad/s, seed 2, with *more* noise (σ = 0.015) —
+  gave 85.1 / 83.4 / 0.752 against 85.5 / 87.2 / 0.708: better F1, level starts, but ends 3.8 points
+  worse (both fluid episodes), so the gain in end accuracy does not carry to noisier frames. (The
+  intermediate setting chosen before the ν change, join gap 2 and onset gate 1.5, scored 82.3 / 85.3 /
+  0.704 there and was dropped.)
 
 ## Where and why it falls short of the paper's 99 %
 
@@ -81,25 +85,28 @@ NOTES = """
   the ground-truth start. With 26-frame actions at 2.5 rad/s, 3 frames is already 88 %; 99 % needs
   |error| ≤ 0.26 frames. Starts are traced back to the onset level, ends carried forward, but noise
   bounds how far. Ends are sharper (motion stops on the ramp, then the robot sways), hence end > start.
-- **Kicks (RKE, LKE): split.** A kick is a chain of segments whose velocity passes through zero between
-  them, its leg moves toward the camera (sagittal), and its frame-difference energy stays at the noise
-  level for most of the 113 frames (2.5 rad/s): ζ falls to the noise floor inside the kick, which is
-  indistinguishable from the boundary between two adjacent actions of the fluid group. A min gap long
-  enough to bridge it merges fluid actions. The matched fragment is the last one, hence start errors
-  of ≈ 100 frames.
+- **Kicks (RKE, LKE): split.** A kick is a chain of six segments whose velocity passes through zero
+  between them (weight shift, lift, extend, retract, lower, settle), and its leg moves toward the
+  camera: in the lift-to-lower phases the noise-free frame-difference RMS is 2–9·10⁻³ against
+  15–23·10⁻³ in the weight shift and the settle, beside the noise's 3.5·10⁻³ (40×30, 2.5 rad/s).
+  Only the shift and the settle are found; the matched piece is the settle (the longer), hence start
+  errors of ≈ 105 frames. The stops inside a kick are kinematically the boundaries between two fluid
+  actions: a gap rule long enough to bridge them merges the fluid group.
 - **1.0 rad/s (both groups): fragmented.** Per-frame changes scale with speed²: at 1 rad/s the median
   action has only 29 % of its frames visibly above the noise (40×30, noise-free oracle), so ζ drops out
   inside actions. A lag-3 temporal difference (`KSFAConfig.lag = 3`, ≈ 9× the motion-to-noise ratio
-  for slow motion) helped the fixed 1.0 episode a little (F1 0.667 → 0.687 at the same τ, 0.714 at
+  for slow motion; measured with the previous release's setting) helped the fixed 1.0 episode a little (F1 0.667 → 0.687 at the same τ, 0.714 at
   τ = 0.1) but merged adjacent fluid actions (fluid 4.0: start/end 73/79 % → 42/48 %, F1 0.735 →
   0.655), so the default stays at the seed's forward difference (lag 1).
 - **Fluid group: shared boundaries.** Adjacent actions are separated by a dip of ζ a few frames wide;
   the join rule makes them share one boundary when the dip is ≤ 4 frames, otherwise both the end and
-  the next start count as change points and precision drops (fluid 2.5: 0.64).
-- **Sagittal arm motions seen from the front (RAR180/RAL180, RRAF90/LRAF90, RBAF90):** the arm moves
-  toward the camera; the image change is smallest there and late starts / early ends follow.
-- **First action (RAR180):** before any motion the dictionary holds one frame and there is no slow
-  feature (δ = 0); ζ is meaningful only from the first motion on — the first action is the noisiest.
+  the next start count as change points and precision drops (fluid 2.5 and 4.0: 0.69).
+- **Bow and squat ends (BOD 67 %, SQD / SQU 83–84 %): early.** The detected segment ends ≈ 9 frames
+  before the motion does; at 1.0 rad/s the bow and the squat split into 2–3 adjacent pieces and the
+  first is matched, at 2.5 rad/s the bow's last 9 frames stay below the low level. Not analysed further.
+- **Clean frames.** Without noise ζ is exactly 0 in true stillness, so ν is set by the few still frames
+  with ζ > 0 — single-pixel flicker while the robot settles after a fast arm raise — and a short
+  spurious segment can appear in a pause (`tests/test_ray_render.py` shows one, at 4.0 rad/s).
 """
 
 
