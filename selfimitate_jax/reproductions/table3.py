@@ -52,29 +52,32 @@ NOTES = """
   12 Inc-KSFA settings × 8,748 decision points, on the 2.5 rad/s episodes of both groups (seed 0)
   only, maximising (start % + end %)/200 + F1@±3. Chosen: σ 0.025, admit 0.9, J 16; τ 0.1, hysteresis
   0.5, noise gate 2, onset gate 1, min duration 6, min gap 1, smoothing 2, join gap 4 — on the
-  calibration episodes start 87.6 %, end 94.6 %, F1 0.826 (the previous release, σ 0.03, admit 0.8,
+  calibration episodes start 87.9 %, end 95.0 %, F1 0.830 (the previous release, σ 0.03, admit 0.8,
   J 8, τ 0.2, noise gate 4, onset gate 1.5, min duration 4, min gap 2, join gap 4 and the previous ν:
   85.1 %, 93.1 %, 0.810). A narrower kernel and a higher admission threshold make more poses novel
   (209–255 atoms per episode, was ≈ 110; the 256-atom dictionary does not overflow here, its LRU
   replacement is exercised by the long-stream test), and 16 slow features keep weak motions in δ: the
   sagittal arm actions seen from the front (RBAF90, RRAF90, LBAF90), 59–73 % before, are at 87–96 %.
   With σ = 0.1 the robot (≈ 8×19 px of 40×30) moves too few pixels for any frame to be novel (4 atoms).
-- The noise reference ν ignores frames whose ζ is undefined (exactly 0: before the first motion the
-  dictionary holds one frame and there is no slow feature) and starts as a plain mean of the first
-  informative still frames. Before, those zero frames pulled ν to ~10⁻¹¹, from where it climbed back
-  at 5 % a frame: after the first action the onset level was ≈ 0 for tens of frames and starts were
-  traced back into the pause (RAL180 ≈ 20 frames early, 50 %), and with σ 0.025 the first action
-  started ≈ 8 frames early on whitened noise. Now RAR180 starts exactly (100 %) and RAL180 is at 96 %.
+- Two fixes came with it, both for the frames before and just after the first action. (1) The
+  whitening's noise floor is 10⁻⁶ (`ksfa.default_params` says why, from the sensor): at 10⁻⁷ the
+  narrower kernel let the one-atom feature's sensor noise be whitened to unit variance, and ζ of pure
+  noise produced spurious segments before the first action (its start moved by −16 … +4 frames with
+  the noise seed). (2) The noise reference ν ignores frames whose ζ is undefined (exactly 0: one atom,
+  no slow feature) and starts as a plain mean of the first informative still frames. Before, those
+  zero frames pulled ν to ~10⁻¹¹, from where it climbed back at 5 % a frame: after the first action
+  the onset level was ≈ 0 for tens of frames and a start was traced back into the pause (RAL180 ≈ 20
+  frames early, 50 % in the previous release).
 - Held out (never used to choose), start / end / F1, this setting against the previous release:
-  1.0 and 4.0 rad/s (seed 0) 87.8 / 91.9 / 0.764 against 79.7 / 88.0 / 0.698; all six with noise seed 1
-  83.9 / 92.0 / 0.765 against 80.3 / 89.9 / 0.737; six shuffled episodes at 1.5, 2.0, 3.0 rad/s (seed
-  1) 85.3 / 91.2 / 0.790 against 85.5 / 88.5 / 0.746; clean frames (no noise, the six seed-0
-  episodes) 89.0 / 91.6 / 0.793 against 81.7 / 88.7 / 0.765. A last set looked at only after the
+  1.0 and 4.0 rad/s (seed 0) 88.4 / 92.1 / 0.752 against 79.7 / 88.0 / 0.698; all six with noise seed 1
+  85.0 / 91.5 / 0.777 against 80.3 / 89.9 / 0.737; six shuffled episodes at 1.5, 2.0, 3.0 rad/s (seed
+  1) 85.7 / 90.0 / 0.763 against 85.5 / 88.5 / 0.746; clean frames (no noise, the six seed-0
+  episodes) 89.0 / 91.5 / 0.793 against 81.7 / 88.7 / 0.765. A last set looked at only after the
   choice — four shuffled episodes at 1.75 and 3.25 rad/s, seed 2, with *more* noise (σ = 0.015) —
-  gave 85.1 / 83.4 / 0.752 against 85.5 / 87.2 / 0.708: better F1, level starts, but ends 3.8 points
-  worse (both fluid episodes), so the gain in end accuracy does not carry to noisier frames. (The
-  intermediate setting chosen before the ν change, join gap 2 and onset gate 1.5, scored 82.3 / 85.3 /
-  0.704 there and was dropped.)
+  gave 86.0 / 84.6 / 0.759 against 85.5 / 87.2 / 0.708: better F1 and starts, but ends 2.6 points
+  worse (the fluid episodes), so the gain in end accuracy does not carry to noisier frames. (An
+  intermediate setting chosen before the two fixes, join gap 2 and onset gate 1.5, scored 82.3 / 85.3
+  / 0.704 there and was dropped.)
 
 ## Where and why it falls short of the paper's 99 %
 
