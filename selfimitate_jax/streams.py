@@ -371,6 +371,7 @@ class StreamSegmentOptions:
     min_duration_s: float = 0.3
     min_gap_s: float = 1.0
     smooth_s: float | None = None  # decide on the mean ζ over this long a window (None: per-frame ζ)
+    noise_init: float = 0.0  # ν before the first still frame with ζ > 0: 0 = no noise gate until measured
 
     def __post_init__(self):
         if int(self.lags) < 1:
@@ -412,7 +413,8 @@ def boundaries_params(stream: Stream, opts: StreamSegmentOptions):
     wanted = dict(tau=opts.tau, hysteresis=opts.hysteresis, noise_gate=opts.noise_gate,
                   onset_gate=opts.onset_gate, min_duration=stream.frames(opts.min_duration_s),
                   min_gap=stream.frames(opts.min_gap_s),
-                  smooth=1 if opts.smooth_s is None else stream.frames(opts.smooth_s), join_gap=0)
+                  smooth=1 if opts.smooth_s is None else stream.frames(opts.smooth_s), join_gap=0,
+                  noise_init=opts.noise_init)
     # smooth = 1 and join_gap = 0 are the plain rule (no ζ averaging, no joining of close actions);
     # passed only where this version of the rule has them.
     if opts.smooth_s is not None and "smooth" not in inspect.signature(boundaries.make_params).parameters:
