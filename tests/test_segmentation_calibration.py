@@ -26,8 +26,9 @@ def test_package_defaults_are_the_calibrated_choice():
         assert float(best[key]) == pytest.approx(value, rel=1e-6), key
 
 
+@pytest.mark.lenient_promotion  # simulates its two-action episode in MJX when it is not cached
 def test_quick_calibration_runs(tmp_path):
-    """The target end to end on one episode and a 2-value decision grid (smoke: files and columns)."""
+    """The target end to end on a two-action episode and a 2-value decision grid (files and columns)."""
     from types import SimpleNamespace
 
     from selfimitate_jax.reproductions import segmentation_calibration as cal

@@ -41,9 +41,11 @@ PREVIOUS = dict(ksfa=dict(sigma=0.03, admit=0.8, num_slow=8),
 CHUNK = 1024  # decision points per vmapped call
 
 
-def calibration_specs():
+def calibration_specs(quick: bool = False):
     from selfimitate_jax.sim import ACTION_LABELS, EpisodeSpec
 
+    if quick:  # a two-action episode (smoke tests), the one the sweep tests use
+        return [EpisodeSpec(("RAR90", "RAL90"), 4.0, "fixed", noise=NOISE, seed=0)]
     return [EpisodeSpec(ACTION_LABELS, 2.5, g, noise=NOISE, seed=0) for g in ("fixed", "fluid")]
 
 
@@ -140,7 +142,7 @@ def run(args) -> list[Path]:
     kgrid = {k: v[:1] for k, v in KSFA_GRID.items()} if quick else KSFA_GRID
     dgrid = {k: v[:2] for k, v in DECISION_GRID.items()} if quick else DECISION_GRID
     points, params = decision_points(dgrid)
-    cal = calibration_specs()[:1] if quick else calibration_specs()
+    cal = calibration_specs(quick)
     rows = []
     settings = [dict(zip(kgrid, v)) for v in itertools.product(*kgrid.values())]
     with progress(total=len(settings), unit="setting", desc="calibration") as bar:
