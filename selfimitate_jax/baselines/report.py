@@ -201,7 +201,7 @@ of the three runs on a 2-core CPU shared with other jobs (indicative only: the s
 
 The baselines' and peers' settings were chosen on the synthetic moving square and a two-action
 development episode, never on these episodes; Inc-KSFA's defaults are its owner's, calibrated on the
-2.5 rad/s episodes with noise (results/table3.md), and used here unchanged. Negative latency (streaming
+2.5 rad/s episodes with noise (results/segmentation_calibration.md), and used here unchanged. Negative latency (streaming
 ClaSP) means the matched segment was declared before the action began: it started much earlier and
 spans several actions.
 
@@ -263,7 +263,7 @@ Scores from `selfimitate_jax.metrics.score_segments` for every method (means ove
 joint-velocity segmenter reads the recorded joint angles, not the frames: noise and lighting do not
 reach it, so its clean, noise and lighting columns are the same runs' scores. The baselines' and peers'
 settings were fixed on the synthetic moving square and a two-action development episode; Inc-KSFA's
-defaults are its owner's, calibrated on the 2.5 rad/s episodes with noise (results/table3.md). A
+defaults are its owner's, calibrated on the 2.5 rad/s episodes with noise (results/segmentation_calibration.md). A
 negative latency (streaming ClaSP) means the matched segment was declared before the action began: it
 started much earlier and spans several actions.
 

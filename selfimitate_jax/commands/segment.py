@@ -10,7 +10,7 @@ each start and end was decided online, the ζ series, the settings used (frame s
 σ, τ, ...), the dictionary counters, and — for an .npz with ground truth — the metrics (accuracy of
 starts and ends, |error| in frames, F1 within ±3 frames, detection latency).
 
-Defaults are the values chosen once for all episodes (see results/table3.md for how).
+Defaults are the values chosen once for all episodes (see results/segmentation_calibration.md for how).
 
 examples:
   selfimitate segment ep.npz --out seg.json
