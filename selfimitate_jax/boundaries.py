@@ -262,7 +262,7 @@ def mask_to_segments(in_action: np.ndarray) -> list[tuple[int, int]]:
     """Runs of True in a boolean mask -> inclusive ``[(start, end), ...]`` frame indices.
 
     Two actions that share a boundary form one run: for :func:`detect`'s segments use
-    :func:`segments_from_info`."""
+    :func:`flags_to_segments` or :func:`segments_from_info`."""
     m = np.asarray(in_action, bool).astype(np.int8)
     if m.ndim != 1:
         raise InputError(f"in_action must be 1-D, got shape {m.shape}")
@@ -272,16 +272,20 @@ def mask_to_segments(in_action: np.ndarray) -> list[tuple[int, int]]:
     return [(int(s), int(e)) for s, e in zip(starts, ends)]
 
 
+def flags_to_segments(is_start: np.ndarray, is_end: np.ndarray) -> list[tuple[int, int]]:
+    """:func:`detect`'s start/end flags ``(T,)`` -> inclusive ``[(start, end), ...]``, paired in order.
+
+    Unlike :func:`mask_to_segments`, two actions that share a boundary stay two segments."""
+    starts = np.nonzero(np.asarray(is_start, bool))[0]
+    ends = np.nonzero(np.asarray(is_end, bool))[0]
+    if len(starts) != len(ends) or np.any(ends < starts):
+        raise RuntimeError(f"boundary decision gave {len(starts)} starts and {len(ends)} ends")
+    return [(int(a), int(b)) for a, b in zip(starts, ends)]
+
+
 def segments_from_info(info: BoundaryInfo) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
     """Segments and, for each, the frames at which its start and end were decided (numpy)."""
-    is_start = np.asarray(info.is_start)
-    is_end = np.asarray(info.is_end)
     sdec = np.asarray(info.start_decided)
     edec = np.asarray(info.end_decided)
-    starts = np.nonzero(is_start)[0]
-    ends = np.nonzero(is_end)[0]
-    segs, decided = [], []
-    for s, e in zip(starts, ends):
-        segs.append((int(s), int(e)))
-        decided.append((int(sdec[s]), int(edec[e])))
-    return segs, decided
+    segs = flags_to_segments(info.is_start, info.is_end)
+    return segs, [(int(sdec[a]), int(edec[b])) for a, b in segs]

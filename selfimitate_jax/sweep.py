@@ -122,14 +122,8 @@ def detect_segments(zetas: list[np.ndarray], taus) -> list[list[list[tuple[int, 
     is_start, is_end = (np.asarray(a) for a in program(
         jnp.asarray(np.asarray(taus), dtype=base.tau.dtype), jnp.asarray(z), jnp.asarray(valid)))  # (τ, E, T)
 
-    def pairs(k, e):
-        starts = np.nonzero(is_start[k, e, :len(zetas[e])])[0]
-        ends = np.nonzero(is_end[k, e, :len(zetas[e])])[0]
-        if len(starts) != len(ends) or np.any(ends < starts):
-            raise RuntimeError(f"boundary decision gave {len(starts)} starts and {len(ends)} ends")
-        return [(int(s), int(t)) for s, t in zip(starts, ends)]
-
-    return [[pairs(k, e) for e in range(len(zetas))] for k in range(len(taus))]
+    return [[boundaries.flags_to_segments(is_start[k, e, :len(zetas[e])], is_end[k, e, :len(zetas[e])])
+             for e in range(len(zetas))] for k in range(len(taus))]
 
 
 def truth_segments(episodes) -> list[list[tuple[int, int]]]:

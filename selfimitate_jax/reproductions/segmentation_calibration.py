@@ -22,6 +22,7 @@ results/segmentation_calibration.md. About 15 minutes on 2 CPU cores (the episod
 from __future__ import annotations
 
 import csv
+import functools
 import itertools
 from pathlib import Path
 
@@ -73,8 +74,9 @@ def zeta_series(specs, sigma, admit, num_slow, progress=False):
     from selfimitate_jax.sim import simulate
 
     cfg = dataclasses.replace(ksfa.default_config(), num_slow=num_slow)
-    kp = ksfa.default_params()._replace(**{k: v for k, v in ksfa.make_params(
-        sigma=sigma, admit=admit)._asdict().items() if k in ("sigma", "admit")})
+    base = ksfa.default_params()
+    kp = ksfa.make_params(sigma=sigma, admit=admit, noise_floor=float(base.noise_floor),
+                          forget=float(base.forget))
     out = []
     for spec in specs:
         ep = simulate(spec)
@@ -97,6 +99,16 @@ def decision_points(grid=DECISION_GRID):
     return points, params
 
 
+@functools.cache
+def _detect_over_points():
+    """``boundaries.detect`` vmapped over a batch of decision points, jitted once for every call."""
+    import jax
+
+    from selfimitate_jax import boundaries
+
+    return jax.jit(jax.vmap(boundaries.detect, in_axes=(None, None, 0)))
+
+
 def score_grid(series, params, num):
     """Mean (start %, end %, F1@±3) over the episodes for each of ``num`` batched decision points."""
     import jax
@@ -105,7 +117,7 @@ def score_grid(series, params, num):
     from selfimitate_jax import boundaries
     from selfimitate_jax.metrics import score_segments
 
-    run = jax.jit(jax.vmap(boundaries.detect, in_axes=(None, None, 0)))
+    run = _detect_over_points()
     total = np.zeros((num, 3))
     for zeta, starts, ends in series:
         z, valid = jnp.asarray(zeta), jnp.ones(len(zeta), bool)
@@ -113,7 +125,7 @@ def score_grid(series, params, num):
             info = run(z, valid, jax.tree.map(lambda a: a[c:c + CHUNK], params))
             is_start, is_end = np.asarray(info.is_start), np.asarray(info.is_end)
             for k in range(is_start.shape[0]):
-                segs = list(zip(np.nonzero(is_start[k])[0], np.nonzero(is_end[k])[0]))
+                segs = boundaries.flags_to_segments(is_start[k], is_end[k])
                 sc = score_segments(segs, starts, ends, margin=3)
                 total[c + k] += (sc.acc_start, sc.acc_end, sc.f1)
     return total / len(series)
