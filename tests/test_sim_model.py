@@ -175,6 +175,31 @@ def test_actions_move_at_the_requested_peak_speed():
             assert abs(vel.max() - speed) < 0.01 * speed, (label, speed, vel.max())
 
 
+def test_peak_speeds_match_the_commanded_velocity_and_flag_capped_actions():
+    """Schedule.peak_speeds against the targets' finite-difference velocity, also above the speeds a
+    move's ramps allow (there the simulate CLI names the capped actions in one line)."""
+    from selfimitate_jax.commands.simulate import capped_speed_note
+
+    labels = ("RAR90", "RAL90", "BOD", "BOU", "RKE")
+    dt = 1e-3
+    for speed in (*act.SPEEDS, 8.0):
+        sch = act.build_schedule(labels, speed, "fixed")
+        t = np.arange(0, sch.duration, dt)
+        vel = np.abs(np.diff(sch.targets(t), axis=0)).max(axis=1) / dt
+        peaks = sch.peak_speeds()
+        for k in range(len(labels)):
+            inside = (t[1:] > sch.t_start[k]) & (t[1:] <= sch.t_end[k])
+            assert abs(vel[inside].max() - peaks[k]) < 0.01 * peaks[k], (labels[k], speed)
+        note = capped_speed_note(sch, speed)
+        if speed in act.SPEEDS:
+            np.testing.assert_allclose(peaks, speed)
+            assert note is None
+        else:  # a move of d rad cannot cruise faster than d / 0.25 s: π/2 of shoulder roll, 1 rad of hip
+            np.testing.assert_allclose(peaks[:4], [2 * math.pi, 2 * math.pi, 4.0, 4.0])
+            assert note.startswith("note: 5 of 5 actions peak below 8 rad/s (rad/s: RAR90 6.28, RAL90 6.28, "
+                                   "BOD 4.00, BOU 4.00, RKE 4.80)"), note
+
+
 def test_schedule_timing_and_ground_truth():
     sch = act.build_schedule(("RAR90", "RAL90", "BOD", "BOU"), 2.5, "fixed")
     assert sch.t_start[0] == act.LEAD_IN

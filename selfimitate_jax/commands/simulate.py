@@ -31,7 +31,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="comma-separated Table 3 labels in the order performed (e.g. RAR180,RAL180), or "
                         "'all' for the 30 in Table 3 order; a 'lower' action must follow its 'raise'")
     p.add_argument("--speed", type=float, required=True, metavar="RAD_S",
-                   help="peak joint speed in rad/s (> 0; the paper uses 1.0, 2.5 and 4.0)")
+                   help="peak joint speed in rad/s (> 0; the paper uses 1.0, 2.5 and 4.0); a move too "
+                        "short to reach it within its velocity ramps peaks lower, and the command "
+                        "names those actions")
     p.add_argument("--group", choices=("fixed", "fluid"), default="fixed",
                    help="'fixed': 1.0 s still between actions; 'fluid': no pause (default: fixed)")
     p.add_argument("--seed", type=int, default=0,
@@ -78,6 +80,19 @@ def write_preview(frames, path: Path, fps: float) -> Path:
     return path
 
 
+def capped_speed_note(schedule, speed: float) -> str | None:
+    """One line naming the actions whose moves are too short to reach ``speed`` (None if all do)."""
+    from selfimitate_jax.sim.actions import RAMP_TIME
+
+    peaks = schedule.peak_speeds()
+    slow = [(label, p) for label, p in zip(schedule.labels, peaks) if p < speed * (1 - 1e-6)]
+    if not slow:
+        return None
+    shown = ", ".join(f"{label} {p:.2f}" for label, p in slow[:6]) + (" ..." if len(slow) > 6 else "")
+    return (f"note: {len(slow)} of {len(peaks)} actions peak below {speed:g} rad/s (rad/s: {shown}): "
+            f"a move of d rad with its two {RAMP_TIME:g} s velocity ramps cannot exceed d / {RAMP_TIME:g} s")
+
+
 def run(args: argparse.Namespace) -> int:
     from selfimitate_jax.io import check_writable
     from selfimitate_jax.sim import EpisodeSpec, save_episode, simulate
@@ -94,6 +109,9 @@ def run(args: argparse.Namespace) -> int:
     save_episode(episode, args.out)
     print(f"wrote {args.out}: {episode.num_frames} frames ({episode.num_frames / episode.fps:.1f} s), "
           f"{len(episode.labels)} actions, speed {spec.speed} rad/s, group {spec.group}")
+    capped = capped_speed_note(spec.schedule(), spec.speed)
+    if capped:
+        print(capped)
     if args.preview is not None:
         write_preview(episode.frames, args.preview, episode.fps)
         print(f"wrote {args.preview}")

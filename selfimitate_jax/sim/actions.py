@@ -236,6 +236,20 @@ class Schedule(NamedTuple):
         ends = np.ceil(self.t_end * FPS - 1e-9).astype(np.int64) - 1
         return starts, ends
 
+    def peak_speeds(self) -> np.ndarray:
+        """``(A,)`` rad/s: the fastest joint speed each action reaches (over its moves).
+
+        A move of ``d`` rad cannot cruise at more than ``d / RAMP_TIME`` (its two raised-cosine ramps
+        already cover it, :func:`segment_duration`), so an action made only of moves shorter than
+        ``speed · RAMP_TIME`` peaks below the requested speed.
+        """
+        peaks = np.zeros(len(self.labels))
+        for seg in self.segments:
+            k = int(np.searchsorted(self.t_start, seg.t0 + 1e-9, side="right")) - 1
+            peak = float(np.max(np.abs(seg.q1 - seg.q0))) / (seg.duration - RAMP_TIME)
+            peaks[k] = max(peaks[k], peak)
+        return peaks
+
     def moving(self, times: np.ndarray) -> np.ndarray:
         """Whether any joint is commanded to move at ``times`` (bool, same shape)."""
         times = np.asarray(times, dtype=np.float64)
