@@ -83,11 +83,15 @@ NOTES = """
 
 - **Detectability of the first frames of motion (every action).** The ground truth is the first
   frame of *commanded* motion; the velocity rises on a 0.25 s raised-cosine ramp and the joints trail
-  the command, so the image barely changes at first: even without noise the frame difference stays
-  below 3× the noise's until a median 4–5 frames (2.5 and 4.0 rad/s) and 6–11 frames (1.0 rad/s) after
-  the ground-truth start. With 26-frame actions at 2.5 rad/s, 3 frames is already 88 %; 99 % needs
-  |error| ≤ 0.26 frames. Starts are traced back to the onset level, ends carried forward, but noise
-  bounds how far. Ends are sharper (motion stops on the ramp, then the robot sways), hence end > start.
+  the command, so the image barely changes at first. The section above measures it on clean frames:
+  at the ground-truth frame the command has moved at most 4·10⁻⁴ rad, and only 13–17 % of the starts
+  change the image more than the servo sway of the pause before them; a noise-free frame-difference
+  oracle that does not fire in the pauses scores 92–98 % on starts (95 % at 2.5 rad/s), below the
+  paper's 99 % before any noise is added. With noise the frame difference stays below 3× the noise's
+  until a median 4–5 frames (2.5 and 4.0 rad/s) and 6–11 frames (1.0 rad/s) after the start; 99 % on
+  a 26-frame action needs |error| ≤ 0.26 frames. Starts are traced back to the onset level, ends
+  carried forward, but noise bounds how far. Ends are sharper (motion stops on the ramp, then the
+  robot sways), hence end > start.
 - **Kicks (RKE, LKE): split.** A kick is a chain of six segments whose velocity passes through zero
   between them (weight shift, lift, extend, retract, lower, settle), and its leg moves toward the
   camera: in the lift-to-lower phases the noise-free frame-difference RMS is 2–9·10⁻³ against
@@ -146,6 +150,48 @@ def evaluate(speeds=SPEEDS, groups=GROUPS, noise=NOISE, seed=SEED, progress=True
     return episodes
 
 
+def start_visibility(frames, commanded, starts, ends, pre=10, ahead=3):
+    """How visible the first frames of each action are in clean frames (no sensor noise).
+
+    For each action starting at ``s`` (after a pause: the fixed group): the first ``k ≥ 0`` for which
+    the RMS change of frame ``s + k`` from ``s + k − 1`` exceeds the largest change over the ``pre``
+    still frames before ``s`` (the demonstrator's servo sway), capped at the action's length; and the
+    commanded joint displacement (max over joints, rad) at ``s``. A detector that sees only the
+    frames cannot place the start before ``s + k`` without also firing in the pause.
+
+    Returns ``(k (A,), commanded move at s (A,), visible_within (ahead,) fractions of starts with
+    k ≤ 0, 1, …)``.
+    """
+    x = np.asarray(frames, np.float64) / 255.0
+    d = np.concatenate([[0.0], np.sqrt(np.mean(np.diff(x, axis=0) ** 2, axis=(1, 2)))])
+    q = np.asarray(commanded, np.float64)
+    ks, moves = [], []
+    for s, e in zip(starts, ends):
+        if s - pre < 1:
+            raise ValueError(f"action starting at frame {s} has fewer than {pre} frames before it")
+        still = d[s - pre:s].max()
+        above = np.nonzero(d[s:e + 1] > still)[0]
+        ks.append(int(above[0]) if len(above) else int(e - s + 1))
+        moves.append(float(np.abs(q[s] - q[s - 1]).max()))
+    ks = np.asarray(ks)
+    return ks, np.asarray(moves), np.array([np.mean(ks <= k) for k in range(ahead)])
+
+
+def visibility(speeds=SPEEDS, seed=SEED):
+    """:func:`start_visibility` on the clean fixed-group episode of each speed (one row per speed)."""
+    from selfimitate_jax.sim import ACTION_LABELS, EpisodeSpec, simulate
+
+    rows = []
+    for speed in speeds:
+        ep = simulate(EpisodeSpec(ACTION_LABELS, speed, "fixed", noise=0.0, seed=seed), progress=False)
+        k, moves, within = start_visibility(ep.frames, ep.commanded, ep.starts, ep.ends)
+        lengths = np.asarray(ep.ends) - np.asarray(ep.starts) + 1
+        rows.append(dict(speed=speed, length=float(np.median(lengths)), move=float(np.median(moves)),
+                         within=within, lag=float(np.mean(k)),
+                         acc=float(np.mean(100.0 * np.maximum(0.0, 1.0 - k / lengths)))))
+    return rows
+
+
 def per_action(episodes):
     labels = episodes[0]["labels"]
     rows = []
@@ -169,7 +215,7 @@ def _fmt(v, nd=2):
     return "—" if v is None or (isinstance(v, float) and not np.isfinite(v)) else f"{v:.{nd}f}"
 
 
-def write(episodes, out: Path, command: str) -> list[Path]:
+def write(episodes, out: Path, command: str, visible=None) -> list[Path]:
     from selfimitate_jax import boundaries, ksfa
     from selfimitate_jax.io import atomic_path
 
@@ -230,6 +276,25 @@ def write(episodes, out: Path, command: str) -> list[Path]:
         lines.append(f"| {e['group']} | {e['speed']} | {s.acc_start:.2f} | {s.acc_end:.2f} | {s.f1:.3f} | "
                      f"{s.precision:.3f} | {s.recall:.3f} | {_fmt(s.err_start)} | {_fmt(s.err_end)} | "
                      f"{_fmt(s.latency)} | {s.num_pred} |")
+    if visible:
+        lines += [
+            "", "## The first frames of motion, without noise (fixed group)", "",
+            "The ground truth is the first frame of commanded motion, on a raised-cosine velocity ramp. "
+            "Below, from the clean 160×120 frames of the fixed-group episodes: the commanded joint "
+            "displacement at that frame (median over the 30 starts), and the fraction of starts whose "
+            "frame-to-frame change at s, s+1, s+2 exceeds the largest change over the 10 still frames "
+            "before s (the demonstrator's servo sway in the pause). By the size of its change alone, the "
+            "frames before the first such s + k cannot be told from the pause; the last two columns "
+            "score the noise-free frame-difference oracle that starts there, as Table 3 scores starts "
+            "(`table3.start_visibility`).",
+            "",
+            "| speed (rad/s) | median action (frames) | commanded move at s (rad) | visible at s | by s+1 "
+            "| by s+2 | oracle mean lag (fr) | oracle start % |",
+            "|---|---|---|---|---|---|---|---|"]
+        for v in visible:
+            w = v["within"]
+            lines.append(f"| {v['speed']} | {v['length']:.0f} | {v['move']:.1e} | {100 * w[0]:.0f} % | "
+                         f"{100 * w[1]:.0f} % | {100 * w[2]:.0f} % | {v['lag']:.2f} | {v['acc']:.2f} |")
     lines.append(NOTES)
     with atomic_path(md_path) as tmp:
         tmp.write_text("\n".join(lines))
@@ -241,5 +306,6 @@ def run(args) -> list[Path]:
     speeds = (4.0,) if quick else SPEEDS
     groups = ("fixed",) if quick else GROUPS
     episodes = evaluate(speeds, groups)
+    visible = visibility(speeds) if "fixed" in groups else None
     command = "selfimitate reproduce table3" + (" --quick" if quick else "")
-    return write(episodes, Path(args.out), command)
+    return write(episodes, Path(args.out), command, visible)

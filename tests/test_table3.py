@@ -1,0 +1,51 @@
+"""Table 3's first-frame visibility measure (``table3.start_visibility``) on hand-made frames."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from selfimitate_jax.reproductions import table3
+
+
+def _frames(num, changes):
+    """uint8 frames whose frame-to-frame RMS change at frame t is ``changes[t]`` gray levels
+    (one pixel block flips by the amount needed; the rest of the image is constant)."""
+    frames = np.full((num, 8, 8), 100, np.uint8)
+    level = 100.0
+    for t in range(1, num):
+        level += changes.get(t, 0.0) * 8.0 * (1 if t % 2 else -1)  # one of 64 pixels: RMS = |Δ| / 8
+        frames[t, 0, 0] = np.uint8(round(level))
+    return frames
+
+
+def test_start_visibility_counts_frames_until_the_change_exceeds_the_pause_sway():
+    # pause sway of 1 gray level RMS-equivalent before each start; action A's change exceeds it two
+    # frames after its start, action B's on its first frame, action C never (capped at its length)
+    num = 90
+    changes = {t: 1.0 for t in range(5, 90)}
+    changes.update({25: 0.5, 26: 0.9, 27: 3.0, 28: 4.0})           # A starts at 25: visible at s + 2
+    changes.update({50: 2.0, 51: 5.0})                              # B starts at 50: visible at s
+    frames = _frames(num, changes)
+    commanded = np.zeros((num, 20))
+    commanded[25:] += 1e-4
+    commanded[50:] += 1e-3
+    starts, ends = np.array([25, 50, 75]), np.array([35, 60, 80])
+    k, moves, within = table3.start_visibility(frames, commanded, starts, ends, pre=10, ahead=3)
+    # the direct computation the docstring describes
+    x = frames.astype(np.float64) / 255
+    d = np.concatenate([[0.0], np.sqrt(np.mean(np.diff(x, axis=0) ** 2, axis=(1, 2)))])
+    expect = []
+    for s, e in zip(starts, ends):
+        above = np.nonzero(d[s:e + 1] > d[s - 10:s].max())[0]
+        expect.append(above[0] if len(above) else e - s + 1)
+    np.testing.assert_array_equal(k, expect)
+    assert k[0] == 2 and k[1] == 0 and k[2] == 6
+    np.testing.assert_allclose(moves, [1e-4, 1e-3, 0.0])
+    np.testing.assert_allclose(within, [1 / 3, 1 / 3, 2 / 3])
+
+
+def test_start_visibility_needs_a_pause_before_each_start():
+    frames = np.zeros((30, 4, 4), np.uint8)
+    with pytest.raises(ValueError, match="fewer than 10 frames before it"):
+        table3.start_visibility(frames, np.zeros((30, 20)), [5], [10])
