@@ -23,6 +23,12 @@ The rule (a four-state machine: still → pending start → action → pending e
   dip where the motion slows, e.g. the top of an arc, does not split an action); the end reported is the
   last frame before them (the falling crossing), carried forward over the following frames that stay
   above the onset level (a motion that stops on a velocity ramp).
+- **Join**: a start confirmed at most ``join_gap`` frames after the last end makes the two actions
+  share one boundary (adjacent actions with no pause, the fluid group). With ``join_at_min`` the shared
+  boundary b is the frame of least ζ in the gap, the traced-back start included: two fluid actions meet
+  where the demonstrator moves slowest (the velocity passes through zero there), while the rising
+  crossing of the next action lags that instant by its velocity ramp. Otherwise b is the traced-back
+  start. The earlier action ends at b − 1, the later starts at b.
 
 δ_t compares frame t with t−1, so the first frame of motion t₀ is the first with a high ζ: the reported
 start is t₀ and the reported end is the last moving frame.
@@ -56,6 +62,8 @@ class BoundaryParams(NamedTuple):
     min_gap: Array  # () int32 ≥ 1, frames below the low level to confirm an end
     smooth: Array  # () int32 in [1, HISTORY−2]: decisions use the mean ζ of the last `smooth` frames
     join_gap: Array  # () int32 ≥ 0: a start this close after the last end (frames between) joins it
+    join_at_min: Array  # () bool: a joined boundary goes to the frame of least ζ in the gap (the
+    #   motion's slowest instant), not to the traced-back start
 
 
 class BoundaryInfo(NamedTuple):
@@ -77,8 +85,8 @@ def default_params(dtype=jnp.float32) -> BoundaryParams:
     return make_params(dtype=dtype)
 
 
-def make_params(tau=0.1, hysteresis=0.5, noise_gate=2.0, noise_rate=0.05, noise_init=1.0,
-                onset_gate=1.0, min_duration=6, min_gap=1, smooth=2, join_gap=4,
+def make_params(tau=0.3, hysteresis=0.3, noise_gate=1.5, noise_rate=0.05, noise_init=1.0,
+                onset_gate=1.0, min_duration=4, min_gap=2, smooth=1, join_gap=12, join_at_min=True,
                 dtype=jnp.float32) -> BoundaryParams:
     """Build :class:`BoundaryParams`, checking ranges (InputError names the bad value)."""
     if np.any(np.asarray(tau) < 0) or not np.all(np.isfinite(np.asarray(tau, np.float64))):
@@ -104,7 +112,8 @@ def make_params(tau=0.1, hysteresis=0.5, noise_gate=2.0, noise_rate=0.05, noise_
     f = lambda v: jnp.asarray(v, dtype)  # noqa: E731
     i = lambda v: jnp.asarray(v, jnp.int32)  # noqa: E731
     return BoundaryParams(f(tau), f(hysteresis), f(noise_gate), f(noise_rate), f(noise_init),
-                          f(onset_gate), i(min_duration), i(min_gap), i(smooth), i(join_gap))
+                          f(onset_gate), i(min_duration), i(min_gap), i(smooth), i(join_gap),
+                          jnp.asarray(join_at_min, bool))
 
 
 class _Carry(NamedTuple):
@@ -137,7 +146,7 @@ def detect(zeta: Array, valid: Array, params: BoundaryParams) -> BoundaryInfo:
     zeta = zeta.astype(dt)
     valid = jnp.asarray(valid, bool)
     ints = ("min_duration", "min_gap", "smooth", "join_gap")
-    p = BoundaryParams(**{k: jnp.asarray(v, jnp.int32 if k in ints else dt)
+    p = BoundaryParams(**{k: jnp.asarray(v, bool if k == "join_at_min" else jnp.int32 if k in ints else dt)
                           for k, v in params._asdict().items()})
     num = zeta.shape[0]
     izero = jnp.zeros((), jnp.int32)
@@ -192,12 +201,17 @@ def detect(zeta: Array, valid: Array, params: BoundaryParams) -> BoundaryInfo:
         above = (hist[f % HISTORY] > onset) & (f > c.last_end) & (f >= 0) & (f > t - HISTORY)
         start_frame = rise - jnp.sum(jnp.cumprod(above.astype(jnp.int32)))
         new_start = instant | ps_confirm
-        is_start = jnp.where(new_start, is_start.at[start_frame].set(True), is_start)
-        sdec = jnp.where(new_start, sdec.at[start_frame].set(t), sdec)
         # join: a start right after the last end (no real pause between, as between adjacent actions)
-        # moves that end to the frame before it, so the two share one boundary
+        # makes the two share one boundary b: the old action ends at b − 1, the new one starts at b
         join = new_start & (c.last_end >= 0) & (start_frame - c.last_end - 1 <= p.join_gap) \
             & (start_frame - 1 > c.last_end)
+        # b is the traced-back start, or (join_at_min) the frame of least ζ in (last end, start]
+        gap = start_frame - jnp.arange(0, HISTORY - 2, dtype=jnp.int32)
+        in_gap = (gap > c.last_end) & (gap > t - HISTORY) & (gap >= 0)
+        slowest = gap[jnp.argmin(jnp.where(in_gap, hist[gap % HISTORY], jnp.inf))]
+        start_frame = jnp.where(join & p.join_at_min, slowest, start_frame)
+        is_start = jnp.where(new_start, is_start.at[start_frame].set(True), is_start)
+        sdec = jnp.where(new_start, sdec.at[start_frame].set(t), sdec)
         old_end = jnp.maximum(c.last_end, 0)
         is_end = jnp.where(join, is_end.at[old_end].set(False).at[start_frame - 1].set(True), is_end)
         edec = jnp.where(join, edec.at[old_end].set(-1).at[start_frame - 1].set(t), edec)

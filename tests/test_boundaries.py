@@ -26,7 +26,7 @@ def series(num, actions, level=5.0, noise=NOISE, seed=0, dips=()):
 
 # The rule's behaviour is tested at fixed values (not the calibrated defaults, which may change).
 RULE = dict(tau=0.2, hysteresis=0.5, noise_gate=4.0, onset_gate=1.5, min_duration=4, min_gap=2,
-            smooth=1, join_gap=0)
+            smooth=1, join_gap=0, join_at_min=False)
 
 
 def run(z, **kw):
@@ -63,6 +63,27 @@ def test_join_gap_makes_adjacent_actions_share_a_boundary():
     (segs, decided), _ = run(z, min_gap=2, join_gap=4)
     assert segs == [(50, 81), (82, 120)]
     assert decided[0][1] >= 82  # the moved end was decided when the next start was
+
+
+def test_join_at_min_puts_the_shared_boundary_at_the_least_zeta_in_the_gap():
+    # two actions with a 5-frame gap (76..80) of ζ below the onset level, lowest at frame 78
+    z = series(200, [(40, 75), (81, 130)])
+    z[37:40] = z[131:134] = 0.003  # still frames well below the onset level next to both actions
+    z[76:81] = [0.003, 0.002, 0.0002, 0.002, 0.003]
+    (plain, _), _ = run(z, min_gap=2, join_gap=6)
+    assert plain == [(40, 80), (81, 130)]  # the earlier action's end moved to the traced-back start
+    (segs, decided), info = run(z, min_gap=2, join_gap=6, join_at_min=True)
+    assert segs == [(40, 77), (78, 130)]
+    assert decided[1][0] == 84 and decided[0][1] == 84  # both known when the start was confirmed
+    assert np.asarray(info.is_start).sum() == 2 and np.asarray(info.is_end).sum() == 2
+    # least ζ on the first frame of the gap: the earlier end stays, the later start moves back to it
+    z2 = z.copy()
+    z2[76:81] = [0.0002, 0.002, 0.003, 0.002, 0.003]
+    (segs, _), _ = run(z2, min_gap=2, join_gap=6, join_at_min=True)
+    assert segs == [(40, 75), (76, 130)]
+    # a gap longer than join_gap: no join, nothing moves
+    (segs, _), _ = run(z, min_gap=2, join_gap=3, join_at_min=True)
+    assert segs == [(40, 75), (81, 130)]
 
 
 def test_onset_traceback_and_tail():

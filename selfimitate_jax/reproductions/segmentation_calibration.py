@@ -1,22 +1,23 @@
 """How the one Inc-KSFA + boundary setting of Table 3 was chosen, and how it holds on unseen episodes.
 
-Calibration: the 2.5 rad/s episodes of both groups (sensor noise σ = 0.01, seed 0). For each Inc-KSFA
+Calibration: the 2.5 rad/s episodes of both groups, each with three draws of the sensor noise (σ =
+0.01, seeds ``CAL_SEEDS``: one draw alone was overfitted, see there). For each Inc-KSFA
 setting of a small grid (RBF width σ × admission coherence × number of slow features J), ζ is computed
 once per episode; then every point of a decision grid (τ, hysteresis, noise gate, onset gate, min
 duration, min gap, ζ smoothing, join gap) is one row of one vmapped ``boundaries.detect``. The score is
-mean (start + end accuracy) / 200 + F1@±3 (DESIGN.md's metrics), averaged over the two episodes; the
+mean (start + end accuracy) / 200 + F1@±3 (DESIGN.md's metrics), averaged over the six series; the
 best point over both grids is the default (``ksfa.default_config/default_params``,
 ``boundaries.default_params``).
 
 Held out (never used to choose): the 1.0 and 4.0 rad/s episodes (seed 0), all six with another noise
-seed (1), and six shuffled episodes at speeds no issue names (1.5, 2.0, 3.0 rad/s, seed 1). Each set is
-scored with the chosen setting and with the previous default values (σ 0.03, admit 0.8, J 8; τ 0.2,
-hysteresis 0.5, noise gate 4, onset gate 1.5, min duration 4, min gap 2, smoothing 2, join gap 4), both
-under the current boundary rule (the previous release also had the previous noise reference ν, which
-let ζ ≡ 0 frames pull it to ~0; results/table3.md gives that release's scores).
+seed (1), and six shuffled episodes at speeds no issue names (1.5, 2.0, 3.0 rad/s, seed 1). Each set,
+and the calibration episodes, is scored with the chosen setting and with the previous release's values
+(σ 0.025, admit 0.9, J 16; τ 0.1, hysteresis 0.5, noise gate 2, onset gate 1, min duration 6, min gap 1,
+smoothing 2, join gap 4, and a joined boundary at the traced-back start instead of the frame of least ζ
+in the gap: ``join_at_min`` False).
 
 Writes results/segmentation_calibration.csv (every Inc-KSFA setting with its best decision point) and
-results/segmentation_calibration.md. About 15 minutes on 2 CPU cores (the episodes are cached).
+results/segmentation_calibration.md. About 20 minutes on 2 CPU cores (the episodes are cached).
 """
 
 from __future__ import annotations
@@ -32,13 +33,22 @@ NAME = "segmentation_calibration"
 HELP = "how the Inc-KSFA/boundary defaults were chosen (2.5 rad/s) and their held-out scores"
 
 NOISE = 0.01
+# Noise draws of the calibration episodes: with one draw (seed 0 alone) a 7,776-point decision grid chose
+# a point that scored worse than the previous release on all three held-out sets (it fitted that draw:
+# on draws 1 and 2 of the same episodes it lost 0.03-0.10 of score to the runner-up); 3 and 4 keep seed
+# 1 free for the held-out "all six" set. Noise is added to the cached clean episodes: no new simulation.
+CAL_SEEDS = (0, 3, 4)
 KSFA_GRID = dict(sigma=(0.025, 0.03, 0.04), admit=(0.8, 0.9), num_slow=(8, 16))
-DECISION_GRID = dict(tau=(0.1, 0.2, 0.3, 0.5), hysteresis=(0.3, 0.5, 0.7), noise_gate=(2.0, 4.0, 8.0),
-                     onset_gate=(1.0, 1.5, 3.0), min_duration=(2, 4, 6), min_gap=(1, 2, 4),
-                     smooth=(1, 2, 4), join_gap=(2, 4, 8))
-PREVIOUS = dict(ksfa=dict(sigma=0.03, admit=0.8, num_slow=8),
-                decision=dict(tau=0.2, hysteresis=0.5, noise_gate=4.0, onset_gate=1.5, min_duration=4,
-                              min_gap=2, smooth=2, join_gap=4))
+# join_at_min is the rule, not an axis: the previous release (join_at_min False) scored lower at every
+# join gap on the calibration episodes (results/segmentation_calibration.md compares the two settings).
+# τ 0.05, onset gate 0.75 and min duration 8 were dropped after the single-draw calibration, where no
+# Inc-KSFA setting's best point used them but one (ranked 9th of 12).
+DECISION_GRID = dict(tau=(0.1, 0.2, 0.3), hysteresis=(0.3, 0.5, 0.7), noise_gate=(1.5, 2.0, 4.0),
+                     onset_gate=(1.0, 1.5), min_duration=(4, 6), min_gap=(1, 2, 4),
+                     smooth=(1, 2), join_gap=(4, 8, 12, 16), join_at_min=(True,))
+PREVIOUS = dict(ksfa=dict(sigma=0.025, admit=0.9, num_slow=16),
+                decision=dict(tau=0.1, hysteresis=0.5, noise_gate=2.0, onset_gate=1.0, min_duration=6,
+                              min_gap=1, smooth=2, join_gap=4, join_at_min=False))
 CHUNK = 1024  # decision points per vmapped call
 
 
@@ -47,7 +57,8 @@ def calibration_specs(quick: bool = False):
 
     if quick:  # a two-action episode (smoke tests), the one the sweep tests use
         return [EpisodeSpec(("RAR90", "RAL90"), 4.0, "fixed", noise=NOISE, seed=0)]
-    return [EpisodeSpec(ACTION_LABELS, 2.5, g, noise=NOISE, seed=0) for g in ("fixed", "fluid")]
+    return [EpisodeSpec(ACTION_LABELS, 2.5, g, noise=NOISE, seed=seed)
+            for seed in CAL_SEEDS for g in ("fixed", "fluid")]
 
 
 def heldout_sets():
@@ -170,9 +181,11 @@ def run(args) -> list[Path]:
 
     held = {}
     if not quick:
-        for name, specs in heldout_sets().items():
+        sets = {"calibration episodes (2.5 rad/s, noise seeds " + ", ".join(map(str, CAL_SEEDS)) + ")": cal,
+                **heldout_sets()}
+        for name, specs in sets.items():
             held[name] = {label: score_one(specs, s["ksfa"], s["decision"])
-                          for label, s in (("chosen", chosen), ("previous values", PREVIOUS))}
+                          for label, s in (("chosen", chosen), ("previous release", PREVIOUS))}
 
     csv_path, md_path = out / "segmentation_calibration.csv", out / "segmentation_calibration.md"
     cols = [*KSFA_GRID, *DECISION_GRID, "acc_start", "acc_end", "f1", "objective"]
@@ -181,20 +194,23 @@ def run(args) -> list[Path]:
             w = csv.writer(f)
             w.writerow(cols)
             for r in rows:
-                w.writerow([f"{r[c]:.4f}" if isinstance(r[c], float) else r[c] for c in cols])
+                w.writerow([f"{r[c]:.4f}" if isinstance(r[c], float) else int(r[c]) if isinstance(r[c], bool)
+                            else r[c] for c in cols])
     command = "selfimitate reproduce segmentation_calibration" + (" --quick" if quick else "")
     lines = [
         "# Segmentation calibration — how the one setting was chosen",
         "",
         f"Command: `{command}`",
         "",
-        f"Calibration episodes: 2.5 rad/s, fixed and fluid, noise σ = {NOISE}, seed 0. "
-        f"{len(settings)} Inc-KSFA settings × {len(points)} decision points; score = "
-        "(start % + end %)/200 + F1@±3, mean over the episodes. Best decision point per Inc-KSFA setting:",
+        ("Calibration episodes: 2.5 rad/s, fixed and fluid, " + (
+            f"noise σ = {NOISE} drawn with seeds {', '.join(map(str, CAL_SEEDS))} (six series). "
+            if not quick else f"noise σ = {NOISE}. ") +
+         f"{len(settings)} Inc-KSFA settings × {len(points)} decision points; score = "
+         "(start % + end %)/200 + F1@±3, mean over the series. Best decision point per Inc-KSFA setting:"),
         "",
         "| σ | admit | J | τ | hyst. | noise gate | onset gate | min dur. | min gap | smooth | join "
-        "| start % | end % | F1 | score |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| join at min ζ | start % | end % | F1 | score |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in sorted(rows, key=lambda r: -r["objective"]):
         lines.append("| " + " | ".join(f"{r[c]:g}" for c in [*KSFA_GRID, *DECISION_GRID])
@@ -204,7 +220,8 @@ def run(args) -> list[Path]:
               + "; " + ", ".join(f"{k} {v:g}" for k, v in chosen["decision"].items())
               + " (the package defaults; `tests/test_segmentation_calibration.py` checks they match)."]
     if held:
-        lines += ["", "## Held out (never used to choose)", "",
+        lines += ["", "## The choice against the previous release; held out (never used to choose): all but "
+                  "the first set", "",
                   "| episodes | setting | start % | end % | F1@±3 | score |", "|---|---|---|---|---|---|"]
         for name, by in held.items():
             for label, s in by.items():
