@@ -16,11 +16,11 @@ Generation (:func:`generate_targets`). The default is the model's *most likely s
 durations*, the motion of Fig. 11: the chain :func:`selfimitate_jax.hmm.generate` follows (start at
 ``argmax π``, move to the most likely next state, stop at a state with no way out or one already visited),
 each state's mean reached at the middle of its stay and the means joined linearly, read at the 30 Hz frame
-times. The stay of each state is its *expected occupancy* ``n_j / N_p`` — the frames its node won, per
-segment the model learned — not the geometric ``1 / (1 − a_ii)`` that :func:`hmm.generate` uses: the state
+times. The stay of each state is its *expected occupancy* ``n_j / V_j`` — the frames its node won, per
+learned segment that visited it (:func:`occupancy`) — not the geometric ``1 / (1 − a_ii)`` that :func:`hmm.generate` uses: the state
 in which the training segments end is never left in the data, so Baum–Welch drives its ``a_ii`` to ≈ 1
 (measured: a 6-frame stay estimated as 256 frames, the motion followed by 8 s of stillness). The chain's
-total is then the mean segment length the model learned. ``occupancy=None`` gives the pure ``1 / (1 −
+total is then, for a model learned from whole demonstrations, the mean segment length it learned. ``occupancy=None`` gives the pure ``1 / (1 −
 a_ii)`` stays; ``method="sample"`` draws a state path from ``π`` and ``A`` instead (:func:`hmm.generate`
 with a key: one state per frame, emitting its mean) over the same number of frames.
 
@@ -208,8 +208,8 @@ def chain_durations(hmm, occupancy=None):
     """The most likely chain of a model and the expected stay of each state on it.
 
     The chain is :func:`hmm.generate`'s (start at ``argmax π``, go to the most likely other state, stop at
-    a state with no way out or one already visited). Stays: with ``occupancy`` (K,) — the mean frames per
-    learned segment that each state's node won, ``n_j / N_p`` — those; without, the geometric expectation
+    a state with no way out or one already visited). Stays: with ``occupancy`` (K,) — the frames each
+    state's node won per learned segment that visited it, ``n_j / V_j`` — those; without, the geometric expectation
     ``1 / (1 − a_ii)`` of the self-transitions.
 
     Returns:
@@ -237,8 +237,8 @@ def generate_targets(cfg: ImitateConfig, hmm, occupancy=None, key=None) -> Gener
     Args:
       cfg: static settings.
       hmm: a :class:`selfimitate_jax.hmm.HMM` (one library slot, ``library.model_hmm``).
-      occupancy: ``(K,)`` mean frames per learned segment of each state (``library`` node counts divided
-        by the segments the model learned); default: the self-transition estimate.
+      occupancy: ``(K,)`` expected stay of each state (:func:`occupancy`: node counts divided by the
+        learned segments that visited the node); default: the self-transition estimate.
       key: PRNG key, needed by ``method="sample"``.
     """
     import jax.numpy as jnp
@@ -301,14 +301,20 @@ def _gen_program(cfg: ImitateConfig, with_occupancy: bool, keyed: bool):
 
 
 def occupancy(state, models) -> Array:
-    """``(M, K)`` mean frames per learned segment of each node of library models ``models``:
-    ``n_j / N_p`` (TGARM counts over the segments the model learned)."""
+    """``(M, K)`` expected stay of each node of library models ``models``: the frames its node won per
+    learned segment that *visited* it, ``n_j / V_j`` (``LibraryState.visits``).
+
+    A model learned from whole demonstrations (every segment visits every node) gets ``n_j / N_p``,
+    the mean frames per learned segment. A model learned from fragments (a kick segmented into its
+    weight shift, lift, …) has nodes that only some segments visit: dividing by all ``N_p`` would give
+    them a fraction of a frame, and its chain would play a 120-frame kick in 10 frames (the observer
+    fell, held-out episodes at ρ 0.85)."""
     import jax.numpy as jnp
 
     models = jnp.asarray(models, jnp.int32)
     counts = state.tgarm.counts[models]
-    seen = jnp.maximum(state.num_seen[models], 1).astype(jnp.float32)
-    return counts / seen[:, None]
+    visits = jnp.maximum(state.visits[models], 1).astype(jnp.float32)
+    return counts / visits
 
 
 def clip_to_actuators(targets: np.ndarray, model) -> np.ndarray:

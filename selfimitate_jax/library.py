@@ -90,6 +90,7 @@ class LibraryState(NamedTuple):
     num_seen: Array           # (num_models,) int32: N_p of eqs. (27)–(28)
     num_samples: Array        # (num_models,) int32: frames learned
     num_model_overflow: Array  # () int32: segments not learned, bank full
+    visits: Array             # (num_models, capacity) int32: learned segments in which each node won a frame
 
 
 class LibraryInfo(NamedTuple):
@@ -118,6 +119,7 @@ def init(cfg: LibraryConfig, params: LibraryParams | None = None) -> LibraryStat
         num_seen=jnp.zeros((m,), jnp.int32),
         num_samples=jnp.zeros((m,), jnp.int32),
         num_model_overflow=jnp.zeros((), jnp.int32),
+        visits=jnp.zeros((m, c), jnp.int32),
     )
 
 
@@ -248,6 +250,9 @@ def learn_segments(
             num_seen=put(lib.num_seen, n_p),
             num_samples=put(lib.num_samples, jnp.where(found, 0, lib.num_samples[m]) + nframes),
             num_model_overflow=lib.num_model_overflow + overflow.astype(jnp.int32),
+            visits=put(lib.visits, jnp.where(found, 0, lib.visits[m])
+                       + jnp.zeros((tcfg.capacity,), jnp.int32).at[
+                           jnp.where(t_info.winner >= 0, t_info.winner, tcfg.capacity)].max(1, mode="drop")),
         )
         info = LibraryInfo(
             model=jnp.where(learn, m, -1).astype(jnp.int32),
@@ -470,7 +475,7 @@ def adjusted_rand_index(pred, true) -> float:
 
 
 _STATE_FIELDS = ("log_pi", "log_A", "model_active", "num_models", "num_seen", "num_samples",
-                 "num_model_overflow")
+                 "num_model_overflow", "visits")
 
 
 def save_library(path, state: LibraryState, cfg: LibraryConfig, params: LibraryParams) -> Path:
@@ -522,6 +527,10 @@ def load_library(path) -> tuple[LibraryState, LibraryConfig, LibraryParams]:
         params = LibraryParams(*(jnp.asarray(data[f"params_{n}"], jnp.float32)
                                  for n in LibraryParams._fields))
         t = tgarm.TGARMState(*(jnp.asarray(data[f"tgarm_{n}"]) for n in tgarm.TGARMState._fields))
+        if "state_visits" not in data:  # written before visits were kept: every node counted as
+            # visited by every segment its model learned (the occupancy those files were made with)
+            data["state_visits"] = np.where(data["tgarm_counts"] > 0, data["state_num_seen"][:, None],
+                                            0).astype(np.int32)
         rest = {n: jnp.asarray(data[f"state_{n}"]) for n in _STATE_FIELDS}
     except KeyError as err:
         raise InputError(f"{path} is missing the array {err.args[0]!r}: a damaged library file") from None

@@ -70,6 +70,20 @@ def test_expected_generation_follows_the_hand_made_chain():
     np.testing.assert_allclose(targets[20:], np.repeat(targets[19:20], 12, axis=0))
 
 
+def test_occupancy_is_frames_per_visiting_segment():
+    """A node that only some of the model's segments visited (a fragment's node) keeps its full stay."""
+    import jax.numpy as jnp
+
+    from selfimitate_jax import library
+
+    cfg = library.LibraryConfig(num_models=2, tgarm=library.tgarm.TGARMConfig(capacity=3, dim=2))
+    st = library.init(cfg)
+    st = st._replace(tgarm=st.tgarm._replace(counts=jnp.asarray([[20.0, 10.0, 0.0], [6.0, 6.0, 6.0]])),
+                     num_seen=jnp.asarray([2, 3], jnp.int32),
+                     visits=jnp.asarray([[2, 1, 0], [3, 3, 3]], jnp.int32))
+    np.testing.assert_allclose(np.asarray(im.occupancy(st, [0, 1])), [[10.0, 10.0, 0.0], [2.0, 2.0, 2.0]])
+
+
 def test_generation_with_occupancy_stays():
     h, pi, a, m = _hand_made((4.0, 10.0, 6.0), MEANS)
     occ = np.array([3.0, 5.0, 8.0, 0.0, 0.0, 0.0])      # frames per segment won by each node

@@ -74,7 +74,8 @@ def _hand_made_library():
         num_active=jnp.asarray(active.sum(1), jnp.int32))
     st = st._replace(tgarm=t, log_pi=jnp.asarray(log_pi), log_A=jnp.asarray(log_a),
                      model_active=jnp.asarray([True, True, True, False]),
-                     num_models=jnp.asarray(3, jnp.int32), num_seen=jnp.asarray([1, 3, 1, 0], jnp.int32))
+                     num_models=jnp.asarray(3, jnp.int32), num_seen=jnp.asarray([1, 3, 1, 0], jnp.int32),
+                     visits=jnp.asarray(active * np.array([1, 3, 1, 0])[:, None], jnp.int32))
     return jax.tree.map(lambda a: a[None], st), cfg, starts
 
 

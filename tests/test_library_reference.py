@@ -47,6 +47,8 @@ def test_jax_library_equals_numpy_reference(rho, gamma):
         np.testing.assert_allclose(np.asarray(state.tgarm.means[m, :k]), model.tgarm.means(), rtol=1e-5, atol=1e-5)
         np.testing.assert_allclose(np.exp(np.asarray(state.log_pi[m, :k])), model.pi, rtol=1e-4, atol=1e-6)
         np.testing.assert_allclose(np.exp(np.asarray(state.log_A[m, :k, :k])), model.a, rtol=1e-4, atol=1e-6)
+        np.testing.assert_array_equal(np.asarray(state.visits[m, :k]), [model.visits.get(j, 0) for j in range(k)])
+    assert int(np.asarray(state.visits).sum()) > int(np.asarray(state.num_seen).sum())  # nodes per segment
     assert summary["mse"] == pytest.approx(expected["mse"], rel=1e-4, abs=1e-7)
     assert summary["mse_nodes"] == pytest.approx(expected["mse_nodes"], rel=1e-4, abs=1e-7)
     for s, w in enumerate(winners):  # the node that learned each frame, as the reference's TGARM says

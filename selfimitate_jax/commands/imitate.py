@@ -12,8 +12,8 @@ segments were merged into another action's model performs that model, and its er
 also gives the model whose learned segments' majority label is the action (majority_model, -1 if none;
 evaluation only) and whether the two agree.
 
-Generation: the model's most likely state chain with expected stays (each state's node occupancy per
-learned segment); --method sample draws a state path instead. Time normalisation: both the imitation
+Generation: the model's most likely state chain with expected stays (the frames each state's node won
+per learned segment that visited it); --method sample draws a state path instead. Time normalisation: both the imitation
 and each demonstration are resampled to 64 points. Errors: joint MSE (rad², 20 joints), hand and foot
 position error (cm, torso frame), whether the observer stayed upright.
 

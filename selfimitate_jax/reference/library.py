@@ -34,6 +34,7 @@ class Model:
     a: np.ndarray  # (K, K)
     num_seen: int = 0
     num_samples: int = 0
+    visits: dict = dataclasses.field(default_factory=dict)  # node -> learned segments in which it won a frame
 
 
 def _allowed(num_states: int, edges) -> np.ndarray:
@@ -140,6 +141,8 @@ def learn_segments(segments, *, rho: float, gamma: float, pi0: float = 1.0, a0: 
         model.pi = rhmm.blend(pi, new_pi, model.num_seen)
         model.a = rhmm.blend(a, new_a, model.num_seen)
         model.num_samples += len(xs)
+        for node in set(learned_by) - {-1}:
+            model.visits[node] = model.visits.get(node, 0) + 1
         assignment.append(best)
     return models, assignment, overflow
 

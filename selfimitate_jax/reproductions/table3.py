@@ -49,35 +49,40 @@ NOTES = """
 - Inc-KSFA's RBF width σ, admission threshold and number of slow features J, and the decision rule
   (τ, hysteresis, noise gate, onset gate, min duration, min gap, ζ smoothing, join gap), were chosen
   together by `selfimitate reproduce segmentation_calibration` (results/segmentation_calibration.md):
-  12 Inc-KSFA settings × 8,748 decision points, on the 2.5 rad/s episodes of both groups (seed 0)
-  only, maximising (start % + end %)/200 + F1@±3. Chosen: σ 0.025, admit 0.9, J 16; τ 0.1, hysteresis
-  0.5, noise gate 2, onset gate 1, min duration 6, min gap 1, smoothing 2, join gap 4 — on the
-  calibration episodes start 87.9 %, end 95.0 %, F1 0.830 (the previous release, σ 0.03, admit 0.8,
-  J 8, τ 0.2, noise gate 4, onset gate 1.5, min duration 4, min gap 2, join gap 4 and the previous ν:
-  85.1 %, 93.1 %, 0.810). A narrower kernel and a higher admission threshold make more poses novel
-  (209–255 atoms per episode, was ≈ 110; the 256-atom dictionary does not overflow here, its LRU
-  replacement is exercised by the long-stream test), and 16 slow features keep weak motions in δ: the
-  sagittal arm actions seen from the front (RBAF90, RRAF90, LBAF90), 59–73 % before, are at 87–96 %.
+  12 Inc-KSFA settings × 2,592 decision points, on the 2.5 rad/s episodes of both groups with three
+  draws of the sensor noise (seeds 0, 3, 4) only, maximising (start % + end %)/200 + F1@±3. Chosen:
+  σ 0.025, admit 0.9, J 16; τ 0.3, hysteresis 0.3, noise gate 1.5, onset gate 1, min duration 4,
+  min gap 2, no ζ smoothing, join gap 12 with the joined boundary at the least ζ — on the six
+  calibration series start 90.1 %, end 95.3 %, F1 0.876 (the previous release: 87.6 %, 94.5 %, 0.825).
+  A narrow kernel and a high admission threshold make many poses novel (209–255 atoms per episode;
+  the 256-atom dictionary does not overflow here, its LRU replacement is exercised by the long-stream
+  test), and 16 slow features keep weak motions in δ (the sagittal arm actions seen from the front).
   With σ = 0.1 the robot (≈ 8×19 px of 40×30) moves too few pixels for any frame to be novel (4 atoms).
-- Two fixes came with it, both for the frames before and just after the first action. (1) The
-  whitening's noise floor is 10⁻⁶ (`ksfa.default_params` says why, from the sensor): at 10⁻⁷ the
-  narrower kernel let the one-atom feature's sensor noise be whitened to unit variance, and ζ of pure
-  noise produced spurious segments before the first action (its start moved by −16 … +4 frames with
-  the noise seed). (2) The noise reference ν ignores frames whose ζ is undefined (exactly 0: one atom,
-  no slow feature) and starts as a plain mean of the first informative still frames. Before, those
-  zero frames pulled ν to ~10⁻¹¹, from where it climbed back at 5 % a frame: after the first action
-  the onset level was ≈ 0 for tens of frames and a start was traced back into the pause (RAL180 ≈ 20
-  frames early, 50 % in the previous release).
+- The joined boundary (`boundaries`, `join_at_min`): two fluid actions meet where the demonstrator
+  moves slowest, but the next action's rising crossing lags that instant by its velocity ramp, so the
+  previous release, which put the shared boundary at the traced-back start, was 1–3 frames late on
+  both sides of most fluid boundaries. Now the boundary is the frame of least ζ in the gap; fluid starts
+  and ends are within a frame for most actions (per-episode table), and a longer join gap (12 frames,
+  below the fixed group's 30-frame pauses) joins more fluid neighbours.
+- A calibration on one noise draw (seed 0) over a 7,776-point decision grid overfitted it: its choice
+  (τ 0.3, noise gate 4, min gap 2, smoothing 2, join 12) scored below the previous release on all three
+  held-out sets, and on two other draws of the same episodes it lost 0.03–0.10 of score to the
+  runner-up. Three draws and the grid trimmed of the values no setting had used fixed it (below).
+- Earlier fixes kept: the whitening's noise floor is 10⁻⁶ (`ksfa.default_params` says why, from the
+  sensor; at 10⁻⁷ ζ of pure noise made spurious segments before the first action); the noise reference ν
+  ignores frames whose ζ is undefined (exactly 0: one atom, no slow feature) and starts as a plain mean
+  of the first informative still frames (before, those zero frames pulled ν to ~10⁻¹¹ and a start
+  after the first action was traced back into the pause).
 - Held out (never used to choose), start / end / F1, this setting against the previous release:
-  1.0 and 4.0 rad/s (seed 0) 88.4 / 92.1 / 0.752 against 79.7 / 88.0 / 0.698; all six with noise seed 1
-  85.0 / 91.5 / 0.777 against 80.3 / 89.9 / 0.737; six shuffled episodes at 1.5, 2.0, 3.0 rad/s (seed
-  1) 85.7 / 90.0 / 0.763 against 85.5 / 88.5 / 0.746; clean frames (no noise, the six seed-0
-  episodes) 89.0 / 91.5 / 0.793 against 81.7 / 88.7 / 0.765. A last set looked at only after the
-  choice — four shuffled episodes at 1.75 and 3.25 rad/s, seed 2, with *more* noise (σ = 0.015) —
-  gave 86.0 / 84.6 / 0.759 against 85.5 / 87.2 / 0.708: better F1 and starts, but ends 2.6 points
-  worse (the fluid episodes), so the gain in end accuracy does not carry to noisier frames. (An
-  intermediate setting chosen before the two fixes, join gap 2 and onset gate 1.5, scored 82.3 / 85.3
-  / 0.704 there and was dropped.)
+  1.0 and 4.0 rad/s (seed 0) 89.1 / 92.6 / 0.771 against 88.4 / 92.1 / 0.752; all six with noise seed 1
+  89.1 / 94.0 / 0.810 against 85.0 / 91.5 / 0.777; six shuffled episodes at 1.5, 2.0, 3.0 rad/s (seed
+  1) 90.1 / 90.0 / 0.799 against 85.7 / 90.0 / 0.763; clean frames (no noise, the six seed-0
+  episodes) 91.1 / 93.5 / 0.834 against 89.0 / 91.5 / 0.793; four shuffled episodes at 1.75 and
+  3.25 rad/s, seed 2, with more noise (σ = 0.015), a set first scored after the previous release's
+  choice, 89.6 / 87.5 / 0.787 against 86.0 / 84.6 / 0.759. Of the six Table 3 episodes, the fixed
+  1.0 rad/s one is worse than with the previous release (86.5 / 91.0 / 0.737 against 89.9 / 93.4 /
+  0.773: the higher τ splits more slow actions, below); the fluid ones gain most (2.5 rad/s:
+  91.0 / 96.9 / 0.853 against 87.0 / 93.6 / 0.789).
 
 ## Where and why it falls short of the paper's 99 %
 
@@ -89,28 +94,33 @@ NOTES = """
   oracle that does not fire in the pauses scores 92–98 % on starts (95 % at 2.5 rad/s), below the
   paper's 99 % before any noise is added. With noise the frame difference stays below 3× the noise's
   until a median 4–5 frames (2.5 and 4.0 rad/s) and 6–11 frames (1.0 rad/s) after the start; 99 % on
-  a 26-frame action needs |error| ≤ 0.26 frames. Starts are traced back to the onset level, ends
-  carried forward, but noise bounds how far. Ends are sharper (motion stops on the ramp, then the
-  robot sways), hence end > start.
+  a 26-frame action needs |error| ≤ 0.26 frames. In the fixed group starts are 1–2 frames late for
+  most actions (traced back to the onset level, but noise bounds how far); in the fluid group the
+  joined boundary sits at the slowest frame and is within a frame.
 - **Kicks (RKE, LKE): split.** A kick is a chain of six segments whose velocity passes through zero
   between them (weight shift, lift, extend, retract, lower, settle), and its leg moves toward the
   camera: in the lift-to-lower phases the noise-free frame-difference RMS is 2–9·10⁻³ against
   15–23·10⁻³ in the weight shift and the settle, beside the noise's 3.5·10⁻³ (40×30, 2.5 rad/s).
   Only the shift and the settle are found; the matched piece is the settle (the longer), hence start
-  errors of ≈ 105 frames. The stops inside a kick are kinematically the boundaries between two fluid
-  actions: a gap rule long enough to bridge them merges the fluid group.
+  errors of ≈ 100 frames and 18–20 % on starts, about 5 points of the mean start accuracy. In ζ the
+  middle phases are hardly louder than the pauses (at 2.5 rad/s their δ is 0.2–8× the still frames',
+  ≈ 2.5× on average; at 1.0 rad/s their ζ stays below the pauses'), so no hysteresis or sustain rule
+  on ζ bridges them; more slow features (J 24, 32) or
+  forgetting (λ 0.99–0.999) scored lower overall. The stops inside a kick are kinematically the
+  boundaries between two fluid actions.
 - **1.0 rad/s (both groups): fragmented.** Per-frame changes scale with speed²: at 1 rad/s the median
   action has only 29 % of its frames visibly above the noise (40×30, noise-free oracle), so ζ drops out
-  inside actions. A lag-3 temporal difference (`KSFAConfig.lag = 3`, ≈ 9× the motion-to-noise ratio
-  for slow motion; measured with the previous release's setting) helped the fixed 1.0 episode a little (F1 0.667 → 0.687 at the same τ, 0.714 at
-  τ = 0.1) but merged adjacent fluid actions (fluid 4.0: start/end 73/79 % → 42/48 %, F1 0.735 →
-  0.655), so the default stays at the seed's forward difference (lag 1).
-- **Fluid group: shared boundaries.** Adjacent actions are separated by a dip of ζ a few frames wide;
-  the join rule makes them share one boundary when the dip is ≤ 4 frames, otherwise both the end and
-  the next start count as change points and precision drops (fluid 2.5 and 4.0: 0.69).
-- **Bow and squat ends (BOD 67 %, SQD / SQU 83–84 %): early.** The detected segment ends ≈ 9 frames
-  before the motion does; at 1.0 rad/s the bow and the squat split into 2–3 adjacent pieces and the
-  first is matched, at 2.5 rad/s the bow's last 9 frames stay below the low level. Not analysed further.
+  inside actions: in the fixed 1.0 rad/s episode RAR90, SQD and SQU split into three adjacent pieces,
+  LAR90 into two, and only the middle 11 of BOD's 38 frames are found; the matched piece's inner
+  boundary is 9–36 frames off. A lag-3 temporal difference (`KSFAConfig.lag = 3`, ≈ 9× the
+  motion-to-noise ratio for slow motion; measured with an earlier release's setting) helped the fixed
+  1.0 episode a little (F1 0.667 → 0.687 at the same τ) but merged adjacent fluid actions (fluid 4.0:
+  start/end 73/79 % → 42/48 %), so the default stays at the seed's forward difference (lag 1).
+- **Fluid group: precision.** A dip of ζ longer than the join gap leaves the end and the next start
+  as two change points, one of them unmatched (fluid precision 0.57–0.78, recall 0.84–0.94).
+- **Bow and squat ends (BOD 66 %, SQD 83 %, SQU 88 %): early.** At 1.0 rad/s the bow and the squat
+  split into adjacent pieces and the first is matched (20–36 frames early); at 2.5 rad/s the bow's last
+  ≈ 10 frames stay below the low level.
 - **Clean frames.** Without noise ζ is exactly 0 in true stillness, so ν is set by the few still frames
   with ζ > 0 — single-pixel flicker while the robot settles after a fast arm raise — and a short
   spurious segment can appear in a pause (`tests/test_ray_render.py` shows one, at 4.0 rad/s).
