@@ -61,13 +61,14 @@ NOTES = """
 - The joined boundary (`boundaries`, `join_at_min`): two fluid actions meet where the demonstrator
   moves slowest, but the next action's rising crossing lags that instant by its velocity ramp, so the
   previous release, which put the shared boundary at the traced-back start, was 1–3 frames late on
-  both sides of most fluid boundaries. Now the boundary is the frame of least ζ in the gap; fluid starts
-  and ends are within a frame for most actions (per-episode table), and a longer join gap (12 frames,
+  both sides of most fluid boundaries. Now the boundary is the frame of least ζ in the gap; at 2.5
+  and 4.0 rad/s most fluid starts and ends are exact or one frame off, and a longer join gap (12 frames,
   below the fixed group's 30-frame pauses) joins more fluid neighbours.
 - A calibration on one noise draw (seed 0) over a 7,776-point decision grid overfitted it: its choice
   (τ 0.3, noise gate 4, min gap 2, smoothing 2, join 12) scored below the previous release on all three
   held-out sets, and on two other draws of the same episodes it lost 0.03–0.10 of score to the
-  runner-up. Three draws and the grid trimmed of the values no setting had used fixed it (below).
+  runner-up. Three draws, and a grid trimmed of the values only the 9th-ranked setting had used, fixed
+  it (below).
 - Earlier fixes kept: the whitening's noise floor is 10⁻⁶ (`ksfa.default_params` says why, from the
   sensor; at 10⁻⁷ ζ of pure noise made spurious segments before the first action); the noise reference ν
   ignores frames whose ζ is undefined (exactly 0: one atom, no slow feature) and starts as a plain mean
