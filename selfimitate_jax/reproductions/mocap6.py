@@ -372,7 +372,9 @@ def _fmt(v, digits=3):
 
 
 def _write_md(path, seqs, scores, extra, segs, opts, gamma, rms_si, timings, quick) -> Path:
-    from selfimitate_jax import mocap
+    from selfimitate_jax import boundaries, mocap
+
+    _vb = boundaries.default_params()  # the video defaults, quoted beside the streams' own
 
     present = sorted({int(v) for s in seqs for v in s.labels})
     names = seqs[0].behavior_names
@@ -494,7 +496,8 @@ def _write_md(path, seqs, scores, extra, segs, opts, gamma, rms_si, timings, qui
         f"not taken from the video defaults, which are calibrated on rendered frames); minimum duration "
         f"{opts.min_duration_s:g} s and minimum gap {opts.min_gap_s:g} s, "
         f"converted at 10 fps to {seqs[0].stream.frames(opts.min_duration_s)} and "
-        f"{seqs[0].stream.frames(opts.min_gap_s)} frames (exercises last seconds; video uses 0.1 s / 0.13 s).",
+        f"{seqs[0].stream.frames(opts.min_gap_s)} frames (exercises last seconds; the video defaults are "
+        f"{int(_vb.min_duration)} and {int(_vb.min_gap)} frames at 30 fps).",
         f"- Library: joint angles in radians and root.ty in metres (`mocap.to_si`); ρ = {LIBRARY_RHO:g} (the "
         f"seed's), γ = (RMS amplitude)² = ({rms_si:.3f})² = {gamma:.4f} (rad²), {LIBRARY_NUM_MODELS} model "
         f"slots of {LIBRARY_CAPACITY} nodes, segments of all sequences learned in the order "
