@@ -146,8 +146,8 @@ def detect(zeta: Array, valid: Array, params: BoundaryParams) -> BoundaryInfo:
     zeta = zeta.astype(dt)
     valid = jnp.asarray(valid, bool)
     ints = ("min_duration", "min_gap", "smooth", "join_gap")
-    p = BoundaryParams(**{k: jnp.asarray(v, bool if k == "join_at_min" else jnp.int32 if k in ints else dt)
-                          for k, v in params._asdict().items()})
+    kind = lambda k: bool if k == "join_at_min" else jnp.int32 if k in ints else dt  # noqa: E731
+    p = BoundaryParams(**{k: jnp.asarray(v, kind(k)) for k, v in params._asdict().items()})
     num = zeta.shape[0]
     izero = jnp.zeros((), jnp.int32)
     carry = _Carry(mode=izero, run=izero, cand=izero, start=izero,

@@ -17,12 +17,13 @@ durations*, the motion of Fig. 11: the chain :func:`selfimitate_jax.hmm.generate
 ``argmax π``, move to the most likely next state, stop at a state with no way out or one already visited),
 each state's mean reached at the middle of its stay and the means joined linearly, read at the 30 Hz frame
 times. The stay of each state is its *expected occupancy* ``n_j / V_j`` — the frames its node won, per
-learned segment that visited it (:func:`occupancy`) — not the geometric ``1 / (1 − a_ii)`` that :func:`hmm.generate` uses: the state
-in which the training segments end is never left in the data, so Baum–Welch drives its ``a_ii`` to ≈ 1
-(measured: a 6-frame stay estimated as 256 frames, the motion followed by 8 s of stillness). The chain's
-total is then, for a model learned from whole demonstrations, the mean segment length it learned. ``occupancy=None`` gives the pure ``1 / (1 −
-a_ii)`` stays; ``method="sample"`` draws a state path from ``π`` and ``A`` instead (:func:`hmm.generate`
-with a key: one state per frame, emitting its mean) over the same number of frames.
+learned segment that visited it (:func:`occupancy`) — not the geometric ``1 / (1 − a_ii)`` that
+:func:`hmm.generate` uses: the state in which the training segments end is never left in the data, so
+Baum–Welch drives its ``a_ii`` to ≈ 1 (measured: a 6-frame stay estimated as 256 frames, the motion
+followed by 8 s of stillness). The chain's total is then, for a model learned from whole
+demonstrations, the mean segment length it learned. ``occupancy=None`` gives the pure
+``1 / (1 − a_ii)`` stays; ``method="sample"`` draws a state path from ``π`` and ``A`` instead
+(:func:`hmm.generate` with a key: one state per frame, emitting its mean) over the same number of frames.
 
 Actuators. The learned observations are the demonstrator's 20 joint angles in servo-ID order
 (``sim.JOINT_NAMES``), which is also the actuator order of ``assets/darwin_op.xml``; targets are clipped to
@@ -209,8 +210,8 @@ def chain_durations(hmm, occupancy=None):
 
     The chain is :func:`hmm.generate`'s (start at ``argmax π``, go to the most likely other state, stop at
     a state with no way out or one already visited). Stays: with ``occupancy`` (K,) — the frames each
-    state's node won per learned segment that visited it, ``n_j / V_j`` — those; without, the geometric expectation
-    ``1 / (1 − a_ii)`` of the self-transitions.
+    state's node won per learned segment that visited it, ``n_j / V_j`` — those; without, the geometric
+    expectation ``1 / (1 − a_ii)`` of the self-transitions.
 
     Returns:
       ``(states (K,) int32, −1 past the end; stays (K,) f32, 0 past the end)``.
