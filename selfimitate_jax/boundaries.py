@@ -47,6 +47,8 @@ from selfimitate_jax.errors import InputError
 
 STILL, PENDING_START, ACTION, PENDING_END = 0, 1, 2, 3
 HISTORY = 32  # frames of ζ kept to trace a confirmed start back to its onset
+INT_FIELDS = ("min_duration", "min_gap", "smooth", "join_gap")  # BoundaryParams fields held as int32
+BOOL_FIELDS = ("join_at_min",)  # ... and as bool; the others are floats
 
 
 class BoundaryParams(NamedTuple):
@@ -145,8 +147,7 @@ def detect(zeta: Array, valid: Array, params: BoundaryParams) -> BoundaryInfo:
     dt = zeta.dtype if jnp.issubdtype(zeta.dtype, jnp.floating) else jnp.float32
     zeta = zeta.astype(dt)
     valid = jnp.asarray(valid, bool)
-    ints = ("min_duration", "min_gap", "smooth", "join_gap")
-    kind = lambda k: bool if k == "join_at_min" else jnp.int32 if k in ints else dt  # noqa: E731
+    kind = lambda k: bool if k in BOOL_FIELDS else jnp.int32 if k in INT_FIELDS else dt  # noqa: E731
     p = BoundaryParams(**{k: jnp.asarray(v, kind(k)) for k, v in params._asdict().items()})
     num = zeta.shape[0]
     izero = jnp.zeros((), jnp.int32)
@@ -249,8 +250,8 @@ def detect(zeta: Array, valid: Array, params: BoundaryParams) -> BoundaryInfo:
 
         new = _Carry(new_mode.astype(jnp.int32), new_run.astype(jnp.int32),
                      new_cand.astype(jnp.int32), new_start_open.astype(jnp.int32), noise,
-                     noise_n.astype(jnp.int32), is_start, is_end, sdec, edec, t, last_end.astype(jnp.int32), hist,
-                     tail.astype(jnp.int32), tail_open)
+                     noise_n.astype(jnp.int32), is_start, is_end, sdec, edec, t,
+                     last_end.astype(jnp.int32), hist, tail.astype(jnp.int32), tail_open)
         new = jax.tree.map(lambda a, b: jnp.where(ok, a, b), new, c)
         return new, (level, c.noise)
 

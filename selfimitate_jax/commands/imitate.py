@@ -13,8 +13,8 @@ also gives the model whose learned segments' majority label is the action (major
 evaluation only) and whether the two agree.
 
 Generation: the model's most likely state chain with expected stays (the frames each state's node won
-per learned segment that visited it); --method sample draws a state path instead. Time normalisation: both the imitation
-and each demonstration are resampled to 64 points. Errors: joint MSE (rad², 20 joints), hand and foot
+per learned segment that visited it); --method sample draws a state path instead. Time normalisation:
+both the imitation and each demonstration are resampled to 64 points. Errors: joint MSE (rad², 20 joints), hand and foot
 position error (cm, torso frame), whether the observer stayed upright.
 
 A library without that record (e.g. from `selfimitate learn`) needs --episodes (episode .npz files from

@@ -125,8 +125,8 @@ def segment_frames(frames: np.ndarray, *, sigma: float | None = None, tau: float
                             "rank": cfg.rank, "num_slow": cfg.num_slow, "kernel": cfg.kernel,
                             "full_policy": cfg.full_policy, "delta_with": cfg.delta_with},
             "ksfa_params": {k: float(v) for k, v in kparams._asdict().items()},
-            "boundary_params": {k: (bool(v) if k == "join_at_min" else int(v)
-                                    if k in ("min_duration", "min_gap", "smooth", "join_gap") else float(v))
+            "boundary_params": {k: (bool(v) if k in boundaries.BOOL_FIELDS else int(v)
+                                    if k in boundaries.INT_FIELDS else float(v))
                                 for k, v in bparams._asdict().items()},
         },
     }

@@ -39,8 +39,9 @@ NOISE = 0.01
 # 1 free for the held-out "all six" set. Noise is added to the cached clean episodes: no new simulation.
 CAL_SEEDS = (0, 3, 4)
 KSFA_GRID = dict(sigma=(0.025, 0.03, 0.04), admit=(0.8, 0.9), num_slow=(8, 16))
-# join_at_min is the rule, not an axis: the previous release (join_at_min False) scored lower at every
-# join gap on the calibration episodes (results/segmentation_calibration.md compares the two settings).
+# join_at_min is the rule, not an axis: before this grid, with the previous release's other values,
+# join_at_min True scored higher than False at every join gap tried (2-12 frames) on the seed-0
+# calibration episodes; results/segmentation_calibration.md compares the chosen setting with that release.
 # τ 0.05, onset gate 0.75 and min duration 8 were dropped after the single-draw calibration, where no
 # Inc-KSFA setting's best point used them but one (ranked 9th of 12).
 DECISION_GRID = dict(tau=(0.1, 0.2, 0.3), hysteresis=(0.3, 0.5, 0.7), noise_gate=(1.5, 2.0, 4.0),
