@@ -173,10 +173,10 @@ def _in_action(frames_u8: np.ndarray, noise: float, seed: int) -> np.ndarray:
 def test_segmentation_agrees_on_clean_frames():
     """Without noise the segmentation is deterministic: same actions, boundaries within 3 frames.
 
-    Seen: reference [(50, 75), (96, 101), (108, 136), (168, 189), (219, 239)], ray cast [(50, 75),
-    (96, 101), (108, 136), (169, 188), (220, 239)] (ground truth (46, 76), (107, 137), (168, 188),
-    (219, 239)): largest gap 1. Both find (96, 101) in the pause: the robot's settling after the fast
-    arm raise flickers single pixels there, and on clean frames that is all ζ sees.
+    Seen: reference [(50, 74), (106, 137), (168, 189), (219, 239)], ray cast [(50, 74), (108, 137),
+    (169, 189), (220, 240)] (ground truth (46, 76), (107, 137), (168, 188), (219, 239)): largest gap 2.
+    (Under the previous defaults, τ 0.1, both also found (96, 101) in the pause, where the robot's
+    settling after the fast arm raise flickers single pixels: on clean frames that is all ζ sees.)
     """
     from selfimitate_jax.boundaries import mask_to_segments
 
@@ -198,7 +198,7 @@ def test_segmentation_under_noise_agrees_as_well_as_two_noise_draws():
     the same frames already disagree on some frames (actions merge or split: the onset of a slow motion
     is ambiguous at 40×30), so the check compares the agreement of the in-action labels between the two
     renderings under the same draw with the agreement between two draws of each rendering. Seen, seeds
-    7-11: renderers 0.937; draws 0.948 (mujoco.Renderer), 0.909 (ray cast).
+    7-11: renderers 0.990; draws 0.977 (mujoco.Renderer), 0.967 (ray cast).
     """
     import itertools
 

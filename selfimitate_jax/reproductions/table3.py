@@ -124,7 +124,8 @@ NOTES = """
   ≈ 10 frames stay below the low level.
 - **Clean frames.** Without noise ζ is exactly 0 in true stillness, so ν is set by the few still frames
   with ζ > 0 — single-pixel flicker while the robot settles after a fast arm raise — and a short
-  spurious segment can appear in a pause (`tests/test_ray_render.py` shows one, at 4.0 rad/s).
+  spurious segment can appear in a pause (`tests/test_ray_render.py` saw one at 4.0 rad/s under the
+  previous defaults, τ 0.1; none under the current ones).
 """
 
 
