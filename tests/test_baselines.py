@@ -249,6 +249,19 @@ def test_inc_ksfa_adapter_is_the_pipeline_unchanged(noisy_square):
     assert again.segments == res.segments
 
 
+def test_inc_ksfa_description_keeps_each_setting_kind():
+    """The settings written beside Table 4 and the robustness report: counts as ints, switches as bools."""
+    from selfimitate_jax import boundaries, ksfa
+
+    d = make("inc_ksfa").describe()
+    for k in boundaries.INT_FIELDS:
+        assert type(d[f"boundaries.{k}"]) is int, k
+    for k in boundaries.BOOL_FIELDS:
+        assert type(d[f"boundaries.{k}"]) is bool, k
+    assert d["boundaries.tau"] == pytest.approx(float(boundaries.default_params().tau))
+    assert d["ksfa.lag"] == ksfa.default_config().lag
+
+
 # --------------------------------------------------------------------------------------------
 # ClaSP (numba compiles for about a minute on first use: slow).
 

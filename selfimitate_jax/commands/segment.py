@@ -123,7 +123,8 @@ def segment_frames(frames: np.ndarray, *, sigma: float | None = None, tau: float
         "settings": {
             "ksfa_config": {"frame_size": list(cfg.frame_size), "capacity": cfg.capacity,
                             "rank": cfg.rank, "num_slow": cfg.num_slow, "kernel": cfg.kernel,
-                            "full_policy": cfg.full_policy, "delta_with": cfg.delta_with},
+                            "full_policy": cfg.full_policy, "delta_with": cfg.delta_with,
+                            "lag": cfg.lag},
             "ksfa_params": {k: float(v) for k, v in kparams._asdict().items()},
             "boundary_params": {k: (bool(v) if k in boundaries.BOOL_FIELDS else int(v)
                                     if k in boundaries.INT_FIELDS else float(v))
