@@ -36,6 +36,8 @@ def test_npz_with_ground_truth(tmp_path, capsys):
     assert len(res["zeta"]) == 180 and np.isfinite(res["zeta"]).all()
     assert res["settings"]["boundary_params"]["tau"] > 0
     assert res["settings"]["ksfa_config"]["frame_size"] == [40, 30]
+    from selfimitate_jax import ksfa
+    assert res["settings"]["ksfa_config"]["lag"] == ksfa.default_config().lag
     assert res["metrics"]["num_true"] == 2
     segs = res["segments"]
     assert len(segs) >= 1 and all(s <= e for s, e in segs)
