@@ -30,8 +30,10 @@ The rule (a four-state machine: still → pending start → action → pending e
   crossing of the next action lags that instant by its velocity ramp. Otherwise b is the traced-back
   start. The earlier action ends at b − 1, the later starts at b.
 
-δ_t compares frame t with t−1, so the first frame of motion t₀ is the first with a high ζ: the reported
-start is t₀ and the reported end is the last moving frame.
+δ_t compares frame t with t−k (k = ``KSFAConfig.lag``, 2 by default), so the first frame of motion t₀ is
+the first with a high ζ: the reported start is t₀. ζ stays high k − 1 frames past the last moving frame,
+but a motion that stops on a velocity ramp falls below the low level first; the reported end is the last
+frame above it, not shifted (end errors have median 0 at lag 1 and 2: results/table3.md).
 """
 
 from __future__ import annotations
@@ -82,13 +84,13 @@ class BoundaryInfo(NamedTuple):
 
 
 def default_params(dtype=jnp.float32) -> BoundaryParams:
-    """The decision parameters chosen once for all episodes, jointly with Inc-KSFA's σ / admit / J, by
+    """The decision parameters chosen once for all episodes, jointly with Inc-KSFA's σ / admit / J / lag, by
     ``selfimitate reproduce segmentation_calibration`` (results/segmentation_calibration.md)."""
     return make_params(dtype=dtype)
 
 
-def make_params(tau=0.3, hysteresis=0.3, noise_gate=1.5, noise_rate=0.05, noise_init=1.0,
-                onset_gate=1.0, min_duration=4, min_gap=2, smooth=1, join_gap=12, join_at_min=True,
+def make_params(tau=0.1, hysteresis=0.3, noise_gate=1.5, noise_rate=0.05, noise_init=1.0,
+                onset_gate=1.0, min_duration=6, min_gap=1, smooth=1, join_gap=16, join_at_min=True,
                 dtype=jnp.float32) -> BoundaryParams:
     """Build :class:`BoundaryParams`, checking ranges (InputError names the bad value)."""
     if np.any(np.asarray(tau) < 0) or not np.all(np.isfinite(np.asarray(tau, np.float64))):

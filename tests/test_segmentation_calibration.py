@@ -20,7 +20,7 @@ def test_package_defaults_are_the_calibrated_choice():
     assert len(rows) == int(np.prod([len(v) for v in KSFA_GRID.values()]))
     best = max(rows, key=lambda r: float(r["objective"]))
     cfg, kp, bp = ksfa.default_config(), ksfa.default_params(), boundaries.default_params()
-    package = dict(sigma=float(kp.sigma), admit=float(kp.admit), num_slow=cfg.num_slow,
+    package = dict(sigma=float(kp.sigma), admit=float(kp.admit), num_slow=cfg.num_slow, lag=cfg.lag,
                    **{k: float(getattr(bp, k)) for k in DECISION_GRID})
     for key, value in package.items():
         assert float(best[key]) == pytest.approx(value, rel=1e-6), key

@@ -2,7 +2,8 @@
 
 Calibration: the 2.5 rad/s episodes of both groups, each with three draws of the sensor noise (σ =
 0.01, seeds ``CAL_SEEDS``: one draw alone was overfitted, see there). For each Inc-KSFA
-setting of a small grid (RBF width σ × admission coherence × number of slow features J), ζ is computed
+setting of a small grid (RBF width σ × admission coherence × number of slow features J × lag of the
+temporal difference), ζ is computed
 once per episode; then every point of a decision grid (τ, hysteresis, noise gate, onset gate, min
 duration, min gap, ζ smoothing, join gap) is one row of one vmapped ``boundaries.detect``. The score is
 mean (start + end accuracy) / 200 + F1@±3 (DESIGN.md's metrics), averaged over the six series; the
@@ -10,14 +11,14 @@ best point over both grids is the default (``ksfa.default_config/default_params`
 ``boundaries.default_params``).
 
 Held out (never used to choose): the 1.0 and 4.0 rad/s episodes (seed 0), all six with another noise
-seed (1), and six shuffled episodes at speeds no issue names (1.5, 2.0, 3.0 rad/s, seed 1). Each set,
-and the calibration episodes, is scored with the chosen setting and with the previous release's values
-(σ 0.025, admit 0.9, J 16; τ 0.1, hysteresis 0.5, noise gate 2, onset gate 1, min duration 6, min gap 1,
-smoothing 2, join gap 4, and a joined boundary at the traced-back start instead of the frame of least ζ
-in the gap: ``join_at_min`` False).
+seed (1), six shuffled episodes at speeds no issue names (1.5, 2.0, 3.0 rad/s, seed 1), and four
+shuffled ones at 1.75 and 3.25 rad/s with more sensor noise (σ 0.015, seed 2). Each set, and the
+calibration episodes, is scored with the chosen setting and with the previous release's values (σ 0.025,
+admit 0.9, J 16, lag 1; τ 0.3, hysteresis 0.3, noise gate 1.5, onset gate 1, min duration 4, min gap 2,
+no smoothing, join gap 12, joined boundary at the frame of least ζ).
 
 Writes results/segmentation_calibration.csv (every Inc-KSFA setting with its best decision point) and
-results/segmentation_calibration.md. About 20 minutes on 2 CPU cores (the episodes are cached).
+results/segmentation_calibration.md. About 50 minutes on 2 CPU cores (the episodes are cached).
 """
 
 from __future__ import annotations
@@ -38,18 +39,23 @@ NOISE = 0.01
 # on draws 1 and 2 of the same episodes it lost 0.03-0.10 of score to the runner-up); 3 and 4 keep seed
 # 1 free for the held-out "all six" set. Noise is added to the cached clean episodes: no new simulation.
 CAL_SEEDS = (0, 3, 4)
-KSFA_GRID = dict(sigma=(0.025, 0.03, 0.04), admit=(0.8, 0.9), num_slow=(8, 16))
+# lag k: δ compares frames k apart (``KSFAConfig.lag``); for a slow motion it raises the motion-to-noise
+# ratio of δ by about k², and the decision rule is re-chosen with it (a lag-3 difference tried alone,
+# with lag 1's rule, had merged adjacent fluid actions).
+KSFA_GRID = dict(sigma=(0.025, 0.03, 0.04), admit=(0.8, 0.9), num_slow=(8, 16), lag=(1, 2, 3))
 # join_at_min is the rule, not an axis: before this grid, with the previous release's other values,
 # join_at_min True scored higher than False at every join gap tried (2-12 frames) on the seed-0
-# calibration episodes; results/segmentation_calibration.md compares the chosen setting with that release.
+# calibration episodes.
 # τ 0.05, onset gate 0.75 and min duration 8 were dropped after the single-draw calibration, where no
 # Inc-KSFA setting's best point used them but one (ranked 9th of 12).
+# The lag-2 choice sits on the grid's lowest τ (0.1): with τ 0.05 / 0.075, min duration 8 and join gap 20
+# added for that setting alone, the best point stayed τ 0.1 (0.075 scored 1.8321, join gap 20 1.8339).
 DECISION_GRID = dict(tau=(0.1, 0.2, 0.3), hysteresis=(0.3, 0.5, 0.7), noise_gate=(1.5, 2.0, 4.0),
                      onset_gate=(1.0, 1.5), min_duration=(4, 6), min_gap=(1, 2, 4),
                      smooth=(1, 2), join_gap=(4, 8, 12, 16), join_at_min=(True,))
-PREVIOUS = dict(ksfa=dict(sigma=0.025, admit=0.9, num_slow=16),
-                decision=dict(tau=0.1, hysteresis=0.5, noise_gate=2.0, onset_gate=1.0, min_duration=6,
-                              min_gap=1, smooth=2, join_gap=4, join_at_min=False))
+PREVIOUS = dict(ksfa=dict(sigma=0.025, admit=0.9, num_slow=16, lag=1),
+                decision=dict(tau=0.3, hysteresis=0.3, noise_gate=1.5, onset_gate=1.0, min_duration=4,
+                              min_gap=2, smooth=1, join_gap=12, join_at_min=True))
 CHUNK = 1024  # decision points per vmapped call
 
 
@@ -74,10 +80,13 @@ def heldout_sets():
         "shuffled, 1.5/2.0/3.0 rad/s, seed 1": [
             EpisodeSpec(ACTION_LABELS, s, g, noise=NOISE, seed=1, shuffle=True)
             for g in groups for s in (1.5, 2.0, 3.0)],
+        "shuffled, 1.75/3.25 rad/s, seed 2, noise 0.015": [
+            EpisodeSpec(ACTION_LABELS, s, g, noise=0.015, seed=2, shuffle=True)
+            for g in groups for s in (1.75, 3.25)],
     }
 
 
-def zeta_series(specs, sigma, admit, num_slow, progress=False):
+def zeta_series(specs, sigma, admit, num_slow, lag=1, progress=False):
     """ζ of each episode with one Inc-KSFA setting (the CLI's chunked path), with its ground truth."""
     import dataclasses
 
@@ -85,7 +94,7 @@ def zeta_series(specs, sigma, admit, num_slow, progress=False):
     from selfimitate_jax.commands.segment import segment_frames
     from selfimitate_jax.sim import simulate
 
-    cfg = dataclasses.replace(ksfa.default_config(), num_slow=num_slow)
+    cfg = dataclasses.replace(ksfa.default_config(), num_slow=num_slow, lag=lag)
     base = ksfa.default_params()
     kp = ksfa.make_params(sigma=sigma, admit=admit, noise_floor=float(base.noise_floor),
                           forget=float(base.forget))
@@ -209,9 +218,9 @@ def run(args) -> list[Path]:
          f"{len(settings)} Inc-KSFA settings × {len(points)} decision points; score = "
          "(start % + end %)/200 + F1@±3, mean over the series. Best decision point per Inc-KSFA setting:"),
         "",
-        "| σ | admit | J | τ | hyst. | noise gate | onset gate | min dur. | min gap | smooth | join "
+        "| σ | admit | J | lag | τ | hyst. | noise gate | onset gate | min dur. | min gap | smooth | join "
         "| join at min ζ | start % | end % | F1 | score |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in sorted(rows, key=lambda r: -r["objective"]):
         lines.append("| " + " | ".join(f"{r[c]:g}" for c in [*KSFA_GRID, *DECISION_GRID])

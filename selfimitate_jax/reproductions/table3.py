@@ -46,23 +46,38 @@ NOTES = """
   (the fraction of each action's frames where the motion is > 3× the noise): 40×30 and 20×15 are best
   (median 0.58 at 2.5 rad/s), 80×60 worse (0.46), 160×120 far worse (0.21, several arm actions never
   visible); Inc-KSFA at 80×60 scored no better than at 40×30.
-- Inc-KSFA's RBF width σ, admission threshold and number of slow features J, and the decision rule
-  (τ, hysteresis, noise gate, onset gate, min duration, min gap, ζ smoothing, join gap), were chosen
-  together by `selfimitate reproduce segmentation_calibration` (results/segmentation_calibration.md):
-  12 Inc-KSFA settings × 2,592 decision points, on the 2.5 rad/s episodes of both groups with three
-  draws of the sensor noise (seeds 0, 3, 4) only, maximising (start % + end %)/200 + F1@±3. Chosen:
-  σ 0.025, admit 0.9, J 16; τ 0.3, hysteresis 0.3, noise gate 1.5, onset gate 1, min duration 4,
-  min gap 2, no ζ smoothing, join gap 12 with the joined boundary at the least ζ — on the six
-  calibration series start 90.1 %, end 95.3 %, F1 0.876 (the previous release: 87.6 %, 94.5 %, 0.825).
-  A narrow kernel and a high admission threshold make many poses novel (209–255 atoms per episode;
-  the 256-atom dictionary does not overflow here, its LRU replacement is exercised by the long-stream
-  test), and 16 slow features keep weak motions in δ (the sagittal arm actions seen from the front).
-  With σ = 0.1 the robot (≈ 8×19 px of 40×30) moves too few pixels for any frame to be novel (4 atoms).
+- Inc-KSFA's RBF width σ, admission threshold, number of slow features J and the lag k of the temporal
+  difference, and the decision rule (τ, hysteresis, noise gate, onset gate, min duration, min gap, ζ
+  smoothing, join gap), were chosen together by `selfimitate reproduce segmentation_calibration`
+  (results/segmentation_calibration.md): 36 Inc-KSFA settings × 2,592 decision points, on the
+  2.5 rad/s episodes of both groups with three draws of the sensor noise (seeds 0, 3, 4) only,
+  maximising (start % + end %)/200 + F1@±3. Chosen: σ 0.025, admit 0.9, J 16, lag 2; τ 0.1,
+  hysteresis 0.3, noise gate 1.5, onset gate 1, min duration 6, min gap 1, no ζ smoothing, join gap 16
+  with the joined boundary at the least ζ — on the six calibration series start 90.0 %, end 97.2 %,
+  F1 0.900 (the previous release, lag 1: 90.1 %, 95.3 %, 0.876). A narrow kernel and a high admission
+  threshold make many poses novel (209–255 atoms per episode; the 256-atom dictionary does not
+  overflow here, its LRU replacement is exercised by the long-stream test), and 16 slow features keep
+  weak motions in δ (the sagittal arm actions seen from the front). With σ = 0.1 the robot (≈ 8×19 px
+  of 40×30) moves too few pixels for any frame to be novel (4 atoms).
+- The temporal difference over two frames (`KSFAConfig.lag = 2`: the derivative covariance of eq. 15 and
+  δ of eq. 16 use z_t − z_{t−2}): for a steady motion the change over two frames is twice the change
+  over one, so δ of a motion grows ≈ 4× while that of the sensor noise does not (independent draws), and
+  slow actions dip below the low level less often. In the fixed 1.0 rad/s episode start / end / F1 are
+  90.4 / 93.8 / 0.815 against 86.5 / 91.0 / 0.737 with lag 1; LAR90 and SQU no longer split, RAR90
+  splits in two instead of three. The cost is at brief reversals: in the noisy fluid 4.0 rad/s episode
+  the arm stops overhead for about a frame between LAR180 and LAL180, and between BAR180 and BAL180; ζ
+  there falls to 0.03–0.04 (0.3–35 in the frames around), not below the low level (0.3 · 0.1), so each
+  pair is one segment (fluid 4.0: 82.8 / 85.3 / 0.806 against 91.0 / 96.9 / 0.829; on clean frames
+  92.9 / 95.8 / 0.857). A lag k keeps δ high k − 1 frames past the last moving frame, but the velocity ramp down
+  takes the motion below the low level first: end errors have median 0 with lag 1 and with lag 2
+  (calibration series), so no end correction is applied. Lag 3 ranked second (0.0016 below). The
+  confirmation delay is longer (min duration 6): latency rises by about 1–2 frames (Table 3, per
+  episode).
 - The joined boundary (`boundaries`, `join_at_min`): two fluid actions meet where the demonstrator
-  moves slowest, but the next action's rising crossing lags that instant by its velocity ramp, so the
-  previous release, which put the shared boundary at the traced-back start, was 1–3 frames late on
+  moves slowest, but the next action's rising crossing lags that instant by its velocity ramp, so an
+  earlier release, which put the shared boundary at the traced-back start, was 1–3 frames late on
   both sides of most fluid boundaries. Now the boundary is the frame of least ζ in the gap; at 2.5
-  and 4.0 rad/s most fluid starts and ends are exact or one frame off, and a longer join gap (12 frames,
+  and 4.0 rad/s most fluid starts and ends are exact or one frame off, and a longer join gap (16 frames,
   below the fixed group's 30-frame pauses) joins more fluid neighbours.
 - A calibration on one noise draw (seed 0) over a 7,776-point decision grid overfitted it: its choice
   (τ 0.3, noise gate 4, min gap 2, smoothing 2, join 12) scored below the previous release on all three
@@ -74,16 +89,15 @@ NOTES = """
   ignores frames whose ζ is undefined (exactly 0: one atom, no slow feature) and starts as a plain mean
   of the first informative still frames (before, those zero frames pulled ν to ~10⁻¹¹ and a start
   after the first action was traced back into the pause).
-- Held out (never used to choose), start / end / F1, this setting against the previous release:
-  1.0 and 4.0 rad/s (seed 0) 89.1 / 92.6 / 0.771 against 88.4 / 92.1 / 0.752; all six with noise seed 1
-  89.1 / 94.0 / 0.810 against 85.0 / 91.5 / 0.777; six shuffled episodes at 1.5, 2.0, 3.0 rad/s (seed
-  1) 90.1 / 90.0 / 0.799 against 85.7 / 90.0 / 0.763; clean frames (no noise, the six seed-0
-  episodes) 91.1 / 93.5 / 0.834 against 89.0 / 91.5 / 0.793; four shuffled episodes at 1.75 and
-  3.25 rad/s, seed 2, with more noise (σ = 0.015), a set first scored after the previous release's
-  choice, 89.6 / 87.5 / 0.787 against 86.0 / 84.6 / 0.759. Of the six Table 3 episodes, the fixed
-  1.0 rad/s one is worse than with the previous release (86.5 / 91.0 / 0.737 against 89.9 / 93.4 /
-  0.773: the higher τ splits more slow actions, below); the fluid ones gain most (2.5 rad/s:
-  91.0 / 96.9 / 0.853 against 87.0 / 93.6 / 0.789).
+- Held out (never used to choose), start / end / F1, this setting against the previous release (lag 1,
+  τ 0.3, join gap 12): 1.0 and 4.0 rad/s (seed 0) 88.0 / 92.2 / 0.795 against 89.3 / 92.7 / 0.781; all
+  six with noise seed 1 90.1 / 95.6 / 0.857 against 88.9 / 94.3 / 0.814; six shuffled episodes at 1.5,
+  2.0, 3.0 rad/s (seed 1) 88.7 / 91.2 / 0.846 against 90.3 / 90.2 / 0.812; four shuffled episodes at
+  1.75 and 3.25 rad/s, seed 2, with more noise (σ = 0.015) 88.7 / 91.2 / 0.821 against 89.6 / 87.2 /
+  0.784; clean frames (no noise, the six seed-0 episodes) 91.5 / 95.7 / 0.865 against 91.1 / 93.5 /
+  0.834. F1 rises on every set (+0.014 … +0.043) and the ends on all but one, while the starts fall by
+  0.8–1.6 points on three sets: the merged reversals above cost a start and an end each. On the six
+  Table 3 episodes: 88.6 / 93.8 / 0.834 against 89.4 / 93.7 / 0.804.
 
 ## Where and why it falls short of the paper's 99 %
 
@@ -103,29 +117,35 @@ NOTES = """
   camera: in the lift-to-lower phases the noise-free frame-difference RMS is 2–9·10⁻³ against
   15–23·10⁻³ in the weight shift and the settle, beside the noise's 3.5·10⁻³ (40×30, 2.5 rad/s).
   Only the shift and the settle are found; the matched piece is the settle (the longer), hence start
-  errors of ≈ 100 frames and 18–20 % on starts, about 5 points of the mean start accuracy. In ζ the
+  errors of ≈ 100 frames and 17–26 % on starts, about 5 points of the mean start accuracy. In ζ the
   middle phases are hardly louder than the pauses (at 2.5 rad/s their δ is 0.2–8× the still frames',
   ≈ 2.5× on average; at 1.0 rad/s their ζ stays below the pauses'), so no hysteresis or sustain rule
-  on ζ bridges them; more slow features (J 24, 32) or
-  forgetting (λ 0.99–0.999) scored lower overall. The stops inside a kick are kinematically the
+  on ζ bridges them, nor does a temporal difference over 2 or 3 frames; more slow features (J 24, 32)
+  or forgetting (λ 0.99–0.999) scored lower overall. The stops inside a kick are kinematically the
   boundaries between two fluid actions.
 - **1.0 rad/s (both groups): fragmented.** Per-frame changes scale with speed²: at 1 rad/s the median
   action has only 29 % of its frames visibly above the noise (40×30, noise-free oracle), so ζ drops out
-  inside actions: in the fixed 1.0 rad/s episode RAR90, SQD and SQU split into three adjacent pieces,
-  LAR90 into two, and only the middle 11 of BOD's 38 frames are found; the matched piece's inner
-  boundary is 9–36 frames off. A lag-3 temporal difference (`KSFAConfig.lag = 3`, ≈ 9× the
-  motion-to-noise ratio for slow motion; measured with an earlier release's setting) helped the fixed
-  1.0 episode a little (F1 0.667 → 0.687 at the same τ) but merged adjacent fluid actions (fluid 4.0:
-  start/end 73/79 % → 42/48 %), so the default stays at the seed's forward difference (lag 1).
+  inside actions. The lag-2 difference (above) halves the splits, but in the fixed 1.0 rad/s episode
+  RAR180, LAR180, RAR90 and BOD still split in two and SQD in three; the matched piece's inner boundary
+  is 12–25 frames off (the 180° raises end 20–25 frames early: the arm passes overhead toward the
+  camera's line of sight, where little of it moves in the image). A lag-3 difference, tried alone with
+  an earlier release's rule, merged adjacent fluid actions (fluid 4.0: start/end 73/79 % → 42/48 %);
+  calibrated with its own rule it ranks just below lag 2.
+- **Fluid 4.0 rad/s: brief reversals merged.** LAR180 + LAL180 and BAR180 + BAL180 are one segment
+  each (above): the later action of each pair is missed (0 % on both boundaries), 2 of 30 actions in
+  that episode.
 - **Fluid group: precision.** A dip of ζ longer than the join gap leaves the end and the next start
-  as two change points, one of them unmatched (fluid precision 0.57–0.78, recall 0.84–0.94).
-- **Bow and squat ends (BOD 66 %, SQD 83 %, SQU 88 %): early.** At 1.0 rad/s the bow and the squat
-  split into adjacent pieces and the first is matched (20–36 frames early); at 2.5 rad/s the bow's last
-  ≈ 10 frames stay below the low level.
+  as two change points, one of them unmatched (fluid precision 0.60–0.86, recall 0.81–0.97).
+- **Bow and squat ends (BOD 77 %, SQD 86 %, SQU 90 %): early.** At 1.0 rad/s the bow and the squat
+  split into adjacent pieces and the first is matched (19–25 frames early); at 2.5 rad/s the bow's last
+  ≈ 9 frames stay below the low level (the trunk's end of travel is mostly toward the camera).
 - **Clean frames.** Without noise ζ is exactly 0 in true stillness, so ν is set by the few still frames
   with ζ > 0 — single-pixel flicker while the robot settles after a fast arm raise — and a short
-  spurious segment can appear in a pause (`tests/test_ray_render.py` saw one at 4.0 rad/s under the
-  previous defaults, τ 0.1; none under the current ones).
+  spurious segment can appear in a pause (`tests/test_ray_render.py` saw one at 4.0 rad/s under an
+  earlier release's defaults, τ 0.1 with lag 1). With lag 2 a pixel that flips and stays shows in two
+  frames of ζ, so neighbouring flips chain and a start can be traced back over them into the pause:
+  there the two renderers' clean frames, which differ only at silhouette-edge pixels, give starts 4
+  frames apart (the test records it as an expected failure).
 """
 
 
@@ -256,10 +276,11 @@ def write(episodes, out: Path, command: str, visible=None) -> list[Path]:
         f"6 simulated episodes (30 actions × speeds {', '.join(map(str, SPEEDS))} rad/s × groups "
         f"{', '.join(GROUPS)}), sensor noise σ = {NOISE} (seed {SEED}), one setting for all: frames "
         f"{cfg.frame_size[0]}×{cfg.frame_size[1]}, dictionary {cfg.capacity} ({cfg.full_policy}), rank "
-        f"{cfg.rank}, {cfg.num_slow} slow features, RBF σ = {float(kp.sigma):g}, admit "
+        f"{cfg.rank}, {cfg.num_slow} slow features, temporal difference over {cfg.lag} frame"
+        f"{'s' if cfg.lag > 1 else ''}, RBF σ = {float(kp.sigma):g}, admit "
         f"{float(kp.admit):g}; τ = {float(bp.tau):g}, hysteresis {float(bp.hysteresis):g}, noise gate "
         f"{float(bp.noise_gate):g}, onset gate {float(bp.onset_gate):g}, min duration "
-        f"{int(bp.min_duration)}, min gap {int(bp.min_gap)} frames.",
+        f"{int(bp.min_duration)}, min gap {int(bp.min_gap)}, join gap {int(bp.join_gap)} frames.",
         "",
         "Accuracy (DESIGN.md): 100·max(0, 1 − |b̂ − b| / L) per boundary, 0 for an action no detected "
         "segment overlaps; averaged over the 6 episodes. err: mean |b̂ − b| in frames over the matched "
