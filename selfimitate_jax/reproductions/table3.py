@@ -89,15 +89,15 @@ NOTES = """
   ignores frames whose ζ is undefined (exactly 0: one atom, no slow feature) and starts as a plain mean
   of the first informative still frames (before, those zero frames pulled ν to ~10⁻¹¹ and a start
   after the first action was traced back into the pause).
-- Held out (never used to choose), start / end / F1, this setting against the previous release (lag 1,
-  τ 0.3, join gap 12): 1.0 and 4.0 rad/s (seed 0) 88.0 / 92.2 / 0.795 against 89.3 / 92.7 / 0.781; all
-  six with noise seed 1 90.1 / 95.6 / 0.857 against 88.9 / 94.3 / 0.814; six shuffled episodes at 1.5,
-  2.0, 3.0 rad/s (seed 1) 88.7 / 91.2 / 0.846 against 90.3 / 90.2 / 0.812; four shuffled episodes at
-  1.75 and 3.25 rad/s, seed 2, with more noise (σ = 0.015) 88.7 / 91.2 / 0.821 against 89.6 / 87.2 /
-  0.784; clean frames (no noise, the six seed-0 episodes) 91.5 / 95.7 / 0.865 against 91.1 / 93.5 /
-  0.834. F1 rises on every set (+0.014 … +0.043) and the ends on all but one, while the starts fall by
-  0.8–1.6 points on three sets: the merged reversals above cost a start and an end each. On the six
-  Table 3 episodes: 88.6 / 93.8 / 0.834 against 89.4 / 93.7 / 0.804.
+- Held out (never used to choose), start / end / F1, this setting against the previous release (lag 1, τ
+  0.3, join gap 12), as results/segmentation_calibration.md lists them: 1.0 and 4.0 rad/s (seed 0) 88.0
+  / 92.2 / 0.795 against 89.1 / 92.6 / 0.771; all six with noise seed 1 90.1 / 95.6 / 0.857 against 89.1
+  / 94.0 / 0.810; six shuffled episodes at 1.5, 2.0, 3.0 rad/s (seed 1) 88.7 / 91.2 / 0.846 against 90.1
+  / 90.0 / 0.799; four shuffled episodes at 1.75 and 3.25 rad/s, seed 2, with more noise (σ = 0.015)
+  88.7 / 91.2 / 0.821 against 89.6 / 87.5 / 0.787; and clean frames (no noise, the six seed-0 episodes)
+  91.5 / 95.7 / 0.865 against 91.1 / 93.5 / 0.834. F1 rises on every set (+0.024 … +0.047) and the ends
+  on all but one, while the starts fall by 0.8–1.4 points on three sets: the merged reversals above cost
+  a start and an end each. On the six Table 3 episodes: 88.6 / 93.8 / 0.834 against 89.4 / 93.7 / 0.804.
 
 ## Where and why it falls short of the paper's 99 %
 
