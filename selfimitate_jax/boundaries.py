@@ -89,6 +89,14 @@ def default_params(dtype=jnp.float32) -> BoundaryParams:
     return make_params(dtype=dtype)
 
 
+def to_python(params: BoundaryParams) -> dict:
+    """The parameters of one decision point as plain Python values of their kind (JSON, reports)."""
+    def value(k, v):
+        v = np.asarray(v)
+        return bool(v) if k in BOOL_FIELDS else int(v) if k in INT_FIELDS else float(v)
+    return {k: value(k, v) for k, v in params._asdict().items()}
+
+
 def make_params(tau=0.1, hysteresis=0.3, noise_gate=1.5, noise_rate=0.05, noise_init=1.0,
                 onset_gate=1.0, min_duration=6, min_gap=1, smooth=1, join_gap=16, join_at_min=True,
                 dtype=jnp.float32) -> BoundaryParams:

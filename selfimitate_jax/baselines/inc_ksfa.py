@@ -30,10 +30,8 @@ class IncKSFASegmenter:
         b = boundaries.default_params()
         out = {f"ksfa.{k}": v for k, v in vars(cfg).items()}
         out.update({f"ksfa.{k}": float(f"{float(np.asarray(v)):.6g}") for k, v in p._asdict().items()})
-        for k, v in b._asdict().items():
-            v = np.asarray(v)
-            out[f"boundaries.{k}"] = (bool(v) if k in boundaries.BOOL_FIELDS else int(v)
-                                      if k in boundaries.INT_FIELDS else float(f"{float(v):.6g}"))
+        out.update({f"boundaries.{k}": float(f"{v:.6g}") if type(v) is float else v
+                    for k, v in boundaries.to_python(b).items()})
         return out
 
     def segment(self, frames, joints, fps, *, zeta=None) -> SegmentResult:

@@ -126,9 +126,7 @@ def segment_frames(frames: np.ndarray, *, sigma: float | None = None, tau: float
                             "full_policy": cfg.full_policy, "delta_with": cfg.delta_with,
                             "lag": cfg.lag},
             "ksfa_params": {k: float(v) for k, v in kparams._asdict().items()},
-            "boundary_params": {k: (bool(v) if k in boundaries.BOOL_FIELDS else int(v)
-                                    if k in boundaries.INT_FIELDS else float(v))
-                                for k, v in bparams._asdict().items()},
+            "boundary_params": boundaries.to_python(bparams),
         },
     }
 

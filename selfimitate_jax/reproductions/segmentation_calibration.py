@@ -1,10 +1,9 @@
 """How the one Inc-KSFA + boundary setting of Table 3 was chosen, and how it holds on unseen episodes.
 
 Calibration: the 2.5 rad/s episodes of both groups, each with three draws of the sensor noise (σ =
-0.01, seeds ``CAL_SEEDS``: one draw alone was overfitted, see there). For each Inc-KSFA
-setting of a small grid (RBF width σ × admission coherence × number of slow features J × lag of the
-temporal difference), ζ is computed
-once per episode; then every point of a decision grid (τ, hysteresis, noise gate, onset gate, min
+0.01, seeds ``CAL_SEEDS``: one draw alone was overfitted, see there). For each Inc-KSFA setting of a
+small grid (RBF width σ × admission coherence × number of slow features J × lag of the temporal
+difference), ζ is computed once per episode; then every point of a decision grid (τ, hysteresis, noise gate, onset gate, min
 duration, min gap, ζ smoothing, join gap) is one row of one vmapped ``boundaries.detect``. The score is
 mean (start + end accuracy) / 200 + F1@±3 (DESIGN.md's metrics), averaged over the six series; the
 best point over both grids is the default (``ksfa.default_config/default_params``,

@@ -67,9 +67,9 @@ NOTES = """
   splits in two instead of three. The cost is at brief reversals: in the noisy fluid 4.0 rad/s episode
   the arm stops overhead for about a frame between LAR180 and LAL180, and between BAR180 and BAL180; ζ
   there falls to 0.03–0.04 (0.3–35 in the frames around), not below the low level (0.3 · 0.1), so each
-  pair is one segment (fluid 4.0: 82.8 / 85.3 / 0.806 against 91.0 / 96.9 / 0.829; on clean frames
-  92.9 / 95.8 / 0.857). A lag k keeps δ high k − 1 frames past the last moving frame, but the velocity ramp down
-  takes the motion below the low level first: end errors have median 0 with lag 1 and with lag 2
+  pair is one segment (fluid 4.0: 82.8 / 85.3 / 0.806 against 91.0 / 96.9 / 0.829; on clean frames 92.9
+  / 95.8 / 0.857). A lag k keeps δ high k − 1 frames past the last moving frame, but the velocity ramp
+  down takes the motion below the low level first: end errors have median 0 with lag 1 and with lag 2
   (calibration series), so no end correction is applied. Lag 3 ranked second (0.0016 below). The
   confirmation delay is longer (min duration 6): latency rises by about 1–2 frames (Table 3, per
   episode).
