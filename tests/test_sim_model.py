@@ -336,3 +336,16 @@ def test_spec_key_is_stable_and_distinguishes():
             EpisodeSpec(act.ACTION_LABELS, 1.0, "fixed", seed=1, shuffle=True).key()}
     assert len(keys) == 5
     assert EpisodeSpec(act.ACTION_LABELS, 1.0, "fixed", noise=0.01).clean().key() == a.key()
+
+
+def test_spec_key_changes_with_the_simulator_version(monkeypatch):
+    """A cached episode is what one simulator release made of the spec: another release misses the cache."""
+    from selfimitate_jax.sim import episode as ep_mod
+
+    spec = EpisodeSpec(act.ACTION_LABELS, 1.0, "fixed")
+    before = spec.key()
+    real = ep_mod._version
+    monkeypatch.setattr(ep_mod, "_version", lambda d: "0.0.0" if d == "mujoco-mjx" else real(d))
+    assert spec.key() != before
+    monkeypatch.setattr(ep_mod, "_version", real)
+    assert spec.key() == before

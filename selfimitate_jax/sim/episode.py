@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import importlib.metadata
 import json
 import math
 from pathlib import Path
@@ -84,9 +85,22 @@ class EpisodeSpec:
         return h.hexdigest()[:24]
 
 
+def _version(dist: str) -> str:
+    try:
+        return importlib.metadata.version(dist)
+    except importlib.metadata.PackageNotFoundError:
+        return "absent"
+
+
 def _fingerprint() -> str:
-    """The model files, the action table and the timing constants, hashed."""
+    """The model files, the action table, the timing constants and the simulator's version, hashed.
+
+    The versions count because an episode is what the simulator made of the schedule: an episode cached
+    by one mujoco / mujoco-mjx / jax release is not reused by another, which may simulate or render the
+    same spec a little differently.
+    """
     h = hashlib.sha256(f"v{DATASET_VERSION}".encode())
+    h.update(repr([(name, _version(name)) for name in ("mujoco", "mujoco-mjx", "jax", "jaxlib")]).encode())
     for name in ("mirror_scene.xml", "darwin_op.xml"):
         path = assets_dir() / name
         h.update(path.read_bytes() if path.is_file() else b"missing")
