@@ -12,18 +12,32 @@ RESULTS = Path(__file__).resolve().parents[1] / "results" / "segmentation_calibr
 
 
 def test_package_defaults_are_the_calibrated_choice():
-    from selfimitate_jax import boundaries, ksfa
-    from selfimitate_jax.reproductions.segmentation_calibration import DECISION_GRID, KSFA_GRID
+    """The committed calibration keeps the package defaults by its own rule (`choose`): their Inc-KSFA
+    setting is a row of the grid whose best decision point is their decision rule, and no row beats that
+    row's score by more than the re-run margin."""
+    from selfimitate_jax.reproductions import segmentation_calibration as cal
 
-    with open(RESULTS, newline="") as f:
-        rows = list(csv.DictReader(f))
-    assert len(rows) == int(np.prod([len(v) for v in KSFA_GRID.values()]))
-    best = max(rows, key=lambda r: float(r["objective"]))
-    cfg, kp, bp = ksfa.default_config(), ksfa.default_params(), boundaries.default_params()
-    package = dict(sigma=float(kp.sigma), admit=float(kp.admit), num_slow=cfg.num_slow, lag=cfg.lag,
-                   **{k: float(getattr(bp, k)) for k in DECISION_GRID})
-    for key, value in package.items():
-        assert float(best[key]) == pytest.approx(value, rel=1e-6), key
+    rows = cal.read_rows(RESULTS)
+    assert len(rows) == int(np.prod([len(v) for v in cal.KSFA_GRID.values()]))
+    defaults = cal.package_defaults()
+    mine = [r for r in rows if all(r[k] == pytest.approx(v, rel=1e-6) for k, v in defaults["ksfa"].items())]
+    assert len(mine) == 1
+    for key, value in defaults["decision"].items():
+        assert mine[0][key] == pytest.approx(value, rel=1e-6), key
+    chosen, _, _ = cal.choose(rows, defaults, mine[0]["objective"])
+    assert cal.same_setting(chosen, defaults)
+
+
+def test_choose_keeps_the_defaults_within_the_margin_and_reopens_beyond_it():
+    from selfimitate_jax.reproductions import segmentation_calibration as cal
+
+    defaults = cal.package_defaults()
+    other = dict(ksfa={**defaults["ksfa"], "lag": defaults["ksfa"]["lag"] + 1}, decision=defaults["decision"])
+    row = dict(**other["ksfa"], **other["decision"], objective=1.5)
+    chosen, best, kept = cal.choose([row], defaults, 1.5 - cal.REOPEN_MARGIN / 2)
+    assert kept and cal.same_setting(chosen, defaults) and cal.same_setting(best, other)
+    chosen, _, kept = cal.choose([row], defaults, 1.5 - 2 * cal.REOPEN_MARGIN)
+    assert not kept and cal.same_setting(chosen, other)
 
 
 @pytest.mark.lenient_promotion  # simulates its two-action episode in MJX when it is not cached

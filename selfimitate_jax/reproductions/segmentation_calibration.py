@@ -6,8 +6,9 @@ small grid (RBF width σ × admission coherence × number of slow features J × 
 difference), ζ is computed once per episode; then every point of a decision grid (τ, hysteresis, noise gate, onset gate, min
 duration, min gap, ζ smoothing, join gap) is one row of one vmapped ``boundaries.detect``. The score is
 mean (start + end accuracy) / 200 + F1@±3 (DESIGN.md's metrics), averaged over the six series; the
-best point over both grids is the default (``ksfa.default_config/default_params``,
-``boundaries.default_params``).
+best point over both grids became the defaults (``ksfa.default_config/default_params``,
+``boundaries.default_params``), chosen once: a re-run keeps them unless its best point beats them by more
+than ``REOPEN_MARGIN`` on the calibration series (:func:`choose`; the report then names both).
 
 Held out (never used to choose): the 1.0 and 4.0 rad/s episodes (seed 0), all six with another noise
 seed (1), six shuffled episodes at speeds no issue names (1.5, 2.0, 3.0 rad/s, seed 1), and four
@@ -17,7 +18,7 @@ admit 0.9, J 16, lag 1; τ 0.3, hysteresis 0.3, noise gate 1.5, onset gate 1, mi
 no smoothing, join gap 12, joined boundary at the frame of least ζ).
 
 Writes results/segmentation_calibration.csv (every Inc-KSFA setting with its best decision point) and
-results/segmentation_calibration.md. About 50 minutes on 2 CPU cores (the episodes are cached).
+results/segmentation_calibration.md. About 55 minutes on 2 CPU cores (the episodes are cached).
 """
 
 from __future__ import annotations
@@ -49,6 +50,12 @@ KSFA_GRID = dict(sigma=(0.025, 0.03, 0.04), admit=(0.8, 0.9), num_slow=(8, 16), 
 # Inc-KSFA setting's best point used them but one (ranked 9th of 12).
 # The lag-2 choice sits on the grid's lowest τ (0.1): with τ 0.05 / 0.075, min duration 8 and join gap 20
 # added for that setting alone, the best point stayed τ 0.1 (0.075 scored 1.8321, join gap 20 1.8339).
+# A relative low level was tried and dropped (mujoco 4.1.0 episodes, the chosen Inc-KSFA setting, τ 0.1,
+# noise gate 1.5, onset 1, min duration 6, smooth 1, × hysteresis 0.3/0.5 × min gap 1/2 × join gap 8/16):
+# inside an action ζ also counted as low below dip × the action's peak ζ, meant for the brief overhead
+# reversals merged at 4.0 rad/s. Every dip > 0 scored lower than dip 0 at every point (chosen point 1.8238;
+# dip 0.001 of the action's max ζ 1.7853, 0.01 1.7164; of its geometric running mean: 0.005 1.8210, 0.05
+# 1.7671): the splits it adds at 2.5 rad/s cost more F1 than any boundary it finds.
 DECISION_GRID = dict(tau=(0.1, 0.2, 0.3), hysteresis=(0.3, 0.5, 0.7), noise_gate=(1.5, 2.0, 4.0),
                      onset_gate=(1.0, 1.5), min_duration=(4, 6), min_gap=(1, 2, 4),
                      smooth=(1, 2), join_gap=(4, 8, 12, 16), join_at_min=(True,))
@@ -56,6 +63,13 @@ PREVIOUS = dict(ksfa=dict(sigma=0.025, admit=0.9, num_slow=16, lag=1),
                 decision=dict(tau=0.3, hysteresis=0.3, noise_gate=1.5, onset_gate=1.0, min_duration=4,
                               min_gap=2, smooth=1, join_gap=12, join_at_min=True))
 CHUNK = 1024  # decision points per vmapped call
+# The defaults are chosen once: a re-run reopens the choice only if a setting beats the package defaults
+# on the calibration series by more than this. The same defaults scored 1.8362 there with mujoco 4.0.1 on
+# one machine and 1.8238 with 4.1.0 on another (README, "Across machines"), and the best lag-3 point
+# 1.8346 and 1.8272: re-runs move scores by about 0.01, and the ranking of the top two flipped with them.
+# On that 4.1.0 re-run the grid's best (lag 3, τ 0.2, smoothing 2, join gap 12; +0.0034) scored below the
+# defaults on all four held-out sets (−0.003 to −0.050).
+REOPEN_MARGIN = 0.01
 
 
 def calibration_specs(quick: bool = False):
@@ -166,17 +180,51 @@ def score_one(specs, ksfa_setting, decision):
     return score_grid(zeta_series(specs, **ksfa_setting), params, 1)[0]
 
 
-def run(args) -> list[Path]:
-    from selfimitate_jax.io import atomic_path, progress
+def package_defaults() -> dict:
+    """The package's Inc-KSFA and decision defaults, as grid settings (``ksfa`` / ``decision`` dicts)."""
+    from selfimitate_jax import boundaries, ksfa
 
-    out = Path(args.out)
-    quick = bool(getattr(args, "quick", False))
-    kgrid = {k: v[:1] for k, v in KSFA_GRID.items()} if quick else KSFA_GRID
-    dgrid = {k: v[:2] for k, v in DECISION_GRID.items()} if quick else DECISION_GRID
-    points, params = decision_points(dgrid)
-    cal = calibration_specs(quick)
+    cfg, kp, bp = ksfa.default_config(), ksfa.default_params(), boundaries.default_params()
+    values = dict(sigma=float(kp.sigma), admit=float(kp.admit), num_slow=cfg.num_slow, lag=cfg.lag)
+    py = boundaries.to_python(bp)
+    return dict(ksfa={k: values[k] for k in KSFA_GRID}, decision={k: py[k] for k in DECISION_GRID})
+
+
+def choose(rows, defaults: dict, defaults_score: float) -> tuple[dict, dict, bool]:
+    """``(chosen, best, kept)``: the package defaults stay unless the grid's best row beats their score on
+    the calibration series by more than :data:`REOPEN_MARGIN` (then the best row is the choice)."""
+    best_row = max(rows, key=lambda r: r["objective"])
+    best = dict(ksfa={k: best_row[k] for k in KSFA_GRID}, decision={k: best_row[k] for k in DECISION_GRID})
+    kept = float(best_row["objective"]) <= defaults_score + REOPEN_MARGIN
+    return (defaults if kept else best), best, kept
+
+
+def read_rows(path) -> list[dict]:
+    """The rows of a written ``segmentation_calibration.csv``, with each column of its kind."""
+    from selfimitate_jax import boundaries
+
+    def kind(k, v):
+        if k in boundaries.BOOL_FIELDS:
+            return bool(int(v))
+        if k in boundaries.INT_FIELDS or k in ("num_slow", "lag"):
+            return int(v)
+        return float(v)
+
+    with open(path, newline="") as f:
+        return [{k: kind(k, v) for k, v in r.items()} for r in csv.DictReader(f)]
+
+
+def same_setting(a: dict, b: dict) -> bool:
+    """Whether two settings (``ksfa`` / ``decision`` dicts) are the same grid point (float32 round-off aside)."""
+    return all(np.isclose(float(a[part][k]), float(b[part][k]), rtol=1e-6)
+               for part in ("ksfa", "decision") for k in a[part])
+
+
+def grid_rows(settings, cal, points, params) -> list[dict]:
+    """For each Inc-KSFA setting its best decision point and scores on the calibration series."""
+    from selfimitate_jax.io import progress
+
     rows = []
-    settings = [dict(zip(kgrid, v)) for v in itertools.product(*kgrid.values())]
     with progress(total=len(settings), unit="setting", desc="calibration") as bar:
         for ks in settings:
             scores = score_grid(zeta_series(cal, **ks), params, len(points))
@@ -185,16 +233,42 @@ def run(args) -> list[Path]:
             rows.append(dict(**ks, **points[b], acc_start=scores[b, 0], acc_end=scores[b, 1],
                              f1=scores[b, 2], objective=obj[b]))
             bar.update(1)
-    best = max(rows, key=lambda r: r["objective"])
-    chosen = dict(ksfa={k: best[k] for k in KSFA_GRID}, decision={k: best[k] for k in DECISION_GRID})
+    return rows
 
+
+def run(args) -> list[Path]:
+    out = Path(args.out)
+    quick = bool(getattr(args, "quick", False))
+    kgrid = {k: v[:1] for k, v in KSFA_GRID.items()} if quick else KSFA_GRID
+    dgrid = {k: v[:2] for k, v in DECISION_GRID.items()} if quick else DECISION_GRID
+    points, params = decision_points(dgrid)
+    settings = [dict(zip(kgrid, v)) for v in itertools.product(*kgrid.values())]
+    rows = grid_rows(settings, calibration_specs(quick), points, params)
+    return report(rows, out, quick=quick, num_points=len(points))
+
+
+def report(rows, out: Path, *, quick: bool, num_points: int) -> list[Path]:
+    """Choose (:func:`choose`), score the choice on the held-out sets and write the CSV and the report."""
+    from selfimitate_jax.io import atomic_path
+
+    cal = calibration_specs(quick)
+    defaults = package_defaults()
+    defaults_cal = score_one(cal, defaults["ksfa"], defaults["decision"])
+    chosen, best, kept = choose(rows, defaults, float(objective(defaults_cal)))
+    best_row = max(rows, key=lambda r: r["objective"])
+
+    compared = [("chosen", chosen)]
+    if not same_setting(best, chosen):
+        compared.append(("grid's best", best))
+    compared.append(("previous release", PREVIOUS))
     held = {}
     if not quick:
         sets = {"calibration episodes (2.5 rad/s, noise seeds " + ", ".join(map(str, CAL_SEEDS)) + ")": cal,
                 **heldout_sets()}
         for name, specs in sets.items():
-            held[name] = {label: score_one(specs, s["ksfa"], s["decision"])
-                          for label, s in (("chosen", chosen), ("previous release", PREVIOUS))}
+            held[name] = {label: (defaults_cal if s is defaults and specs is cal
+                                  else score_one(specs, s["ksfa"], s["decision"]))
+                          for label, s in compared}
 
     csv_path, md_path = out / "segmentation_calibration.csv", out / "segmentation_calibration.md"
     cols = [*KSFA_GRID, *DECISION_GRID, "acc_start", "acc_end", "f1", "objective"]
@@ -214,7 +288,7 @@ def run(args) -> list[Path]:
         ("Calibration episodes: 2.5 rad/s, fixed and fluid, " + (
             f"noise σ = {NOISE} drawn with seeds {', '.join(map(str, CAL_SEEDS))} (six series). "
             if not quick else f"noise σ = {NOISE}. ") +
-         f"{len(settings)} Inc-KSFA settings × {len(points)} decision points; score = "
+         f"{len(rows)} Inc-KSFA settings × {num_points} decision points; score = "
          "(start % + end %)/200 + F1@±3, mean over the series. Best decision point per Inc-KSFA setting:"),
         "",
         "| σ | admit | J | lag | τ | hyst. | noise gate | onset gate | min dur. | min gap | smooth | join "
@@ -225,9 +299,24 @@ def run(args) -> list[Path]:
         lines.append("| " + " | ".join(f"{r[c]:g}" for c in [*KSFA_GRID, *DECISION_GRID])
                      + f" | {r['acc_start']:.2f} | {r['acc_end']:.2f} | {r['f1']:.3f} | "
                      f"{r['objective']:.4f} |")
-    lines += ["", "Chosen: " + ", ".join(f"{k} {v:g}" for k, v in chosen["ksfa"].items())
-              + "; " + ", ".join(f"{k} {v:g}" for k, v in chosen["decision"].items())
-              + " (the package defaults; `tests/test_segmentation_calibration.py` checks they match)."]
+    def describe(setting):
+        return (", ".join(f"{k} {v:g}" for k, v in setting["ksfa"].items()) + "; "
+                + ", ".join(f"{k} {v:g}" for k, v in setting["decision"].items()))
+
+    d_score = float(objective(defaults_cal))
+    if kept and same_setting(best, defaults):
+        why = (f" (the package defaults, score {d_score:.4f}, are this grid's best; "
+               "`tests/test_segmentation_calibration.py` checks they stay the choice).")
+    elif kept:
+        why = (f" — the package defaults, kept: they score {d_score:.4f} on the calibration series, the "
+               f"grid's best ({describe(best)}) {float(best_row['objective']):.4f}, within the re-run margin "
+               f"{REOPEN_MARGIN:g} (`REOPEN_MARGIN`: scores move by about that between simulator releases); "
+               "`tests/test_segmentation_calibration.py` checks the rule on this file.")
+    else:
+        why = (f" — the grid's best, {float(best_row['objective']) - d_score:.4f} above the package defaults' "
+               f"{d_score:.4f} (more than the re-run margin {REOPEN_MARGIN:g}): the package defaults must "
+               "become this; `tests/test_segmentation_calibration.py` fails until they do.")
+    lines += ["", "Chosen: " + describe(chosen) + why]
     if held:
         lines += ["", "## The choice against the previous release; held out (never used to choose): all but "
                   "the first set", "",

@@ -53,8 +53,11 @@ NOTES = """
   2.5 rad/s episodes of both groups with three draws of the sensor noise (seeds 0, 3, 4) only,
   maximising (start % + end %)/200 + F1@±3. Chosen: σ 0.025, admit 0.9, J 16, lag 2; τ 0.1,
   hysteresis 0.3, noise gate 1.5, onset gate 1, min duration 6, min gap 1, no ζ smoothing, join gap 16
-  with the joined boundary at the least ζ — on the six calibration series start 90.0 %, end 97.2 %,
-  F1 0.900 (the previous release, lag 1: 90.1 %, 95.3 %, 0.876). A narrow kernel and a high admission
+  with the joined boundary at the least ζ — on the six calibration series start 89.1 %, end 97.5 %,
+  F1 0.891 (the lag-1 release: 88.7 %, 94.9 %, 0.871). They were chosen on the machine and simulator
+  before this one (README, "Across machines"); the re-run here ranks a lag-3 point first by 0.0034, less
+  than scores move between the two (≈ 0.01), so the defaults are kept (`REOPEN_MARGIN`), and held out
+  that lag-3 point scores below them on all four sets (results/segmentation_calibration.md). A narrow kernel and a high admission
   threshold make many poses novel (209–255 atoms per episode; the 256-atom dictionary does not
   overflow here, its LRU replacement is exercised by the long-stream test), and 16 slow features keep
   weak motions in δ (the sagittal arm actions seen from the front). With σ = 0.1 the robot (≈ 8×19 px
@@ -63,14 +66,16 @@ NOTES = """
   δ of eq. 16 use z_t − z_{t−2}): for a steady motion the change over two frames is twice the change
   over one, so δ of a motion grows ≈ 4× while that of the sensor noise does not (independent draws), and
   slow actions dip below the low level less often. In the fixed 1.0 rad/s episode start / end / F1 are
-  90.4 / 93.8 / 0.815 against 86.5 / 91.0 / 0.737 with lag 1; LAR90 and SQU no longer split, RAR90
-  splits in two instead of three. The cost is at brief reversals: in the noisy fluid 4.0 rad/s episode
+  89.7 / 95.0 / 0.822 against 84.9 / 94.6 / 0.788 with the lag-1 release's setting (on the machine and
+  simulator before this one: 90.4 / 93.8 / 0.815 against 86.5 / 91.0 / 0.737, when LAR90 and SQU
+  stopped splitting). The cost is at brief reversals: in the noisy fluid 4.0 rad/s episode
   the arm stops overhead for about a frame between LAR180 and LAL180, and between BAR180 and BAL180; ζ
-  there falls to 0.03–0.04 (0.3–35 in the frames around), not below the low level (0.3 · 0.1), so each
-  pair is one segment (fluid 4.0: 82.8 / 85.3 / 0.806 against 91.0 / 96.9 / 0.829; on clean frames 92.9
-  / 95.8 / 0.857). A lag k keeps δ high k − 1 frames past the last moving frame, but the velocity ramp
+  there falls to 0.0300 and 0.042 (0.04–35 in the frames around), not below the low level (0.3 · 0.1), so each
+  pair is one segment (fluid 4.0: 82.9 / 85.4 / 0.806 against 86.2 / 93.7 / 0.812 with lag 1; on clean
+  frames 92.9 / 95.8 / 0.857). A lag k keeps δ high k − 1 frames past the last moving frame, but the velocity ramp
   down takes the motion below the low level first: end errors have median 0 with lag 1 and with lag 2
-  (calibration series), so no end correction is applied. Lag 3 ranked second (0.0016 below). The
+  (calibration series), so no end correction is applied. Lag 3 ranked second there (0.0016 below;
+  first by 0.0034 in the re-run above). The
   confirmation delay is longer (min duration 6): latency rises by about 1–2 frames (Table 3, per
   episode).
 - The joined boundary (`boundaries`, `join_at_min`): two fluid actions meet where the demonstrator
@@ -89,24 +94,26 @@ NOTES = """
   ignores frames whose ζ is undefined (exactly 0: one atom, no slow feature) and starts as a plain mean
   of the first informative still frames (before, those zero frames pulled ν to ~10⁻¹¹ and a start
   after the first action was traced back into the pause).
-- Held out (never used to choose), start / end / F1, this setting against the previous release (lag 1, τ
-  0.3, join gap 12), as results/segmentation_calibration.md lists them: 1.0 and 4.0 rad/s (seed 0) 88.0
-  / 92.2 / 0.795 against 89.1 / 92.6 / 0.771; all six with noise seed 1 90.1 / 95.6 / 0.857 against 89.1
-  / 94.0 / 0.810; six shuffled episodes at 1.5, 2.0, 3.0 rad/s (seed 1) 88.7 / 91.2 / 0.846 against 90.1
-  / 90.0 / 0.799; four shuffled episodes at 1.75 and 3.25 rad/s, seed 2, with more noise (σ = 0.015)
-  88.7 / 91.2 / 0.821 against 89.6 / 87.5 / 0.787; and clean frames (no noise, the six seed-0 episodes)
-  91.5 / 95.7 / 0.865 against 91.1 / 93.5 / 0.834. F1 rises on every set (+0.024 … +0.047) and the ends
-  on all but one, while the starts fall by 0.8–1.4 points on three sets: the merged reversals above cost
-  a start and an end each. On the six Table 3 episodes: 88.6 / 93.8 / 0.834 against 89.4 / 93.7 / 0.804.
+- Held out (never used to choose), start / end / F1, this setting against the lag-1 release (τ 0.3,
+  join gap 12), as results/segmentation_calibration.md lists them: 1.0 and 4.0 rad/s (seed 0) 87.9 /
+  92.7 / 0.795 against 86.2 / 91.5 / 0.771; all six with noise seed 1 88.9 / 95.1 / 0.851 against 89.6
+  / 93.5 / 0.806; six shuffled episodes at 1.5, 2.0, 3.0 rad/s (seed 1) 89.2 / 90.9 / 0.842 against
+  89.7 / 90.8 / 0.809; four shuffled episodes at 1.75 and 3.25 rad/s, seed 2, with more noise (σ =
+  0.015) 90.5 / 91.3 / 0.812 against 90.7 / 89.2 / 0.801; and clean frames (no noise, the six seed-0
+  episodes) 89.5 / 95.2 / 0.853 against 90.8 / 93.6 / 0.837. F1 and ends rise on every set (F1 +0.011
+  … +0.045), while the starts fall by 0.2–1.2 points on four of the five: the merged reversals above
+  cost a start and an end each. On the six Table 3 episodes: 88.3 / 94.0 / 0.827 against 86.1 / 92.4 /
+  0.798. (On the machine and simulator before this one the same comparison gave F1 +0.024 … +0.047 and
+  Table 3 88.6 / 93.8 / 0.834 against 89.4 / 93.7 / 0.804.)
 
 ## Where and why it falls short of the paper's 99 %
 
 - **Detectability of the first frames of motion (every action).** The ground truth is the first
   frame of *commanded* motion; the velocity rises on a 0.25 s raised-cosine ramp and the joints trail
   the command, so the image barely changes at first. The section above measures it on clean frames:
-  at the ground-truth frame the command has moved at most 4·10⁻⁴ rad, and only 13–17 % of the starts
+  at the ground-truth frame the command has moved at most 4·10⁻⁴ rad, and only 10–20 % of the starts
   change the image more than the servo sway of the pause before them; a noise-free frame-difference
-  oracle that does not fire in the pauses scores 92–98 % on starts (95 % at 2.5 rad/s), below the
+  oracle that does not fire in the pauses scores 92–98 % on starts (94 % at 2.5 rad/s), below the
   paper's 99 % before any noise is added. With noise the frame difference stays below 3× the noise's
   until a median 4–5 frames (2.5 and 4.0 rad/s) and 6–11 frames (1.0 rad/s) after the start; 99 % on
   a 26-frame action needs |error| ≤ 0.26 frames. In the fixed group starts are 1–2 frames late for
@@ -117,7 +124,7 @@ NOTES = """
   camera: in the lift-to-lower phases the noise-free frame-difference RMS is 2–9·10⁻³ against
   15–23·10⁻³ in the weight shift and the settle, beside the noise's 3.5·10⁻³ (40×30, 2.5 rad/s).
   Only the shift and the settle are found; the matched piece is the settle (the longer), hence start
-  errors of ≈ 100 frames and 17–26 % on starts, about 5 points of the mean start accuracy. In ζ the
+  errors of ≈ 100 frames and 19–26 % on starts, about 5 points of the mean start accuracy. In ζ the
   middle phases are hardly louder than the pauses (at 2.5 rad/s their δ is 0.2–8× the still frames',
   ≈ 2.5× on average; at 1.0 rad/s their ζ stays below the pauses'), so no hysteresis or sustain rule
   on ζ bridges them, nor does a temporal difference over 2 or 3 frames; more slow features (J 24, 32)
@@ -126,17 +133,17 @@ NOTES = """
 - **1.0 rad/s (both groups): fragmented.** Per-frame changes scale with speed²: at 1 rad/s the median
   action has only 29 % of its frames visibly above the noise (40×30, noise-free oracle), so ζ drops out
   inside actions. The lag-2 difference (above) halves the splits, but in the fixed 1.0 rad/s episode
-  RAR180, LAR180, RAR90 and BOD still split in two and SQD in three; the matched piece's inner boundary
-  is 12–25 frames off (the 180° raises end 20–25 frames early: the arm passes overhead toward the
-  camera's line of sight, where little of it moves in the image). A lag-3 difference, tried alone with
-  an earlier release's rule, merged adjacent fluid actions (fluid 4.0: start/end 73/79 % → 42/48 %);
-  calibrated with its own rule it ranks just below lag 2.
+  RAR180, LAR180, RAR90, BOD and SQD still split in two (SQD in three in the fluid group); the matched
+  piece's inner boundary is 13–25 frames off (the 180° raises end 20–25 frames early: the arm passes
+  overhead toward the camera's line of sight, where little of it moves in the image). A lag-3
+  difference, tried alone with an earlier release's rule, merged adjacent fluid actions (fluid 4.0:
+  start/end 73/79 % → 42/48 %); calibrated with its own rule it ranks just below lag 2.
 - **Fluid 4.0 rad/s: brief reversals merged.** LAR180 + LAL180 and BAR180 + BAL180 are one segment
   each (above): the later action of each pair is missed (0 % on both boundaries), 2 of 30 actions in
   that episode.
 - **Fluid group: precision.** A dip of ζ longer than the join gap leaves the end and the next start
-  as two change points, one of them unmatched (fluid precision 0.60–0.86, recall 0.81–0.97).
-- **Bow and squat ends (BOD 77 %, SQD 86 %, SQU 90 %): early.** At 1.0 rad/s the bow and the squat
+  as two change points, one of them unmatched (fluid precision 0.60–0.83, recall 0.77–0.94).
+- **Bow and squat ends (BOD 77 %, SQD 88 %, BOU 88 %): early.** At 1.0 rad/s the bow and the squat
   split into adjacent pieces and the first is matched (19–25 frames early); at 2.5 rad/s the bow's last
   ≈ 9 frames stay below the low level (the trunk's end of travel is mostly toward the camera).
 - **Clean frames.** Without noise ζ is exactly 0 in true stillness, so ν is set by the few still frames
