@@ -215,7 +215,7 @@ def read_rows(path) -> list[dict]:
 
 
 def same_setting(a: dict, b: dict) -> bool:
-    """Whether two settings (``ksfa`` / ``decision`` dicts) are the same grid point (float32 round-off aside)."""
+    """Whether two settings (``ksfa`` / ``decision`` dicts) are one grid point (float32 round-off aside)."""
     return all(np.isclose(float(a[part][k]), float(b[part][k]), rtol=1e-6)
                for part in ("ksfa", "decision") for k in a[part])
 
@@ -254,8 +254,9 @@ def report(rows, out: Path, *, quick: bool, num_points: int) -> list[Path]:
     cal = calibration_specs(quick)
     defaults = package_defaults()
     defaults_cal = score_one(cal, defaults["ksfa"], defaults["decision"])
-    chosen, best, kept = choose(rows, defaults, float(objective(defaults_cal)))
-    best_row = max(rows, key=lambda r: r["objective"])
+    d_score = float(objective(defaults_cal))
+    chosen, best, kept = choose(rows, defaults, d_score)
+    best_score = float(max(r["objective"] for r in rows))
 
     compared = [("chosen", chosen)]
     if not same_setting(best, chosen):
@@ -303,17 +304,16 @@ def report(rows, out: Path, *, quick: bool, num_points: int) -> list[Path]:
         return (", ".join(f"{k} {v:g}" for k, v in setting["ksfa"].items()) + "; "
                 + ", ".join(f"{k} {v:g}" for k, v in setting["decision"].items()))
 
-    d_score = float(objective(defaults_cal))
     if kept and same_setting(best, defaults):
         why = (f" (the package defaults, score {d_score:.4f}, are this grid's best; "
                "`tests/test_segmentation_calibration.py` checks they stay the choice).")
     elif kept:
         why = (f" — the package defaults, kept: they score {d_score:.4f} on the calibration series, the "
-               f"grid's best ({describe(best)}) {float(best_row['objective']):.4f}, within the re-run margin "
+               f"grid's best ({describe(best)}) {best_score:.4f}, within the re-run margin "
                f"{REOPEN_MARGIN:g} (`REOPEN_MARGIN`: scores move by about that between simulator releases); "
                "`tests/test_segmentation_calibration.py` checks the rule on this file.")
     else:
-        why = (f" — the grid's best, {float(best_row['objective']) - d_score:.4f} above the package defaults' "
+        why = (f" — the grid's best, {best_score - d_score:.4f} above the package defaults' "
                f"{d_score:.4f} (more than the re-run margin {REOPEN_MARGIN:g}): the package defaults must "
                "become this; `tests/test_segmentation_calibration.py` fails until they do.")
     lines += ["", "Chosen: " + describe(chosen) + why]

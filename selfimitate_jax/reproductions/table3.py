@@ -57,11 +57,11 @@ NOTES = """
   F1 0.891 (the lag-1 release: 88.7 %, 94.9 %, 0.871). They were chosen on the machine and simulator
   before this one (README, "Across machines"); the re-run here ranks a lag-3 point first by 0.0034, less
   than scores move between the two (≈ 0.01), so the defaults are kept (`REOPEN_MARGIN`), and held out
-  that lag-3 point scores below them on all four sets (results/segmentation_calibration.md). A narrow kernel and a high admission
-  threshold make many poses novel (209–255 atoms per episode; the 256-atom dictionary does not
-  overflow here, its LRU replacement is exercised by the long-stream test), and 16 slow features keep
-  weak motions in δ (the sagittal arm actions seen from the front). With σ = 0.1 the robot (≈ 8×19 px
-  of 40×30) moves too few pixels for any frame to be novel (4 atoms).
+  that lag-3 point scores below them on all four sets (results/segmentation_calibration.md). A narrow
+  kernel and a high admission threshold make many poses novel (209–255 atoms per episode; the 256-atom
+  dictionary does not overflow here, its LRU replacement is exercised by the long-stream test), and 16
+  slow features keep weak motions in δ (the sagittal arm actions seen from the front). With σ = 0.1 the
+  robot (≈ 8×19 px of 40×30) moves too few pixels for any frame to be novel (4 atoms).
 - The temporal difference over two frames (`KSFAConfig.lag = 2`: the derivative covariance of eq. 15 and
   δ of eq. 16 use z_t − z_{t−2}): for a steady motion the change over two frames is twice the change
   over one, so δ of a motion grows ≈ 4× while that of the sensor noise does not (independent draws), and
@@ -70,14 +70,13 @@ NOTES = """
   simulator before this one: 90.4 / 93.8 / 0.815 against 86.5 / 91.0 / 0.737, when LAR90 and SQU
   stopped splitting). The cost is at brief reversals: in the noisy fluid 4.0 rad/s episode
   the arm stops overhead for about a frame between LAR180 and LAL180, and between BAR180 and BAL180; ζ
-  there falls to 0.0300 and 0.042 (0.04–35 in the frames around), not below the low level (0.3 · 0.1), so each
-  pair is one segment (fluid 4.0: 82.9 / 85.4 / 0.806 against 86.2 / 93.7 / 0.812 with lag 1; on clean
-  frames 92.9 / 95.8 / 0.857). A lag k keeps δ high k − 1 frames past the last moving frame, but the velocity ramp
-  down takes the motion below the low level first: end errors have median 0 with lag 1 and with lag 2
-  (calibration series), so no end correction is applied. Lag 3 ranked second there (0.0016 below;
-  first by 0.0034 in the re-run above). The
-  confirmation delay is longer (min duration 6): latency rises by about 1–2 frames (Table 3, per
-  episode).
+  there falls to 0.0300 and 0.042 (0.04–35 in the frames around), not below the low level (0.3 · 0.1),
+  so each pair is one segment (fluid 4.0: 82.9 / 85.4 / 0.806 against 86.2 / 93.7 / 0.812 with lag 1;
+  on clean frames 92.9 / 95.8 / 0.857). A lag k keeps δ high k − 1 frames past the last moving frame,
+  but the velocity ramp down takes the motion below the low level first: end errors have median 0 with
+  lag 1 and with lag 2 (calibration series), so no end correction is applied. Lag 3 ranked second there
+  (0.0016 below; first by 0.0034 in the re-run above). The confirmation delay is longer (min duration
+  6): latency rises by about 1–2 frames (Table 3, per episode).
 - The joined boundary (`boundaries`, `join_at_min`): two fluid actions meet where the demonstrator
   moves slowest, but the next action's rising crossing lags that instant by its velocity ramp, so an
   earlier release, which put the shared boundary at the traced-back start, was 1–3 frames late on
