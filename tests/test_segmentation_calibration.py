@@ -5,7 +5,6 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 RESULTS = Path(__file__).resolve().parents[1] / "results" / "segmentation_calibration.csv"
@@ -18,7 +17,7 @@ def test_package_defaults_are_the_calibrated_choice():
     from selfimitate_jax.reproductions import segmentation_calibration as cal
 
     rows = cal.read_rows(RESULTS)
-    assert len(rows) == int(np.prod([len(v) for v in cal.KSFA_GRID.values()]))
+    assert len(rows) == len(cal.ksfa_settings())
     defaults = cal.package_defaults()
     mine = [r for r in rows if all(r[k] == pytest.approx(v, rel=1e-6) for k, v in defaults["ksfa"].items())]
     assert len(mine) == 1
