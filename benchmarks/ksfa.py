@@ -1,14 +1,16 @@
 """Inc-KSFA speed: per-frame update latency of one stream and frames/s of a vmapped batch, each beside
 the NumPy reference (selfimitate_jax.reference.ksfa) measured in the same run. Medians.
 
-    /work/venv/bin/python benchmarks/ksfa.py [--frames 300] [--batch 8]
+    python benchmarks/ksfa.py [--frames 300] [--batch 8] [--rank R --num-slow J]
 
-Goal: ≤ 1 ms per frame at 40×30, dictionary 256, rank 32 on this CPU.
+Goal: ≤ 1 ms per frame at 40×30, dictionary 256, rank 32 on this CPU (``--rank 32 --num-slow 16``);
+without them the package defaults (rank 48, J 32) are timed.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import time
 
@@ -33,6 +35,8 @@ def main():
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--batch", type=int, default=8)
     ap.add_argument("--ref-frames", type=int, default=60)
+    ap.add_argument("--rank", type=int, default=None, help="whitening rank r (default: the package's)")
+    ap.add_argument("--num-slow", type=int, default=None, help="slow features J (default: the package's)")
     args = ap.parse_args()
 
     import jax
@@ -43,7 +47,8 @@ def main():
     from selfimitate_jax.runtime import enable_compilation_cache
 
     enable_compilation_cache()
-    cfg = ksfa.default_config()  # 40×30 frames, dictionary 256, rank 32, J 16
+    cfg = ksfa.default_config()  # 40×30 frames, dictionary 256, rank 48, J 32
+    cfg = dataclasses.replace(cfg, rank=args.rank or cfg.rank, num_slow=args.num_slow or cfg.num_slow)
     params = ksfa.default_params()
     xs = stream(args.frames)
     print(f"config: frames {cfg.frame_size}, dictionary {cfg.capacity}, rank {cfg.rank}, "

@@ -98,7 +98,7 @@ def to_python(params: BoundaryParams) -> dict:
 
 
 def make_params(tau=0.1, hysteresis=0.3, noise_gate=1.5, noise_rate=0.05, noise_init=1.0,
-                onset_gate=1.0, min_duration=6, min_gap=1, smooth=1, join_gap=16, join_at_min=True,
+                onset_gate=1.0, min_duration=6, min_gap=1, smooth=1, join_gap=12, join_at_min=True,
                 dtype=jnp.float32) -> BoundaryParams:
     """Build :class:`BoundaryParams`, checking ranges (InputError names the bad value)."""
     if np.any(np.asarray(tau) < 0) or not np.all(np.isfinite(np.asarray(tau, np.float64))):

@@ -172,11 +172,11 @@ class KSFAInfo(NamedTuple):
 
 def default_config() -> KSFAConfig:
     """The configuration chosen once for all episodes: 40×30 frames (results/table3.md says why), the
-    number of slow features J = 16 and the temporal difference over two frames (lag 2), chosen with the
-    kernel width, the admission threshold and the boundary rule by ``selfimitate reproduce
-    segmentation_calibration`` (results/segmentation_calibration.md). The dataclass's own default, lag 1,
-    is the seed's forward difference."""
-    return KSFAConfig(lag=2)
+    whitening rank r = 48, J = 32 slow features and the temporal difference over two frames (lag 2),
+    chosen with the kernel width, the admission threshold and the boundary rule by ``selfimitate
+    reproduce segmentation_calibration`` (results/segmentation_calibration.md). The dataclass's own
+    defaults (rank 32, J 16, lag 1: the seed's forward difference) are the earlier releases'."""
+    return KSFAConfig(rank=48, num_slow=32, lag=2)
 
 
 def default_params(dtype=jnp.float32) -> KSFAParams:

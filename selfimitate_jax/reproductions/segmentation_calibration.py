@@ -15,8 +15,8 @@ Held out (never used to choose): the 1.0 and 4.0 rad/s episodes (seed 0), all si
 seed (1), six shuffled episodes at speeds no issue names (1.5, 2.0, 3.0 rad/s, seed 1), and four
 shuffled ones at 1.75 and 3.25 rad/s with more sensor noise (σ 0.015, seed 2). Each set, and the
 calibration episodes, is scored with the chosen setting and with the previous release's values (σ 0.025,
-admit 0.9, J 16, rank 32, lag 1; τ 0.3, hysteresis 0.3, noise gate 1.5, onset gate 1, min duration 4,
-min gap 2, no smoothing, join gap 12, joined boundary at the frame of least ζ).
+admit 0.9, J 16, rank 32, lag 2; τ 0.1, hysteresis 0.3, noise gate 1.5, onset gate 1, min duration 6,
+min gap 1, no smoothing, join gap 16, joined boundary at the frame of least ζ).
 
 Writes results/segmentation_calibration.csv (every Inc-KSFA setting with its best decision point) and
 results/segmentation_calibration.md. About 55 minutes on 2 CPU cores (the episodes are cached).
@@ -66,25 +66,28 @@ def ksfa_settings(grid=None) -> list[dict]:
 # Inc-KSFA setting's best point used them but one (ranked 9th of 12).
 # The lag-2 choice sits on the grid's lowest τ (0.1): with τ 0.05 / 0.075, min duration 8 and join gap 20
 # added for that setting alone, the best point stayed τ 0.1 (0.075 scored 1.8321, join gap 20 1.8339).
-# A relative low level was tried and dropped (mujoco 4.1.0 episodes, the chosen Inc-KSFA setting, τ 0.1,
+# A relative low level was tried and dropped (mujoco 4.1.0 episodes, Inc-KSFA J 16 rank 32 lag 2, τ 0.1,
 # noise gate 1.5, onset 1, min duration 6, smooth 1, × hysteresis 0.3/0.5 × min gap 1/2 × join gap 8/16):
 # inside an action ζ also counted as low below dip × the action's peak ζ, meant for the brief overhead
-# reversals merged at 4.0 rad/s. Every dip > 0 scored lower than dip 0 at every point (chosen point 1.8238;
+# reversals merged at 4.0 rad/s. Every dip > 0 scored lower than dip 0 at every point (dip 0: 1.8238;
 # dip 0.001 of the action's max ζ 1.7853, 0.01 1.7164; of its geometric running mean: 0.005 1.8210, 0.05
 # 1.7671): the splits it adds at 2.5 rad/s cost more F1 than any boundary it finds.
 DECISION_GRID = dict(tau=(0.1, 0.2, 0.3), hysteresis=(0.3, 0.5, 0.7), noise_gate=(1.5, 2.0, 4.0),
                      onset_gate=(1.0, 1.5), min_duration=(4, 6), min_gap=(1, 2, 4),
                      smooth=(1, 2), join_gap=(4, 8, 12, 16), join_at_min=(True,))
-PREVIOUS = dict(ksfa=dict(sigma=0.025, admit=0.9, num_slow=16, rank=32, lag=1),
-                decision=dict(tau=0.3, hysteresis=0.3, noise_gate=1.5, onset_gate=1.0, min_duration=4,
-                              min_gap=2, smooth=1, join_gap=12, join_at_min=True))
+PREVIOUS = dict(ksfa=dict(sigma=0.025, admit=0.9, num_slow=16, rank=32, lag=2),
+                decision=dict(tau=0.1, hysteresis=0.3, noise_gate=1.5, onset_gate=1.0, min_duration=6,
+                              min_gap=1, smooth=1, join_gap=16, join_at_min=True))
 CHUNK = 1024  # decision points per vmapped call
 # The defaults are chosen once: a re-run reopens the choice only if a setting beats the package defaults
 # on the calibration series by more than this. The same defaults scored 1.8362 there with mujoco 4.0.1 on
 # one machine and 1.8238 with 4.1.0 on another (README, "Across machines"), and the best lag-3 point
 # 1.8346 and 1.8272: re-runs move scores by about 0.01, and the ranking of the top two flipped with them.
 # On that 4.1.0 re-run the grid's best (lag 3, τ 0.2, smoothing 2, join gap 12; +0.0034) scored below the
-# defaults on all four held-out sets (−0.003 to −0.050).
+# defaults on all four held-out sets (−0.003 to −0.050), and they were kept. The grid with the rank axis
+# then reopened the choice: J 32, rank 48 (join gap 12) scored 1.8453, +0.0215 over those defaults (J 16,
+# rank 32), and became the defaults; held out it scored +0.019, −0.002, −0.032, +0.029 against them
+# (results/segmentation_calibration.md).
 REOPEN_MARGIN = 0.01
 
 

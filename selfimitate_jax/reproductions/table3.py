@@ -46,33 +46,42 @@ NOTES = """
   (the fraction of each action's frames where the motion is > 3× the noise): 40×30 and 20×15 are best
   (median 0.58 at 2.5 rad/s), 80×60 worse (0.46), 160×120 far worse (0.21, several arm actions never
   visible); Inc-KSFA at 80×60 scored no better than at 40×30.
-- Inc-KSFA's RBF width σ, admission threshold, number of slow features J and the lag k of the temporal
-  difference, and the decision rule (τ, hysteresis, noise gate, onset gate, min duration, min gap, ζ
-  smoothing, join gap), were chosen together by `selfimitate reproduce segmentation_calibration`
-  (results/segmentation_calibration.md): 36 Inc-KSFA settings × 2,592 decision points, on the
-  2.5 rad/s episodes of both groups with three draws of the sensor noise (seeds 0, 3, 4) only,
-  maximising (start % + end %)/200 + F1@±3. Chosen: σ 0.025, admit 0.9, J 16, lag 2; τ 0.1,
-  hysteresis 0.3, noise gate 1.5, onset gate 1, min duration 6, min gap 1, no ζ smoothing, join gap 16
-  with the joined boundary at the least ζ — on the six calibration series start 89.1 %, end 97.5 %,
-  F1 0.891 (the lag-1 release: 88.7 %, 94.9 %, 0.871). They were chosen on the machine and simulator
-  before this one (README, "Across machines"); the re-run here ranks a lag-3 point first by 0.0034, less
-  than scores move between the two (≈ 0.01), so the defaults are kept (`REOPEN_MARGIN`), and held out
-  that lag-3 point scores below them on all four sets (results/segmentation_calibration.md). A narrow
-  kernel and a high admission threshold make many poses novel (209–255 atoms per episode; the 256-atom
-  dictionary does not overflow here, its LRU replacement is exercised by the long-stream test), and 16
-  slow features keep weak motions in δ (the sagittal arm actions seen from the front). With σ = 0.1 the
-  robot (≈ 8×19 px of 40×30) moves too few pixels for any frame to be novel (4 atoms).
+- Inc-KSFA's RBF width σ, admission threshold, number of slow features J, the whitening's rank r and
+  the lag k of the temporal difference, and the decision rule (τ, hysteresis, noise gate, onset gate,
+  min duration, min gap, ζ smoothing, join gap), were chosen together by `selfimitate reproduce
+  segmentation_calibration` (results/segmentation_calibration.md): 32 Inc-KSFA settings × 2,592
+  decision points, on the 2.5 rad/s episodes of both groups with three draws of the sensor noise
+  (seeds 0, 3, 4) only, maximising (start % + end %)/200 + F1@±3. Chosen: σ 0.025, admit 0.9, J 32,
+  rank 48, lag 2; τ 0.1, hysteresis 0.3, noise gate 1.5, onset gate 1, min duration 6, min gap 1, no ζ
+  smoothing, join gap 12 with the joined boundary at the least ζ — on the six calibration series start
+  94.9 %, end 92.4 %, F1 0.909 (score 1.8453), against 89.1 %, 97.5 %, 0.891 (1.8238) for the release
+  before (J 16, rank 32, join gap 16), more than the re-run margin (`REOPEN_MARGIN` 0.01) the rule
+  asks before the defaults move. Rank and J had been fixed at 32 and 8–16 until then; the kicks made
+  them an axis (below). A narrow kernel and a high admission threshold make many poses novel (209–255
+  atoms per episode; the 256-atom dictionary does not overflow here, its LRU replacement is exercised
+  by the long-stream test), and more slow features keep weak motions in δ (the sagittal arm actions
+  seen from the front, the reversal overhead). With σ = 0.1 the robot (≈ 8×19 px of 40×30) moves too
+  few pixels for any frame to be novel (4 atoms).
+- What rank 48 / J 32 changed on the six Table 3 episodes (start / end / F1 88.3 / 94.0 / 0.827 with
+  J 16, rank 32 → 90.8 / 92.8 / 0.838): the kicks are matched by their first piece, now the longer
+  (starts 19–26 % → 49–50 %, ends 87–98 % → 65 %); in the fluid 4.0 rad/s episode the reversal
+  between LAR180 and LAL180 now falls below the low level and the pair splits (LAR180 start 76 → 90 %,
+  LAL180 82 → 95 %); RAR90 no longer splits at 1.0 rad/s (86 → 96 %). Costs: ends fall on several arm
+  actions by 1–10 points (LLAF90 97 → 86 %, LAL180 97 → 91 %) and the 1.0 rad/s episodes fragment more
+  (41 and 40 segments for 30 actions, against 37 and 37; SQU splits in three, start 97 → 81 %). Held
+  out against the release before (results/segmentation_calibration.md), starts rise on all four sets
+  and score on two: see the held-out bullet below.
 - The temporal difference over two frames (`KSFAConfig.lag = 2`: the derivative covariance of eq. 15 and
   δ of eq. 16 use z_t − z_{t−2}): for a steady motion the change over two frames is twice the change
   over one, so δ of a motion grows ≈ 4× while that of the sensor noise does not (independent draws), and
-  slow actions dip below the low level less often. In the fixed 1.0 rad/s episode start / end / F1 are
-  89.7 / 95.0 / 0.822 against 84.9 / 94.6 / 0.788 with the lag-1 release's setting (on the machine and
+  slow actions dip below the low level less often. With J 16, rank 32, in the fixed 1.0 rad/s episode
+  start / end / F1 were 89.7 / 95.0 / 0.822 against 84.9 / 94.6 / 0.788 with the lag-1 release's setting (on the machine and
   simulator before this one: 90.4 / 93.8 / 0.815 against 86.5 / 91.0 / 0.737, when LAR90 and SQU
-  stopped splitting). The cost is at brief reversals: in the noisy fluid 4.0 rad/s episode
+  stopped splitting). The cost is at brief reversals: in the noisy fluid 4.0 rad/s episode (J 16, rank 32)
   the arm stops overhead for about a frame between LAR180 and LAL180, and between BAR180 and BAL180; ζ
   there falls to 0.0300 and 0.042 (0.04–35 in the frames around), not below the low level (0.3 · 0.1),
-  so each pair is one segment (fluid 4.0: 82.9 / 85.4 / 0.806 against 86.2 / 93.7 / 0.812 with lag 1;
-  on clean frames 92.9 / 95.8 / 0.857). A lag k keeps δ high k − 1 frames past the last moving frame,
+  so each pair was one segment (fluid 4.0: 82.9 / 85.4 / 0.806 against 86.2 / 93.7 / 0.812 with lag 1;
+  on clean frames 92.9 / 95.8 / 0.857); with J 32, rank 48 the first pair splits again (above). A lag k keeps δ high k − 1 frames past the last moving frame,
   but the velocity ramp down takes the motion below the low level first: end errors have median 0 with
   lag 1 and with lag 2 (calibration series), so no end correction is applied. Lag 3 ranked second there
   (0.0016 below; first by 0.0034 in the re-run above). The confirmation delay is longer (min duration
@@ -93,17 +102,17 @@ NOTES = """
   ignores frames whose ζ is undefined (exactly 0: one atom, no slow feature) and starts as a plain mean
   of the first informative still frames (before, those zero frames pulled ν to ~10⁻¹¹ and a start
   after the first action was traced back into the pause).
-- Held out (never used to choose), start / end / F1, this setting against the lag-1 release (τ 0.3,
-  join gap 12), as results/segmentation_calibration.md lists them: 1.0 and 4.0 rad/s (seed 0) 87.9 /
-  92.7 / 0.795 against 86.2 / 91.5 / 0.771; all six with noise seed 1 88.9 / 95.1 / 0.851 against 89.6
-  / 93.5 / 0.806; six shuffled episodes at 1.5, 2.0, 3.0 rad/s (seed 1) 89.2 / 90.9 / 0.842 against
-  89.7 / 90.8 / 0.809; four shuffled episodes at 1.75 and 3.25 rad/s, seed 2, with more noise (σ =
-  0.015) 90.5 / 91.3 / 0.812 against 90.7 / 89.2 / 0.801; and clean frames (no noise, the six seed-0
-  episodes) 89.5 / 95.2 / 0.853 against 90.8 / 93.6 / 0.837. F1 and ends rise on every set (F1 +0.011
-  … +0.045), while the starts fall by 0.2–1.2 points on four of the five: the merged reversals above
-  cost a start and an end each. On the six Table 3 episodes: 88.3 / 94.0 / 0.827 against 86.1 / 92.4 /
-  0.798. (On the machine and simulator before this one the same comparison gave F1 +0.024 … +0.047 and
-  Table 3 88.6 / 93.8 / 0.834 against 89.4 / 93.7 / 0.804.)
+- Held out (never used to choose), start / end / F1, this setting against the release before (J 16,
+  rank 32, join gap 16), as results/segmentation_calibration.md lists them: 1.0 and 4.0 rad/s (seed 0)
+  88.5 / 93.3 / 0.808 against 87.9 / 92.7 / 0.795; all six with noise seed 1 91.5 / 93.6 / 0.843
+  against 88.9 / 95.1 / 0.851; six shuffled episodes at 1.5, 2.0, 3.0 rad/s (seed 1) 90.9 / 87.6 /
+  0.818 against 89.2 / 90.9 / 0.842; four shuffled episodes at 1.75 and 3.25 rad/s, seed 2, with more
+  noise (σ = 0.015) 91.1 / 92.2 / 0.833 against 90.5 / 91.3 / 0.812; and clean frames (no noise, the
+  six seed-0 episodes) 93.0 / 93.1 / 0.834 against 89.5 / 95.2 / 0.853. Starts rise on every set (+0.6
+  … +3.5 points); ends fall on three (−1.5 … −3.3) and F1 on three (−0.008 … −0.024); by the
+  calibration's score the choice is ahead on two held-out sets (+0.019, +0.029), level on one
+  (−0.002) and behind on one (−0.032, the shuffled 1.5/2.0/3.0 rad/s set). On the six Table 3
+  episodes: 90.8 / 92.8 / 0.838 against 88.3 / 94.0 / 0.827.
 
 ## Where and why it falls short of the paper's 99 %
 
@@ -122,27 +131,38 @@ NOTES = """
   between them (weight shift, lift, extend, retract, lower, settle), and its leg moves toward the
   camera: in the lift-to-lower phases the noise-free frame-difference RMS is 2–9·10⁻³ against
   15–23·10⁻³ in the weight shift and the settle, beside the noise's 3.5·10⁻³ (40×30, 2.5 rad/s).
-  Only the shift and the settle are found; the matched piece is the settle (the longer), hence start
-  errors of ≈ 100 frames and 19–26 % on starts, about 5 points of the mean start accuracy. In ζ the
+  Only the shift and the settle are found, with 0–3 short pieces between them at 4.0 rad/s; the
+  matched piece is the longer of the two ends (with J 32, rank 48 mostly the shift, so starts score
+  49–50 % and ends 65 %; with J 16, rank 32 the settle: starts 19–26 %, ends 87–98 %), about 3 points
+  of each mean. In ζ the
   middle phases are hardly louder than the pauses (at 2.5 rad/s their δ is 0.2–8× the still frames',
   ≈ 2.5× on average; at 1.0 rad/s their ζ stays below the pauses'), so no hysteresis or sustain rule
-  on ζ bridges them, nor does a temporal difference over 2 or 3 frames; more slow features (J 24, 32)
-  or forgetting (λ 0.99–0.999) scored lower overall. The stops inside a kick are kinematically the
-  boundaries between two fluid actions.
+  on ζ bridges them, nor does a temporal difference over 2 or 3 frames. Why they are quiet in ζ: after
+  the weight shift every frame is far from all earlier atoms (the whole robot has moved: kernel values
+  ≈ 10⁻²), so the kick's features live on the few atoms admitted during it, whose directions carry
+  little of the stream's variance and fall outside the whitening's rank-r truncation (r 32 or 48: the
+  same at both). Keeping more of them (rank 128, J 64; fixed 2.5 rad/s, seed 0) makes the middle phases as loud as the arm actions
+  (median ζ 1.08 against 0.015 with J 16, rank 32; 94 % of those frames above the low level against
+  43 %), but the kick then splits at its four inner stops into five pieces (that episode 92.7 / 95.9 /
+  0.882 against 87.2 / 96.8 / 0.903 with J 16, rank 32, the decision rule of that release) at ≈ 30×
+  the time per frame; forgetting (λ 0.995), which lets new directions into the rank-32 subspace
+  sooner, does the same (79 % above, five pieces, 91.2 / 95.7 / 0.862). The stops inside a kick are
+  kinematically the boundaries between two fluid actions: a detector that finds those cannot keep a
+  kick whole.
 - **1.0 rad/s (both groups): fragmented.** Per-frame changes scale with speed²: at 1 rad/s the median
   action has only 29 % of its frames visibly above the noise (40×30, noise-free oracle), so ζ drops out
   inside actions. The lag-2 difference (above) halves the splits, but in the fixed 1.0 rad/s episode
-  RAR180, LAR180, RAR90, BOD and SQD still split in two (SQD in three in the fluid group); the matched
+  LAL180, LLAF90 and BOD still split in two, RAR180, SQD and SQU in three (fluid: RAR180, BOD and SQU in
+  three, LLAF90 and SQD in two); the matched
   piece's inner boundary is 13–25 frames off (the 180° raises end 20–25 frames early: the arm passes
   overhead toward the camera's line of sight, where little of it moves in the image). A lag-3
   difference, tried alone with an earlier release's rule, merged adjacent fluid actions (fluid 4.0:
   start/end 73/79 % → 42/48 %); calibrated with its own rule it ranks just below lag 2.
-- **Fluid 4.0 rad/s: brief reversals merged.** LAR180 + LAL180 and BAR180 + BAL180 are one segment
-  each (above): the later action of each pair is missed (0 % on both boundaries), 2 of 30 actions in
-  that episode.
+- **Fluid 4.0 rad/s: a brief reversal merged.** BAR180 + BAL180 are one segment (above): BAL180 is
+  missed (0 % on both boundaries). LAR180 + LAL180, merged with J 16, rank 32, split with J 32, rank 48.
 - **Fluid group: precision.** A dip of ζ longer than the join gap leaves the end and the next start
   as two change points, one of them unmatched (fluid precision 0.60–0.83, recall 0.77–0.94).
-- **Bow and squat ends (BOD 77 %, SQD 88 %, BOU 88 %): early.** At 1.0 rad/s the bow and the squat
+- **Bow and squat (BOD 84 / 84 %, SQD 84 / 92 %, SQU 81 / 95 %).** At 1.0 rad/s the bow and the squat
   split into adjacent pieces and the first is matched (19–25 frames early); at 2.5 rad/s the bow's last
   ≈ 9 frames stay below the low level (the trunk's end of travel is mostly toward the camera).
 - **Clean frames.** Without noise ζ is exactly 0 in true stillness, so ν is set by the few still frames
