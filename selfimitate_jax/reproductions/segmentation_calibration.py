@@ -19,7 +19,8 @@ admit 0.9, J 16, rank 32, lag 2; τ 0.1, hysteresis 0.3, noise gate 1.5, onset g
 min gap 1, no smoothing, join gap 16, joined boundary at the frame of least ζ).
 
 Writes results/segmentation_calibration.csv (every Inc-KSFA setting with its best decision point) and
-results/segmentation_calibration.md. About 55 minutes on 2 CPU cores (the episodes are cached).
+results/segmentation_calibration.md. About 85 minutes on 2 CPU cores (the episodes are cached; measured
+with other jobs sharing the cores).
 """
 
 from __future__ import annotations
@@ -53,12 +54,6 @@ CAL_SEEDS = (0, 3, 4)
 KSFA_GRID = dict(sigma=(0.025, 0.03), admit=(0.9,), num_slow=(16, 32, 48), rank=(32, 48, 64), lag=(2, 3))
 KSFA_INT = ("num_slow", "rank", "lag")
 
-
-def ksfa_settings(grid=None) -> list[dict]:
-    """The Inc-KSFA settings of a grid (a product of its axes, J ≤ rank)."""
-    grid = KSFA_GRID if grid is None else grid
-    settings = [dict(zip(grid, v)) for v in itertools.product(*grid.values())]
-    return [s for s in settings if s["num_slow"] <= s["rank"]]
 # join_at_min is the rule, not an axis: before this grid, with the previous release's other values,
 # join_at_min True scored higher than False at every join gap tried (2-12 frames) on the seed-0
 # calibration episodes.
@@ -89,6 +84,13 @@ CHUNK = 1024  # decision points per vmapped call
 # rank 32), and became the defaults; held out it scored +0.019, −0.002, −0.032, +0.029 against them
 # (results/segmentation_calibration.md).
 REOPEN_MARGIN = 0.01
+
+
+def ksfa_settings(grid=None) -> list[dict]:
+    """The Inc-KSFA settings of a grid (a product of its axes, J ≤ rank)."""
+    grid = KSFA_GRID if grid is None else grid
+    settings = [dict(zip(grid, v)) for v in itertools.product(*grid.values())]
+    return [s for s in settings if s["num_slow"] <= s["rank"]]
 
 
 def calibration_specs(quick: bool = False):

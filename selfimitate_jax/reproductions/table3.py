@@ -75,17 +75,18 @@ NOTES = """
   δ of eq. 16 use z_t − z_{t−2}): for a steady motion the change over two frames is twice the change
   over one, so δ of a motion grows ≈ 4× while that of the sensor noise does not (independent draws), and
   slow actions dip below the low level less often. With J 16, rank 32, in the fixed 1.0 rad/s episode
-  start / end / F1 were 89.7 / 95.0 / 0.822 against 84.9 / 94.6 / 0.788 with the lag-1 release's setting (on the machine and
-  simulator before this one: 90.4 / 93.8 / 0.815 against 86.5 / 91.0 / 0.737, when LAR90 and SQU
-  stopped splitting). The cost is at brief reversals: in the noisy fluid 4.0 rad/s episode (J 16, rank 32)
-  the arm stops overhead for about a frame between LAR180 and LAL180, and between BAR180 and BAL180; ζ
-  there falls to 0.0300 and 0.042 (0.04–35 in the frames around), not below the low level (0.3 · 0.1),
-  so each pair was one segment (fluid 4.0: 82.9 / 85.4 / 0.806 against 86.2 / 93.7 / 0.812 with lag 1;
-  on clean frames 92.9 / 95.8 / 0.857); with J 32, rank 48 the first pair splits again (above). A lag k keeps δ high k − 1 frames past the last moving frame,
-  but the velocity ramp down takes the motion below the low level first: end errors have median 0 with
-  lag 1 and with lag 2 (calibration series), so no end correction is applied. Lag 3 ranked second there
-  (0.0016 below; first by 0.0034 in the re-run above). The confirmation delay is longer (min duration
-  6): latency rises by about 1–2 frames (Table 3, per episode).
+  start / end / F1 were 89.7 / 95.0 / 0.822 against 84.9 / 94.6 / 0.788 with the lag-1 release's setting
+  (on the machine and simulator before this one: 90.4 / 93.8 / 0.815 against 86.5 / 91.0 / 0.737, when
+  LAR90 and SQU stopped splitting). The cost is at brief reversals: in the noisy fluid 4.0 rad/s episode
+  (J 16, rank 32) the arm stops overhead for about a frame between LAR180 and LAL180, and between BAR180
+  and BAL180; ζ there falls to 0.0300 and 0.042 (0.04–35 in the frames around), not below the low level
+  (0.3 · 0.1), so each pair was one segment (fluid 4.0: 82.9 / 85.4 / 0.806 against 86.2 / 93.7 / 0.812
+  with lag 1; on clean frames 92.9 / 95.8 / 0.857); with J 32, rank 48 the first pair splits again
+  (above). A lag k keeps δ high k − 1 frames past the last moving frame, but the velocity ramp down
+  takes the motion below the low level first: end errors have median 0 with lag 1 and with lag 2
+  (calibration series), so no end correction is applied. Lag 3 ranked second there (0.0016 below; first
+  by 0.0034 in the re-run above). The confirmation delay is longer (min duration 6): latency rises by
+  about 1–2 frames (Table 3, per episode).
 - The joined boundary (`boundaries`, `join_at_min`): two fluid actions meet where the demonstrator
   moves slowest, but the next action's rising crossing lags that instant by its velocity ramp, so an
   earlier release, which put the shared boundary at the traced-back start, was 1–3 frames late on
@@ -129,26 +130,25 @@ NOTES = """
   joined boundary sits at the slowest frame and is within a frame.
 - **Kicks (RKE, LKE): split.** A kick is a chain of six segments whose velocity passes through zero
   between them (weight shift, lift, extend, retract, lower, settle), and its leg moves toward the
-  camera: in the lift-to-lower phases the noise-free frame-difference RMS is 2–9·10⁻³ against
-  15–23·10⁻³ in the weight shift and the settle, beside the noise's 3.5·10⁻³ (40×30, 2.5 rad/s).
-  Only the shift and the settle are found, with 0–3 short pieces between them at 4.0 rad/s; the
-  matched piece is the longer of the two ends (with J 32, rank 48 mostly the shift, so starts score
-  49–50 % and ends 65 %; with J 16, rank 32 the settle: starts 19–26 %, ends 87–98 %), about 3 points
-  of each mean. In ζ the
-  middle phases are hardly louder than the pauses (at 2.5 rad/s their δ is 0.2–8× the still frames',
-  ≈ 2.5× on average; at 1.0 rad/s their ζ stays below the pauses'), so no hysteresis or sustain rule
-  on ζ bridges them, nor does a temporal difference over 2 or 3 frames. Why they are quiet in ζ: after
-  the weight shift every frame is far from all earlier atoms (the whole robot has moved: kernel values
-  ≈ 10⁻²), so the kick's features live on the few atoms admitted during it, whose directions carry
-  little of the stream's variance and fall outside the whitening's rank-r truncation (r 32 or 48: the
-  same at both). Keeping more of them (rank 128, J 64; fixed 2.5 rad/s, seed 0) makes the middle phases as loud as the arm actions
-  (median ζ 1.08 against 0.015 with J 16, rank 32; 94 % of those frames above the low level against
-  43 %), but the kick then splits at its four inner stops into five pieces (that episode 92.7 / 95.9 /
-  0.882 against 87.2 / 96.8 / 0.903 with J 16, rank 32, the decision rule of that release) at ≈ 30×
-  the time per frame; forgetting (λ 0.995), which lets new directions into the rank-32 subspace
+  camera: in the lift-to-lower phases the noise-free frame-difference RMS is 2–9·10⁻³ against 15–23·10⁻³
+  in the weight shift and the settle, beside the noise's 3.5·10⁻³ (40×30, 2.5 rad/s). Only the shift and
+  the settle are found, with 0–3 short pieces between them at 4.0 rad/s; the matched piece is the longer
+  of the two ends (with J 32, rank 48 mostly the shift, so starts score 49–50 % and ends 65 %; with J
+  16, rank 32 the settle: starts 19–26 %, ends 87–98 %), about 3 points of each mean. In ζ the middle
+  phases are hardly louder than the pauses (at 2.5 rad/s their δ is 0.2–8× the still frames', ≈ 2.5× on
+  average; at 1.0 rad/s their ζ stays below the pauses'), so no hysteresis or sustain rule on ζ bridges
+  them, nor does a temporal difference over 2 or 3 frames. Why they are quiet in ζ: after the weight
+  shift every frame is far from all earlier atoms (the whole robot has moved: kernel values ≈ 10⁻²), so
+  the kick's features live on the few atoms admitted during it, whose directions carry little of the
+  stream's variance and fall outside the whitening's rank-r truncation (r 32 or 48: the same at both).
+  Keeping more of them (rank 128, J 64; fixed 2.5 rad/s, seed 0) makes the middle phases as loud as the
+  arm actions (median ζ 1.08 against 0.015 with J 16, rank 32; 94 % of those frames above the low level
+  against 43 %), but the kick then splits at its four inner stops into five pieces (that episode 92.7 /
+  95.9 / 0.882 against 87.2 / 96.8 / 0.903 with J 16, rank 32, the decision rule of that release) at ≈
+  30× the time per frame; forgetting (λ 0.995), which lets new directions into the rank-32 subspace
   sooner, does the same (79 % above, five pieces, 91.2 / 95.7 / 0.862). The stops inside a kick are
-  kinematically the boundaries between two fluid actions: a detector that finds those cannot keep a
-  kick whole.
+  kinematically the boundaries between two fluid actions: a detector that finds those cannot keep a kick
+  whole.
 - **1.0 rad/s (both groups): fragmented.** Per-frame changes scale with speed²: at 1 rad/s the median
   action has only 29 % of its frames visibly above the noise (40×30, noise-free oracle), so ζ drops out
   inside actions. The lag-2 difference (above) halves the splits, but in the fixed 1.0 rad/s episode
