@@ -411,7 +411,7 @@ def _majority_label(labels) -> str:
 
 
 def summary(rows) -> dict:
-    """Mean / max of the errors and the upright count over rows."""
+    """Mean / max of the errors, the upright count and the labels that fell (space-separated) over rows."""
     if not rows:
         return {}
     j = np.array([r["joint_mse"] for r in rows])
@@ -421,7 +421,8 @@ def summary(rows) -> dict:
             "joint_mse_mean": float(j.mean()), "joint_mse_max": float(j.max()),
             "hand_cm_mean": float(h.mean()), "hand_cm_max": float(h.max()),
             "foot_cm_mean": float(f.mean()), "foot_cm_max": float(f.max()),
-            "upright": int(sum(bool(r["upright"]) for r in rows))}
+            "upright": int(sum(bool(r["upright"]) for r in rows)),
+            "fallen": " ".join(str(r["label"]) for r in rows if not bool(r["upright"]))}
 
 
 def write_csv(path, rows, columns=COLUMNS) -> Path:

@@ -269,6 +269,23 @@ def _kernel_pair(cfg, params, a, b):
 
 
 # --------------------------------------------------------------------------------------- linear algebra
+def _small_svd(a):
+    """Thin SVD ``(U, s, Vᵀ)`` of a small square matrix (Ψ of eq. 13, R of the re-orthonormalisation).
+
+    On CPU it uses the QR algorithm: JAX's default there (LAPACK's divide and conquer) took 48 ms for a
+    48×48 or 49×49 matrix on a 2-core machine whose cores were busy with other work, against 0.5–0.6 ms
+    idle and 0.5–0.6 ms for the QR algorithm in both cases (benchmarks/svd_load.py measures it). Other
+    platforms keep JAX's default.
+    """
+    def qr(m):
+        return tuple(jax.lax.linalg.svd(m, full_matrices=False, algorithm=jax.lax.linalg.SvdAlgorithm.QR))
+
+    def default(m):
+        return tuple(jnp.linalg.svd(m, full_matrices=False))
+
+    return jax.lax.platform_dependent(a, cpu=qr, default=default)
+
+
 def _svd_add_column(basis, sing, col, keep):
     """Eqs. (12)–(14): rank-r SVD of [U D | c] from that of U D, through Ψ of size (r+1)×(r+1)."""
     r = sing.shape[0]
@@ -283,7 +300,7 @@ def _svd_add_column(basis, sing, col, keep):
     top = jnp.concatenate([jnp.diag(sing), p[:, None]], axis=1)
     bottom = jnp.concatenate([jnp.zeros((1, r), sing.dtype), rho[None, None]], axis=1)
     psi = jnp.concatenate([top, bottom], axis=0)  # Eq. (13)
-    u_hat, d_hat, _ = jnp.linalg.svd(psi, full_matrices=False)
+    u_hat, d_hat, _ = _small_svd(psi)
     new_basis = jnp.concatenate([basis, q[:, None]], axis=1) @ u_hat  # Eq. (14): U' = [U q] Û
     new_basis, new_sing = _drop_null(new_basis[:, :r], d_hat[:r])
     return (jnp.where(keep, new_basis, basis), jnp.where(keep, new_sing, sing))
@@ -320,7 +337,7 @@ def _svd_clear_row(basis, sing, k):
 def _reorthonormalise(basis, sing):
     """Re-orthonormalise U D (keeps the product, fixes rounding drift) via a thin QR + small SVD."""
     qm, rm = jnp.linalg.qr(basis * sing[None, :])
-    u_s, d_s, _ = jnp.linalg.svd(rm, full_matrices=False)
+    u_s, d_s, _ = _small_svd(rm)
     return _drop_null(qm @ u_s, d_s)
 
 

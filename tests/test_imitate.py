@@ -359,3 +359,14 @@ def test_observer_executes_a_raise_and_its_mirror_in_mjx(scene):
     # ... while scoring the mirrored motion as a self-imitation is far off (the hands are swapped).
     wrong = im.score(cfg, scene, ro.qpos[1], n, int(ro.num_frames[1]), ro.targets[1], [demo], start=ro.start)
     assert wrong.hand_error_cm > 10.0
+
+
+def test_summary_names_the_actions_that_fell():
+    from selfimitate_jax import imitate_run
+
+    rows = [{"label": lab, "agrees": True, "joint_mse": mse, "hand_error_cm": 1.0, "foot_error_cm": 0.5,
+             "upright": up} for lab, mse, up in (("RAR180", 0.01, True), ("RKE", 0.2, False), ("SQD", 0.03, False))]
+    s = imitate_run.summary(rows)
+    assert s["upright"] == 1 and s["fallen"] == "RKE SQD"
+    assert s["joint_mse_max"] == pytest.approx(0.2)
+    assert imitate_run.summary(rows[:1])["fallen"] == ""
