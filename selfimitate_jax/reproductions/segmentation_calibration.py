@@ -81,8 +81,9 @@ CHUNK = 1024  # decision points per vmapped call
 # On that 4.1.0 re-run the grid's best (lag 3, τ 0.2, smoothing 2, join gap 12; +0.0034) scored below the
 # defaults on all four held-out sets (−0.003 to −0.050), and they were kept. The grid with the rank axis
 # then reopened the choice: J 32, rank 48 (join gap 12) scored 1.8453, +0.0215 over those defaults (J 16,
-# rank 32), and became the defaults; held out it scored +0.019, −0.002, −0.032, +0.029 against them
-# (results/segmentation_calibration.md).
+# rank 32), and became the defaults; held out it scored +0.019, −0.002, −0.032, +0.029 against them, and
+# +0.018, −0.002, −0.038, +0.029 rescored after the CPU SVD moved to the QR algorithm (`ksfa._small_svd`;
+# results/segmentation_calibration.md).
 REOPEN_MARGIN = 0.01
 
 

@@ -63,8 +63,8 @@ NOTES = """
   seen from the front, the reversal overhead). With σ = 0.1 the robot (≈ 8×19 px of 40×30) moves too
   few pixels for any frame to be novel (4 atoms).
 - What rank 48 / J 32 changed on the six Table 3 episodes (start / end / F1 88.3 / 94.0 / 0.827 with
-  J 16, rank 32 → 90.8 / 92.8 / 0.838): the kicks are matched by their first piece, now the longer
-  (starts 19–26 % → 49–50 %, ends 87–98 % → 65 %); in the fluid 4.0 rad/s episode the reversal
+  J 16, rank 32 → 90.7 / 92.8 / 0.837): the kicks are matched by their first piece, now the longer
+  (starts 19–26 % → 48–50 %, ends 87–98 % → 65 %); in the fluid 4.0 rad/s episode the reversal
   between LAR180 and LAL180 now falls below the low level and the pair splits (LAR180 start 76 → 90 %,
   LAL180 82 → 95 %); RAR90 no longer splits at 1.0 rad/s (86 → 96 %). Costs: ends fall on several arm
   actions by 1–10 points (LLAF90 97 → 86 %, LAL180 97 → 91 %) and the 1.0 rad/s episodes fragment more
@@ -103,17 +103,24 @@ NOTES = """
   ignores frames whose ζ is undefined (exactly 0: one atom, no slow feature) and starts as a plain mean
   of the first informative still frames (before, those zero frames pulled ν to ~10⁻¹¹ and a start
   after the first action was traced back into the pause).
+- The whitening's small SVDs (Ψ of eqs. 12–14) run with the QR algorithm on CPU since this release
+  (`ksfa._small_svd`): JAX's default took 48 ms a call at rank 48 (92 ms at 64) while other work kept
+  the cores busy (`benchmarks/svd_load.py`). ζ changed at the rounding level (median relative change
+  2·10⁻⁵ … 10⁻³ per episode, 99th percentile ≤ 0.14) and one boundary moved: LKE's first piece in the
+  fixed 4.0 rad/s episode (LKE start 49.3 → 47.8 %; means 90.76 / 92.83 / 0.838 → 90.71 / 92.83 /
+  0.837). The calibration grid (results/segmentation_calibration.csv) ran with the default algorithm;
+  its report's held-out scores below were recomputed with this one.
 - Held out (never used to choose), start / end / F1, this setting against the release before (J 16,
   rank 32, join gap 16), as results/segmentation_calibration.md lists them: 1.0 and 4.0 rad/s (seed 0)
-  88.5 / 93.3 / 0.808 against 87.9 / 92.7 / 0.795; all six with noise seed 1 91.5 / 93.6 / 0.843
-  against 88.9 / 95.1 / 0.851; six shuffled episodes at 1.5, 2.0, 3.0 rad/s (seed 1) 90.9 / 87.6 /
-  0.818 against 89.2 / 90.9 / 0.842; four shuffled episodes at 1.75 and 3.25 rad/s, seed 2, with more
+  88.4 / 93.3 / 0.806 against 87.9 / 92.6 / 0.795; all six with noise seed 1 91.5 / 93.6 / 0.843
+  against 88.9 / 95.1 / 0.851; six shuffled episodes at 1.5, 2.0, 3.0 rad/s (seed 1) 90.9 / 87.5 /
+  0.813 against 89.2 / 90.9 / 0.842; four shuffled episodes at 1.75 and 3.25 rad/s, seed 2, with more
   noise (σ = 0.015) 91.1 / 92.2 / 0.833 against 90.5 / 91.3 / 0.812; and clean frames (no noise, the
   six seed-0 episodes) 93.0 / 93.1 / 0.834 against 89.5 / 95.2 / 0.853. Starts rise on every set (+0.6
-  … +3.5 points); ends fall on three (−1.5 … −3.3) and F1 on three (−0.008 … −0.024); by the
-  calibration's score the choice is ahead on two held-out sets (+0.019, +0.029), level on one
-  (−0.002) and behind on one (−0.032, the shuffled 1.5/2.0/3.0 rad/s set). On the six Table 3
-  episodes: 90.8 / 92.8 / 0.838 against 88.3 / 94.0 / 0.827.
+  … +3.5 points); ends fall on three (−1.5 … −3.4) and F1 on three (−0.008 … −0.029); by the
+  calibration's score the choice is ahead on two held-out sets (+0.018, +0.029), level on one
+  (−0.002) and behind on one (−0.038, the shuffled 1.5/2.0/3.0 rad/s set). On the six Table 3
+  episodes: 90.7 / 92.8 / 0.837 against 88.3 / 94.0 / 0.827.
 
 ## Where and why it falls short of the paper's 99 %
 
@@ -133,7 +140,7 @@ NOTES = """
   camera: in the lift-to-lower phases the noise-free frame-difference RMS is 2–9·10⁻³ against 15–23·10⁻³
   in the weight shift and the settle, beside the noise's 3.5·10⁻³ (40×30, 2.5 rad/s). Only the shift and
   the settle are found, with 0–3 short pieces between them at 4.0 rad/s; the matched piece is the longer
-  of the two ends (with J 32, rank 48 mostly the shift, so starts score 49–50 % and ends 65 %; with J
+  of the two ends (with J 32, rank 48 mostly the shift, so starts score 48–50 % and ends 65 %; with J
   16, rank 32 the settle: starts 19–26 %, ends 87–98 %), about 3 points of each mean. In ζ the middle
   phases are hardly louder than the pauses (at 2.5 rad/s their δ is 0.2–8× the still frames', ≈ 2.5× on
   average; at 1.0 rad/s their ζ stays below the pauses'), so no hysteresis or sustain rule on ζ bridges
