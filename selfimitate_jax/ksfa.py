@@ -272,10 +272,10 @@ def _kernel_pair(cfg, params, a, b):
 def _small_svd(a):
     """Thin SVD ``(U, s, Vᵀ)`` of a small square matrix (Ψ of eq. 13, R of the re-orthonormalisation).
 
-    On CPU it uses the QR algorithm: JAX's default there (LAPACK's divide and conquer) took 48 ms for a
-    48×48 or 49×49 matrix on a 2-core machine whose cores were busy with other work, against 0.5–0.6 ms
-    idle and 0.5–0.6 ms for the QR algorithm in both cases (benchmarks/svd_load.py measures it). Other
-    platforms keep JAX's default.
+    On CPU it uses the QR algorithm: JAX's default there intermittently took 48 ms for a 49×49 matrix
+    (92–96 ms at 65×65) on a 2-core machine whose cores were busy with other work, against 0.4–0.8 ms
+    idle, and the QR algorithm 0.45–0.81 ms busy or idle (``benchmarks/svd_load.py``; results/
+    benchmarks.md). Other platforms keep JAX's default.
     """
     def qr(m):
         return tuple(jax.lax.linalg.svd(m, full_matrices=False, algorithm=jax.lax.linalg.SvdAlgorithm.QR))
