@@ -108,8 +108,10 @@ NOTES = """
   the cores busy (`benchmarks/svd_load.py`). ζ changed at the rounding level (median relative change
   2·10⁻⁵ … 10⁻³ per episode, 99th percentile ≤ 0.14) and one boundary moved: LKE's first piece in the
   fixed 4.0 rad/s episode (LKE start 49.3 → 47.8 %; means 90.76 / 92.83 / 0.838 → 90.71 / 92.83 /
-  0.837). The calibration grid (results/segmentation_calibration.csv) ran with the default algorithm;
-  its report's held-out scores below were recomputed with this one.
+  0.837). In float64 (`KSFAConfig(dtype="float64")`) the six episodes score exactly as here (same
+  start / end / F1 and segment counts per episode), so that piece was the one boundary that float32
+  rounding had moved. The calibration grid (results/segmentation_calibration.csv) ran with the default
+  algorithm; its report's held-out scores below were recomputed with this one.
 - Held out (never used to choose), start / end / F1, this setting against the release before (J 16,
   rank 32, join gap 16), as results/segmentation_calibration.md lists them: 1.0 and 4.0 rad/s (seed 0)
   88.4 / 93.3 / 0.806 against 87.9 / 92.6 / 0.795; all six with noise seed 1 91.5 / 93.6 / 0.843
