@@ -319,3 +319,15 @@ def test_long_stream_short():
 @pytest.mark.slow
 def test_long_stream_100k():
     _check_long(100_000)
+
+
+def test_small_svd_uses_qr_on_cpu_only():
+    """CPU lowers Ψ's SVD to LAPACK's QR-based gesvd (the default divide and conquer stalls on busy
+    cores: benchmarks/svd_load.py); a GPU lowering keeps JAX's default solver."""
+    x = jnp.eye(49, dtype=jnp.float32)
+    svd = jax.jit(ksfa._small_svd)
+    text = {p: svd.trace(x).lower(lowering_platforms=(p,)).as_text() for p in ("cpu", "cuda")}
+    assert "lapack_sgesvd" in text["cpu"] and "gesdd" not in text["cpu"]
+    assert "lapack" not in text["cuda"] and "cusolver" in text["cuda"]
+    u, s, vt = (np.asarray(a) for a in svd(x * 2.0))
+    np.testing.assert_allclose((u * s[None, :]) @ vt, 2.0 * np.eye(49), atol=1e-5)
