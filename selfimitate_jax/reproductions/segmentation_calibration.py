@@ -67,6 +67,13 @@ KSFA_INT = ("num_slow", "rank", "lag")
 # reversals merged at 4.0 rad/s. Every dip > 0 scored lower than dip 0 at every point (dip 0: 1.8238;
 # dip 0.001 of the action's max ζ 1.7853, 0.01 1.7164; of its geometric running mean: 0.005 1.8210, 0.05
 # 1.7671): the splits it adds at 2.5 rad/s cost more F1 than any boundary it finds.
+# The rank-48 / J 32 choice sits on the low edge of six axes (τ, hysteresis, noise gate, onset gate, min
+# gap, smoothing). Beyond them, for that Inc-KSFA setting alone (τ 0.05/0.1/0.2 × hysteresis 0.1/0.2/0.3/
+# 0.5 × noise gate 1.0/1.5/2.0 × onset gate 0.7/1.0/1.5 × min duration 4/6 × min gap 1/2 × smoothing 1/2 ×
+# join gap 8/12/16, 2,592 points, QR SVD): the best point was τ 0.05, hysteresis 0.5 (the same low level
+# as 0.1 × 0.3 within 0.005), noise gate 1.0, at 1.8512 against the defaults' 1.8453, less than
+# REOPEN_MARGIN, so the defaults stay; the best with hysteresis 0.1 / 0.2 scored 1.8364 / 1.8366, with
+# onset gate 0.7 1.8429.
 DECISION_GRID = dict(tau=(0.1, 0.2, 0.3), hysteresis=(0.3, 0.5, 0.7), noise_gate=(1.5, 2.0, 4.0),
                      onset_gate=(1.0, 1.5), min_duration=(4, 6), min_gap=(1, 2, 4),
                      smooth=(1, 2), join_gap=(4, 8, 12, 16), join_at_min=(True,))
