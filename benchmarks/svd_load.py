@@ -16,21 +16,12 @@ import os
 import time
 
 import numpy as np
+from gpu_pipeline import median_time  # benchmarks/ is the script's directory, hence on sys.path
 
 
 def _spin(stop):
     while not stop.is_set():
         pass
-
-
-def _median_ms(fn, x, repeats):
-    fn(x)[0].block_until_ready()
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn(x)[0].block_until_ready()
-        ts.append(time.perf_counter() - t)
-    return 1e3 * float(np.median(ts))
 
 
 def _table(sizes, repeats):
@@ -43,7 +34,7 @@ def _table(sizes, repeats):
     rows = []
     for n in sizes:
         x = jnp.asarray(np.random.default_rng(n).standard_normal((n, n)), jnp.float32)
-        rows.append((n, _median_ms(default, x, repeats), _median_ms(qr, x, repeats)))
+        rows.append((n, *(1e3 * median_time(f, x, repeats=repeats)[0] for f in (default, qr))))
     return rows
 
 
