@@ -425,6 +425,11 @@ def summary(rows) -> dict:
             "fallen": " ".join(str(r["label"]) for r in rows if not bool(r["upright"]))}
 
 
+def upright_text(s: dict) -> str:
+    """``"upright 29/30 (fell: RLAF90)"`` from a :func:`summary` (the parenthesis only when one fell)."""
+    return f"upright {s['upright']}/{s['actions']}" + (f" (fell: {s['fallen']})" if s["fallen"] else "")
+
+
 def write_csv(path, rows, columns=COLUMNS) -> Path:
     """Rows as a CSV (floats to 6 significant digits, booleans as 0/1)."""
     buf = _io.StringIO()

@@ -364,9 +364,12 @@ def test_observer_executes_a_raise_and_its_mirror_in_mjx(scene):
 def test_summary_names_the_actions_that_fell():
     from selfimitate_jax import imitate_run
 
+    cases = (("RAR180", 0.01, True), ("RKE", 0.2, False), ("SQD", 0.03, False))
     rows = [{"label": lab, "agrees": True, "joint_mse": mse, "hand_error_cm": 1.0, "foot_error_cm": 0.5,
-             "upright": up} for lab, mse, up in (("RAR180", 0.01, True), ("RKE", 0.2, False), ("SQD", 0.03, False))]
+             "upright": up} for lab, mse, up in cases]
     s = imitate_run.summary(rows)
     assert s["upright"] == 1 and s["fallen"] == "RKE SQD"
     assert s["joint_mse_max"] == pytest.approx(0.2)
+    assert imitate_run.upright_text(s) == "upright 1/3 (fell: RKE SQD)"
     assert imitate_run.summary(rows[:1])["fallen"] == ""
+    assert imitate_run.upright_text(imitate_run.summary(rows[:1])) == "upright 1/1"

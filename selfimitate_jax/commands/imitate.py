@@ -100,7 +100,6 @@ def run(args: argparse.Namespace) -> int:
     s = run_mod.summary(result.rows)
     print(f"{s['actions']} actions: joint MSE mean {s['joint_mse_mean']:.4g} max {s['joint_mse_max']:.4g} rad²; "
           f"hand {s['hand_cm_mean']:.2f} cm (max {s['hand_cm_max']:.2f}); foot {s['foot_cm_mean']:.2f} cm "
-          f"(max {s['foot_cm_max']:.2f}); upright {s['upright']}/{s['actions']}"
-          + (f" (fell: {s['fallen']})" if s["fallen"] else "") + "; "
+          f"(max {s['foot_cm_max']:.2f}); {run_mod.upright_text(s)}; "
           f"recognised model = majority model for {s['agrees']}/{s['actions']}")
     return 0

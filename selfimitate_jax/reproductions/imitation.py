@@ -115,12 +115,10 @@ def run_on(args, specs, *, stem: str, preview: bool, keep_library: bool) -> list
           f"{', '.join(merged) or 'none'}); "
           f"joint MSE mean {s['joint_mse_mean']:.4g} max {s['joint_mse_max']:.4g} rad²; hand "
           f"{s['hand_cm_mean']:.2f} cm (max {s['hand_cm_max']:.2f}); foot {s['foot_cm_mean']:.2f} cm "
-          f"(max {s['foot_cm_max']:.2f}); upright {s['upright']}/{s['actions']}"
-          + (f" (fell: {s['fallen']})" if s["fallen"] else ""))
+          f"(max {s['foot_cm_max']:.2f}); {run_mod.upright_text(s)}")
     print(f"imitation (true segments): {st['actions']}/30 actions; joint MSE mean {st['joint_mse_mean']:.4g} "
           f"max {st['joint_mse_max']:.4g} rad²; hand {st['hand_cm_mean']:.2f} cm (max {st['hand_cm_max']:.2f}); "
-          f"foot {st['foot_cm_mean']:.2f} cm (max {st['foot_cm_max']:.2f}); upright {st['upright']}/{st['actions']}"
-          + (f" (fell: {st['fallen']})" if st["fallen"] else ""))
+          f"foot {st['foot_cm_mean']:.2f} cm (max {st['foot_cm_max']:.2f}); {run_mod.upright_text(st)}")
     print(f"{stem}: learn {t_learn:.0f} s, imitate {t_imitate:.0f} s"
           + (f"; library for `selfimitate imitate`: {lib_path}" if lib_path else ""))
     return written
