@@ -99,10 +99,14 @@ NOTES = """
   runner-up. Three draws, and a grid trimmed of the values only the 9th-ranked setting had used, fixed
   it (below).
 - Earlier fixes kept: the whitening's noise floor is 10⁻⁶ (`ksfa.default_params` says why, from the
-  sensor; at 10⁻⁷ ζ of pure noise made spurious segments before the first action); the noise reference ν
-  ignores frames whose ζ is undefined (exactly 0: one atom, no slow feature) and starts as a plain mean
-  of the first informative still frames (before, those zero frames pulled ν to ~10⁻¹¹ and a start
-  after the first action was traced back into the pause).
+  sensor; at 10⁻⁷ ζ of pure noise made spurious segments before the first action: re-checked with this
+  release's setting, 10⁻⁷ and 10⁻⁸ open the first segment 18–32 frames before the first action in 16 and
+  26 of the 26 streams (Table 3's and the held-out sets), and Table 3's six score 1.767 and 1.736
+  against 1.754, the held-out sets lower on three of four and four of four. The price of 10⁻⁶ is that ζ
+  stays exactly 0 until the second atom, so each stream's first action starts 4–7 frames late, RAR180's
+  5.7 here); the noise reference ν ignores frames whose ζ is undefined (exactly 0: one atom, no slow
+  feature) and starts as a plain mean of the first informative still frames (before, those zero frames
+  pulled ν to ~10⁻¹¹ and a start after the first action was traced back into the pause).
 - The whitening's small SVDs (Ψ of eqs. 12–14) run with the QR algorithm on CPU since this release
   (`ksfa._small_svd`): JAX's default took 48 ms a call at rank 48 (92 ms at 64) while other work kept
   the cores busy (`benchmarks/svd_load.py`). ζ changed at the rounding level (median relative change
@@ -166,7 +170,12 @@ NOTES = """
   piece's inner boundary is 13–25 frames off (the 180° raises end 20–25 frames early: the arm passes
   overhead toward the camera's line of sight, where little of it moves in the image). A lag-3
   difference, tried alone with an earlier release's rule, merged adjacent fluid actions (fluid 4.0:
-  start/end 73/79 % → 42/48 %); calibrated with its own rule it ranks just below lag 2.
+  start/end 73/79 % → 42/48 %); calibrated with its own rule it ranks just below lag 2. A lag of 8
+  frames keeps the slow motions whole (fixed 1.0 rad/s: 33 segments for 30, against 41) but bridges
+  the fluid boundaries too (fluid 2.5 and 4.0 rad/s: 21 and 18 segments for 30; Table 3's six 71.5 /
+  65.5 / 0.367 with the default rule); used only to join the lag-2 pieces whose dip its ζ does not
+  share (ζ₈ above 0.03–1.0 within 0–7 frames of the dip), it lowered every set, Table 3's six at best
+  to 89.0 / 91.3 / 0.841 (score 1.742 against 1.754; the held-out sets by 0.005–0.039).
 - **Fluid 4.0 rad/s: a brief reversal merged.** BAR180 + BAL180 are one segment (above): BAL180 is
   missed (0 % on both boundaries). LAR180 + LAL180, merged with J 16, rank 32, split with J 32, rank 48.
 - **Fluid group: precision.** A dip of ζ longer than the join gap leaves the end and the next start
