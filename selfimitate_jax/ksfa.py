@@ -49,6 +49,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from selfimitate_jax._batch import any_in_batch as _any_in_batch
 from selfimitate_jax.errors import InputError
 
 KERNELS = ("rbf", "linear")
@@ -375,6 +376,22 @@ def _mu_from_spectrum(state_dmean, proj, h):
     return jnp.sum(h) + jnp.sum(wm**2)
 
 
+def _where_branch(pred, fn, operands):
+    """``fn(operands)`` where ``pred`` holds, else ``operands``: a ``lax.cond`` that stays one under ``vmap``.
+
+    With a batched predicate a plain ``lax.cond`` becomes a select that runs ``fn`` for every member at
+    every frame (the re-orthonormalisation and the replacement's exact downdate, each an r×r
+    decomposition: they halved a vmapped batch's frames/s). Here the branch runs when any member of the
+    batch needs it (:func:`selfimitate_jax._batch.any_in_batch`) and each member keeps its own operands
+    unless its own ``pred`` holds, so a member's result never depends on the rest of the batch and is the
+    unbatched cond's, bit for bit.
+    """
+    def take(ops):
+        return jax.tree.map(lambda new, old: jnp.where(pred, new, old), fn(ops), ops)
+
+    return jax.lax.cond(_any_in_batch(pred), take, lambda ops: ops, operands)
+
+
 # --------------------------------------------------------------------------------------- update
 def update(cfg: KSFAConfig, params: KSFAParams, state: KSFAState, x: Array):
     """One Inc-KSFA step on one preprocessed frame ``x`` (``(m,)``, values in [0, 1]).
@@ -423,7 +440,7 @@ def update(cfg: KSFAConfig, params: KSFAParams, state: KSFAState, x: Array):
 
     stats = (state.basis, state.sing, state.mean, state.dmean, state.dcov, state.proj)
     if cfg.full_policy == "replace_lru":
-        stats = jax.lax.cond(replace, clear, lambda a: a, stats)
+        stats = _where_branch(replace, clear, stats)
     basis, sing, mean, dmean, dcov, proj_prev = stats
 
     atoms = jnp.where(admit, state.atoms.at[slot].set(x), state.atoms)
@@ -460,8 +477,8 @@ def update(cfg: KSFAConfig, params: KSFAParams, state: KSFAState, x: Array):
     basis, sing = _svd_add_column(basis, sing, col, n_a > 0)
     mean = jnp.where(has_prev, (n_a * mean + z) / (n_a + 1.0), mean)
     count = jnp.where(has_prev, n_a + 1.0, state.count)
-    basis, sing = jax.lax.cond((state.step + 1) % _REORTH_EVERY == 0, _reorthonormalise,
-                               lambda b, s: (b, s), basis, sing)
+    basis, sing = _where_branch((state.step + 1) % _REORTH_EVERY == 0,
+                                lambda a: _reorthonormalise(*a), (basis, sing))
 
     # --- Eq. (15): derivative mean and centred derivative scatter (one new sample ż_t)
     nd_a = lam * state.dcount

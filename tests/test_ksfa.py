@@ -225,6 +225,34 @@ def test_vmap_over_episodes_and_sigma_equals_loop():
                                    atol=1e-5)
 
 
+def test_vmapped_branches_leave_members_independent():
+    """The dictionary replacement and the re-orthonormalisation stay branches under vmap
+    (``ksfa._where_branch``, run when any member needs them): a member's output must not depend on its
+    companions, which take the branches at other frames (their streams fill the dictionary and replace
+    at other frames; their first frames are padding, so their step count, and with it the
+    re-orthonormalisation, lags the scan's). Its speed: benchmarks/ksfa.py."""
+    cfg = ksfa.KSFAConfig(frame_size=(W_, H_), capacity=6, rank=4, num_slow=2)
+    num = 150  # > 2 × the re-orthonormalisation period
+    eps = [blob_stream(num=num, moves=((10 + 7 * i, 60, 0.0, 5.0), (80, 140, 5.0, 0.0)), seed=i)[0]
+           for i in range(3)]
+    xs = np.stack(eps).astype(np.float32)
+    valid = np.stack([np.arange(num) >= lead for lead in (0, 5, 11)])
+    p = ksfa.make_params(sigma=np.full(2, 0.1, np.float32), admit=np.full(2, 0.9),
+                         noise_floor=np.full(2, 1e-7), forget=np.ones(2))
+    batched = jax.jit(jax.vmap(functools.partial(ksfa.run, cfg)))
+    runs = [batched(p, xs[[0, k]], valid[[0, k]]) for k in (1, 2)]
+    for st, _ in runs:
+        assert (np.asarray(st.num_replaced) > 0).all()  # every member replaces atoms
+    for leaf_a, leaf_b in zip(*(jax.tree.leaves(r) for r in runs)):
+        np.testing.assert_array_equal(np.asarray(leaf_a[0]), np.asarray(leaf_b[0]))  # member 0 alone
+    # and it still matches its own unbatched run
+    st_0, info_0 = jax.jit(functools.partial(ksfa.run, cfg))(
+        ksfa.make_params(sigma=0.1, admit=0.9, noise_floor=1e-7), xs[0], valid[0])
+    np.testing.assert_allclose(np.asarray(runs[0][1].zeta[0]), np.asarray(info_0.zeta), rtol=2e-3,
+                               atol=1e-4)
+    assert int(runs[0][0].num_replaced[0]) == int(st_0.num_replaced)
+
+
 def test_no_retrace_for_same_shapes():
     traces = []
 
