@@ -1,8 +1,10 @@
 """Online action start/end decisions from the significance ratio ζ (seed §3.3, Eq. (18): ζ > τ).
 
 Cheap and separate from :mod:`selfimitate_jax.ksfa`, so a τ sweep computes ζ once per (episode, σ) and
-vmaps this over τ. Pure JAX, one ``lax.scan`` over time; every decision uses only the past, plus the
-confirmation delays below, which are reported as decision times (detection latency).
+vmaps this over τ. Pure JAX: :func:`decide` is one frame of the rule on a fixed-size
+:class:`DecisionState` (:mod:`selfimitate_jax.segmenter` calls it live, after each Inc-KSFA update), and
+:func:`detect` scans it over a whole series. Every decision uses only the past, plus the confirmation
+delays below, which are reported as decision times (detection latency).
 
 The rule (a four-state machine: still → pending start → action → pending end → still):
 
@@ -128,17 +130,16 @@ def make_params(tau=0.1, hysteresis=0.3, noise_gate=1.5, noise_rate=0.05, noise_
                           jnp.asarray(join_at_min, bool))
 
 
-class _Carry(NamedTuple):
-    mode: Array  # () int32
+class DecisionState(NamedTuple):
+    """The decision rule's memory for one stream: constant size, whatever the stream's length."""
+
+    t: Array  # () int32 index of the next frame (every frame counts, padded ones too)
+    mode: Array  # () int32 STILL / PENDING_START / ACTION / PENDING_END
     run: Array  # () int32 frames in the pending state
     cand: Array  # () int32 candidate boundary frame
     start: Array  # () int32 start of the open action
     noise: Array  # () ν
     noise_n: Array  # () int32 informative still frames ν has seen
-    is_start: Array  # (T,) bool
-    is_end: Array  # (T,) bool
-    start_decided: Array  # (T,) int32
-    end_decided: Array  # (T,) int32
     last_valid: Array  # () int32
     last_end: Array  # () int32 end of the last confirmed action (−1: none)
     hist: Array  # (HISTORY,) recent ζ (ring buffer, index t % HISTORY)
@@ -146,140 +147,199 @@ class _Carry(NamedTuple):
     tail_open: Array  # () bool that run is still going on
 
 
+class Decision(NamedTuple):
+    """What the rule decided at one frame (scalars; a leading axis when scanned or batched).
+
+    Frame indices are those of the stream (0 = its first frame); a decision at frame ``t`` may name an
+    earlier frame (the traced-back start, the falling crossing): ``t − start`` is the latency.
+    """
+
+    started: Array  # bool: a start was confirmed at this frame ...
+    start: Array  # int32 ... at this earlier (or the same) frame; −1 when not started
+    joined: Array  # bool: that start shares its boundary with the previous action, whose end moves
+    moved_end: Array  # int32 ... from this frame to ``start − 1``; −1 when not joined
+    ended: Array  # bool: an end was confirmed at this frame ...
+    end: Array  # int32 ... at this frame or an earlier one; −1 when not ended
+    in_action: Array  # bool: a confirmed action is open after this frame (it may still end earlier)
+    level: Array  # float: the high level max(τ, noise_gate·ν) used at this frame
+    noise: Array  # float: ν at this frame (before it)
+
+
+def _typed(params: BoundaryParams, dt) -> BoundaryParams:
+    kind = lambda k: bool if k in BOOL_FIELDS else jnp.int32 if k in INT_FIELDS else dt  # noqa: E731
+    return BoundaryParams(**{k: jnp.asarray(v, kind(k)) for k, v in params._asdict().items()})
+
+
+def init_decision(params: BoundaryParams, dtype=jnp.float32) -> DecisionState:
+    """The rule's state before the first frame (``dtype``: that of the ζ values it will see)."""
+    izero = jnp.zeros((), jnp.int32)
+    return DecisionState(t=izero, mode=izero, run=izero, cand=izero, start=izero,
+                         noise=jnp.asarray(params.noise_init, dtype), noise_n=izero,
+                         last_valid=jnp.asarray(-1, jnp.int32), last_end=jnp.asarray(-1, jnp.int32),
+                         hist=jnp.zeros((HISTORY,), dtype), tail=jnp.asarray(-1, jnp.int32),
+                         tail_open=jnp.zeros((), bool))
+
+
+def decide(params: BoundaryParams, c: DecisionState, z: Array, ok: Array = True
+           ) -> tuple[DecisionState, Decision]:
+    """One frame of the rule: ζ of frame ``c.t`` (``ok`` False: a padded frame, a no-op that still
+    advances the frame index). Pure and constant-size; :func:`detect` scans it over a series."""
+    dt = c.hist.dtype
+    p = _typed(params, dt)
+    ok = jnp.asarray(ok, bool)
+    t = c.t
+    z = jnp.asarray(z, dt)
+    z = jnp.where(jnp.isfinite(z), z, 0.0)
+    hist = c.hist.at[t % HISTORY].set(z)
+    level = jnp.maximum(p.tau, p.noise_gate * c.noise)
+    onset = jnp.minimum(p.onset_gate * c.noise, level)
+    low = p.hysteresis * level
+    # decisions on the mean ζ of the last `smooth` frames (per-frame ζ is heavy-tailed)
+    j = jnp.arange(HISTORY, dtype=jnp.int32)
+    w = ((j < p.smooth) & (t - j >= 0)).astype(dt)
+    zs = jnp.sum(hist[(t - j) % HISTORY] * w) / jnp.maximum(jnp.sum(w), 1.0)
+    high_now = zs > level
+    above_low = zs > low
+
+    mode, run, cand, start = c.mode, c.run, c.cand, c.start
+
+    # still -> pending start
+    go_pending = (mode == STILL) & high_now
+    # pending start: confirm, continue, or drop
+    ps = mode == PENDING_START
+    ps_cont = ps & above_low
+    ps_confirm = ps_cont & (run + 1 >= p.min_duration)
+    ps_drop = ps & ~above_low
+    # an action of min_duration 1 is confirmed on the rising frame itself
+    instant = go_pending & (p.min_duration <= 1)
+    # action -> pending end
+    act = mode == ACTION
+    go_pend_end = act & ~above_low
+    # pending end: confirm the end, continue, or resume the action
+    pe = mode == PENDING_END
+    pe_cont = pe & ~above_low
+    pe_confirm = pe_cont & (run + 1 >= p.min_gap)
+    pe_resume = pe & above_low
+    instant_end = go_pend_end & (p.min_gap <= 1)
+
+    rise = jnp.where(instant, t, cand)
+    # trace the start back from the rising crossing while ζ stays above the onset level
+    back = jnp.arange(1, HISTORY - 1, dtype=jnp.int32)  # frames rise-1, rise-2, ...
+    f = rise - back
+    above = (hist[f % HISTORY] > onset) & (f > c.last_end) & (f >= 0) & (f > t - HISTORY)
+    start_frame = rise - jnp.sum(jnp.cumprod(above.astype(jnp.int32)))
+    new_start = instant | ps_confirm
+    # join: a start right after the last end (no real pause between, as between adjacent actions)
+    # makes the two share one boundary b: the old action ends at b − 1, the new one starts at b
+    join = new_start & (c.last_end >= 0) & (start_frame - c.last_end - 1 <= p.join_gap) \
+        & (start_frame - 1 > c.last_end)
+    # b is the traced-back start, or (join_at_min) the frame of least ζ in (last end, start]
+    gap = start_frame - jnp.arange(0, HISTORY - 2, dtype=jnp.int32)
+    in_gap = (gap > c.last_end) & (gap > t - HISTORY) & (gap >= 0)
+    slowest = gap[jnp.argmin(jnp.where(in_gap, hist[gap % HISTORY], jnp.inf))]
+    start_frame = jnp.where(join & p.join_at_min, slowest, start_frame)
+    # the end: the falling crossing, carried forward over the frames that stay above the onset level
+    # (a motion that stops slowly is visible near the noise floor after it falls below the low level)
+    on_tail = (go_pend_end | (pe & c.tail_open)) & (z > onset)
+    tail = jnp.where(on_tail, t, jnp.where(go_pend_end, t - 1, c.tail))
+    tail_open = on_tail
+    end_frame = jnp.where(instant_end, t - 1, jnp.maximum(cand - 1, tail))
+    new_end = instant_end | pe_confirm
+
+    new_mode = mode
+    new_mode = jnp.where(go_pending, jnp.where(instant, ACTION, PENDING_START), new_mode)
+    new_mode = jnp.where(ps_confirm, ACTION, new_mode)
+    new_mode = jnp.where(ps_drop, STILL, new_mode)
+    new_mode = jnp.where(go_pend_end, jnp.where(instant_end, STILL, PENDING_END), new_mode)
+    new_mode = jnp.where(pe_confirm, STILL, new_mode)
+    new_mode = jnp.where(pe_resume, ACTION, new_mode)
+    new_run = jnp.where(go_pending | go_pend_end, 1, jnp.where(ps_cont | pe_cont, run + 1, 0))
+    new_cand = jnp.where(go_pending | go_pend_end, t, cand)
+    new_start_open = jnp.where(new_start, start_frame, start)
+
+    # ν: geometric running mean of ζ over frames judged still whose ζ is defined (> 0), robust to
+    # the heavy tail of ζ; clipped at the level so that an onset cannot drag it up; rate 1/n at first
+    still_now = (new_mode == STILL) & (mode == STILL) & (z > 0)
+    tiny = jnp.asarray(1e-12, dt)
+    log_nu = jnp.log(jnp.maximum(c.noise, tiny))
+    log_z = jnp.log(jnp.clip(z, tiny, jnp.maximum(level, tiny)))
+    noise_n = c.noise_n + still_now.astype(jnp.int32)
+    rate = jnp.maximum(p.noise_rate, 1.0 / jnp.maximum(noise_n, 1).astype(dt))
+    noise = jnp.where(still_now, jnp.exp(log_nu + rate * (log_z - log_nu)), c.noise)
+    last_end = jnp.where(new_end, end_frame, c.last_end)
+
+    new = DecisionState(t + 1, new_mode.astype(jnp.int32), new_run.astype(jnp.int32),
+                        new_cand.astype(jnp.int32), new_start_open.astype(jnp.int32), noise,
+                        noise_n.astype(jnp.int32), t, last_end.astype(jnp.int32), hist,
+                        tail.astype(jnp.int32), tail_open)
+    new = jax.tree.map(lambda a, b: jnp.where(ok, a, b), new, c)._replace(t=t + 1)
+    started, joined, ended = new_start & ok, join & ok, new_end & ok
+    none = jnp.asarray(-1, jnp.int32)
+    dec = Decision(started=started, start=jnp.where(started, start_frame, none).astype(jnp.int32),
+                   joined=joined, moved_end=jnp.where(joined, jnp.maximum(c.last_end, 0), none),
+                   ended=ended, end=jnp.where(ended, end_frame, none).astype(jnp.int32),
+                   in_action=(new.mode == ACTION) | (new.mode == PENDING_END),
+                   level=level, noise=c.noise)
+    return new, dec
+
+
+def close(state: DecisionState) -> Decision:
+    """The end of the stream: an action still open ends at the last valid frame (or, while its end
+    was pending, at the falling crossing); a start still pending is dropped. ``ended`` is False when
+    no action was open. Decided at the last valid frame."""
+    c = state
+    open_act = (c.mode == ACTION) | (c.mode == PENDING_END)
+    at = jnp.where(c.mode == PENDING_END, jnp.maximum(c.cand - 1, c.tail), c.last_valid)
+    none = jnp.asarray(-1, jnp.int32)
+    false = jnp.zeros((), bool)
+    return Decision(started=false, start=none, joined=false, moved_end=none, ended=open_act,
+                    end=jnp.where(open_act, at, none).astype(jnp.int32), in_action=false,
+                    level=jnp.zeros((), c.hist.dtype), noise=c.noise)
+
+
 @jax.jit
 def detect(zeta: Array, valid: Array, params: BoundaryParams) -> BoundaryInfo:
-    """Online segmentation of one ζ series ``(T,)`` (padded frames: ``valid`` False) into actions.
+    """Segmentation of one ζ series ``(T,)`` (padded frames: ``valid`` False) into actions: :func:`decide`
+    scanned over it, its decisions written into per-frame flags.
 
     An action still open at the last valid frame ends there (decided there); a start still pending
-    there is dropped. Vmappable over episodes and over params.
+    there is dropped (:func:`close`). Vmappable over episodes and over params.
     """
     zeta = jnp.asarray(zeta)
     dt = zeta.dtype if jnp.issubdtype(zeta.dtype, jnp.floating) else jnp.float32
     zeta = zeta.astype(dt)
     valid = jnp.asarray(valid, bool)
-    kind = lambda k: bool if k in BOOL_FIELDS else jnp.int32 if k in INT_FIELDS else dt  # noqa: E731
-    p = BoundaryParams(**{k: jnp.asarray(v, kind(k)) for k, v in params._asdict().items()})
     num = zeta.shape[0]
-    izero = jnp.zeros((), jnp.int32)
-    carry = _Carry(mode=izero, run=izero, cand=izero, start=izero,
-                   noise=p.noise_init, noise_n=izero, is_start=jnp.zeros((num,), bool),
-                   is_end=jnp.zeros((num,), bool), start_decided=jnp.full((num,), -1, jnp.int32),
-                   end_decided=jnp.full((num,), -1, jnp.int32), last_valid=jnp.asarray(-1, jnp.int32),
-                   last_end=jnp.asarray(-1, jnp.int32), hist=jnp.zeros((HISTORY,), dt),
-                   tail=jnp.asarray(-1, jnp.int32), tail_open=jnp.zeros((), bool))
+    flags = (jnp.zeros((num,), bool), jnp.zeros((num,), bool), jnp.full((num,), -1, jnp.int32),
+             jnp.full((num,), -1, jnp.int32))
 
-    def step(c: _Carry, inp):
+    def step(carry, inp):
+        state, (is_start, is_end, sdec, edec) = carry
         t, z, ok = inp
-        z = jnp.where(jnp.isfinite(z), z, 0.0)
-        hist = c.hist.at[t % HISTORY].set(z)
-        level = jnp.maximum(p.tau, p.noise_gate * c.noise)
-        onset = jnp.minimum(p.onset_gate * c.noise, level)
-        low = p.hysteresis * level
-        # decisions on the mean ζ of the last `smooth` frames (per-frame ζ is heavy-tailed)
-        j = jnp.arange(HISTORY, dtype=jnp.int32)
-        w = ((j < p.smooth) & (t - j >= 0)).astype(dt)
-        zs = jnp.sum(hist[(t - j) % HISTORY] * w) / jnp.maximum(jnp.sum(w), 1.0)
-        high_now = zs > level
-        above_low = zs > low
-
-        mode, run, cand, start = c.mode, c.run, c.cand, c.start
-        is_start, is_end = c.is_start, c.is_end
-        sdec, edec = c.start_decided, c.end_decided
-
-        # still -> pending start
-        go_pending = (mode == STILL) & high_now
-        # pending start: confirm, continue, or drop
-        ps = mode == PENDING_START
-        ps_cont = ps & above_low
-        ps_confirm = ps_cont & (run + 1 >= p.min_duration)
-        ps_drop = ps & ~above_low
-        # an action of min_duration 1 is confirmed on the rising frame itself
-        instant = go_pending & (p.min_duration <= 1)
-        # action -> pending end
-        act = mode == ACTION
-        go_pend_end = act & ~above_low
-        # pending end: confirm the end, continue, or resume the action
-        pe = mode == PENDING_END
-        pe_cont = pe & ~above_low
-        pe_confirm = pe_cont & (run + 1 >= p.min_gap)
-        pe_resume = pe & above_low
-        instant_end = go_pend_end & (p.min_gap <= 1)
-
-        rise = jnp.where(instant, t, cand)
-        # trace the start back from the rising crossing while ζ stays above the onset level
-        back = jnp.arange(1, HISTORY - 1, dtype=jnp.int32)  # frames rise-1, rise-2, ...
-        f = rise - back
-        above = (hist[f % HISTORY] > onset) & (f > c.last_end) & (f >= 0) & (f > t - HISTORY)
-        start_frame = rise - jnp.sum(jnp.cumprod(above.astype(jnp.int32)))
-        new_start = instant | ps_confirm
-        # join: a start right after the last end (no real pause between, as between adjacent actions)
-        # makes the two share one boundary b: the old action ends at b − 1, the new one starts at b
-        join = new_start & (c.last_end >= 0) & (start_frame - c.last_end - 1 <= p.join_gap) \
-            & (start_frame - 1 > c.last_end)
-        # b is the traced-back start, or (join_at_min) the frame of least ζ in (last end, start]
-        gap = start_frame - jnp.arange(0, HISTORY - 2, dtype=jnp.int32)
-        in_gap = (gap > c.last_end) & (gap > t - HISTORY) & (gap >= 0)
-        slowest = gap[jnp.argmin(jnp.where(in_gap, hist[gap % HISTORY], jnp.inf))]
-        start_frame = jnp.where(join & p.join_at_min, slowest, start_frame)
-        is_start = jnp.where(new_start, is_start.at[start_frame].set(True), is_start)
-        sdec = jnp.where(new_start, sdec.at[start_frame].set(t), sdec)
-        old_end = jnp.maximum(c.last_end, 0)
-        is_end = jnp.where(join, is_end.at[old_end].set(False).at[start_frame - 1].set(True), is_end)
-        edec = jnp.where(join, edec.at[old_end].set(-1).at[start_frame - 1].set(t), edec)
-        # the end: the falling crossing, carried forward over the frames that stay above the onset level
-        # (a motion that stops slowly is visible near the noise floor after it falls below the low level)
-        on_tail = (go_pend_end | (pe & c.tail_open)) & (z > onset)
-        tail = jnp.where(on_tail, t, jnp.where(go_pend_end, t - 1, c.tail))
-        tail_open = on_tail
-        end_frame = jnp.where(instant_end, t - 1, jnp.maximum(cand - 1, tail))
-        new_end = instant_end | pe_confirm
-        is_end = jnp.where(new_end, is_end.at[end_frame].set(True), is_end)
-        edec = jnp.where(new_end, edec.at[end_frame].set(t), edec)
-
-        new_mode = mode
-        new_mode = jnp.where(go_pending, jnp.where(instant, ACTION, PENDING_START), new_mode)
-        new_mode = jnp.where(ps_confirm, ACTION, new_mode)
-        new_mode = jnp.where(ps_drop, STILL, new_mode)
-        new_mode = jnp.where(go_pend_end, jnp.where(instant_end, STILL, PENDING_END), new_mode)
-        new_mode = jnp.where(pe_confirm, STILL, new_mode)
-        new_mode = jnp.where(pe_resume, ACTION, new_mode)
-        new_run = jnp.where(go_pending | go_pend_end, 1, jnp.where(ps_cont | pe_cont, run + 1, 0))
-        new_cand = jnp.where(go_pending | go_pend_end, t, cand)
-        new_start_open = jnp.where(new_start, start_frame, start)
-
-        # ν: geometric running mean of ζ over frames judged still whose ζ is defined (> 0), robust to
-        # the heavy tail of ζ; clipped at the level so that an onset cannot drag it up; rate 1/n at first
-        still_now = (new_mode == STILL) & (mode == STILL) & (z > 0)
-        tiny = jnp.asarray(1e-12, dt)
-        log_nu = jnp.log(jnp.maximum(c.noise, tiny))
-        log_z = jnp.log(jnp.clip(z, tiny, jnp.maximum(level, tiny)))
-        noise_n = c.noise_n + still_now.astype(jnp.int32)
-        rate = jnp.maximum(p.noise_rate, 1.0 / jnp.maximum(noise_n, 1).astype(dt))
-        noise = jnp.where(still_now, jnp.exp(log_nu + rate * (log_z - log_nu)), c.noise)
-        last_end = jnp.where(new_end, end_frame, c.last_end)
-
-        new = _Carry(new_mode.astype(jnp.int32), new_run.astype(jnp.int32),
-                     new_cand.astype(jnp.int32), new_start_open.astype(jnp.int32), noise,
-                     noise_n.astype(jnp.int32), is_start, is_end, sdec, edec, t,
-                     last_end.astype(jnp.int32), hist, tail.astype(jnp.int32), tail_open)
-        new = jax.tree.map(lambda a, b: jnp.where(ok, a, b), new, c)
-        return new, (level, c.noise)
+        state, d = decide(params, state, z, ok)
+        is_start = jnp.where(d.started, is_start.at[d.start].set(True), is_start)
+        sdec = jnp.where(d.started, sdec.at[d.start].set(t), sdec)
+        is_end = jnp.where(d.joined, is_end.at[d.moved_end].set(False).at[d.start - 1].set(True), is_end)
+        edec = jnp.where(d.joined, edec.at[d.moved_end].set(-1).at[d.start - 1].set(t), edec)
+        is_end = jnp.where(d.ended, is_end.at[d.end].set(True), is_end)
+        edec = jnp.where(d.ended, edec.at[d.end].set(t), edec)
+        return (state, (is_start, is_end, sdec, edec)), (d.level, d.noise)
 
     ts = jnp.arange(num, dtype=jnp.int32)
-    c, (levels, noises) = jax.lax.scan(step, carry, (ts, zeta, valid))
+    (state, (is_start, is_end, sdec, edec)), (levels, noises) = jax.lax.scan(
+        step, (init_decision(params, dt), flags), (ts, zeta, valid))
 
     # close an action still open at the last valid frame
-    open_act = (c.mode == ACTION) | (c.mode == PENDING_END)
-    close_at = jnp.where(c.mode == PENDING_END, jnp.maximum(c.cand - 1, c.tail), c.last_valid)
-    close_at = jnp.clip(close_at, 0, num - 1)
-    is_end = jnp.where(open_act, c.is_end.at[close_at].set(True), c.is_end)
-    end_decided = jnp.where(open_act, c.end_decided.at[close_at].set(c.last_valid), c.end_decided)
+    d = close(state)
+    close_at = jnp.clip(d.end, 0, num - 1)
+    is_end = jnp.where(d.ended, is_end.at[close_at].set(True), is_end)
+    end_decided = jnp.where(d.ended, edec.at[close_at].set(state.last_valid), edec)
 
     # in_action: between a start and its end, inclusive
-    inc = jnp.cumsum(c.is_start.astype(jnp.int32)) - jnp.cumsum(is_end.astype(jnp.int32))
+    inc = jnp.cumsum(is_start.astype(jnp.int32)) - jnp.cumsum(is_end.astype(jnp.int32))
     in_action = ((inc > 0) | is_end) & valid
-    return BoundaryInfo(in_action=in_action, is_start=c.is_start, is_end=is_end,
-                        start_decided=c.start_decided, end_decided=end_decided,
+    return BoundaryInfo(in_action=in_action, is_start=is_start, is_end=is_end,
+                        start_decided=sdec, end_decided=end_decided,
                         level=levels, noise=noises)
 
 
