@@ -3,7 +3,9 @@
 The stages, one module each (data flows one way):
 
 - :mod:`selfimitate_jax.sim` — DARwIn-OP demonstrations in MJX, observer frames rendered by MuJoCo;
-- :mod:`selfimitate_jax.ksfa` — Inc-KSFA online segmentation of the frame stream (paper §3);
+- :mod:`selfimitate_jax.ksfa` — Inc-KSFA online segmentation of the frame stream (paper §3); the
+  start/end rule on its ζ in :mod:`selfimitate_jax.boundaries`, both one frame at a time in
+  :mod:`selfimitate_jax.segmenter`;
 - :mod:`selfimitate_jax.tgarm`, :mod:`selfimitate_jax.hmm` — TGARM and TGAR-HMM (paper §4);
 - :mod:`selfimitate_jax.sweep` — batched grids over vigilance ρ, initial covariance γ, threshold τ, width σ.
 

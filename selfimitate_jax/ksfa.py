@@ -29,7 +29,9 @@ One frame at a time, in fixed memory, without any kinematic model:
    seed's extra factor ``(t−1)`` would turn the mean back into a sum and make ζ grow with the stream).
 
 The start/end decision on ζ (threshold τ with hysteresis, noise reference, minimum duration and gap) is
-:mod:`selfimitate_jax.boundaries`, kept apart so that a τ sweep reuses one ζ series.
+:mod:`selfimitate_jax.boundaries`, kept apart so that a τ sweep reuses one ζ series;
+:mod:`selfimitate_jax.segmenter` runs the two together one frame at a time (its ``update`` returns δ_t,
+ζ_t and the decision made at frame t, from one fixed-size state).
 
 Optional forgetting (``params.forget`` = λ < 1) discounts old statistics geometrically (effective memory
 ``1/(1−λ)`` frames); λ = 1 is the seed's equal weighting and what the batch-equivalence tests use.

@@ -1,0 +1,130 @@
+"""Online segmentation, one frame at a time: Inc-KSFA's ζ and the start/end rule in one constant-size state.
+
+The paper's segmenter runs live on the observer's camera: each new frame updates the slow features,
+gives δ_t and ζ_t (Eqs. (16)–(18), :mod:`selfimitate_jax.ksfa`) and, from ζ, the decision whether an
+action has started or ended (:mod:`selfimitate_jax.boundaries`). :func:`update` is that step, a pure
+function of a fixed-size :class:`SegmenterState` (memory constant in the stream's length):
+
+.. code-block:: python
+
+    cfg, kparams, bparams = ksfa.default_config(), ksfa.default_params(), boundaries.default_params()
+    step = jax.jit(functools.partial(segmenter.update, cfg))
+    state = segmenter.init(cfg, kparams, bparams)
+    for image in camera:                                     # any size, gray or colour, uint8
+        x = frames.preprocess(image[None], cfg.frame_size)[0]  # the (m,) vector Inc-KSFA reads
+        state, info = step(kparams, bparams, state, x)
+        if info.decision.started: ...   # an action began at frame info.decision.start (known now)
+        if info.decision.ended: ...     # the open action ended at frame info.decision.end
+    last = segmenter.finish(state)      # an action still open at the end of the stream
+
+A decision may name an earlier frame than the one it is made at (a start is confirmed after the minimum
+duration and traced back to its onset; an end after the minimum gap); the difference is the detection
+latency. A start that ``joined`` the action before it (no pause between them) also moves that action's
+end, from ``moved_end`` to ``start − 1``: :func:`segments` replays the decisions into ``[start, end]``
+pairs, exactly those of :func:`selfimitate_jax.boundaries.detect` on the same ζ series (tested).
+
+For whole recordings, :func:`run` scans :func:`update` over an episode with a ``valid`` mask; the
+``selfimitate segment`` command and the sweeps compute ζ first and decide afterwards instead, so that a
+grid over τ reuses one ζ series.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from selfimitate_jax import boundaries, ksfa
+
+
+class SegmenterState(NamedTuple):
+    """Inc-KSFA's state and the decision rule's, both fixed in size."""
+
+    ksfa: ksfa.KSFAState
+    decision: boundaries.DecisionState
+
+
+class SegmenterInfo(NamedTuple):
+    """Per-frame outputs, never carried: Inc-KSFA's (δ_t, μ_{t−1}, ζ_t, dictionary events) and the
+    decision made at this frame."""
+
+    ksfa: ksfa.KSFAInfo
+    decision: boundaries.Decision
+
+
+def init(cfg: ksfa.KSFAConfig, kparams: ksfa.KSFAParams, bparams: boundaries.BoundaryParams
+         ) -> SegmenterState:
+    """The state before the first frame."""
+    return SegmenterState(ksfa.init(cfg, kparams), boundaries.init_decision(bparams, ksfa._dtype(cfg)))
+
+
+def update(cfg: ksfa.KSFAConfig, kparams: ksfa.KSFAParams, bparams: boundaries.BoundaryParams,
+           state: SegmenterState, x: Array) -> tuple[SegmenterState, SegmenterInfo]:
+    """One frame ``x`` (``(m,)``, preprocessed: :func:`selfimitate_jax.frames.preprocess`): Inc-KSFA's
+    update (Eqs. (11)–(18)), then the start/end decision on its ζ_t.
+
+    A frame with NaN/inf pixels leaves Inc-KSFA's state unchanged (counted there) and reaches the rule
+    as ζ = 0, as in ``selfimitate segment``.
+    """
+    kstate, kinfo = ksfa.update(cfg, kparams, state.ksfa, x)
+    dstate, dec = boundaries.decide(bparams, state.decision, kinfo.zeta)
+    return SegmenterState(kstate, dstate), SegmenterInfo(kinfo, dec)
+
+
+def finish(state: SegmenterState) -> boundaries.Decision:
+    """The end of the stream: the decision that closes an action still open (``ended`` False if none)."""
+    return boundaries.close(state.decision)
+
+
+@functools.partial(jax.jit, static_argnames="cfg")
+def run(cfg: ksfa.KSFAConfig, kparams: ksfa.KSFAParams, bparams: boundaries.BoundaryParams, xs: Array,
+        valid: Array, state: SegmenterState | None = None) -> tuple[SegmenterState, SegmenterInfo]:
+    """:func:`update` scanned over an episode ``xs`` ``(T, m)``; padded frames (``valid`` False) leave
+    Inc-KSFA's state alone and are no-ops for the rule (frame indices still count them, as in
+    :func:`selfimitate_jax.boundaries.detect`). Every info leaf has a leading ``(T,)`` axis. Vmappable
+    over episodes and over both parameter sets."""
+    if state is None:
+        state = init(cfg, kparams, bparams)
+
+    def step(st, inp):
+        x, ok = inp
+        kst, kinfo = ksfa.update(cfg, kparams, st.ksfa, x)
+        kst = jax.tree.map(lambda a, b: jnp.where(ok, a, b), kst, st.ksfa)
+        kinfo = jax.tree.map(lambda a: jnp.where(ok, a, jnp.zeros_like(a)), kinfo)._replace(valid=ok)
+        dst, dec = boundaries.decide(bparams, st.decision, kinfo.zeta, ok)
+        return SegmenterState(kst, dst), SegmenterInfo(kinfo, dec)
+
+    xs = jnp.asarray(xs, ksfa._dtype(cfg))
+    return jax.lax.scan(step, state, (xs, jnp.asarray(valid, bool)))
+
+
+def segments(decisions: boundaries.Decision, final: boundaries.Decision | None = None
+             ) -> list[tuple[int, int]]:
+    """Replay a stream's decisions (leaves with a leading ``(T,)`` axis, e.g. ``run(...)[1].decision``)
+    and the closing one (:func:`finish`) into inclusive ``[(start, end), ...]`` frame pairs (NumPy).
+
+    Raises ``RuntimeError`` if the decisions are inconsistent (an end without a start, a join that does
+    not move the last end), which the rule never produces.
+    """
+    d = jax.tree.map(np.asarray, decisions)
+    starts: list[int] = []
+    ends: list[int] = []
+    for t in np.nonzero(d.started | d.ended)[0]:
+        if d.started[t]:
+            if d.joined[t]:
+                if not ends or ends[-1] != int(d.moved_end[t]):
+                    raise RuntimeError(f"frame {t}: a join moves end {int(d.moved_end[t])}, "
+                                       f"but the last end is {ends[-1] if ends else None}")
+                ends[-1] = int(d.start[t]) - 1
+            starts.append(int(d.start[t]))
+        if d.ended[t]:
+            ends.append(int(d.end[t]))
+    if final is not None and bool(np.asarray(final.ended)):
+        ends.append(int(np.asarray(final.end)))
+    if len(starts) != len(ends) or any(e < s for s, e in zip(starts, ends)):
+        raise RuntimeError(f"decisions gave {len(starts)} starts and {len(ends)} ends")
+    return list(zip(starts, ends))
