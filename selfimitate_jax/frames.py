@@ -83,11 +83,17 @@ def preprocess(frames: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE) -> np.n
     return np.clip(small, 0.0, 1.0).reshape(num, height * width)
 
 
-def read_video(path: str | Path, max_frames: int | None = None) -> np.ndarray:
-    """Read a video file with OpenCV as grayscale uint8 ``(T, H, W)`` (its rate: :func:`video_fps`).
+CHUNK_BYTES = 64 << 20  # native-size float32 frames converted at once by preprocess_video
+
+
+def iter_video(path: str | Path, max_frames: int | None = None, chunk_bytes: int = CHUNK_BYTES):
+    """Read a video file with OpenCV as grayscale uint8 chunks ``(n, H, W)``, in order.
+
+    Each chunk holds as many frames as fit ``chunk_bytes`` once converted to float32 (at least one), so
+    a long or large video is never held whole.
 
     Raises:
-      InputError: the file is missing, unreadable as video, or holds no frame.
+      InputError: the file is missing, unreadable as video, holds no frame, or its frames change size.
     """
     import cv2
 
@@ -98,22 +104,51 @@ def read_video(path: str | Path, max_frames: int | None = None) -> np.ndarray:
     try:
         if not cap.isOpened():
             raise InputError(f"cannot read {path} as a video (OpenCV could not open it)")
-        frames = []
-        while max_frames is None or len(frames) < max_frames:
+        chunk: list[np.ndarray] = []
+        shape = None
+        count = 0
+        while max_frames is None or count < max_frames:
             ok, frame = cap.read()
             if not ok:
                 break
             if frame.ndim == 3:
                 frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-            frames.append(frame)
+            if shape is None:
+                shape = frame.shape
+                per_chunk = max(1, chunk_bytes // (4 * frame.size))
+            elif frame.shape != shape:
+                raise InputError(f"video {path} has frames of different sizes: frame {count} is "
+                                 f"{frame.shape}, the first {shape}")
+            chunk.append(frame)
+            count += 1
+            if len(chunk) >= per_chunk:
+                yield np.stack(chunk).astype(np.uint8)
+                chunk = []
+        if chunk:
+            yield np.stack(chunk).astype(np.uint8)
     finally:
         cap.release()
-    if not frames:
+    if count == 0:
         raise InputError(f"video {path} holds no readable frame")
-    shapes = {f.shape for f in frames}
-    if len(shapes) != 1:
-        raise InputError(f"video {path} has frames of different sizes: {sorted(shapes)}")
-    return np.stack(frames).astype(np.uint8)
+
+
+def read_video(path: str | Path, max_frames: int | None = None) -> np.ndarray:
+    """Read a video file with OpenCV as grayscale uint8 ``(T, H, W)`` (its rate: :func:`video_fps`).
+
+    Holds every frame at the video's own size: for Inc-KSFA's input use :func:`preprocess_video`.
+
+    Raises:
+      InputError: the file is missing, unreadable as video, holds no frame, or its frames change size.
+    """
+    return np.concatenate(list(iter_video(path, max_frames)))
+
+
+def preprocess_video(path: str | Path, size: tuple[int, int] = DEFAULT_SIZE,
+                     max_frames: int | None = None) -> np.ndarray:
+    """:func:`preprocess` of a video file, read and converted chunk by chunk: ``(T, height * width)``
+    float32, the same values as ``preprocess(read_video(path), size)``, in memory proportional to the
+    output (a 10-minute 1080p video is 37 GB as grayscale frames, 86 MB at 40×30)."""
+    return np.concatenate([preprocess(chunk, size) for chunk in iter_video(path, max_frames)])
 
 
 def video_fps(path: str | Path, default: float = 30.0) -> float:

@@ -63,6 +63,36 @@ def test_video_input_is_converted_like_npz(tmp_path):
     res = json.loads(out.read_text())
     assert res["settings"]["boundary_params"]["tau"] == pytest.approx(0.3)
     assert "metrics" not in res
+    # read and converted chunk by chunk (here 7 frames a chunk), the same features as a whole read
+    whole = fr.preprocess(back)
+    chunks = list(fr.iter_video(video, chunk_bytes=7 * 4 * 60 * 80))
+    assert [len(c) for c in chunks] == [7] * 12 + [6]
+    np.testing.assert_array_equal(np.concatenate([fr.preprocess(c) for c in chunks]), whole)
+    np.testing.assert_array_equal(fr.preprocess_video(video), whole)
+    np.testing.assert_array_equal(fr.preprocess_video(video, max_frames=10), whole[:10])
+
+
+def test_video_whose_frames_change_size_is_refused(tmp_path, monkeypatch):
+    cv2 = pytest.importorskip("cv2")
+
+    class Capture:  # a decoder that returns a larger third frame
+        def __init__(self, _path):
+            self.frames = [np.full(s, 100, np.uint8) for s in [(60, 80), (60, 80), (70, 90)]]
+
+        def isOpened(self):  # noqa: N802 - OpenCV's name
+            return True
+
+        def read(self):
+            return (True, self.frames.pop(0)) if self.frames else (False, None)
+
+        def release(self):
+            pass
+
+    monkeypatch.setattr(cv2, "VideoCapture", Capture)
+    video = tmp_path / "changing.avi"
+    video.write_bytes(b"")
+    with pytest.raises(InputError, match=r"different sizes: frame 2 is \(70, 90\), the first \(60, 80\)"):
+        fr.preprocess_video(video)
 
 
 def test_bad_inputs_exit_2(tmp_path, capsys):

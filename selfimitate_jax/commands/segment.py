@@ -51,9 +51,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     streams.add_stream_arguments(p)
 
 
-def load_input(path: Path) -> tuple[np.ndarray, dict | None, float]:
-    """Frames (T,H,W[,3]), ground truth dict (starts, ends, labels) or None, and the frame rate."""
+def load_input(path: Path, size: tuple[int, int] | None = None) -> tuple[np.ndarray, dict | None, float]:
+    """Inc-KSFA's input ``(T, height·width)`` (:func:`selfimitate_jax.frames.preprocess` to ``size``,
+    default the Inc-KSFA frame size), the ground truth dict (starts, ends, labels) or None, and the
+    frame rate. A video is converted chunk by chunk as it is read (never held at its own size)."""
     from selfimitate_jax import frames as fr
+    from selfimitate_jax import ksfa
+
+    size = size or ksfa.default_config().frame_size
 
     if not path.exists():
         raise InputError(f"input {path} does not exist")
@@ -70,20 +75,31 @@ def load_input(path: Path) -> tuple[np.ndarray, dict | None, float]:
                      "ends": np.asarray(data["ends"]).astype(int).tolist(),
                      "labels": ([str(x) for x in data["labels"]] if "labels" in data.files else None)}
         fps = float(data["fps"]) if "fps" in data.files else 30.0
-        return np.asarray(data["frames"]), truth, fps
-    return fr.read_video(path), None, fr.video_fps(path)
+        return fr.preprocess(np.asarray(data["frames"]), size), truth, fps
+    return fr.preprocess_video(path, size), None, fr.video_fps(path)
 
 
 def segment_frames(frames: np.ndarray, *, sigma: float | None = None, tau: float | None = None,
                    cfg=None, kparams=None, bparams=None, progress: bool = True):
-    """Preprocess, run Inc-KSFA in chunks (progress bar) and decide the boundaries.
+    """Preprocess ``frames`` (T,H,W[,3]) to the Inc-KSFA frame size, then :func:`segment_features`."""
+    from selfimitate_jax import frames as fr, ksfa
+
+    cfg = cfg or ksfa.default_config()
+    return segment_features(fr.preprocess(frames, cfg.frame_size), sigma=sigma, tau=tau, cfg=cfg,
+                            kparams=kparams, bparams=bparams, progress=progress)
+
+
+def segment_features(xs: np.ndarray, *, sigma: float | None = None, tau: float | None = None,
+                     cfg=None, kparams=None, bparams=None, progress: bool = True):
+    """Run Inc-KSFA over preprocessed frames ``xs`` (T, m) in chunks (progress bar) and decide the
+    boundaries.
 
     Returns a dict with ``segments``, ``decided``, ``zeta``, the KSFA state counters and the settings.
     """
     import jax
     import jax.numpy as jnp
 
-    from selfimitate_jax import boundaries, frames as fr, ksfa
+    from selfimitate_jax import boundaries, ksfa
     from selfimitate_jax.io import progress as pbar
 
     cfg = cfg or ksfa.default_config()
@@ -93,7 +109,10 @@ def segment_frames(frames: np.ndarray, *, sigma: float | None = None, tau: float
         kparams = kparams._replace(sigma=ksfa.make_params(sigma=sigma).sigma)
     if tau is not None:
         bparams = bparams._replace(tau=boundaries.make_params(tau=tau).tau)
-    xs = fr.preprocess(frames, cfg.frame_size)
+    xs = np.asarray(xs, np.float32)
+    if xs.ndim != 2 or xs.shape[1] != cfg.input_dim:
+        raise InputError(f"features must be (T, {cfg.input_dim}) for frames of {cfg.frame_size}, "
+                         f"got shape {xs.shape}")
     num = len(xs)
     state = ksfa.init(cfg, kparams)
     zetas = []
@@ -151,8 +170,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"{len(out['segments'])} segments in {out['num_frames']} frames "
               f"({out['num_frames'] / out['fps']:.1f} s at {out['fps']:g} fps) -> {args.out}")
         return 0
-    frames, truth, fps = load_input(args.input)
-    result = segment_frames(frames, sigma=args.sigma, tau=args.tau)
+    xs, truth, fps = load_input(args.input)
+    result = segment_features(xs, sigma=args.sigma, tau=args.tau)
     out = {"input": str(args.input), "fps": fps, "num_frames": result["num_frames"],
            "segments": result["segments"], "decided": result["decided"],
            "zeta": [float(z) for z in result["zeta"]], "settings": result["settings"],
