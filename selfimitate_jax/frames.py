@@ -86,11 +86,14 @@ def preprocess(frames: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE) -> np.n
 CHUNK_BYTES = 64 << 20  # native-size float32 frames converted at once by preprocess_video
 
 
-def iter_video(path: str | Path, max_frames: int | None = None, chunk_bytes: int = CHUNK_BYTES):
+def iter_video(path: str | Path, max_frames: int | None = None, chunk_bytes: int = CHUNK_BYTES,
+               stats: dict | None = None):
     """Read a video file with OpenCV as grayscale uint8 chunks ``(n, H, W)``, in order.
 
     Each chunk holds as many frames as fit ``chunk_bytes`` once converted to float32 (at least one), so
-    a long or large video is never held whole.
+    a long or large video is never held whole. ``stats``, if given, receives ``frames_read`` and
+    ``frames_reported`` (the container's frame count, −1 where it gives none): decoding that stops
+    early (a damaged file) shows as fewer read than reported.
 
     Raises:
       InputError: the file is missing, unreadable as video, holds no frame, or its frames change size.
@@ -104,6 +107,7 @@ def iter_video(path: str | Path, max_frames: int | None = None, chunk_bytes: int
     try:
         if not cap.isOpened():
             raise InputError(f"cannot read {path} as a video (OpenCV could not open it)")
+        reported = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
         chunk: list[np.ndarray] = []
         shape = None
         count = 0
@@ -128,6 +132,8 @@ def iter_video(path: str | Path, max_frames: int | None = None, chunk_bytes: int
             yield np.stack(chunk).astype(np.uint8)
     finally:
         cap.release()
+    if stats is not None:
+        stats.update(frames_read=count, frames_reported=reported if reported > 0 else -1)
     if count == 0:
         raise InputError(f"video {path} holds no readable frame")
 
@@ -144,11 +150,13 @@ def read_video(path: str | Path, max_frames: int | None = None) -> np.ndarray:
 
 
 def preprocess_video(path: str | Path, size: tuple[int, int] = DEFAULT_SIZE,
-                     max_frames: int | None = None) -> np.ndarray:
+                     max_frames: int | None = None, stats: dict | None = None) -> np.ndarray:
     """:func:`preprocess` of a video file, read and converted chunk by chunk: ``(T, height * width)``
     float32, the same values as ``preprocess(read_video(path), size)``, in memory proportional to the
-    output (a 10-minute 1080p video is 37 GB as grayscale frames, 86 MB at 40×30)."""
-    return np.concatenate([preprocess(chunk, size) for chunk in iter_video(path, max_frames)])
+    output (a 10-minute 1080p video is 37 GB as grayscale frames, 86 MB at 40×30). ``stats``: as
+    :func:`iter_video`."""
+    return np.concatenate([preprocess(chunk, size)
+                           for chunk in iter_video(path, max_frames, stats=stats)])
 
 
 def video_fps(path: str | Path, default: float = 30.0) -> float:

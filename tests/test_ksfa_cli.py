@@ -85,6 +85,9 @@ def test_video_whose_frames_change_size_is_refused(tmp_path, monkeypatch):
         def read(self):
             return (True, self.frames.pop(0)) if self.frames else (False, None)
 
+        def get(self, _prop):
+            return 3.0
+
         def release(self):
             pass
 
@@ -93,6 +96,24 @@ def test_video_whose_frames_change_size_is_refused(tmp_path, monkeypatch):
     video.write_bytes(b"")
     with pytest.raises(InputError, match=r"different sizes: frame 2 is \(70, 90\), the first \(60, 80\)"):
         fr.preprocess_video(video)
+
+
+def test_truncated_video_is_segmented_and_reported(tmp_path, capsys):
+    cv2 = pytest.importorskip("cv2")
+    video = tmp_path / "clip.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 30, (80, 60), False)
+    for f in _frames()[:90]:
+        writer.write(f)
+    writer.release()
+    data = video.read_bytes()
+    video.write_bytes(data[:len(data) // 2])  # the container still says 90 frames
+    out = tmp_path / "seg.json"
+    assert main(["segment", str(video), "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    read, reported = res["video"]["frames_read"], res["video"]["frames_reported"]
+    assert reported == 90 and 0 < read < 90 and res["num_frames"] == read
+    err = capsys.readouterr().err
+    assert f"read {read} of the 90 frames" in err and "decoding stopped early" in err
 
 
 def test_bad_inputs_exit_2(tmp_path, capsys):

@@ -7,8 +7,9 @@ input is converted the same way (grayscale, INTER_AREA resize to the Inc-KSFA fr
 
 The JSON written holds ``segments`` ([[start, end], ...] inclusive frame indices), the frames at which
 each start and end was decided online, the ζ series, the settings used (frame size, dictionary, rank,
-σ, τ, ...), the dictionary counters, and — for an .npz with ground truth — the metrics (accuracy of
-starts and ends, |error| in frames, F1 within ±3 frames, detection latency).
+σ, τ, ...), the dictionary counters, for a video the frames read and the frames its container reports
+(fewer read: decoding stopped early, also said on stderr), and — for an .npz with ground truth — the
+metrics (accuracy of starts and ends, |error| in frames, F1 within ±3 frames, detection latency).
 
 Defaults are the values chosen once for all episodes (see results/segmentation_calibration.md for how).
 
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -51,10 +53,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     streams.add_stream_arguments(p)
 
 
-def load_input(path: Path, size: tuple[int, int] | None = None) -> tuple[np.ndarray, dict | None, float]:
+def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | None = None
+               ) -> tuple[np.ndarray, dict | None, float]:
     """Inc-KSFA's input ``(T, height·width)`` (:func:`selfimitate_jax.frames.preprocess` to ``size``,
     default the Inc-KSFA frame size), the ground truth dict (starts, ends, labels) or None, and the
-    frame rate. A video is converted chunk by chunk as it is read (never held at its own size)."""
+    frame rate. A video is converted chunk by chunk as it is read (never held at its own size); its
+    frame counts go to ``stats`` (:func:`selfimitate_jax.frames.iter_video`)."""
     from selfimitate_jax import frames as fr
     from selfimitate_jax import ksfa
 
@@ -76,7 +80,7 @@ def load_input(path: Path, size: tuple[int, int] | None = None) -> tuple[np.ndar
                      "labels": ([str(x) for x in data["labels"]] if "labels" in data.files else None)}
         fps = float(data["fps"]) if "fps" in data.files else 30.0
         return fr.preprocess(np.asarray(data["frames"]), size), truth, fps
-    return fr.preprocess_video(path, size), None, fr.video_fps(path)
+    return fr.preprocess_video(path, size, stats=stats), None, fr.video_fps(path)
 
 
 def segment_frames(frames: np.ndarray, *, sigma: float | None = None, tau: float | None = None,
@@ -170,12 +174,20 @@ def run(args: argparse.Namespace) -> int:
         print(f"{len(out['segments'])} segments in {out['num_frames']} frames "
               f"({out['num_frames'] / out['fps']:.1f} s at {out['fps']:g} fps) -> {args.out}")
         return 0
-    xs, truth, fps = load_input(args.input)
+    video: dict = {}
+    xs, truth, fps = load_input(args.input, stats=video)
+    short = video.get("frames_reported", -1) > video.get("frames_read", 0)
+    if short:
+        print(f"selfimitate segment: warning: read {video['frames_read']} of the "
+              f"{video['frames_reported']} frames {args.input} reports (decoding stopped early); "
+              f"segmenting those", file=sys.stderr)
     result = segment_features(xs, sigma=args.sigma, tau=args.tau)
     out = {"input": str(args.input), "fps": fps, "num_frames": result["num_frames"],
            "segments": result["segments"], "decided": result["decided"],
            "zeta": [float(z) for z in result["zeta"]], "settings": result["settings"],
            "dictionary": result["dictionary"]}
+    if video:
+        out["video"] = video
     if truth is not None:
         sc = score_segments(result["segments"], truth["starts"], truth["ends"], margin=args.margin,
                             decided_at=[d[0] for d in result["decided"]])
