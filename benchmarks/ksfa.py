@@ -1,5 +1,7 @@
 """Inc-KSFA speed: per-frame update latency of one stream and frames/s of a vmapped batch, each beside
-the NumPy reference (selfimitate_jax.reference.ksfa) measured in the same run. Medians.
+the NumPy reference (selfimitate_jax.reference.ksfa) measured in the same run; and the online
+segmenter's per-frame call (selfimitate_jax.segmenter: the update plus the start/end decision) beside
+the update's. Medians.
 
     python benchmarks/ksfa.py [--frames 300] [--batch 8] [--rank R --num-slow J]
 
@@ -68,6 +70,23 @@ def main():
         times.append(time.perf_counter() - t0)
     jax_update_ms = 1e3 * float(np.median(times))
 
+    # --- the online segmenter: the same update plus the start/end decision, a jitted call per frame
+    from selfimitate_jax import boundaries, segmenter
+
+    bparams = boundaries.default_params()
+    seg_step = jax.jit(functools.partial(segmenter.update, cfg))
+    sst = segmenter.init(cfg, params, bparams)
+    sst, _ = seg_step(params, bparams, sst, jnp.asarray(xs[0]))
+    jax.block_until_ready(sst)
+    times = []
+    for x in xs[1:]:
+        xj = jnp.asarray(x)
+        t0 = time.perf_counter()
+        sst, sinfo = seg_step(params, bparams, sst, xj)
+        jax.block_until_ready(sinfo.decision.started)
+        times.append(time.perf_counter() - t0)
+    seg_update_ms = 1e3 * float(np.median(times))
+
     # --- one stream through lax.scan (amortised per frame)
     run = jax.jit(functools.partial(ksfa.run, cfg))
     valid = jnp.ones(len(xs), bool)
@@ -93,6 +112,8 @@ def main():
     print(f"per-frame update, one stream: JAX jit(update) {jax_update_ms:.3f} ms | JAX scan "
           f"{jax_scan_ms:.3f} ms | NumPy reference {ref_ms:.3f} ms  "
           f"(reference / scan = {ref_ms / jax_scan_ms:.1f}x; goal ≤ 1 ms)")
+    print(f"online segmenter (Inc-KSFA + start/end decision), a jitted call per frame: "
+          f"{seg_update_ms:.3f} ms ({seg_update_ms / jax_update_ms:.2f}x jit(update) alone)")
 
     # --- a vmapped batch of streams (different seeds and σ)
     b = args.batch
