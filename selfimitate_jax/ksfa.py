@@ -522,16 +522,21 @@ def update(cfg: KSFAConfig, params: KSFAParams, state: KSFAState, x: Array):
     return new, info
 
 
+def update_valid(cfg: KSFAConfig, params: KSFAParams, state: KSFAState, x: Array, valid: Array):
+    """:func:`update` where ``valid``; otherwise (a padded frame) the state unchanged and every info
+    field zero, ``info.valid`` False. The step of :func:`run`'s scan."""
+    new, info = update(cfg, params, state, x)
+    new = jax.tree.map(lambda a, b: jnp.where(valid, a, b), new, state)
+    info = jax.tree.map(lambda a: jnp.where(valid, a, jnp.zeros_like(a)), info)
+    return new, info._replace(valid=jnp.asarray(valid, bool))
+
+
 def _run(cfg: KSFAConfig, params: KSFAParams, xs, valid, state=None):
     if state is None:
         state = init(cfg, params)
 
     def step(st, inp):
-        x, ok = inp
-        new, info = update(cfg, params, st, x)
-        new = jax.tree.map(lambda a, b: jnp.where(ok, a, b), new, st)
-        info = jax.tree.map(lambda a: jnp.where(ok, a, jnp.zeros_like(a)), info)
-        return new, info._replace(valid=ok)
+        return update_valid(cfg, params, st, *inp)
 
     return jax.lax.scan(step, state, (jnp.asarray(xs, _dtype(cfg)), jnp.asarray(valid, bool)))
 

@@ -92,9 +92,7 @@ def run(cfg: ksfa.KSFAConfig, kparams: ksfa.KSFAParams, bparams: boundaries.Boun
 
     def step(st, inp):
         x, ok = inp
-        kst, kinfo = ksfa.update(cfg, kparams, st.ksfa, x)
-        kst = jax.tree.map(lambda a, b: jnp.where(ok, a, b), kst, st.ksfa)
-        kinfo = jax.tree.map(lambda a: jnp.where(ok, a, jnp.zeros_like(a)), kinfo)._replace(valid=ok)
+        kst, kinfo = ksfa.update_valid(cfg, kparams, st.ksfa, x, ok)
         dst, dec = boundaries.decide(bparams, st.decision, kinfo.zeta, ok)
         return SegmenterState(kst, dst), SegmenterInfo(kinfo, dec)
 
