@@ -110,14 +110,23 @@ def test_finish_closes_an_action_open_at_the_end():
         segmenter.segments(info.decision)  # without the closing decision one end is missing
 
 
-def test_online_segments_match_the_cli_path_on_a_simulated_episode():
-    """The package defaults on a noisy simulated episode (30 actions, fixed group, 1.0 rad/s: fragments
-    and joins): the same segments as ``selfimitate segment`` (``commands.segment.segment_frames``)."""
+@pytest.mark.lenient_promotion  # simulates the episode (MJX) when the cache is cold
+@pytest.mark.parametrize("which", [
+    "two fluid actions",  # the default suite simulates it anyway (test_sim_cli)
+    pytest.param("thirty actions", marks=pytest.mark.slow),  # 3 106 frames of MJX on a cold cache
+])
+def test_online_segments_match_the_cli_path_on_a_simulated_episode(which):
+    """The package defaults on a noisy simulated episode: the same segments as ``selfimitate segment``
+    (``commands.segment.segment_frames``). Two fluid actions (one joined boundary), or all 30 at
+    1.0 rad/s in the fixed group (fragments and joins)."""
     from selfimitate_jax.commands.segment import segment_frames
-    from selfimitate_jax.sim import ACTION_LABELS, EpisodeSpec, add_sensor_noise, simulate
+    from selfimitate_jax.sim import ACTION_LABELS, EpisodeSpec, simulate
 
-    ep = simulate(EpisodeSpec(ACTION_LABELS, 1.0, "fixed"), progress=False)
-    raw = add_sensor_noise(ep.frames, 0.01, seed=0)
+    if which == "two fluid actions":
+        spec, least = EpisodeSpec(("RAR90", "RAL90"), 4.0, "fluid", noise=0.01), 2
+    else:
+        spec, least = EpisodeSpec(ACTION_LABELS, 1.0, "fixed", noise=0.01), 30
+    raw = simulate(spec, progress=False).frames
     cfg, kp, bp = ksfa.default_config(), ksfa.default_params(), boundaries.default_params()
     xs = frames.preprocess(raw, cfg.frame_size)
     state, info = segmenter.run(cfg, kp, bp, jnp.asarray(xs), jnp.ones(len(xs), bool))
@@ -125,4 +134,4 @@ def test_online_segments_match_the_cli_path_on_a_simulated_episode():
     np.testing.assert_allclose(np.asarray(info.ksfa.zeta), cli["zeta"], rtol=1e-5, atol=1e-7)
     got = segmenter.segments(info.decision, segmenter.finish(state))
     assert got == [tuple(s) for s in cli["segments"]]
-    assert len(got) >= 30
+    assert len(got) >= least and np.asarray(info.decision.joined).any()
