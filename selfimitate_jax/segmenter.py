@@ -10,7 +10,7 @@ function of a fixed-size :class:`SegmenterState` (memory constant in the stream'
     cfg, kparams, bparams = ksfa.default_config(), ksfa.default_params(), boundaries.default_params()
     step = jax.jit(functools.partial(segmenter.update, cfg))
     state = segmenter.init(cfg, kparams, bparams)
-    for image in camera:                                     # any size, gray or colour, uint8
+    for image in camera:                  # any size, uint8; gray or RGB (OpenCV's BGR: cvtColor first)
         x = frames.preprocess(image[None], cfg.frame_size)[0]  # the (m,) vector Inc-KSFA reads
         state, info = step(kparams, bparams, state, x)
         if info.decision.started: ...   # an action began at frame info.decision.start (known now)
