@@ -227,7 +227,7 @@ def decide(params: BoundaryParams, c: DecisionState, z: Array, ok: Array = True
     back = jnp.arange(1, HISTORY - 1, dtype=jnp.int32)  # frames rise-1, rise-2, ...
     f = rise - back
     above = (hist[f % HISTORY] > onset) & (f > c.last_end) & (f >= 0) & (f > t - HISTORY)
-    start_frame = rise - jnp.sum(jnp.cumprod(above.astype(jnp.int32)))
+    start_frame = rise - jnp.sum(jnp.cumprod(above.astype(jnp.int32)), dtype=jnp.int32)
     new_start = instant | ps_confirm
     # join: a start right after the last end (no real pause between, as between adjacent actions)
     # makes the two share one boundary b: the old action ends at b − 1, the new one starts at b

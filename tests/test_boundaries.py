@@ -181,3 +181,42 @@ def test_noise_reference_ignores_undefined_zeta_and_starts_as_a_mean():
     assert nu[99] == pytest.approx(1.0)  # noise_init, untouched by the 100 zero frames
     assert NOISE * 0.7 < nu[199] < NOISE * 1.4  # the geometric mean of the still noise
     assert segs == [(200, 240)]
+
+
+def _bursty_zeta(rng, num=600):
+    """A ζ-like series: heavy-tailed noise, bursts of motion of random lengths, gaps and strengths
+    (pauses, brief dips, adjacent bursts) and some frames of exactly 0 (undefined ζ)."""
+    z = np.exp(rng.normal(np.log(0.01), 0.8, num))
+    t = 20
+    while t < num - 10:
+        length = int(rng.integers(3, 60))
+        z[t:t + length] = np.exp(rng.normal(np.log(rng.choice([0.2, 1.0, 5.0])), 1.0, min(length, num - t)))
+        t += length + int(rng.integers(0, 25))
+    z[rng.random(num) < 0.02] = 0.0
+    return z
+
+
+def test_rule_matches_its_plain_python_reference():
+    """The JAX rule (float64) against ``reference.boundaries.detect``, a frame-by-frame state machine
+    written from this module's docstring with the whole ζ history in a list: the same segments and the
+    same decision frames, over random series and random settings of every rule parameter."""
+    from selfimitate_jax.reference import boundaries as ref
+
+    rng = np.random.default_rng(1)
+    settings = [{}] + [dict(
+        tau=float(rng.choice([0.05, 0.1, 0.3, 1.0])), hysteresis=float(rng.choice([0.1, 0.3, 1.0])),
+        noise_gate=float(rng.choice([0.0, 1.5, 4.0])), onset_gate=float(rng.choice([0.0, 1.0, 1.5])),
+        noise_rate=float(rng.choice([0.05, 0.5])), noise_init=float(rng.choice([1.0, 0.01])),
+        min_duration=int(rng.choice([1, 4, 6])), min_gap=int(rng.choice([1, 2, 4])),
+        smooth=int(rng.choice([1, 2, 5])), join_gap=int(rng.choice([0, 12, 30])),
+        join_at_min=bool(rng.choice([False, True]))) for _ in range(15)]
+    num_segments = 0
+    with jax.enable_x64(True):
+        for _ in range(8):
+            z = _bursty_zeta(rng)
+            for kw in settings:
+                info = bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), bd.make_params(**kw, dtype=jnp.float64))
+                segs, decided = bd.segments_from_info(info)
+                assert (segs, decided) == ref.detect(z, **kw), kw
+                num_segments += len(segs)
+    assert num_segments > 500  # the series exercise the rule, not an empty case

@@ -1,0 +1,101 @@
+"""Plain Python start/end rule on ζ, written from :mod:`selfimitate_jax.boundaries`' description.
+
+The paper decides "an action is in progress while ζ > τ" (§3.3, Eq. (18)); the rule around that
+threshold (noise reference ν, hysteresis, minimum duration and gap, onset trace-back, join) is ours and
+documented in :mod:`selfimitate_jax.boundaries`. This is its oracle: a frame-by-frame state machine that
+keeps the whole ζ history in a list (no ring buffer), in float64, with each rule written as the module
+docstring states it. Padded frames are not modelled: pass the valid frames only.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+STILL, PENDING_START, ACTION, PENDING_END = "still", "pending start", "action", "pending end"
+
+
+def detect(zeta, tau=0.1, hysteresis=0.3, noise_gate=1.5, noise_rate=0.05, noise_init=1.0, onset_gate=1.0,
+           min_duration=6, min_gap=1, smooth=1, join_gap=12, join_at_min=True, history=32):
+    """Segments ``[(start, end), ...]`` (inclusive) and, for each, the frames at which its start and its
+    end were decided, of one ζ series.
+
+    ``history``: how far back (frames) the rule may look — the onset trace-back and the join's search
+    cover frames newer than ``t − history`` and at most ``history − 2`` frames back from the crossing.
+    """
+    z = [0.0 if not math.isfinite(float(v)) else float(v) for v in np.asarray(zeta, np.float64)]
+    mode, run, cand, tail, tail_open = STILL, 0, 0, -1, False
+    noise, noise_n, last_end = float(noise_init), 0, -1
+    starts, ends = [], []  # [frame, decided at]
+    for t, zt in enumerate(z):
+        level = max(tau, noise_gate * noise)
+        onset = min(onset_gate * noise, level)
+        low = hysteresis * level
+        window = z[max(0, t - smooth + 1):t + 1]
+        zs = sum(window) / len(window)
+        new_mode = mode
+
+        if mode == STILL and zs > level:
+            new_mode, run, cand = PENDING_START, 1, t
+            if min_duration <= 1:
+                new_mode = ACTION
+        elif mode == PENDING_START:
+            if zs > low:
+                run += 1
+                if run >= min_duration:
+                    new_mode = ACTION
+            else:
+                new_mode, run = STILL, 0
+        elif mode == ACTION and not zs > low:
+            new_mode, run, cand = PENDING_END, 1, t
+            tail = t if zt > onset else t - 1
+            tail_open = zt > onset
+            if min_gap <= 1:
+                new_mode = STILL
+                last_end = t - 1
+                ends.append([last_end, t])
+        elif mode == PENDING_END:
+            if zs > low:
+                new_mode, run = ACTION, 0
+                tail_open = False
+            else:
+                run += 1
+                if tail_open and zt > onset:
+                    tail = t
+                else:
+                    tail_open = False
+                if run >= min_gap:
+                    new_mode = STILL
+                    last_end = max(cand - 1, tail)
+                    ends.append([last_end, t])
+        elif mode == ACTION:
+            run = 0
+
+        if new_mode == ACTION and mode in (STILL, PENDING_START):  # a confirmed start
+            rise = t if mode == STILL else cand
+            start = rise
+            while (rise - start + 1 <= history - 2 and start - 1 >= 0 and start - 1 > last_end
+                   and start - 1 > t - history and z[start - 1] > onset):
+                start -= 1
+            if last_end >= 0 and start - last_end - 1 <= join_gap and start - 1 > last_end:
+                if join_at_min:  # the frame of least ζ in (last end, start], the latest of equals
+                    gap = [f for f in range(start, start - (history - 2), -1)
+                           if f > last_end and f > t - history and f >= 0]
+                    start = min(gap, key=lambda f: z[f])
+                ends[-1] = [start - 1, t]
+            starts.append([start, t])
+            run = 0
+
+        if new_mode == STILL and mode == STILL and zt > 0:  # ν over still frames with ζ defined
+            noise_n += 1
+            rate = max(noise_rate, 1.0 / noise_n)
+            log_nu = math.log(max(noise, 1e-12))
+            noise = math.exp(log_nu + rate * (math.log(min(max(zt, 1e-12), max(level, 1e-12))) - log_nu))
+        mode = new_mode
+
+    if mode in (ACTION, PENDING_END) and z:  # the end of the stream closes an open action
+        ends.append([max(cand - 1, tail) if mode == PENDING_END else len(z) - 1, len(z) - 1])
+    if len(starts) != len(ends):
+        raise RuntimeError(f"{len(starts)} starts, {len(ends)} ends")
+    return ([(s[0], e[0]) for s, e in zip(starts, ends)], [(s[1], e[1]) for s, e in zip(starts, ends)])
