@@ -114,9 +114,7 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, tau: float |
     if tau is not None:
         bparams = bparams._replace(tau=boundaries.make_params(tau=tau).tau)
     xs = np.asarray(xs, np.float32)
-    if xs.ndim != 2 or xs.shape[1] != cfg.input_dim:
-        raise InputError(f"features must be (T, {cfg.input_dim}) for frames of {cfg.frame_size}, "
-                         f"got shape {xs.shape}")
+    ksfa.check_frames(cfg, xs)
     num = len(xs)
     state = ksfa.init(cfg, kparams)
     zetas = []
