@@ -56,36 +56,31 @@ def main():
     print(f"config: frames {cfg.frame_size}, dictionary {cfg.capacity}, rank {cfg.rank}, "
           f"J {cfg.num_slow}; {jax.devices()[0].platform}, {args.frames} frames")
 
+    def per_call_ms(step, state):
+        """Median ms of one jitted ``step(state, x) -> (state, info)`` call per frame (the first frame
+        compiles and is not timed), its whole output waited for."""
+        state, _ = step(state, jnp.asarray(xs[0]))
+        jax.block_until_ready(state)
+        times = []
+        for x in xs[1:]:
+            xj = jnp.asarray(x)
+            t0 = time.perf_counter()
+            state, info = step(state, xj)
+            jax.block_until_ready(info)
+            times.append(time.perf_counter() - t0)
+        return 1e3 * float(np.median(times))
+
     # --- one stream, one jitted update per frame (what an online caller pays, dispatch included)
     upd = jax.jit(functools.partial(ksfa.update, cfg))
-    st = ksfa.init(cfg, params)
-    st, _ = upd(params, st, jnp.asarray(xs[0]))
-    jax.block_until_ready(st)
-    times = []
-    for x in xs[1:]:
-        xj = jnp.asarray(x)
-        t0 = time.perf_counter()
-        st, info = upd(params, st, xj)
-        jax.block_until_ready(info.zeta)
-        times.append(time.perf_counter() - t0)
-    jax_update_ms = 1e3 * float(np.median(times))
+    jax_update_ms = per_call_ms(lambda st, x: upd(params, st, x), ksfa.init(cfg, params))
 
     # --- the online segmenter: the same update plus the start/end decision, a jitted call per frame
     from selfimitate_jax import boundaries, segmenter
 
     bparams = boundaries.default_params()
     seg_step = jax.jit(functools.partial(segmenter.update, cfg))
-    sst = segmenter.init(cfg, params, bparams)
-    sst, _ = seg_step(params, bparams, sst, jnp.asarray(xs[0]))
-    jax.block_until_ready(sst)
-    times = []
-    for x in xs[1:]:
-        xj = jnp.asarray(x)
-        t0 = time.perf_counter()
-        sst, sinfo = seg_step(params, bparams, sst, xj)
-        jax.block_until_ready(sinfo.decision.started)
-        times.append(time.perf_counter() - t0)
-    seg_update_ms = 1e3 * float(np.median(times))
+    seg_update_ms = per_call_ms(lambda st, x: seg_step(params, bparams, st, x),
+                                segmenter.init(cfg, params, bparams))
 
     # --- one stream through lax.scan (amortised per frame)
     run = jax.jit(functools.partial(ksfa.run, cfg))
