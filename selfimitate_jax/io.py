@@ -1,4 +1,4 @@
-"""Small I/O helpers shared by every stage: atomic writes and progress bars."""
+"""Small I/O helpers shared by every stage: atomic writes, reading .npz archives, progress bars."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import os
 import sys
 import tempfile
 from pathlib import Path
-from typing import Iterator
+from typing import Iterable, Iterator
 
 from selfimitate_jax.errors import InputError
 
@@ -53,6 +53,46 @@ def check_writable(path: str | os.PathLike) -> Path:
         raise InputError(f"cannot write {path}: it is a folder")
     _writable_folder(path)
     return path
+
+
+def read_npz(path: str | os.PathLike, *, what: str = "an .npz archive",
+             keys: Iterable[str] | None = None) -> tuple[dict, tuple[str, ...]]:
+    """Read an ``.npz`` archive eagerly: ``(arrays, names)``.
+
+    ``arrays`` holds the members named in ``keys`` that the archive has (all of them when ``keys`` is
+    None), ``names`` every member's name, so the caller can say which required one is missing. Nothing
+    is read lazily, so every way a file can be bad surfaces here, as one :class:`InputError` naming the
+    path (and ``what`` it was expected to be): missing, not a zip archive (numpy's own message would
+    suggest unpickling it), a damaged member (bad CRC, truncated data), or a member holding Python
+    objects (pickled arrays are never loaded).
+    """
+    import numpy as np
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path} does not exist")
+    with open(path, "rb") as f:
+        magic = f.read(4)
+    if magic not in (b"PK\x03\x04", b"PK\x05\x06"):
+        raise InputError(f"cannot read {path} as {what}: not a zip archive of .npy arrays")
+    key = None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            names = tuple(z.files)
+            wanted = names if keys is None else [k for k in keys if k in names]
+            arrays = {}
+            for key in wanted:
+                arrays[key] = z[key]
+    except ValueError as err:
+        if "allow_pickle" in str(err) or "pickled" in str(err):
+            where = f"member {key!r}" if key is not None else "it"
+            raise InputError(f"cannot read {path} as {what}: {where} holds Python objects "
+                             "(pickled arrays are not loaded)") from None
+        raise InputError(f"cannot read {path} as {what}: member {key!r}: {err}") from None
+    except Exception as err:  # noqa: BLE001 - zipfile.BadZipFile, zlib.error, EOFError, OSError
+        where = f"member {key!r} is damaged" if key is not None else "damaged or truncated archive"
+        raise InputError(f"cannot read {path} as {what}: {where} ({type(err).__name__}: {err})") from None
+    return arrays, names
 
 
 def progress(iterable=None, *, enabled: bool = True, **kwargs):

@@ -38,6 +38,7 @@ from selfimitate_jax import hmm as hmm_lib
 from selfimitate_jax._batch import max_in_batch as _max_in_batch
 from selfimitate_jax import tgarm
 from selfimitate_jax.errors import InputError
+from selfimitate_jax.io import read_npz
 
 __all__ = [
     "LibraryConfig", "LibraryParams", "LibraryState", "LibraryInfo", "make_params", "init",
@@ -511,11 +512,7 @@ def load_library(path) -> tuple[LibraryState, LibraryConfig, LibraryParams]:
     path = Path(path)
     if not path.is_file():
         raise InputError(f"library file {path} does not exist")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-    except Exception as err:  # zipfile.BadZipFile, ValueError (pickled content), OSError
-        raise InputError(f"{path} is not a readable library file ({type(err).__name__}: {err})") from None
+    data, _ = read_npz(path, what="an action library file")
     if "format" not in data or str(data["format"]) != FORMAT:
         raise InputError(f"{path} is not a selfimitate-jax action library (no '{FORMAT}' header)")
     version = int(data.get("format_version", -1))

@@ -196,7 +196,7 @@ def test_save_load_roundtrip_and_bad_files(learned, tmp_path):
     assert other.exists() and not (tmp_path / "library.bin.npz").exists()
 
     (tmp_path / "junk.npz").write_bytes(b"not a zip at all")
-    with pytest.raises(InputError, match="not a readable library"):
+    with pytest.raises(InputError, match="cannot read .* as an action library file: not a zip"):
         L.load_library(tmp_path / "junk.npz")
     np.savez(tmp_path / "foreign.npz", weights=np.zeros(3))
     with pytest.raises(InputError, match="not a selfimitate-jax action library"):

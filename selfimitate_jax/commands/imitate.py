@@ -64,9 +64,15 @@ def run(args: argparse.Namespace) -> int:
     from selfimitate_jax.errors import InputError
     from selfimitate_jax.sim import load_model
 
+    import os
+
     if args.out.exists() and not args.out.is_dir():
         raise InputError(f"--out {args.out} exists and is not a folder")
-    args.out.mkdir(parents=True, exist_ok=True)
+    base = args.out.absolute()  # created (with its parents) once the inputs have loaded: check now
+    while not base.exists():
+        base = base.parent
+    if not base.is_dir() or not os.access(base, os.W_OK):
+        raise InputError(f"cannot create --out {args.out}: {base} is not a writable folder")
     from selfimitate_jax.sim.actions import check_labels
 
     actions = None if args.actions is None else check_labels(parse_actions(args.actions))
@@ -89,6 +95,7 @@ def run(args: argparse.Namespace) -> int:
         learned = run_mod.recognise(args.library, episodes, segments)
     else:
         learned, episodes = run_mod.load_learned(args.library)
+    args.out.mkdir(parents=True, exist_ok=True)
     cfg = im.ImitateConfig(method=args.method)
     model = load_model()
     result = run_mod.imitate(cfg, learned, episodes, actions=actions, mirror=args.mirror, model=model)

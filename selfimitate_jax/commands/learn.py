@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from selfimitate_jax.errors import InputError
+from selfimitate_jax.io import read_npz
 
 NAME = "learn"
 HELP = "learn segmented joint-angle episodes into an action library of TGAR-HMMs"
@@ -60,20 +61,15 @@ def load_joints(path: Path) -> dict:
     """``joints`` (T, D) float32 and, if present, ground truth (starts, ends, labels) of an episode."""
     if not path.is_file():
         raise InputError(f"episode file {path} does not exist")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            if "joints" not in z.files:
-                raise InputError(f"{path} has no 'joints' array (keys: {', '.join(z.files)})")
-            out = {"joints": np.asarray(z["joints"], np.float32)}
-            if "starts" in z.files and "ends" in z.files:
-                out["starts"] = np.asarray(z["starts"]).astype(int)
-                out["ends"] = np.asarray(z["ends"]).astype(int)
-                out["labels"] = ([str(s) for s in z["labels"]] if "labels" in z.files
-                                 else [str(i) for i in range(len(out["starts"]))])
-    except InputError:
-        raise
-    except Exception as err:  # noqa: BLE001 - any unreadable file is the user's to fix
-        raise InputError(f"cannot read {path} as an episode .npz: {err}") from None
+    z, names = read_npz(path, what="an episode .npz", keys=("joints", "starts", "ends", "labels"))
+    if "joints" not in z:
+        raise InputError(f"{path} has no 'joints' array (keys: {', '.join(names)})")
+    out = {"joints": np.asarray(z["joints"], np.float32)}
+    if "starts" in z and "ends" in z:
+        out["starts"] = np.asarray(z["starts"]).astype(int)
+        out["ends"] = np.asarray(z["ends"]).astype(int)
+        out["labels"] = ([str(s) for s in z["labels"]] if "labels" in z
+                         else [str(i) for i in range(len(out["starts"]))])
     j = out["joints"]
     if j.ndim != 2 or j.shape[0] < 1:
         raise InputError(f"{path}: 'joints' must be (T, D) with T ≥ 1, got shape {j.shape}")

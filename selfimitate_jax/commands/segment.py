@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from selfimitate_jax.errors import InputError
+from selfimitate_jax.io import read_npz
 
 NAME = "segment"
 HELP = "segment frames (episode .npz or video) into actions online with Inc-KSFA (ζ > τ)"
@@ -67,18 +68,15 @@ def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | No
     if not path.exists():
         raise InputError(f"input {path} does not exist")
     if path.suffix.lower() == ".npz":
-        try:
-            data = np.load(path, allow_pickle=False)
-        except Exception as err:  # noqa: BLE001 - any unreadable file is the user's to fix
-            raise InputError(f"cannot read {path} as .npz: {err}") from None
-        if "frames" not in data.files:
-            raise InputError(f"{path} has no 'frames' array (keys: {', '.join(data.files)})")
+        data, names = read_npz(path, what="an episode .npz", keys=("frames", "starts", "ends", "labels", "fps"))
+        if "frames" not in data:
+            raise InputError(f"{path} has no 'frames' array (keys: {', '.join(names)})")
         truth = None
-        if "starts" in data.files and "ends" in data.files:
+        if "starts" in data and "ends" in data:
             truth = {"starts": np.asarray(data["starts"]).astype(int).tolist(),
                      "ends": np.asarray(data["ends"]).astype(int).tolist(),
-                     "labels": ([str(x) for x in data["labels"]] if "labels" in data.files else None)}
-        fps = float(data["fps"]) if "fps" in data.files else 30.0
+                     "labels": ([str(x) for x in data["labels"]] if "labels" in data else None)}
+        fps = float(data["fps"]) if "fps" in data else 30.0
         return fr.preprocess(np.asarray(data["frames"]), size), truth, fps
     return fr.preprocess_video(path, size, stats=stats), None, fr.video_fps(path)
 

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from selfimitate_jax.errors import InputError
+from selfimitate_jax.io import read_npz
 from selfimitate_jax.sim import actions as act
 from selfimitate_jax.sim.model import FPS, JOINT_NAMES, STEPS_PER_FRAME, Indices, assets_dir
 
@@ -179,15 +180,19 @@ def load_episode(path: str | Path) -> Episode:
     path = Path(path)
     if not path.is_file():
         raise InputError(f"episode file {path} does not exist")
+    z, names = read_npz(path, what="an episode file", keys=(*_ARRAY_KEYS, "labels", "fps", "spec"))
+    missing = [k for k in (*_ARRAY_KEYS, "labels", "fps", "spec") if k not in z]
+    if missing:
+        raise InputError(f"cannot read {path} as an episode file: no {', '.join(missing)} "
+                         f"(keys: {', '.join(names)})")
+    arrays = {k: z[k] for k in _ARRAY_KEYS}
     try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in _ARRAY_KEYS}
-            labels = tuple(str(s) for s in z["labels"])
-            fps = float(z["fps"])
-            spec = EpisodeSpec.from_json(str(z["spec"]))
+        labels = tuple(str(s) for s in z["labels"])
+        fps = float(z["fps"])
+        spec = EpisodeSpec.from_json(str(z["spec"]))
     except InputError:
         raise
-    except Exception as err:  # noqa: BLE001 - zipfile/KeyError/ValueError all mean "not our file"
+    except Exception as err:  # noqa: BLE001 - a malformed label, rate or spec means "not our file"
         raise InputError(f"cannot read episode file {path}: {type(err).__name__}: {err}") from None
     return Episode(labels=labels, fps=fps, spec=spec, **arrays)
 
