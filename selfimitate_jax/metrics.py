@@ -52,6 +52,38 @@ class SegmentScores:
         return out
 
 
+def check_ground_truth(starts, ends, labels, num_frames: int, source) -> tuple[np.ndarray, np.ndarray, list | None]:
+    """Validate a file's ground truth: ``(starts, ends, labels)`` as int64 arrays and a list (or None).
+
+    ``starts`` and ``ends`` must be 1-D, integral, of one length (``labels`` too, when given), each
+    action ``0 ≤ s ≤ e < num_frames``, in order and not overlapping (``s_{i+1} ≥ e_i``: a fluid
+    boundary frame may be shared). Anything else is an :class:`InputError` naming ``source`` and the
+    first bad action, so no score is ever computed against truth that cannot be right.
+    """
+    out = []
+    for name, arr in (("starts", starts), ("ends", ends)):
+        a = np.asarray(arr)
+        if a.ndim != 1 or not (np.issubdtype(a.dtype, np.integer) or np.issubdtype(a.dtype, np.floating)):
+            raise InputError(f"{source}: '{name}' must be a 1-D array of frame indices, got {a.dtype} {a.shape}")
+        if np.issubdtype(a.dtype, np.floating) and not np.all(np.isfinite(a) & (a == np.round(a))):
+            raise InputError(f"{source}: '{name}' holds non-integer frame indices")
+        out.append(a.astype(np.int64))
+    s, e = out
+    if len(s) != len(e):
+        raise InputError(f"{source}: {len(s)} starts but {len(e)} ends")
+    if labels is not None:
+        labels = [str(x) for x in np.asarray(labels).reshape(-1)]
+        if len(labels) != len(s):
+            raise InputError(f"{source}: {len(labels)} labels for {len(s)} actions")
+    for i in range(len(s)):
+        if not 0 <= s[i] <= e[i] < num_frames:
+            raise InputError(f"{source}: action {i} [{s[i]}, {e[i]}] is not within frames 0..{num_frames - 1} "
+                             "with start ≤ end")
+        if i and s[i] < e[i - 1]:
+            raise InputError(f"{source}: action {i} starts at {s[i]}, before action {i - 1} ends ({e[i - 1]})")
+    return s, e, labels
+
+
 def _as_segments(segments) -> np.ndarray:
     arr = np.asarray(segments, dtype=np.int64).reshape(-1, 2) if len(segments) else np.zeros((0, 2), np.int64)
     if np.any(arr[:, 1] < arr[:, 0]):

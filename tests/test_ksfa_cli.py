@@ -133,6 +133,15 @@ def test_bad_inputs_exit_2(tmp_path, capsys):
     np.savez(good, frames=np.zeros((10, 30, 40), np.uint8))
     assert main(["segment", str(good), "--tau", "-1", "--out", str(out)]) == 2
     assert "--tau" in capsys.readouterr().err
+    # Ground truth that cannot be right is refused, not scored (an end past the last frame; strings).
+    for extra, says in (({"starts": [2], "ends": [12]}, "not within frames 0..9"),
+                        ({"starts": ["2"], "ends": [5]}, "'starts' must be a 1-D array"),
+                        ({"fps": [0.0]}, "'fps' must be one positive number")):
+        bad = tmp_path / "bad_truth.npz"
+        np.savez(bad, frames=np.zeros((10, 30, 40), np.uint8), **{k: np.array(v) for k, v in extra.items()})
+        assert main(["segment", str(bad), "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and says in err[0], err
     assert not out.exists()
 
 

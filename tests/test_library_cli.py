@@ -65,6 +65,14 @@ def test_learn_cli_bad_files(tmp_path, capsys):
     (tmp_path / "junk.npz").write_bytes(b"junk")
     assert main(["learn", str(tmp_path / "junk.npz"), "--out", str(tmp_path / "x.npz")]) == 2
     assert "cannot read" in capsys.readouterr().err
+    # Ground truth that cannot be right is refused (it used to be learned and scored: purity 1.000).
+    for truth, says in (({"starts": [1, 2], "ends": [3]}, "2 starts but 1 ends"),
+                        ({"starts": [5], "ends": [30]}, "not within frames 0..9"),
+                        ({"starts": [5], "ends": [3]}, "with start ≤ end")):
+        bad = tmp_path / "bad_truth.npz"
+        np.savez(bad, joints=np.zeros((10, 20), np.float32), **{k: np.array(v) for k, v in truth.items()})
+        assert main(["learn", str(bad), "--out", str(tmp_path / "x.npz")]) == 2
+        assert says in capsys.readouterr().err
 
 
 @pytest.mark.slow

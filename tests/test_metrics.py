@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from selfimitate_jax.errors import InputError
-from selfimitate_jax.metrics import change_points, match_segments, score_segments
+from selfimitate_jax.metrics import change_points, check_ground_truth, match_segments, score_segments
 
 
 def test_perfect_segmentation():
@@ -46,6 +46,29 @@ def test_bad_input():
         score_segments([[0, 3]], [0], [3], decided_at=[1, 2])
     with pytest.raises(InputError, match="margin"):
         score_segments([[0, 3]], [0], [3], margin=-1)
+
+
+@pytest.mark.parametrize("starts, ends, labels, says", [
+    (["a"], [3], None, "1-D array of frame indices"),
+    ([[1, 2]], [[3, 4]], None, "1-D array"),
+    ([1.5], [3], None, "non-integer"),
+    ([1, 2], [3], None, "2 starts but 1 ends"),
+    ([1], [3], ["A", "B"], "2 labels for 1 actions"),
+    ([5], [3], None, r"action 0 \[5, 3\]"),
+    ([-1], [3], None, r"action 0 \[-1, 3\]"),
+    ([2], [10], None, r"action 0 \[2, 10\] is not within frames 0..9"),
+    ([1, 3], [4, 6], None, "action 1 starts at 3, before action 0 ends"),
+])
+def test_ground_truth_is_checked(starts, ends, labels, says):
+    with pytest.raises(InputError, match=says):
+        check_ground_truth(np.array(starts), np.array(ends), labels, 10, "ep.npz")
+
+
+def test_ground_truth_accepts_integral_floats_and_shared_boundaries():
+    s, e, labels = check_ground_truth(np.array([1.0, 4.0]), np.array([4, 9]), np.array(["A", "B"]), 10, "ep")
+    assert s.dtype == e.dtype == np.int64 and s.tolist() == [1, 4] and e.tolist() == [4, 9]
+    assert labels == ["A", "B"]
+    assert check_ground_truth([], [], None, 5, "ep")[0].shape == (0,)
 
 
 def test_empty_cases():

@@ -64,17 +64,19 @@ def load_joints(path: Path) -> dict:
     z, names = read_npz(path, what="an episode .npz", keys=("joints", "starts", "ends", "labels"))
     if "joints" not in z:
         raise InputError(f"{path} has no 'joints' array (keys: {', '.join(names)})")
-    out = {"joints": np.asarray(z["joints"], np.float32)}
-    if "starts" in z and "ends" in z:
-        out["starts"] = np.asarray(z["starts"]).astype(int)
-        out["ends"] = np.asarray(z["ends"]).astype(int)
-        out["labels"] = ([str(s) for s in z["labels"]] if "labels" in z
-                         else [str(i) for i in range(len(out["starts"]))])
-    j = out["joints"]
-    if j.ndim != 2 or j.shape[0] < 1:
-        raise InputError(f"{path}: 'joints' must be (T, D) with T ≥ 1, got shape {j.shape}")
+    j = np.asarray(z["joints"])
+    if j.ndim != 2 or j.shape[0] < 1 or not np.issubdtype(j.dtype, np.number):
+        raise InputError(f"{path}: 'joints' must be a numeric (T, D) array with T ≥ 1, got {j.dtype} {j.shape}")
+    j = j.astype(np.float32)
     if not np.all(np.isfinite(j)):
         raise InputError(f"{path}: 'joints' holds {int((~np.isfinite(j)).sum())} non-finite values")
+    out = {"joints": j}
+    if "starts" in z and "ends" in z:
+        from selfimitate_jax.metrics import check_ground_truth
+
+        out["starts"], out["ends"], labels = check_ground_truth(z["starts"], z["ends"], z.get("labels"),
+                                                                len(j), path)
+        out["labels"] = labels if labels is not None else [str(i) for i in range(len(out["starts"]))]
     return out
 
 

@@ -71,14 +71,25 @@ def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | No
         data, names = read_npz(path, what="an episode .npz", keys=("frames", "starts", "ends", "labels", "fps"))
         if "frames" not in data:
             raise InputError(f"{path} has no 'frames' array (keys: {', '.join(names)})")
+        frames = np.asarray(data["frames"])
         truth = None
         if "starts" in data and "ends" in data:
-            truth = {"starts": np.asarray(data["starts"]).astype(int).tolist(),
-                     "ends": np.asarray(data["ends"]).astype(int).tolist(),
-                     "labels": ([str(x) for x in data["labels"]] if "labels" in data else None)}
-        fps = float(data["fps"]) if "fps" in data else 30.0
-        return fr.preprocess(np.asarray(data["frames"]), size), truth, fps
+            from selfimitate_jax.metrics import check_ground_truth
+
+            starts, ends, labels = check_ground_truth(data["starts"], data["ends"], data.get("labels"),
+                                                      len(frames), path)
+            truth = {"starts": starts.tolist(), "ends": ends.tolist(), "labels": labels}
+        fps = _frame_rate(data["fps"], path) if "fps" in data else 30.0
+        return fr.preprocess(frames, size), truth, fps
     return fr.preprocess_video(path, size, stats=stats), None, fr.video_fps(path)
+
+
+def _frame_rate(value, path) -> float:
+    fps = np.asarray(value)
+    ok = fps.size == 1 and np.issubdtype(fps.dtype, np.number) and not np.issubdtype(fps.dtype, np.complexfloating)
+    if not ok or not np.isfinite(fps.item()) or fps.item() <= 0:
+        raise InputError(f"{path}: 'fps' must be one positive number, got {fps.tolist()!r}")
+    return float(fps.item())
 
 
 def segment_frames(frames: np.ndarray, *, sigma: float | None = None, tau: float | None = None,

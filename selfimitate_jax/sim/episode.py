@@ -194,6 +194,10 @@ def load_episode(path: str | Path) -> Episode:
         raise
     except Exception as err:  # noqa: BLE001 - a malformed label, rate or spec means "not our file"
         raise InputError(f"cannot read episode file {path}: {type(err).__name__}: {err}") from None
+    from selfimitate_jax.metrics import check_ground_truth
+
+    arrays["starts"], arrays["ends"], _ = check_ground_truth(arrays["starts"], arrays["ends"], labels,
+                                                             len(arrays["frames"]), path)
     return Episode(labels=labels, fps=fps, spec=spec, **arrays)
 
 
