@@ -22,6 +22,8 @@ HELP = "Inc-KSFA per-action start/end accuracy (paper Table 3) with F1 and frame
 SPEEDS = (1.0, 2.5, 4.0)
 GROUPS = ("fixed", "fluid")
 NOISE, SEED, MARGIN = 0.01, 0, 3
+#: Sensor noise levels beside the table's (held out: the defaults were calibrated at 0.01 only).
+OTHER_NOISE = (0.0, 0.015, 0.02, 0.03)
 
 # The seed paper's Table 3 (start %, end %).
 PAPER = {
@@ -190,6 +192,22 @@ NOTES = """
   frames of ζ, so neighbouring flips chain and a start can be traced back over them into the pause:
   there the two renderers' clean frames, which differ only at silhouette-edge pixels, give starts 4
   frames apart (the test records it as an expected failure).
+- **Sensor noise above σ ≈ 0.015 (held out, table above).** The whitening's noise floor 10⁻⁶ is an
+  absolute variance, set from the sensor at σ 0.01–0.015 (`ksfa.default_params`): with one atom, in
+  the opening pause, κ(x_t, d_0) varies only with the noise, by ≈ 1.6·10⁻⁷ (σ 0.01) and 3.6·10⁻⁷ (0.015)
+  and, as σ², ≈ 6.4·10⁻⁷ at 0.02 and 1.4·10⁻⁶ at 0.03. From σ ≈ 0.02 the running estimate of that
+  variance crosses the floor before anything moves, the pure-noise direction is whitened to unit
+  variance (its whitened derivative variance h is 2.2–2.5; white noise's is 2) and ζ is O(1) while
+  the noise reference ν is still being learnt: every episode opens with a spurious segment 32 frames
+  before the first action, and the pauses gain 4–5 more per episode. Tried and dropped (Table 3's six
+  episodes at each σ; score = (start + end)/200 + F1): (a) using only slow directions with h < 2, "no
+  faster than white noise", a rule free of the noise's scale: at σ 0.02 spurious segments 27 → 4 and
+  no opening segment, score 1.606 → 1.619, at 0.03 1.188 → 1.327, but lower where the defaults were
+  chosen: 1.765 → 1.759 without noise, 1.754 → 1.744 at 0.01, 1.713 → 1.688 at 0.015 (early in a
+  stream, while fewer than J slow directions exist, it drops directions with h up to 3–4 that carry
+  motion too); with h < 1 it is 1.742 at 0.01; (b) 20×15 frames, which average the noise over twice
+  the pixels: 1.474 at 0.02, 1.728 at 0.01. So at 0.02 the spurious segments cost little of the score
+  (removing them gained 0.013); the rest is the motion's ζ against the noise's.
 """
 
 
@@ -268,6 +286,29 @@ def visibility(speeds=SPEEDS, seed=SEED):
     return rows
 
 
+def summary(noise, episodes) -> dict:
+    """Mean scores of ``episodes`` (from :func:`evaluate`), their segments, spurious segments (those
+    overlapping no action) and where each episode's first segment starts against its first action."""
+    spurious, offsets = 0, []
+    for e in episodes:
+        segs = np.asarray(e["result"]["segments"], np.int64).reshape(-1, 2)
+        over = np.minimum(segs[:, 1:2], e["ends"][None]) - np.maximum(segs[:, :1], e["starts"][None])
+        spurious += int(np.sum(~np.any(over >= 0, axis=1)))
+        if len(segs):
+            offsets.append(int(segs[0, 0] - e["starts"][0]))
+    sc = [e["scores"] for e in episodes]
+    return dict(noise=noise, acc_start=float(np.mean([x.acc_start for x in sc])),
+                acc_end=float(np.mean([x.acc_end for x in sc])), f1=float(np.mean([x.f1 for x in sc])),
+                segments=int(sum(x.num_pred for x in sc)), true=int(sum(len(e["starts"]) for e in episodes)),
+                spurious=spurious, first=offsets)
+
+
+def noise_rows(levels=OTHER_NOISE, speeds=SPEEDS, groups=GROUPS, seed=SEED, progress=True) -> list[dict]:
+    """:func:`summary` of the same episodes at other sensor-noise levels."""
+    return [summary(noise, evaluate(speeds, groups, noise=noise, seed=seed, progress=progress))
+            for noise in levels]
+
+
 def per_action(episodes):
     labels = episodes[0]["labels"]
     rows = []
@@ -291,7 +332,7 @@ def _fmt(v, nd=2):
     return "—" if v is None or (isinstance(v, float) and not np.isfinite(v)) else f"{v:.{nd}f}"
 
 
-def write(episodes, out: Path, command: str, visible=None) -> list[Path]:
+def write(episodes, out: Path, command: str, visible=None, noise=None) -> list[Path]:
     from selfimitate_jax import boundaries, ksfa
     from selfimitate_jax.io import atomic_path
 
@@ -372,6 +413,24 @@ def write(episodes, out: Path, command: str, visible=None) -> list[Path]:
             w = v["within"]
             lines.append(f"| {v['speed']} | {v['length']:.0f} | {v['move']:.1e} | {100 * w[0]:.0f} % | "
                          f"{100 * w[1]:.0f} % | {100 * w[2]:.0f} % | {v['lag']:.2f} | {v['acc']:.2f} |")
+    if noise:
+        here = summary(NOISE, episodes)
+        lines += [
+            "", "## Other sensor-noise levels (held out)", "",
+            f"The same {len(episodes)} episodes and settings with Gaussian sensor noise of another σ "
+            "(seed 0) on the 160×120 frames; the defaults were chosen at σ = 0.01 (the table above). "
+            "Spurious: detected segments that overlap no action. First segment: where it starts, in "
+            "frames after the first action's true start (one value per episode). Why the scores fall "
+            "off above σ ≈ 0.015: notes, \"Sensor noise\".",
+            "",
+            f"| sensor noise σ | start % | end % | F1@±3 | segments (true: {here['true']}) | spurious "
+            "| first segment vs first action (fr) |",
+            "|---|---|---|---|---|---|---|"]
+        for r in sorted([*noise, here], key=lambda r: r["noise"]):
+            tag = " (table above)" if r is here else ""
+            first = ", ".join(f"{o:+d}" for o in r["first"])
+            lines.append(f"| {r['noise']:g}{tag} | {r['acc_start']:.2f} | {r['acc_end']:.2f} | {r['f1']:.3f} | "
+                         f"{r['segments']} | {r['spurious']} | {first} |")
     lines.append(NOTES)
     with atomic_path(md_path) as tmp:
         tmp.write_text("\n".join(lines))
@@ -384,5 +443,6 @@ def run(args) -> list[Path]:
     groups = ("fixed",) if quick else GROUPS
     episodes = evaluate(speeds, groups)
     visible = visibility(speeds) if "fixed" in groups else None
+    noise = None if quick else noise_rows(speeds=speeds, groups=groups)
     command = "selfimitate reproduce table3" + (" --quick" if quick else "")
-    return write(episodes, Path(args.out), command, visible)
+    return write(episodes, Path(args.out), command, visible, noise)
