@@ -482,7 +482,7 @@ def is_stream_path(path) -> bool:
 
 def segment_to_json(args) -> dict:
     """``selfimitate segment STREAM``: Inc-KSFA on a feature stream with :class:`StreamSegmentOptions`
-    (``--tau`` overrides τ). Returns the JSON-able result (segments in frames and seconds, ζ, the
+    (``--tau`` and ``--noise-gate`` override τ and the noise gate when given). Returns the JSON-able result (segments in frames and seconds, ζ, the
     stream's metadata and every setting)."""
     from selfimitate_jax import boundaries
 
@@ -491,6 +491,10 @@ def segment_to_json(args) -> dict:
     # --tau's default is the video one; a stream keeps its own τ unless --tau was given another value.
     given = not math.isclose(float(args.tau), video_tau, rel_tol=1e-6)
     opts = StreamSegmentOptions(tau=float(args.tau)) if given else StreamSegmentOptions()
+    video_gate = float(boundaries.default_params().noise_gate)  # likewise --noise-gate
+    gate = float(getattr(args, "noise_gate", video_gate))
+    if not math.isclose(gate, video_gate, rel_tol=1e-6):
+        opts = dataclasses.replace(opts, noise_gate=gate)
     seg = segment_stream(stream, opts)
     cfg = seg.ksfa_config
     return {

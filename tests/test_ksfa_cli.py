@@ -45,6 +45,13 @@ def test_npz_with_ground_truth(tmp_path, capsys):
     for s, e in [(40, 69), (110, 139)]:
         assert any(ps <= e and pe >= s for ps, pe in segs)
     assert "accuracy start" in capsys.readouterr().out
+    # --noise-gate reaches the rule and the JSON; ζ does not depend on it
+    from selfimitate_jax import boundaries
+    assert res["settings"]["boundary_params"]["noise_gate"] == pytest.approx(float(boundaries.default_params().noise_gate))
+    assert main(["segment", str(path), "--noise-gate", "5", "--out", str(out)]) == 0
+    gated = json.loads(out.read_text())
+    assert gated["settings"]["boundary_params"]["noise_gate"] == pytest.approx(5.0)
+    assert gated["zeta"] == res["zeta"]
 
 
 def test_video_input_is_converted_like_npz(tmp_path):
@@ -133,6 +140,8 @@ def test_bad_inputs_exit_2(tmp_path, capsys):
     np.savez(good, frames=np.zeros((10, 30, 40), np.uint8))
     assert main(["segment", str(good), "--tau", "-1", "--out", str(out)]) == 2
     assert "--tau" in capsys.readouterr().err
+    assert main(["segment", str(good), "--noise-gate", "nan", "--out", str(out)]) == 2
+    assert "--noise-gate must be a finite number ≥ 0, got nan" in capsys.readouterr().err
     # Ground truth that cannot be right is refused, not scored (an end past the last frame; strings).
     for extra, says in (({"starts": [2], "ends": [12]}, "not within frames 0..9"),
                         ({"starts": ["2"], "ends": [5]}, "'starts' must be a 1-D array"),

@@ -47,6 +47,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sigma", type=float, default=float(kp.sigma),
                    help=f"RBF kernel width σ, RMS pixel difference in [0,1] units "
                         f"(default: {float(kp.sigma):g})")
+    p.add_argument("--noise-gate", type=float, default=float(bp.noise_gate),
+                   help=f"ζ must also exceed this many times its running level in stillness "
+                        f"(default: {float(bp.noise_gate):g}, a feature stream's own 4 unless given; for "
+                        "camera noise σ ≳ 0.02, 5 holds better: results/table3.md)")
     p.add_argument("--margin", type=int, default=3, help="F1 tolerance in frames (default: 3)")
     p.add_argument("--out", type=Path, required=True, metavar="SEG.json", help="output JSON")
     from selfimitate_jax import streams
@@ -169,6 +173,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--tau must be a finite number ≥ 0, got {args.tau}")
     if not np.isfinite(args.sigma) or args.sigma <= 0:
         raise InputError(f"--sigma must be a finite number > 0, got {args.sigma}")
+    if not np.isfinite(args.noise_gate) or args.noise_gate < 0:
+        raise InputError(f"--noise-gate must be a finite number ≥ 0, got {args.noise_gate}")
     if args.margin < 0:
         raise InputError(f"--margin must be ≥ 0, got {args.margin}")
     check_writable(args.out)
@@ -188,7 +194,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"selfimitate segment: warning: read {video['frames_read']} of the "
               f"{video['frames_reported']} frames {args.input} reports (decoding stopped early); "
               f"segmenting those", file=sys.stderr)
-    result = segment_features(xs, sigma=args.sigma, tau=args.tau)
+    from selfimitate_jax import boundaries
+
+    gate = boundaries.make_params(noise_gate=args.noise_gate).noise_gate
+    bparams = boundaries.default_params()._replace(noise_gate=gate)
+    result = segment_features(xs, sigma=args.sigma, tau=args.tau, bparams=bparams)
     out = {"input": str(args.input), "fps": fps, "num_frames": result["num_frames"],
            "segments": result["segments"], "decided": result["decided"],
            "zeta": [float(z) for z in result["zeta"]], "settings": result["settings"],

@@ -206,8 +206,17 @@ NOTES = """
   chosen: 1.765 → 1.759 without noise, 1.754 → 1.744 at 0.01, 1.713 → 1.688 at 0.015 (early in a
   stream, while fewer than J slow directions exist, it drops directions with h up to 3–4 that carry
   motion too); with h < 1 it is 1.742 at 0.01; (b) 20×15 frames, which average the noise over twice
-  the pixels: 1.474 at 0.02, 1.728 at 0.01. So at 0.02 the spurious segments cost little of the score
-  (removing them gained 0.013); the rest is the motion's ζ against the noise's.
+  the pixels: 1.474 at 0.02, 1.728 at 0.01. What does hold is the decision rule's noise gate (ζ must
+  exceed gate · ν, ν its running level in stillness): at σ 0.01 ν is ≈ 0.003, so gate · ν stays below
+  τ = 0.1 for any gate up to ≈ 30 and the calibration (σ 0.01 only) barely sees it, while from 0.02 ν
+  rises and the gate decides. Gate 5 instead of 1.5: σ 0.02 1.606 → 1.676 (start / end / F1 89.6 /
+  92.4 / 0.766, spurious segments 27 → 9), σ 0.03 1.188 → 1.583 (84.3 / 88.9 / 0.717); without noise
+  1.765 → 1.759, σ 0.01 1.754 → 1.747, 0.015 1.713 → 1.709; the four held-out sets of the calibration
+  −0.007 … +0.007; but on the calibration's own six series 1.8453 → 1.8265, more than the margin
+  (0.01) the defaults move by, so 1.5 stays (gate 3: 1.8450 there, no help at 0.02; 4: 1.8270, 0.02
+  1.664; 6–7: 1.794 there). For a noisier camera pass `selfimitate segment --noise-gate 5` (or
+  `boundaries.make_params(noise_gate=5)`); a calibration over several noise levels is the way to
+  choose one default for both.
 """
 
 
