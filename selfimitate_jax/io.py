@@ -46,6 +46,20 @@ def _writable_folder(path: Path) -> Path:
     return folder
 
 
+def check_creatable_folder(path: str | os.PathLike) -> Path:
+    """Fail early if folder ``path`` cannot be created later (with its parents): it must be a folder
+    already, or its nearest existing ancestor a writable folder. Nothing is created here."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError(f"{path} exists and is not a folder")
+    base = path.absolute()
+    while not base.exists():
+        base = base.parent
+    if not base.is_dir() or not os.access(base, os.W_OK):
+        raise InputError(f"cannot create {path}: {base} is not a writable folder")
+    return path
+
+
 def check_writable(path: str | os.PathLike) -> Path:
     """Fail early (before long work) if ``path`` cannot be written."""
     path = Path(path)

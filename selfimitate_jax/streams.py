@@ -482,8 +482,8 @@ def is_stream_path(path) -> bool:
 
 def segment_to_json(args) -> dict:
     """``selfimitate segment STREAM``: Inc-KSFA on a feature stream with :class:`StreamSegmentOptions`
-    (``--tau`` and ``--noise-gate`` override τ and the noise gate when given). Returns the JSON-able result (segments in frames and seconds, ζ, the
-    stream's metadata and every setting)."""
+    (``--tau`` and ``--noise-gate`` override τ and the noise gate when given). Returns the JSON-able
+    result (segments in frames and seconds, ζ, the stream's metadata and every setting)."""
     from selfimitate_jax import boundaries
 
     stream = load_stream_from_args(args)

@@ -64,15 +64,9 @@ def run(args: argparse.Namespace) -> int:
     from selfimitate_jax.errors import InputError
     from selfimitate_jax.sim import load_model
 
-    import os
+    from selfimitate_jax.io import check_creatable_folder
 
-    if args.out.exists() and not args.out.is_dir():
-        raise InputError(f"--out {args.out} exists and is not a folder")
-    base = args.out.absolute()  # created (with its parents) once the inputs have loaded: check now
-    while not base.exists():
-        base = base.parent
-    if not base.is_dir() or not os.access(base, os.W_OK):
-        raise InputError(f"cannot create --out {args.out}: {base} is not a writable folder")
+    check_creatable_folder(args.out)  # created (with its parents) only once the inputs have loaded
     from selfimitate_jax.sim.actions import check_labels
 
     actions = None if args.actions is None else check_labels(parse_actions(args.actions))

@@ -107,7 +107,8 @@ def segment_frames(frames: np.ndarray, *, sigma: float | None = None, tau: float
 
 
 def segment_features(xs: np.ndarray, *, sigma: float | None = None, tau: float | None = None,
-                     cfg=None, kparams=None, bparams=None, progress: bool = True):
+                     noise_gate: float | None = None, cfg=None, kparams=None, bparams=None,
+                     progress: bool = True):
     """Run Inc-KSFA over preprocessed frames ``xs`` (T, m) in chunks (progress bar) and decide the
     boundaries.
 
@@ -126,6 +127,8 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, tau: float |
         kparams = kparams._replace(sigma=ksfa.make_params(sigma=sigma).sigma)
     if tau is not None:
         bparams = bparams._replace(tau=boundaries.make_params(tau=tau).tau)
+    if noise_gate is not None:
+        bparams = bparams._replace(noise_gate=boundaries.make_params(noise_gate=noise_gate).noise_gate)
     xs = np.asarray(xs, np.float32)
     ksfa.check_frames(cfg, xs)
     num = len(xs)
@@ -194,11 +197,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"selfimitate segment: warning: read {video['frames_read']} of the "
               f"{video['frames_reported']} frames {args.input} reports (decoding stopped early); "
               f"segmenting those", file=sys.stderr)
-    from selfimitate_jax import boundaries
-
-    gate = boundaries.make_params(noise_gate=args.noise_gate).noise_gate
-    bparams = boundaries.default_params()._replace(noise_gate=gate)
-    result = segment_features(xs, sigma=args.sigma, tau=args.tau, bparams=bparams)
+    result = segment_features(xs, sigma=args.sigma, tau=args.tau, noise_gate=args.noise_gate)
     out = {"input": str(args.input), "fps": fps, "num_frames": result["num_frames"],
            "segments": result["segments"], "decided": result["decided"],
            "zeta": [float(z) for z in result["zeta"]], "settings": result["settings"],

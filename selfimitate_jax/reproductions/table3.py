@@ -298,13 +298,14 @@ def visibility(speeds=SPEEDS, seed=SEED):
 def summary(noise, episodes) -> dict:
     """Mean scores of ``episodes`` (from :func:`evaluate`), their segments, spurious segments (those
     overlapping no action) and where each episode's first segment starts against its first action."""
+    from selfimitate_jax.commands.learn import label_segments
+
     spurious, offsets = 0, []
     for e in episodes:
-        segs = np.asarray(e["result"]["segments"], np.int64).reshape(-1, 2)
-        over = np.minimum(segs[:, 1:2], e["ends"][None]) - np.maximum(segs[:, :1], e["starts"][None])
-        spurious += int(np.sum(~np.any(over >= 0, axis=1)))
+        segs = e["result"]["segments"]
+        spurious += label_segments(segs, e["starts"], e["ends"], e["labels"]).count("none")
         if len(segs):
-            offsets.append(int(segs[0, 0] - e["starts"][0]))
+            offsets.append(int(segs[0][0] - e["starts"][0]))
     sc = [e["scores"] for e in episodes]
     return dict(noise=noise, acc_start=float(np.mean([x.acc_start for x in sc])),
                 acc_end=float(np.mean([x.acc_end for x in sc])), f1=float(np.mean([x.f1 for x in sc])),
