@@ -482,19 +482,13 @@ def is_stream_path(path) -> bool:
 
 def segment_to_json(args) -> dict:
     """``selfimitate segment STREAM``: Inc-KSFA on a feature stream with :class:`StreamSegmentOptions`
-    (``--tau`` and ``--noise-gate`` override τ and the noise gate when given). Returns the JSON-able
-    result (segments in frames and seconds, ζ, the stream's metadata and every setting)."""
-    from selfimitate_jax import boundaries
-
+    (``--tau``, ``--sigma`` and ``--noise-gate`` override the stream's own values when given). Returns the
+    JSON-able result (segments in frames and seconds, ζ, the stream's metadata and every setting)."""
     stream = load_stream_from_args(args)
-    video_tau = float(boundaries.default_params().tau)
-    # --tau's default is the video one; a stream keeps its own τ unless --tau was given another value.
-    given = not math.isclose(float(args.tau), video_tau, rel_tol=1e-6)
-    opts = StreamSegmentOptions(tau=float(args.tau)) if given else StreamSegmentOptions()
-    video_gate = float(boundaries.default_params().noise_gate)  # likewise --noise-gate
-    gate = float(getattr(args, "noise_gate", video_gate))
-    if not math.isclose(gate, video_gate, rel_tol=1e-6):
-        opts = dataclasses.replace(opts, noise_gate=gate)
+    # the flags default to None (not given): a stream keeps its own pinned values, not the video ones
+    given = {name: float(v) for name in ("tau", "sigma", "noise_gate")
+             if (v := getattr(args, name, None)) is not None}
+    opts = dataclasses.replace(StreamSegmentOptions(), **given)
     seg = segment_stream(stream, opts)
     cfg = seg.ksfa_config
     return {
@@ -505,7 +499,8 @@ def segment_to_json(args) -> dict:
         "zeta": [float(z) if np.isfinite(z) else None for z in seg.zeta],
         "dictionary": {"num_active": seg.num_atoms, "num_replaced": seg.num_replaced},
         "settings": {"stream_options": dataclasses.asdict(opts), "rms_scale": seg.scale,
-                     "tau_source": "--tau" if given else "stream default",
+                     "tau_source": "--tau" if "tau" in given else "stream default",
+                     "given": sorted("--" + k.replace("_", "-") for k in given),
                      "boundary_params": {k: (int(v) if k in ("min_duration", "min_gap") else float(v))
                                          for k, v in boundaries_params(stream, opts)._asdict().items()},
                      "ksfa_config": {"frame_size": list(cfg.frame_size), "capacity": cfg.capacity,

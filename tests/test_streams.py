@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from selfimitate_jax import mocap, streams
+from selfimitate_jax import boundaries, mocap, streams
 from selfimitate_jax.errors import InputError
 
 DATA = mocap.data_dir(must_exist=False)
@@ -195,8 +195,19 @@ def test_segment_cli_on_a_csv_stream(tmp_path, capsys):
     d = _json.loads(out.read_text())
     assert d["stream"]["channel_names"] == ["x", "y"] and d["stream"]["units"] == ["deg", "deg"]
     assert d["fps"] == 10.0 and len(d["zeta"]) == 200
-    assert d["settings"]["tau_source"] == "stream default"
+    assert d["settings"]["tau_source"] == "stream default" and d["settings"]["given"] == []
     assert any(a <= 55 and b >= 60 for a, b in d["segments"]), d["segments"]
+    # A flag given is used even when its value is the video default (0.1, 1.5: not the stream's 2, 4),
+    # and --sigma reaches a stream's kernel too.
+    video = boundaries.default_params()
+    assert main(["segment", str(p), "--fps", "10", "--tau", f"{float(video.tau):g}", "--noise-gate",
+                 f"{float(video.noise_gate):g}", "--sigma", "0.7", "--out", str(out)]) == 0
+    g = _json.loads(out.read_text())["settings"]
+    assert g["given"] == ["--noise-gate", "--sigma", "--tau"] and g["tau_source"] == "--tau"
+    assert g["boundary_params"]["tau"] == pytest.approx(float(video.tau))
+    assert g["boundary_params"]["noise_gate"] == pytest.approx(float(video.noise_gate))
+    assert g["stream_options"]["sigma"] == pytest.approx(0.7)
+    assert g["stream_options"]["tau"] != streams.StreamSegmentOptions().tau
     # No rate known: one line, exit status 2.
     assert main(["segment", str(p), "--out", str(out)]) == 2
     assert "frame rate" in capsys.readouterr().err

@@ -40,21 +40,24 @@ CHUNK = 256  # frames per compiled call (progress granularity); the state carrie
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from selfimitate_jax import boundaries, ksfa
 
+    from selfimitate_jax import streams
+
     kp, bp = ksfa.default_params(), boundaries.default_params()
+    so = streams.StreamSegmentOptions()
     p.add_argument("input", type=Path, metavar="INPUT", help="episode .npz or a video file")
-    p.add_argument("--tau", type=float, default=float(bp.tau),
-                   help=f"threshold τ on ζ (default: {float(bp.tau):g})")
-    p.add_argument("--sigma", type=float, default=float(kp.sigma),
-                   help=f"RBF kernel width σ, RMS pixel difference in [0,1] units "
-                        f"(default: {float(kp.sigma):g})")
-    p.add_argument("--noise-gate", type=float, default=float(bp.noise_gate),
+    # None = not given: frames and feature streams have their own defaults (a stream's are pinned)
+    p.add_argument("--tau", type=float, default=None,
+                   help=f"threshold τ on ζ (default: {float(bp.tau):g}; a feature stream's {so.tau:g})")
+    p.add_argument("--sigma", type=float, default=None,
+                   help=f"RBF kernel width σ, RMS pixel difference in [0,1] units, or for a feature "
+                        f"stream RMS per-channel difference of the stream divided by its RMS amplitude "
+                        f"(default: {float(kp.sigma):g}; a feature stream's {so.sigma:g})")
+    p.add_argument("--noise-gate", type=float, default=None,
                    help=f"ζ must also exceed this many times its running level in stillness "
-                        f"(default: {float(bp.noise_gate):g}, a feature stream's own 4 unless given; for "
+                        f"(default: {float(bp.noise_gate):g}; a feature stream's {so.noise_gate:g}; for "
                         "camera noise σ ≳ 0.02, 5 holds better: results/table3.md)")
     p.add_argument("--margin", type=int, default=3, help="F1 tolerance in frames (default: 3)")
     p.add_argument("--out", type=Path, required=True, metavar="SEG.json", help="output JSON")
-    from selfimitate_jax import streams
-
     streams.add_stream_arguments(p)
 
 
@@ -172,12 +175,10 @@ def run(args: argparse.Namespace) -> int:
     from selfimitate_jax.io import atomic_path, check_writable
     from selfimitate_jax.metrics import score_segments
 
-    if not np.isfinite(args.tau) or args.tau < 0:
-        raise InputError(f"--tau must be a finite number ≥ 0, got {args.tau}")
-    if not np.isfinite(args.sigma) or args.sigma <= 0:
-        raise InputError(f"--sigma must be a finite number > 0, got {args.sigma}")
-    if not np.isfinite(args.noise_gate) or args.noise_gate < 0:
-        raise InputError(f"--noise-gate must be a finite number ≥ 0, got {args.noise_gate}")
+    for flag, value, low, op in (("--tau", args.tau, 0.0, "≥"), ("--sigma", args.sigma, 0.0, ">"),
+                                 ("--noise-gate", args.noise_gate, 0.0, "≥")):
+        if value is not None and not (np.isfinite(value) and (value > low if op == ">" else value >= low)):
+            raise InputError(f"{flag} must be a finite number {op} {low:g}, got {value}")
     if args.margin < 0:
         raise InputError(f"--margin must be ≥ 0, got {args.margin}")
     check_writable(args.out)
