@@ -464,16 +464,30 @@ def add_stream_arguments(p) -> None:
     g.add_argument("--channels", default=None, metavar="A,B,...", help="channel names, comma-separated")
     g.add_argument("--units", default=None, metavar="U[,U...]",
                    help="channel units, comma-separated, or one for all (e.g. deg)")
-    g.add_argument("--nonfinite", choices=("raise", "hold"), default="raise",
+    g.add_argument("--nonfinite", choices=("raise", "hold"), default=None,
                    help="NaN/inf values: an error (default) or hold the previous value (counted)")
 
 
-def load_stream_from_args(args) -> Stream:
+STREAM_FLAGS = ("fps", "channels", "units", "nonfinite")  # add_stream_arguments' flags (None: not given)
+
+
+def check_stream_flags(args, inputs) -> None:
+    """The feature-stream flags apply to stream inputs only: given with none of ``inputs`` a stream (an
+    episode .npz, a video), they would be ignored, so that is an InputError naming them."""
+    given = [f"--{k}" for k in STREAM_FLAGS if getattr(args, k, None) is not None]
+    if given and not any(is_stream_path(x) for x in inputs):
+        raise InputError(f"{', '.join(given)} appl{'ies' if len(given) == 1 else 'y'} to feature streams "
+                         f"({', '.join(SUFFIXES)}) only, and {', '.join(str(x) for x in inputs)} "
+                         f"{'is' if len(inputs) == 1 else 'are'} not")
+
+
+def load_stream_from_args(args, path=None) -> Stream:
+    """:func:`load_stream` of ``path`` (default ``args.input``) with :func:`add_stream_arguments`' flags."""
     channels = _parse_list(args.channels) if getattr(args, "channels", None) else None
     units = _parse_list(args.units) if getattr(args, "units", None) else None
-    return load_stream(args.input, fps=getattr(args, "fps", None), channel_names=channels,
-                       units=units if units is None or len(units) > 1 else units[0],
-                       nonfinite=getattr(args, "nonfinite", "raise"))
+    return load_stream(args.input if path is None else path, fps=getattr(args, "fps", None),
+                       channel_names=channels, units=units if units is None or len(units) > 1 else units[0],
+                       nonfinite=getattr(args, "nonfinite", None) or "raise")
 
 
 def is_stream_path(path) -> bool:
@@ -514,11 +528,7 @@ def episode_from_stream(path, args) -> dict:
     labelled runs as ground truth (``starts``, ``ends``, ``labels``), which only score the result."""
     from selfimitate_jax import mocap
 
-    raw = load_stream(path, fps=getattr(args, "fps", None),
-                      channel_names=_parse_list(args.channels) if getattr(args, "channels", None) else None,
-                      units=(lambda u: u if u is None or len(u) > 1 else u[0])(
-                          _parse_list(args.units) if getattr(args, "units", None) else None),
-                      nonfinite=getattr(args, "nonfinite", "raise"))
+    raw = load_stream_from_args(args, path)
     si = mocap.to_si(raw)
     out = {"joints": si.data, "stream": {**raw.describe(), "learned_units": list(si.units)}}
     path = Path(path)

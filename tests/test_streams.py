@@ -252,3 +252,20 @@ def test_boundary_params_pinned_and_in_seconds():
     assert int(bp.smooth) == 1 and int(bp.join_gap) == 0
     bp2 = streams.boundaries_params(s, streams.StreamSegmentOptions(smooth_s=1.0))
     assert int(bp2.smooth) == 10
+
+
+def test_stream_flags_with_no_stream_input_are_an_error(tmp_path, capsys):
+    """--fps / --channels / --units / --nonfinite would be ignored for an episode .npz or a video: exit 2,
+    one line naming them, nothing written."""
+    from selfimitate_jax.cli import main
+
+    ep = tmp_path / "ep.npz"
+    np.savez(ep, frames=np.zeros((20, 30, 40), np.uint8))
+    out = tmp_path / "seg.json"
+    assert main(["segment", str(ep), "--fps", "10", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--fps applies to feature streams" in err and str(ep) in err and "\n" not in err
+    assert main(["learn", str(ep), "--units", "deg", "--nonfinite", "hold", "--out",
+                 str(tmp_path / "lib.npz")]) == 2
+    assert "--units, --nonfinite apply to feature streams" in capsys.readouterr().err
+    assert not out.exists() and not (tmp_path / "lib.npz").exists()

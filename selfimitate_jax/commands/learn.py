@@ -155,6 +155,7 @@ def run(args: argparse.Namespace) -> int:
 
     from selfimitate_jax import streams
 
+    streams.check_stream_flags(args, args.episodes)
     pieces, labels, have_labels = [], [], True
     dim = None
     stream_records = []

@@ -184,6 +184,7 @@ def run(args: argparse.Namespace) -> int:
     check_writable(args.out)
     from selfimitate_jax import streams
 
+    streams.check_stream_flags(args, [args.input])
     if streams.is_stream_path(args.input):  # joint angles or any feature stream, not frames
         out = streams.segment_to_json(args)
         with atomic_path(args.out) as tmp:
