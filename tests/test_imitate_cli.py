@@ -38,6 +38,16 @@ def test_library_without_segment_record(tmp_path, capsys):
     assert code == 2 and "not a library segment record" in err
 
 
+def test_segments_without_episodes_is_an_error(tmp_path, capsys):
+    """--segments belongs to --episodes; alone it would be ignored (the library's record is used)."""
+    seg = tmp_path / "seg.json"
+    seg.write_text(json.dumps({"segments": [[0, 9]]}))
+    code, err = _run(capsys, "imitate", str(tmp_path / "lib.npz"), "--segments", str(seg),
+                     "--out", str(tmp_path / "o"))
+    assert code == 2 and "--segments applies with --episodes only" in err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "o").exists()
+
+
 def test_bad_action_label(tmp_path, capsys):
     code, err = _run(capsys, "imitate", str(tmp_path / "x.npz"), "--actions", "RAR180,NOPE",
                      "--out", str(tmp_path / "o"))

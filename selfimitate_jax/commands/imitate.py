@@ -70,6 +70,9 @@ def run(args: argparse.Namespace) -> int:
     from selfimitate_jax.sim.actions import check_labels
 
     actions = None if args.actions is None else check_labels(parse_actions(args.actions))
+    if args.segments and not args.episodes:
+        raise InputError("--segments applies with --episodes only (the segments of those episodes); "
+                         "without --episodes the library's own segment record is used")
     if args.episodes:
         from selfimitate_jax.commands.learn import load_segments
         from selfimitate_jax.sim import load_episode
