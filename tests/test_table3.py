@@ -49,3 +49,37 @@ def test_start_visibility_needs_a_pause_before_each_start():
     frames = np.zeros((30, 4, 4), np.uint8)
     with pytest.raises(ValueError, match="fewer than 10 frames before it"):
         table3.start_visibility(frames, np.zeros((30, 20)), [5], [10])
+
+
+def _episode(group, speed, segments, starts, ends):
+    from selfimitate_jax.metrics import score_segments
+
+    starts, ends = np.asarray(starts), np.asarray(ends)
+    return dict(group=group, speed=speed, labels=[f"A{i}" for i in range(len(starts))],
+                scores=score_segments(segments, starts, ends, margin=3), result={"segments": segments},
+                starts=starts, ends=ends, hits=table3.boundary_hits(segments, starts, ends, 3))
+
+
+def test_summary_counts_spurious_segments_and_the_first_segment_offset():
+    """A segment overlapping no action is spurious; the first segment's start is reported against the
+    first action's (here one opens 12 frames early, in the pause)."""
+    a = _episode("fixed", 1.0, [[8, 15], [20, 39], [60, 79]], [20, 60], [39, 79])
+    b = _episode("fluid", 1.0, [[21, 39], [40, 59]], [20, 40], [39, 59])
+    s = table3.summary(0.02, [a, b])
+    assert s["spurious"] == 1 and s["first"] == [-12, 1]
+    assert s["segments"] == 5 and s["true"] == 4 and s["noise"] == 0.02
+    assert s["acc_start"] == pytest.approx(np.mean([a["scores"].acc_start, b["scores"].acc_start]))
+
+
+def test_write_has_the_held_out_noise_and_speed_tables(tmp_path):
+    """write() with the other-noise and other-speed rows: both sections, one row per entry, values as
+    summary() gave them; the CSV keeps one row per action."""
+    eps = [_episode("fixed", 2.5, [[20, 39], [60, 79]], [20, 60], [39, 79])]
+    noise = [table3.summary(0.02, [_episode("fixed", 2.5, [[5, 9], [20, 39]], [20, 60], [39, 79])])]
+    speeds = [dict(table3.summary(0.01, eps), group="fixed", speed=0.5, length=20.0)]
+    csv_path, md_path = table3.write(eps, tmp_path, "cmd", noise=noise, speeds=speeds)
+    md = md_path.read_text()
+    assert "## Other sensor-noise levels (held out)" in md and "## Other speeds (held out)" in md
+    assert "| 0.02 | 50.00 | 50.00 | " in md  # one of two actions found, the other missed
+    assert "| fixed | 0.5 | 20 | 100.00 | 100.00 | 1.000 | 2 (2) | 0 |" in md
+    assert len(csv_path.read_text().strip().splitlines()) == 1 + 2

@@ -24,6 +24,8 @@ GROUPS = ("fixed", "fluid")
 NOISE, SEED, MARGIN = 0.01, 0, 3
 #: Sensor noise levels beside the table's (held out: the defaults were calibrated at 0.01 only).
 OTHER_NOISE = (0.0, 0.015, 0.02, 0.03)
+#: Peak joint speeds outside every set the defaults were chosen or held out on (1.0-4.0 rad/s).
+OTHER_SPEEDS = (0.5, 5.0)
 
 # The seed paper's Table 3 (start %, end %).
 PAPER = {
@@ -216,7 +218,22 @@ NOTES = """
   (0.01) the defaults move by, so 1.5 stays (gate 3: 1.8450 there, no help at 0.02; 4: 1.8270, 0.02
   1.664; 6–7: 1.794 there). For a noisier camera pass `selfimitate segment --noise-gate 5` (or
   `boundaries.make_params(noise_gate=5)`); a calibration over several noise levels is the way to
-  choose one default for both.
+  choose one default for both. Also tried: the wider gate only before the first confirmed action (when
+  ν has seen still frames with ζ > 0, so streams whose opening pause has ζ = 0, as at σ ≤ 0.015, are
+  unchanged to the frame): gate 10 there takes σ 0.02 to 1.664 (spurious 27 → 7) but σ 0.03 only to
+  1.303, against 1.676 / 1.583 for gate 5 throughout: from σ 0.02 the pauses after the first action
+  need the wider gate too.
+- **Slow motion (0.5 rad/s, held out, table above): fragmented.** The median action is 102 frames,
+  and in its median frame the lag-2 difference of the noise-free 40×30 frames has RMS 4.2·10⁻³ against
+  the noise's 3.6·10⁻³ (7 % of action frames above 3× the noise; 31 % at 1.0 rad/s, 53 % at 2.5; fixed
+  group, seed 0). ζ there is carried by the atoms admitted as the pose drifts into novel territory
+  (median ζ 1.5 within two frames of an admission, 0.6 elsewhere) and dips below the low level between
+  them; the velocity ramps take the same 0.25 s at every speed, so the extra dips are inside the
+  actions. Pieces that follow within the join gap share a boundary, so a slow action counts as two to
+  five segments (49 and 48 for 30): F1 falls to 0.65 / 0.57, while start and end accuracy, which score
+  the matched piece, stay 80–93 %. At 5.0 rad/s (17-frame actions) the scores are a few points below
+  4.0 rad/s's (fixed 87.8 / 96.0 / 0.899, fluid 89.2 / 89.1 / 0.853).
+  The calibration (2.5 rad/s) sees none of this; the 1.0 rad/s bullet above is the same effect, milder.
 """
 
 
@@ -319,6 +336,13 @@ def noise_rows(levels=OTHER_NOISE, speeds=SPEEDS, groups=GROUPS, seed=SEED, prog
             for noise in levels]
 
 
+def speed_rows(speeds=OTHER_SPEEDS, groups=GROUPS, seed=SEED, progress=True) -> list[dict]:
+    """:func:`summary` of each episode at other peak speeds (σ = NOISE), with its median action length."""
+    return [dict(summary(NOISE, [e]), group=e["group"], speed=e["speed"],
+                 length=float(np.median(e["ends"] - e["starts"] + 1)))
+            for e in evaluate(speeds, groups, noise=NOISE, seed=seed, progress=progress)]
+
+
 def per_action(episodes):
     labels = episodes[0]["labels"]
     rows = []
@@ -342,7 +366,7 @@ def _fmt(v, nd=2):
     return "—" if v is None or (isinstance(v, float) and not np.isfinite(v)) else f"{v:.{nd}f}"
 
 
-def write(episodes, out: Path, command: str, visible=None, noise=None) -> list[Path]:
+def write(episodes, out: Path, command: str, visible=None, noise=None, speeds=None) -> list[Path]:
     from selfimitate_jax import boundaries, ksfa
     from selfimitate_jax.io import atomic_path
 
@@ -441,6 +465,19 @@ def write(episodes, out: Path, command: str, visible=None, noise=None) -> list[P
             first = ", ".join(f"{o:+d}" for o in r["first"])
             lines.append(f"| {r['noise']:g}{tag} | {r['acc_start']:.2f} | {r['acc_end']:.2f} | {r['f1']:.3f} | "
                          f"{r['segments']} | {r['spurious']} | {first} |")
+    if speeds:
+        lines += [
+            "", "## Other speeds (held out)", "",
+            f"The 30 actions at peak joint speeds outside 1.0–4.0 rad/s, sensor noise σ = {NOISE} (seed "
+            f"{SEED}), the same settings. Why the slow episodes fragment: notes, \"Slow motion\".",
+            "",
+            "| group | speed (rad/s) | median action (frames) | start % | end % | F1@±3 | segments (true) "
+            "| spurious |",
+            "|---|---|---|---|---|---|---|---|"]
+        for r in speeds:
+            lines.append(f"| {r['group']} | {r['speed']:g} | {r['length']:.0f} | {r['acc_start']:.2f} | "
+                         f"{r['acc_end']:.2f} | {r['f1']:.3f} | {r['segments']} ({r['true']}) | "
+                         f"{r['spurious']} |")
     lines.append(NOTES)
     with atomic_path(md_path) as tmp:
         tmp.write_text("\n".join(lines))
@@ -454,5 +491,6 @@ def run(args) -> list[Path]:
     episodes = evaluate(speeds, groups)
     visible = visibility(speeds) if "fixed" in groups else None
     noise = None if quick else noise_rows(speeds=speeds, groups=groups)
+    other = None if quick else speed_rows(groups=groups)
     command = "selfimitate reproduce table3" + (" --quick" if quick else "")
-    return write(episodes, Path(args.out), command, visible, noise)
+    return write(episodes, Path(args.out), command, visible, noise, other)
