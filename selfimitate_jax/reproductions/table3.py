@@ -217,8 +217,21 @@ NOTES = """
   −0.007 … +0.007; but on the calibration's own six series 1.8453 → 1.8265, more than the margin
   (0.01) the defaults move by, so 1.5 stays (gate 3: 1.8450 there, no help at 0.02; 4: 1.8270, 0.02
   1.664; 6–7: 1.794 there). For a noisier camera pass `selfimitate segment --noise-gate 5` (or
-  `boundaries.make_params(noise_gate=5)`); a calibration over several noise levels is the way to
-  choose one default for both. Also tried: the wider gate only before the first confirmed action (when
+  `boundaries.make_params(noise_gate=5)`). A calibration over several noise levels alone would not
+  change this: the calibration's own 2.5 rad/s episodes at σ 0.02 (seeds 0, 3, 4) score 1.8025 with the
+  defaults, only 0.043 below σ 0.01, and over both levels the decision grid's best point (join gap 16)
+  is +0.0017; on Table 3's six at σ 0.02 the losses are at 1.0 and 4.0 rad/s (per-episode score 1.40–1.62
+  against 1.74–1.79 at 2.5). The decision grid over speeds 1.0, 2.5 and 4.0 × σ 0.01 and 0.02 × noise
+  seeds 3, 4 (24 series, Inc-KSFA defaults fixed) scores the defaults 1.6852, and its best point (τ 0.2,
+  hysteresis 0.7, min gap 2, smoothing 2, join gap 16) 1.7271, but that point is below the defaults on
+  every held-out set at σ ≤ 0.015 (−0.001 … −0.038; Table 3 at σ 0.01 89.3 / 91.8 / 0.829). Over the
+  three speeds at σ 0.01 alone, the best (τ 0.2, hysteresis 0.3, noise gate 4, smoothing 2, join gap
+  16) is +0.009 there, inside the margin; held out it is +0.016 on Table 3 at σ 0.01 (90.5 / 93.4 /
+  0.851), σ 0.015 +0.016, σ 0.02 1.606 → 1.701, σ 0.03 1.188 → 1.635, 0.5 + 5.0 rad/s +0.026, but
+  −0.003 without noise and −0.003, −0.029, −0.006 on the calibration report's other held-out sets. The defaults stay; that point
+  (`boundaries.make_params(tau=0.2, noise_gate=4, smooth=2, join_gap=16)`) is the candidate for a noisy
+  camera, and a calibration over several speeds, not only noise levels, is where the next choice
+  should be made. Also tried: the wider gate only before the first confirmed action (when
   ν has seen still frames with ζ > 0, so streams whose opening pause has ζ = 0, as at σ ≤ 0.015, are
   unchanged to the frame): gate 10 there takes σ 0.02 to 1.664 (spurious 27 → 7) but σ 0.03 only to
   1.303, against 1.676 / 1.583 for gate 5 throughout: from σ 0.02 the pauses after the first action
