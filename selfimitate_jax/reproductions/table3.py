@@ -228,14 +228,14 @@ NOTES = """
   three speeds at σ 0.01 alone, the best (τ 0.2, hysteresis 0.3, noise gate 4, smoothing 2, join gap
   16) is +0.009 there, inside the margin; held out it is +0.016 on Table 3 at σ 0.01 (90.5 / 93.4 /
   0.851), σ 0.015 +0.016, σ 0.02 1.606 → 1.701, σ 0.03 1.188 → 1.635, 0.5 + 5.0 rad/s +0.026, but
-  −0.003 without noise and −0.003, −0.029, −0.006 on the calibration report's other held-out sets. The defaults stay; that point
-  (`boundaries.make_params(tau=0.2, noise_gate=4, smooth=2, join_gap=16)`) is the candidate for a noisy
-  camera, and a calibration over several speeds, not only noise levels, is where the next choice
-  should be made. Also tried: the wider gate only before the first confirmed action (when
-  ν has seen still frames with ζ > 0, so streams whose opening pause has ζ = 0, as at σ ≤ 0.015, are
-  unchanged to the frame): gate 10 there takes σ 0.02 to 1.664 (spurious 27 → 7) but σ 0.03 only to
-  1.303, against 1.676 / 1.583 for gate 5 throughout: from σ 0.02 the pauses after the first action
-  need the wider gate too.
+  −0.003 without noise and −0.003, −0.029, −0.006 on the calibration report's other held-out sets.
+  The defaults stay; that point (`boundaries.make_params(tau=0.2, noise_gate=4, smooth=2,
+  join_gap=16)`) is the candidate for a noisy camera, and a calibration over several speeds, not only
+  noise levels, is where the next choice should be made. Also tried: the wider gate only before the
+  first confirmed action (when ν has seen still frames with ζ > 0, so streams whose opening pause has
+  ζ = 0, as at σ ≤ 0.015, are unchanged to the frame): gate 10 there takes σ 0.02 to 1.664 (spurious
+  27 → 7) but σ 0.03 only to 1.303, against 1.676 / 1.583 for gate 5 throughout: from σ 0.02 the
+  pauses after the first action need the wider gate too.
 - **Slow motion (0.5 rad/s, held out, table above): fragmented.** The median action is 102 frames,
   and in its median frame the lag-2 difference of the noise-free 40×30 frames has RMS 4.2·10⁻³ against
   the noise's 3.6·10⁻³ (7 % of action frames above 3× the noise; 31 % at 1.0 rad/s, 53 % at 2.5; fixed
