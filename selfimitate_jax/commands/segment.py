@@ -38,9 +38,7 @@ CHUNK = 256  # frames per compiled call (progress granularity); the state carrie
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from selfimitate_jax import boundaries, ksfa
-
-    from selfimitate_jax import streams
+    from selfimitate_jax import boundaries, ksfa, streams
 
     kp, bp = ksfa.default_params(), boundaries.default_params()
     so = streams.StreamSegmentOptions()
@@ -175,10 +173,11 @@ def run(args: argparse.Namespace) -> int:
     from selfimitate_jax.io import atomic_path, check_writable
     from selfimitate_jax.metrics import score_segments
 
-    for flag, value, low, op in (("--tau", args.tau, 0.0, "≥"), ("--sigma", args.sigma, 0.0, ">"),
-                                 ("--noise-gate", args.noise_gate, 0.0, "≥")):
-        if value is not None and not (np.isfinite(value) and (value > low if op == ">" else value >= low)):
-            raise InputError(f"{flag} must be a finite number {op} {low:g}, got {value}")
+    for flag, value, rule, ok in (("--tau", args.tau, "≥ 0", lambda v: v >= 0),
+                                  ("--sigma", args.sigma, "> 0", lambda v: v > 0),
+                                  ("--noise-gate", args.noise_gate, "≥ 0", lambda v: v >= 0)):
+        if value is not None and not (np.isfinite(value) and ok(value)):  # None: not given
+            raise InputError(f"{flag} must be a finite number {rule}, got {value}")
     if args.margin < 0:
         raise InputError(f"--margin must be ≥ 0, got {args.margin}")
     check_writable(args.out)

@@ -180,8 +180,9 @@ def load_episode(path: str | Path) -> Episode:
     path = Path(path)
     if not path.is_file():
         raise InputError(f"episode file {path} does not exist")
-    z, names = read_npz(path, what="an episode file", keys=(*_ARRAY_KEYS, "labels", "fps", "spec"))
-    missing = [k for k in (*_ARRAY_KEYS, "labels", "fps", "spec") if k not in z]
+    keys = (*_ARRAY_KEYS, "labels", "fps", "spec")
+    z, names = read_npz(path, what="an episode file", keys=keys)
+    missing = [k for k in keys if k not in z]
     if missing:
         raise InputError(f"cannot read {path} as an episode file: no {', '.join(missing)} "
                          f"(keys: {', '.join(names)})")
