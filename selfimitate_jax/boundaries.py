@@ -91,6 +91,24 @@ def default_params(dtype=jnp.float32) -> BoundaryParams:
     return make_params(dtype=dtype)
 
 
+#: A decision point for a noisier camera (sensor noise σ ≳ 0.02 on [0, 1] pixels), not the default: best
+#: over 1.0 / 2.5 / 4.0 rad/s at σ 0.01 in a decision-only grid, within the calibration's margin of the
+#: defaults there, ahead of them from σ 0.015 on held-out episodes, behind them on some at σ ≤ 0.01
+#: (results/table3.md, "Other sensor-noise levels"). :func:`noisy_camera_flags` gives the same rule to
+#: ``selfimitate segment``.
+NOISY_CAMERA = {"tau": 0.2, "noise_gate": 4.0, "smooth": 2, "join_gap": 16}
+
+
+def noisy_camera_flags() -> str:
+    """:data:`NOISY_CAMERA` as ``selfimitate segment`` flags."""
+    return " ".join(f"--{k.replace('_', '-')} {v:g}" for k, v in NOISY_CAMERA.items())
+
+
+def noisy_camera_params(dtype=jnp.float32) -> BoundaryParams:
+    """:func:`default_params` with :data:`NOISY_CAMERA`'s values."""
+    return make_params(**NOISY_CAMERA, dtype=dtype)
+
+
 def to_python(params: BoundaryParams) -> dict:
     """The parameters of one decision point as plain Python values of their kind (JSON, reports)."""
     def value(k, v):

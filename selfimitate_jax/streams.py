@@ -371,6 +371,7 @@ class StreamSegmentOptions:
     min_duration_s: float = 0.3
     min_gap_s: float = 1.0
     smooth_s: float | None = None  # decide on the mean ζ over this long a window (None: per-frame ζ)
+    join_gap_s: float = 0.0  # an action starting this soon after the last one's end shares its boundary
     noise_init: float = 0.0  # ν before the first still frame with ζ > 0: 0 = no noise gate until measured
 
     def __post_init__(self):
@@ -380,6 +381,8 @@ class StreamSegmentOptions:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise InputError(f"{name} must be a positive number, got {v!r}")
+        if not (math.isfinite(self.join_gap_s) and self.join_gap_s >= 0):
+            raise InputError(f"join_gap_s must be a number of seconds >= 0, got {self.join_gap_s!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -408,19 +411,12 @@ def boundaries_params(stream: Stream, opts: StreamSegmentOptions):
     """The boundary rule's parameters for this stream (durations converted at its frame rate)."""
     from selfimitate_jax import boundaries
 
-    import inspect
-
-    wanted = dict(tau=opts.tau, hysteresis=opts.hysteresis, noise_gate=opts.noise_gate,
-                  onset_gate=opts.onset_gate, min_duration=stream.frames(opts.min_duration_s),
-                  min_gap=stream.frames(opts.min_gap_s),
-                  smooth=1 if opts.smooth_s is None else stream.frames(opts.smooth_s), join_gap=0,
-                  noise_init=opts.noise_init)
-    # smooth = 1 and join_gap = 0 are the plain rule (no ζ averaging, no joining of close actions);
-    # passed only where this version of the rule has them.
-    if opts.smooth_s is not None and "smooth" not in inspect.signature(boundaries.make_params).parameters:
-        raise InputError("this version of boundaries.detect has no ζ smoothing (smooth_s)")
-    accepted = inspect.signature(boundaries.make_params).parameters
-    return boundaries.make_params(**{k: v for k, v in wanted.items() if k in accepted})
+    # smooth = 1 and join_gap = 0 are the plain rule (no ζ averaging, no joining of close actions)
+    return boundaries.make_params(
+        tau=opts.tau, hysteresis=opts.hysteresis, noise_gate=opts.noise_gate, onset_gate=opts.onset_gate,
+        min_duration=stream.frames(opts.min_duration_s), min_gap=stream.frames(opts.min_gap_s),
+        smooth=1 if opts.smooth_s is None else stream.frames(opts.smooth_s),
+        join_gap=0 if opts.join_gap_s == 0 else stream.frames(opts.join_gap_s), noise_init=opts.noise_init)
 
 
 def segment_stream(stream: Stream, opts: StreamSegmentOptions | None = None) -> StreamSegmentation:
@@ -494,15 +490,24 @@ def is_stream_path(path) -> bool:
     return Path(path).suffix.lower() in SUFFIXES
 
 
+STREAM_RULE_FLAGS = ("tau", "sigma", "noise_gate", "hysteresis", "min_duration", "smooth", "join_gap")
+FRAME_FLAGS = ("min_duration", "smooth", "join_gap")  # given in frames; StreamSegmentOptions holds seconds
+
+
 def segment_to_json(args) -> dict:
     """``selfimitate segment STREAM``: Inc-KSFA on a feature stream with :class:`StreamSegmentOptions`
-    (``--tau``, ``--sigma`` and ``--noise-gate`` override the stream's own values when given). Returns the
+    (``--tau``, ``--sigma``, ``--noise-gate``, ``--hysteresis``, ``--min-duration``, ``--smooth`` and
+    ``--join-gap`` override the stream's own values when given). Returns the
     JSON-able result (segments in frames and seconds, ζ, the stream's metadata and every setting)."""
+    from selfimitate_jax import boundaries
+
     stream = load_stream_from_args(args)
-    # the flags default to None (not given): a stream keeps its own pinned values, not the video ones
-    given = {name: float(v) for name in ("tau", "sigma", "noise_gate")
-             if (v := getattr(args, name, None)) is not None}
-    opts = dataclasses.replace(StreamSegmentOptions(), **given)
+    # the flags default to None (not given): a stream keeps its own pinned values, not the video ones;
+    # the frame counts (--min-duration, --smooth, --join-gap) become seconds at the stream's rate
+    given = {name: v for name in STREAM_RULE_FLAGS if (v := getattr(args, name, None)) is not None}
+    opts = dataclasses.replace(StreamSegmentOptions(), **{
+        (name + "_s" if name in FRAME_FLAGS else name): (v / stream.fps if name in FRAME_FLAGS else float(v))
+        for name, v in given.items()})
     seg = segment_stream(stream, opts)
     cfg = seg.ksfa_config
     return {
@@ -515,8 +520,7 @@ def segment_to_json(args) -> dict:
         "settings": {"stream_options": dataclasses.asdict(opts), "rms_scale": seg.scale,
                      "tau_source": "--tau" if "tau" in given else "stream default",
                      "given": sorted("--" + k.replace("_", "-") for k in given),
-                     "boundary_params": {k: (int(v) if k in ("min_duration", "min_gap") else float(v))
-                                         for k, v in boundaries_params(stream, opts)._asdict().items()},
+                     "boundary_params": boundaries.to_python(boundaries_params(stream, opts)),
                      "ksfa_config": {"frame_size": list(cfg.frame_size), "capacity": cfg.capacity,
                                      "rank": cfg.rank, "num_slow": cfg.num_slow, "kernel": cfg.kernel}},
     }

@@ -54,6 +54,33 @@ def test_npz_with_ground_truth(tmp_path, capsys):
     assert gated["zeta"] == res["zeta"]
 
 
+def test_decision_rule_flags_reach_the_rule(tmp_path):
+    """--hysteresis / --min-duration / --smooth / --join-gap (with --tau, --noise-gate) set the whole
+    decision rule: the JSON's settings and segments are boundaries.detect's with those values."""
+    import jax.numpy as jnp
+
+    from selfimitate_jax import boundaries
+
+    path = tmp_path / "ep.npz"
+    np.savez(path, frames=_frames(), starts=np.array([40, 110]), ends=np.array([69, 139]))
+    out = tmp_path / "seg.json"
+    rule = dict(tau=0.2, noise_gate=4.0, hysteresis=0.5, min_duration=4, smooth=2, join_gap=16)
+    flags = [x for k, v in rule.items() for x in (f"--{k.replace('_', '-')}", f"{v:g}")]
+    assert main(["segment", str(path), *flags, "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    got = res["settings"]["boundary_params"]
+    assert {k: got[k] for k in rule} == pytest.approx(rule)
+    assert isinstance(got["smooth"], int) and isinstance(got["join_gap"], int)
+    zeta = jnp.asarray(np.asarray(res["zeta"], np.float32))
+    info = boundaries.detect(zeta, jnp.ones(len(zeta), bool), boundaries.make_params(**rule))
+    segs, _ = boundaries.segments_from_info(info)
+    assert res["segments"] == [list(s) for s in segs]
+    # the noisy-camera rule's flags, as the help and results/table3.md give them, are that rule
+    assert main(["segment", str(path), *boundaries.noisy_camera_flags().split(), "--out", str(out)]) == 0
+    got = json.loads(out.read_text())["settings"]["boundary_params"]
+    assert got == boundaries.to_python(boundaries.noisy_camera_params())
+
+
 def test_video_input_is_converted_like_npz(tmp_path):
     cv2 = pytest.importorskip("cv2")
     frames = _frames()[:90]
@@ -142,6 +169,14 @@ def test_bad_inputs_exit_2(tmp_path, capsys):
     assert "--tau" in capsys.readouterr().err
     assert main(["segment", str(good), "--noise-gate", "nan", "--out", str(out)]) == 2
     assert "--noise-gate must be a finite number ≥ 0, got nan" in capsys.readouterr().err
+    for flag, value, says in (("--hysteresis", "0", "--hysteresis must be a number in (0, 1], got 0.0"),
+                              ("--hysteresis", "1.5", "--hysteresis must be a number in (0, 1], got 1.5"),
+                              ("--min-duration", "0", "--min-duration must be at least 1 frame, got 0"),
+                              ("--smooth", "31", "--smooth must be 1 to 30 frames, got 31"),
+                              ("--join-gap", "-1", "--join-gap must be at least 0 frames, got -1")):
+        assert main(["segment", str(good), flag, value, "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and says in err[0], err
     # Ground truth that cannot be right is refused, not scored (an end past the last frame; strings).
     for extra, says in (({"starts": [2], "ends": [12]}, "not within frames 0..9"),
                         ({"starts": ["2"], "ends": [5]}, "'starts' must be a 1-D array"),
@@ -152,6 +187,21 @@ def test_bad_inputs_exit_2(tmp_path, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and says in err[0], err
     assert not out.exists()
+
+
+def test_rule_flags_match_the_rule_and_streams():
+    from selfimitate_jax import boundaries
+    from selfimitate_jax.commands import segment
+
+    from selfimitate_jax import streams
+
+    assert tuple(segment.FLAG_RULES) == streams.STREAM_RULE_FLAGS  # a stream takes every one of them
+    rule, ok = segment.FLAG_RULES["smooth"]
+    top = boundaries.HISTORY - 2
+    assert ok(top) and not ok(top + 1) and f"1 to {top} frames" == rule
+    boundaries.make_params(smooth=top)
+    with pytest.raises(InputError):
+        boundaries.make_params(smooth=top + 1)
 
 
 def test_preprocess_checks():

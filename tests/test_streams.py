@@ -208,6 +208,17 @@ def test_segment_cli_on_a_csv_stream(tmp_path, capsys):
     assert g["boundary_params"]["noise_gate"] == pytest.approx(float(video.noise_gate))
     assert g["stream_options"]["sigma"] == pytest.approx(0.7)
     assert g["stream_options"]["tau"] != streams.StreamSegmentOptions().tau
+    # The rule's frame counts are frames of the stream (held as seconds at its rate), as for video.
+    assert main(["segment", str(p), "--fps", "10", "--hysteresis", "0.4", "--min-duration", "5", "--smooth",
+                 "3", "--join-gap", "7", "--out", str(out)]) == 0
+    g = _json.loads(out.read_text())["settings"]
+    assert g["given"] == ["--hysteresis", "--join-gap", "--min-duration", "--smooth"]
+    assert {k: g["boundary_params"][k] for k in ("min_duration", "smooth", "join_gap")} == \
+        {"min_duration": 5, "smooth": 3, "join_gap": 7}
+    assert g["boundary_params"]["hysteresis"] == pytest.approx(0.4)
+    assert g["stream_options"]["join_gap_s"] == pytest.approx(0.7)
+    assert main(["segment", str(p), "--fps", "10", "--join-gap", "0", "--out", str(out)]) == 0
+    assert _json.loads(out.read_text())["settings"]["boundary_params"]["join_gap"] == 0
     # No rate known: one line, exit status 2.
     assert main(["segment", str(p), "--out", str(out)]) == 2
     assert "frame rate" in capsys.readouterr().err

@@ -83,3 +83,22 @@ def test_write_has_the_held_out_noise_and_speed_tables(tmp_path):
     assert "| 0.02 | 50.00 | 50.00 | " in md  # one of two actions found, the other missed
     assert "| fixed | 0.5 | 20 | 100.00 | 100.00 | 1.000 | 2 (2) | 0 |" in md
     assert len(csv_path.read_text().strip().splitlines()) == 1 + 2
+
+
+def test_write_adds_the_noisy_camera_rule_column_when_rows_have_it(tmp_path):
+    """with_alt() summarises an episode's ``alt`` decisions beside its own; write() then adds that
+    column to both held-out tables (and leaves it out for rows without one)."""
+    good = _episode("fixed", 2.5, [[20, 39], [60, 79]], [20, 60], [39, 79])
+    worse = _episode("fixed", 2.5, [[5, 9], [20, 39]], [20, 60], [39, 79])
+    eps = [{**good, "alt": {"result": worse["result"], "scores": worse["scores"]}}]
+    row = table3.with_alt(0.01, eps)
+    assert row["alt"]["spurious"] == 1 and row["spurious"] == 0
+    assert row["alt"]["acc_start"] == pytest.approx(worse["scores"].acc_start)
+    noise = [table3.with_alt(0.02, eps)]
+    speeds = [dict(table3.with_alt(0.01, eps), group="fixed", speed=0.5, length=20.0)]
+    md = table3.write(eps, tmp_path, "cmd", noise=noise, speeds=speeds)[1].read_text()
+    cell = f"{worse['scores'].acc_start:.2f} / {worse['scores'].acc_end:.2f} / {worse['scores'].f1:.3f} (2, 1)"
+    assert md.count(cell) == 3  # two noise rows (0.01, 0.02) and one speed row
+    assert "noisy-camera rule" in md and "--noise-gate 4" in md
+    plain = table3.write([good], tmp_path, "cmd", noise=[table3.with_alt(0.02, [good])])[1].read_text()
+    assert "noisy-camera rule" not in plain

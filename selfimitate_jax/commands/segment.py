@@ -53,10 +53,36 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--noise-gate", type=float, default=None,
                    help=f"ζ must also exceed this many times its running level in stillness "
                         f"(default: {float(bp.noise_gate):g}; a feature stream's {so.noise_gate:g}; for "
-                        "camera noise σ ≳ 0.02, 5 holds better: results/table3.md)")
+                        f"camera noise σ ≳ 0.02, {boundaries.noisy_camera_flags()} holds better: "
+                        "results/table3.md)")
+    p.add_argument("--hysteresis", type=float, default=None,
+                   help=f"low level = this fraction of the high level max(τ, noise gate · ν); an "
+                        f"action ends below it "
+                        f"(default: {float(bp.hysteresis):g}; a feature stream's {so.hysteresis:g})")
+    p.add_argument("--min-duration", type=int, default=None, metavar="FRAMES",
+                   help=f"a start is confirmed after ζ stays this many frames above the low level "
+                        f"(default: {int(bp.min_duration)}; a feature stream's {so.min_duration_s:g} s)")
+    p.add_argument("--smooth", type=int, default=None, metavar="FRAMES",
+                   help=f"decide on the mean ζ over this many frames (default: {int(bp.smooth)}, per-frame ζ)")
+    p.add_argument("--join-gap", type=int, default=None, metavar="FRAMES",
+                   help=f"an action starting within this many frames of the last one's end shares its "
+                        f"boundary (default: {int(bp.join_gap)}; a feature stream's {so.join_gap_s:g} s)")
     p.add_argument("--margin", type=int, default=3, help="F1 tolerance in frames (default: 3)")
     p.add_argument("--out", type=Path, required=True, metavar="SEG.json", help="output JSON")
     streams.add_stream_arguments(p)
+
+
+# Each flag that sets a value of the Inc-KSFA kernel or the decision rule: what it must be. None = not given.
+FLAG_RULES = {
+    "tau": ("a finite number ≥ 0", lambda v: v >= 0),
+    "sigma": ("a finite number > 0", lambda v: v > 0),
+    "noise_gate": ("a finite number ≥ 0", lambda v: v >= 0),
+    "hysteresis": ("a number in (0, 1]", lambda v: 0 < v <= 1),
+    "min_duration": ("at least 1 frame", lambda v: v >= 1),
+    "smooth": ("1 to 30 frames", lambda v: 1 <= v <= 30),
+    "join_gap": ("at least 0 frames", lambda v: v >= 0),
+}
+RULE_FLAGS = tuple(k for k in FLAG_RULES if k != "sigma")  # the decision rule's: boundaries.make_params'
 
 
 def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | None = None
@@ -108,10 +134,12 @@ def segment_frames(frames: np.ndarray, *, sigma: float | None = None, tau: float
 
 
 def segment_features(xs: np.ndarray, *, sigma: float | None = None, tau: float | None = None,
-                     noise_gate: float | None = None, cfg=None, kparams=None, bparams=None,
-                     progress: bool = True):
+                     noise_gate: float | None = None, rule: dict | None = None, cfg=None, kparams=None,
+                     bparams=None, progress: bool = True):
     """Run Inc-KSFA over preprocessed frames ``xs`` (T, m) in chunks (progress bar) and decide the
-    boundaries.
+    boundaries. ``tau``, ``noise_gate`` and ``rule`` (any of :func:`boundaries.make_params`' arguments by
+    name, e.g. ``{"smooth": 2, "join_gap": 16}``) replace those values of ``bparams`` (default: the
+    package defaults).
 
     Returns a dict with ``segments``, ``decided``, ``zeta``, the KSFA state counters and the settings.
     """
@@ -126,10 +154,10 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, tau: float |
     bparams = bparams or boundaries.default_params()
     if sigma is not None:
         kparams = kparams._replace(sigma=ksfa.make_params(sigma=sigma).sigma)
-    if tau is not None:
-        bparams = bparams._replace(tau=boundaries.make_params(tau=tau).tau)
-    if noise_gate is not None:
-        bparams = bparams._replace(noise_gate=boundaries.make_params(noise_gate=noise_gate).noise_gate)
+    rule = {**({} if tau is None else {"tau": tau}), **({} if noise_gate is None else {"noise_gate": noise_gate}),
+            **(rule or {})}
+    if rule:
+        bparams = boundaries.make_params(**{**boundaries.to_python(bparams), **rule})
     xs = np.asarray(xs, np.float32)
     ksfa.check_frames(cfg, xs)
     num = len(xs)
@@ -173,11 +201,10 @@ def run(args: argparse.Namespace) -> int:
     from selfimitate_jax.io import atomic_path, check_writable
     from selfimitate_jax.metrics import score_segments
 
-    for flag, value, rule, ok in (("--tau", args.tau, "≥ 0", lambda v: v >= 0),
-                                  ("--sigma", args.sigma, "> 0", lambda v: v > 0),
-                                  ("--noise-gate", args.noise_gate, "≥ 0", lambda v: v >= 0)):
+    for name, (rule, ok) in FLAG_RULES.items():
+        value = getattr(args, name)
         if value is not None and not (np.isfinite(value) and ok(value)):  # None: not given
-            raise InputError(f"{flag} must be a finite number {rule}, got {value}")
+            raise InputError(f"--{name.replace('_', '-')} must be {rule}, got {value}")
     if args.margin < 0:
         raise InputError(f"--margin must be ≥ 0, got {args.margin}")
     check_writable(args.out)
@@ -198,7 +225,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"selfimitate segment: warning: read {video['frames_read']} of the "
               f"{video['frames_reported']} frames {args.input} reports (decoding stopped early); "
               f"segmenting those", file=sys.stderr)
-    result = segment_features(xs, sigma=args.sigma, tau=args.tau, noise_gate=args.noise_gate)
+    rule = {k: v for k in RULE_FLAGS if (v := getattr(args, k)) is not None}
+    result = segment_features(xs, sigma=args.sigma, rule=rule)
     out = {"input": str(args.input), "fps": fps, "num_frames": result["num_frames"],
            "segments": result["segments"], "decided": result["decided"],
            "zeta": [float(z) for z in result["zeta"]], "settings": result["settings"],

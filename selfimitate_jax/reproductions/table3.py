@@ -229,8 +229,9 @@ NOTES = """
   16) is +0.009 there, inside the margin; held out it is +0.016 on Table 3 at σ 0.01 (90.5 / 93.4 /
   0.851), σ 0.015 +0.016, σ 0.02 1.606 → 1.701, σ 0.03 1.188 → 1.635, 0.5 + 5.0 rad/s +0.026, but
   −0.003 without noise and −0.003, −0.029, −0.006 on the calibration report's other held-out sets.
-  The defaults stay; that point (`boundaries.make_params(tau=0.2, noise_gate=4, smooth=2,
-  join_gap=16)`) is the candidate for a noisy camera, and a calibration over several speeds, not only
+  The defaults stay; that point (`boundaries.noisy_camera_params()`, `segment --tau 0.2 --noise-gate 4
+  --smooth 2 --join-gap 16`; last column of the tables above) is the rule for a noisy camera, and a
+  calibration over several speeds, not only
   noise levels, is where the next choice should be made. Also tried: the wider gate only before the
   first confirmed action (when ν has seen still frames with ζ > 0, so streams whose opening pause has
   ζ = 0, as at σ ≤ 0.015, are unchanged to the frame): gate 10 there takes σ 0.02 to 1.664 (spurious
@@ -263,8 +264,13 @@ def boundary_hits(pred, starts, ends, margin):
     return np.asarray(hits)
 
 
-def evaluate(speeds=SPEEDS, groups=GROUPS, noise=NOISE, seed=SEED, progress=True):
-    """Segment each episode with the defaults; per-episode scores and per-action arrays."""
+def evaluate(speeds=SPEEDS, groups=GROUPS, noise=NOISE, seed=SEED, progress=True, alt=None):
+    """Segment each episode with the defaults; per-episode scores and per-action arrays. With ``alt``
+    (``BoundaryParams``) each episode also holds ``alt``: the same ζ decided by that rule (its
+    ``result`` (segments) and ``scores``)."""
+    import jax.numpy as jnp
+
+    from selfimitate_jax import boundaries
     from selfimitate_jax.commands.segment import segment_frames
     from selfimitate_jax.metrics import score_segments
     from selfimitate_jax.sim import ACTION_LABELS, EpisodeSpec, simulate
@@ -280,6 +286,11 @@ def evaluate(speeds=SPEEDS, groups=GROUPS, noise=NOISE, seed=SEED, progress=True
                                  scores=sc, result=res, starts=np.asarray(ep.starts),
                                  ends=np.asarray(ep.ends),
                                  hits=boundary_hits(res["segments"], ep.starts, ep.ends, MARGIN)))
+            if alt is not None:
+                zeta = jnp.asarray(res["zeta"])
+                segs = boundaries.segments_from_info(boundaries.detect(zeta, jnp.ones(len(zeta), bool), alt))[0]
+                episodes[-1]["alt"] = dict(result={"segments": [list(x) for x in segs]},
+                                           scores=score_segments(segs, ep.starts, ep.ends, margin=MARGIN))
     return episodes
 
 
@@ -343,17 +354,34 @@ def summary(noise, episodes) -> dict:
                 spurious=spurious, first=offsets)
 
 
+def with_alt(noise, episodes) -> dict:
+    """:func:`summary` of ``episodes``, with ``alt``: the summary of their ``alt`` decisions, if they have one."""
+    row = summary(noise, episodes)
+    if all("alt" in e for e in episodes):
+        row["alt"] = summary(noise, [{**e, **e["alt"]} for e in episodes])
+    return row
+
+
+def _noisy_camera():
+    from selfimitate_jax import boundaries
+
+    return boundaries.noisy_camera_params()
+
+
 def noise_rows(levels=OTHER_NOISE, speeds=SPEEDS, groups=GROUPS, seed=SEED, progress=True) -> list[dict]:
-    """:func:`summary` of the same episodes at other sensor-noise levels."""
-    return [summary(noise, evaluate(speeds, groups, noise=noise, seed=seed, progress=progress))
+    """:func:`summary` of the same episodes at other sensor-noise levels, with the noisy-camera rule's
+    (``boundaries.NOISY_CAMERA``) on the same ζ under ``alt``."""
+    return [with_alt(noise, evaluate(speeds, groups, noise=noise, seed=seed, progress=progress,
+                                     alt=_noisy_camera()))
             for noise in levels]
 
 
 def speed_rows(speeds=OTHER_SPEEDS, groups=GROUPS, seed=SEED, progress=True) -> list[dict]:
-    """:func:`summary` of each episode at other peak speeds (σ = NOISE), with its median action length."""
-    return [dict(summary(NOISE, [e]), group=e["group"], speed=e["speed"],
+    """:func:`summary` of each episode at other peak speeds (σ = NOISE), with its median action length
+    (and the noisy-camera rule's under ``alt``)."""
+    return [dict(with_alt(NOISE, [e]), group=e["group"], speed=e["speed"],
                  length=float(np.median(e["ends"] - e["starts"] + 1)))
-            for e in evaluate(speeds, groups, noise=NOISE, seed=seed, progress=progress)]
+            for e in evaluate(speeds, groups, noise=NOISE, seed=seed, progress=progress, alt=_noisy_camera())]
 
 
 def per_action(episodes):
@@ -373,6 +401,10 @@ def per_action(episodes):
                          err_end=float(np.nanmean(err_e)) if np.isfinite(err_e).any() else float("nan"),
                          hit3=float(np.sum(hits)) / (2 * len(episodes)), missed=missed))
     return rows
+
+
+def _alt_cell(r) -> str:
+    return f"{r['acc_start']:.2f} / {r['acc_end']:.2f} / {r['f1']:.3f} ({r['segments']}, {r['spurious']})"
 
 
 def _fmt(v, nd=2):
@@ -461,36 +493,43 @@ def write(episodes, out: Path, command: str, visible=None, noise=None, speeds=No
             lines.append(f"| {v['speed']} | {v['length']:.0f} | {v['move']:.1e} | {100 * w[0]:.0f} % | "
                          f"{100 * w[1]:.0f} % | {100 * w[2]:.0f} % | {v['lag']:.2f} | {v['acc']:.2f} |")
     if noise:
-        here = summary(NOISE, episodes)
+        here = with_alt(NOISE, episodes)
+        rows = sorted([*noise, here], key=lambda r: r["noise"])
+        alt = all("alt" in r for r in rows)
         lines += [
             "", "## Other sensor-noise levels (held out)", "",
             f"The same {len(episodes)} episodes and settings with Gaussian sensor noise of another σ "
             "(seed 0) on the 160×120 frames; the defaults were chosen at σ = 0.01 (the table above). "
             "Spurious: detected segments that overlap no action. First segment: where it starts, in "
             "frames after the first action's true start (one value per episode). Why the scores fall "
-            "off above σ ≈ 0.015: notes, \"Sensor noise\".",
+            "off above σ ≈ 0.015: notes, \"Sensor noise\"."
+            + (f" Last column: the same ζ decided by the noisy-camera rule (`segment "
+               f"{boundaries.noisy_camera_flags()}`; "
+               "`boundaries.noisy_camera_params()`), with its segments and spurious ones." if alt else ""),
             "",
             f"| sensor noise σ | start % | end % | F1@±3 | segments (true: {here['true']}) | spurious "
-            "| first segment vs first action (fr) |",
-            "|---|---|---|---|---|---|---|"]
-        for r in sorted([*noise, here], key=lambda r: r["noise"]):
+            "| first segment vs first action (fr) |" + (" noisy-camera rule: start / end / F1 (segments, "
+                                                         "spurious) |" if alt else ""),
+            "|---|---|---|---|---|---|---|" + ("---|" if alt else "")]
+        for r in rows:
             tag = " (table above)" if r is here else ""
             first = ", ".join(f"{o:+d}" for o in r["first"])
             lines.append(f"| {r['noise']:g}{tag} | {r['acc_start']:.2f} | {r['acc_end']:.2f} | {r['f1']:.3f} | "
-                         f"{r['segments']} | {r['spurious']} | {first} |")
+                         f"{r['segments']} | {r['spurious']} | {first} |" + (f" {_alt_cell(r['alt'])} |" if alt else ""))
     if speeds:
+        salt = all("alt" in r for r in speeds)
         lines += [
             "", "## Other speeds (held out)", "",
             f"The 30 actions at peak joint speeds outside 1.0–4.0 rad/s, sensor noise σ = {NOISE} (seed "
             f"{SEED}), the same settings. Why the slow episodes fragment: notes, \"Slow motion\".",
             "",
             "| group | speed (rad/s) | median action (frames) | start % | end % | F1@±3 | segments (true) "
-            "| spurious |",
-            "|---|---|---|---|---|---|---|---|"]
+            "| spurious |" + (" noisy-camera rule: start / end / F1 (segments, spurious) |" if salt else ""),
+            "|---|---|---|---|---|---|---|---|" + ("---|" if salt else "")]
         for r in speeds:
             lines.append(f"| {r['group']} | {r['speed']:g} | {r['length']:.0f} | {r['acc_start']:.2f} | "
                          f"{r['acc_end']:.2f} | {r['f1']:.3f} | {r['segments']} ({r['true']}) | "
-                         f"{r['spurious']} |")
+                         f"{r['spurious']} |" + (f" {_alt_cell(r['alt'])} |" if salt else ""))
     lines.append(NOTES)
     with atomic_path(md_path) as tmp:
         tmp.write_text("\n".join(lines))
@@ -501,7 +540,7 @@ def run(args) -> list[Path]:
     quick = bool(getattr(args, "quick", False))
     speeds = (4.0,) if quick else SPEEDS
     groups = ("fixed",) if quick else GROUPS
-    episodes = evaluate(speeds, groups)
+    episodes = evaluate(speeds, groups, alt=None if quick else _noisy_camera())
     visible = visibility(speeds) if "fixed" in groups else None
     noise = None if quick else noise_rows(speeds=speeds, groups=groups)
     other = None if quick else speed_rows(groups=groups)
