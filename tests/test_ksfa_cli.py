@@ -70,6 +70,7 @@ def test_decision_rule_flags_reach_the_rule(tmp_path):
     res = json.loads(out.read_text())
     got = res["settings"]["boundary_params"]
     assert {k: got[k] for k in rule} == pytest.approx(rule)
+    assert res["settings"]["given"] == sorted(f"--{k.replace('_', '-')}" for k in rule)
     assert isinstance(got["smooth"], int) and isinstance(got["join_gap"], int)
     zeta = jnp.asarray(np.asarray(res["zeta"], np.float32))
     info = boundaries.detect(zeta, jnp.ones(len(zeta), bool), boundaries.make_params(**rule))

@@ -11,11 +11,13 @@ each start and end was decided online, the ζ series, the settings used (frame s
 (fewer read: decoding stopped early, also said on stderr), and — for an .npz with ground truth — the
 metrics (accuracy of starts and ends, |error| in frames, F1 within ±3 frames, detection latency).
 
-Defaults are the values chosen once for all episodes (see results/segmentation_calibration.md for how).
+Defaults are the values chosen once for all episodes (see results/segmentation_calibration.md for how);
+the third example is the rule for a noisier camera (results/table3.md).
 
 examples:
   selfimitate segment ep.npz --out seg.json
   selfimitate segment demo.mp4 --tau 0.3 --sigma 0.05 --out seg.json
+  selfimitate segment noisy.mp4 --tau 0.2 --noise-gate 4 --smooth 2 --join-gap 16 --out seg.json
   selfimitate segment walk.csv --fps 30 --units deg --out seg.json
 """
 
@@ -227,6 +229,8 @@ def run(args: argparse.Namespace) -> int:
               f"segmenting those", file=sys.stderr)
     rule = {k: v for k in RULE_FLAGS if (v := getattr(args, k)) is not None}
     result = segment_features(xs, sigma=args.sigma, rule=rule)
+    result["settings"]["given"] = sorted("--" + k.replace("_", "-") for k in FLAG_RULES
+                                         if getattr(args, k) is not None)
     out = {"input": str(args.input), "fps": fps, "num_frames": result["num_frames"],
            "segments": result["segments"], "decided": result["decided"],
            "zeta": [float(z) for z in result["zeta"]], "settings": result["settings"],
