@@ -81,10 +81,10 @@ NOTES = """
   and 4 at 2.5; both groups), scored by the mean over the three speeds. The defaults score 1.7441 there
   (1.634 / 1.845 / 1.753 at 1.0 / 2.5 / 4.0 rad/s). The best point is J 32, rank 32 (σ 0.025, lag 2)
   with τ 0.1, ζ smoothing 2 and join gap 16: 1.7605 (1.674 / 1.810 / 1.798), beyond the margin. Held
-  out it does not hold: Table 3's six at σ 0.01 1.7544 → 1.7468, noise seed 1 1.7685 → 1.7610,
-  shuffled 1.5 / 2.0 / 3.0 rad/s 1.7044 → 1.6922, 1.0 + 4.0 rad/s seed 0 1.7147 → 1.7178, shuffled
-  σ 0.015 1.7495 → 1.7494 (at σ 0.02 / 0.03 1.606 → 1.662 / 1.188 → 1.343, less than the noisy-camera
-  rule). With the defaults' Inc-KSFA setting the best decision point over speeds is the noisy-camera
+  out it does not hold: noise seed 1 1.7685 → 1.7610, shuffled 1.5 / 2.0 / 3.0 rad/s 1.7044 → 1.6922,
+  1.0 + 4.0 rad/s seed 0 1.7147 → 1.7178, shuffled σ 0.015 1.7495 → 1.7494, and Table 3's six at σ 0.01
+  (their 2.5 rad/s pair among the calibration's) 1.7544 → 1.7468; at σ 0.02 / 0.03 1.606 → 1.662 /
+  1.188 → 1.343 on those six, less than the noisy-camera rule. With the defaults' Inc-KSFA setting the best decision point over speeds is the noisy-camera
   rule (τ 0.2, noise gate 4, smoothing 2, join gap 16), +0.010. Between settings the per-speed scores
   move by 0.03–0.05, at 2.5 rad/s against 1.0 and 4.0, as much as the gain; the defaults stay.
 - The temporal difference over two frames (`KSFAConfig.lag = 2`: the derivative covariance of eq. 15 and
