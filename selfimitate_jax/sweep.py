@@ -99,9 +99,10 @@ def compute_zeta(episodes, sigmas, show_progress: bool = True) -> list[list[np.n
     return [[zeta[k, e, :len(ep.frames)] for e, ep in enumerate(episodes)] for k in range(len(sigmas))]
 
 
-def detect_segments(zetas: list[np.ndarray], taus) -> list[list[list[tuple[int, int]]]]:
+def detect_segments(zetas: list[np.ndarray], taus, rule=()) -> list[list[list[tuple[int, int]]]]:
     """Segments per (τ, episode) from the ζ of each episode: the online boundary decision, one
-    compiled call vmapped over τ and over the (padded) episodes.
+    compiled call vmapped over τ and over the (padded) episodes. ``rule``: (name, value) pairs that
+    replace the package's other decision values (a config's ``[segmentation]`` table).
 
     Segments are read from the decision's start/end flags, not from its ``in_action`` mask: adjacent
     actions that share a boundary (the join rule) are contiguous in the mask and would merge.
@@ -112,6 +113,8 @@ def detect_segments(zetas: list[np.ndarray], taus) -> list[list[list[tuple[int, 
     from selfimitate_jax import boundaries
 
     base = boundaries.default_params()
+    if rule:
+        base = boundaries.make_params(**{**boundaries.to_python(base), **dict(rule)})
 
     def one(tau, zeta, valid):
         info = boundaries.detect(zeta, valid, base._replace(tau=jnp.asarray(tau, base.tau.dtype)))
@@ -327,7 +330,7 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, restart: bool = False, show_
         t = time.perf_counter()
         zetas = compute_zeta(episodes, sigmas, show_progress)
         timings["zeta_s"] = time.perf_counter() - t
-        per_key = [seg for z in zetas for seg in detect_segments(z, taus)]
+        per_key = [seg for z in zetas for seg in detect_segments(z, taus, cfg.rule)]
     tables = build_tables(episodes, per_key)  # key index = i_sigma * len(taus) + i_tau
 
     grid = grid_points(cfg.rho, cfg.gamma, taus, sigmas)

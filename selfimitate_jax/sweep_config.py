@@ -1,6 +1,6 @@
 """Sweep grids as TOML config: ρ × γ × τ × σ over a set of simulated episodes.
 
-A config file has three tables (every key optional except the grid's ``rho``)::
+A config file has up to four tables (every key optional except the grid's ``rho``)::
 
     [episodes]              # which simulated episodes the grid runs over
     actions = "all"         # "all" (Table 3 order) or a list of labels
@@ -18,6 +18,11 @@ A config file has three tables (every key optional except the grid's ``rho``)::
     [run]
     segments = "ksfa"       # "ksfa" (learn what Inc-KSFA segments) or "truth" (ground-truth segments)
     chunk_size = 64         # grid points per compiled call (bounds memory)
+
+    [segmentation]          # the rest of the start/end rule, one value each (default: the package's)
+    noise_gate = 4.0        # any of hysteresis, noise_gate, onset_gate (numbers) and min_duration,
+    smooth = 2              # min_gap, smooth, join_gap (frames); boundaries.make_params checks them
+    join_gap = 16           # (this is boundaries.NOISY_CAMERA with grid tau = [0.2], for a noisy camera)
 
 Unknown keys and out-of-range values raise :class:`InputError` naming the key and the value.
 """
@@ -55,14 +60,18 @@ class SweepConfig:
     sigma: tuple[float, ...] | None = None  # None: Inc-KSFA's default σ
     segments: str = "ksfa"
     chunk_size: int = 64
+    rule: tuple[tuple[str, float | int], ...] = ()  # [segmentation]: boundaries.make_params overrides
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
 
     def digest(self) -> str:
-        """A stable hash of everything that changes the results (the chunk size does not)."""
+        """A stable hash of everything that changes the results (the chunk size does not; an empty
+        [segmentation] table hashes as the configs written before it existed)."""
         d = self.to_json()
         d.pop("chunk_size")
+        if not d["rule"]:
+            d.pop("rule")
         blob = json.dumps(d, sort_keys=True, default=list).encode()
         return hashlib.sha256(blob).hexdigest()[:16]
 
@@ -71,7 +80,9 @@ _TABLES = {
     "episodes": {"actions", "speeds", "groups", "seeds", "noise"},
     "grid": {"rho", "gamma", "tau", "sigma"},
     "run": {"segments", "chunk_size"},
+    "segmentation": {"hysteresis", "noise_gate", "onset_gate", "min_duration", "min_gap", "smooth", "join_gap"},
 }
+_RULE_INTS = ("min_duration", "min_gap", "smooth", "join_gap")
 
 
 def _floats(table: str, key: str, value, *, lo=None, hi=None, lo_open=False, hi_open=False) -> tuple[float, ...]:
@@ -145,7 +156,32 @@ def parse_config(raw: dict, *, source: str = "config") -> SweepConfig:
         sigma=_floats("grid", "sigma", grid["sigma"], lo=0, lo_open=True) if "sigma" in grid else None,
         segments=segments,
         chunk_size=chunk,
+        rule=_rule(raw.get("segmentation", {}), source),
     )
+
+
+def _rule(body: dict, source: str) -> tuple:
+    """The [segmentation] table as sorted (name, value) pairs, each checked by boundaries.make_params."""
+    out = []
+    for key in sorted(body):
+        v = body[key]
+        if key in _RULE_INTS:
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise InputError(f"{source}: [segmentation] {key} = {v!r} must be a whole number of frames")
+        elif isinstance(v, list):
+            raise InputError(f"{source}: [segmentation] {key} = {v!r} must be one number (τ is the grid's "
+                             "axis; the rest of the rule is fixed per sweep)")
+        else:
+            v = _floats("segmentation", key, v)[0]
+        out.append((key, v))
+    if out:
+        from selfimitate_jax import boundaries
+
+        try:
+            boundaries.make_params(**dict(out))
+        except InputError as err:
+            raise InputError(f"{source}: [segmentation] {err}") from None
+    return tuple(out)
 
 
 def load_config(path: str | Path) -> SweepConfig:

@@ -170,6 +170,11 @@ def test_sweep_segments_keep_a_shared_boundary():
     assert len(segs) == 2 and segs[0][1] + 1 == segs[1][0]  # joined: one shared boundary
     assert len(bd.mask_to_segments(np.asarray(info.in_action))) == 1  # the mask cannot tell them apart
     assert detect_segments([z], [float(p.tau)]) == [[segs]]
+    # a config's [segmentation] values replace the package's: the same as detect with make_params
+    rule = (("join_gap", 0), ("min_gap", 2))
+    info = bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), bd.make_params(**dict(rule)))
+    apart = bd.segments_from_info(info)[0]
+    assert detect_segments([z], [float(p.tau)], rule) == [[apart]] and apart != segs
 
 
 def test_noise_reference_ignores_undefined_zeta_and_starts_as_a_mean():

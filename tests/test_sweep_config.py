@@ -23,6 +23,35 @@ def test_digest_ignores_chunk_size_but_not_grid():
     assert a.digest() == b.digest() != c.digest()
 
 
+def test_segmentation_table_sets_the_rule_and_enters_the_digest():
+    """[segmentation] holds the rest of the start/end rule (sorted pairs, make_params' names); without
+    it the digest is the one configs had before the table existed (pinned: computed by that code), so
+    their killed sweeps still resume."""
+    plain = parse_config({"grid": {"rho": [0.5, 0.9]}})
+    assert plain.rule == () and plain.digest() == "e0c759d389f75be1"
+    assert load_config(project_root() / "sweeps" / "fig10.toml").digest() == "58b633ad4fe038cb"
+    noisy = parse_config({"grid": {"rho": [0.5, 0.9], "tau": [0.2]},
+                          "segmentation": {"smooth": 2, "noise_gate": 4, "join_gap": 16}})
+    assert noisy.rule == (("join_gap", 16), ("noise_gate", 4.0), ("smooth", 2))
+    assert noisy.digest() != parse_config({"grid": {"rho": [0.5, 0.9], "tau": [0.2]}}).digest()
+    from selfimitate_jax import boundaries
+
+    assert {k: v for k, v in noisy.rule} == {k: v for k, v in boundaries.NOISY_CAMERA.items() if k != "tau"}
+
+
+@pytest.mark.parametrize("raw, match", [
+    ({"grid": {"rho": [0.5]}, "segmentation": {"smooth": 31}}, r"\[segmentation\] smooth must be in \[1, 30\]"),
+    ({"grid": {"rho": [0.5]}, "segmentation": {"smooth": 2.5}}, r"smooth = 2.5 must be a whole number"),
+    ({"grid": {"rho": [0.5]}, "segmentation": {"noise_gate": [1.5, 4.0]}}, r"noise_gate = \[1.5, 4.0\] must be one"),
+    ({"grid": {"rho": [0.5]}, "segmentation": {"hysteresis": 0.0}}, r"hysteresis must be in \(0, 1\]"),
+    ({"grid": {"rho": [0.5]}, "segmentation": {"tau": 0.2}}, r"unknown key 'tau' in \[segmentation\]"),
+    ({"grid": {"rho": [0.5]}, "segmentation": {"join_gap": True}}, r"join_gap = True must be a whole number"),
+])
+def test_bad_segmentation_values_name_the_value(raw, match):
+    with pytest.raises(InputError, match=match):
+        parse_config(raw)
+
+
 @pytest.mark.parametrize("raw, match", [
     ({"grid": {"rho": [0.5, 1.0]}}, r"rho = 1.0 is out of range"),
     ({"grid": {"rho": [0.0]}}, r"rho = 0.0 is out of range"),
