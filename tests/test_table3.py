@@ -99,6 +99,7 @@ def test_write_adds_the_noisy_camera_rule_column_when_rows_have_it(tmp_path):
     md = table3.write(eps, tmp_path, "cmd", noise=noise, speeds=speeds)[1].read_text()
     cell = f"{worse['scores'].acc_start:.2f} / {worse['scores'].acc_end:.2f} / {worse['scores'].f1:.3f} (2, 1)"
     assert md.count(cell) == 3  # two noise rows (0.01, 0.02) and one speed row
-    assert "noisy-camera rule" in md and "--noise-gate 4" in md
+    header = "noisy-camera rule: start / end / F1 (segments, spurious) |"
+    assert md.count(header) == 2 and "--noise-gate 4" in md
     plain = table3.write([good], tmp_path, "cmd", noise=[table3.with_alt(0.02, [good])])[1].read_text()
-    assert "noisy-camera rule" not in plain
+    assert header not in plain and "Last column" not in plain
