@@ -84,9 +84,10 @@ NOTES = """
   out it does not hold: noise seed 1 1.7685 → 1.7610, shuffled 1.5 / 2.0 / 3.0 rad/s 1.7044 → 1.6922,
   1.0 + 4.0 rad/s seed 0 1.7147 → 1.7178, shuffled σ 0.015 1.7495 → 1.7494, and Table 3's six at σ 0.01
   (their 2.5 rad/s pair among the calibration's) 1.7544 → 1.7468; at σ 0.02 / 0.03 1.606 → 1.662 /
-  1.188 → 1.343 on those six, less than the noisy-camera rule. With the defaults' Inc-KSFA setting the best decision point over speeds is the noisy-camera
-  rule (τ 0.2, noise gate 4, smoothing 2, join gap 16), +0.010. Between settings the per-speed scores
-  move by 0.03–0.05, at 2.5 rad/s against 1.0 and 4.0, as much as the gain; the defaults stay.
+  1.188 → 1.343 on those six, less than the noisy-camera rule. With the defaults' Inc-KSFA setting
+  the best decision point over speeds is the noisy-camera rule (τ 0.2, noise gate 4, smoothing 2,
+  join gap 16), +0.010. Between settings the per-speed scores move by 0.03–0.05, at 2.5 rad/s against
+  1.0 and 4.0, as much as the gain; the defaults stay.
 - The temporal difference over two frames (`KSFAConfig.lag = 2`: the derivative covariance of eq. 15 and
   δ of eq. 16 use z_t − z_{t−2}): for a steady motion the change over two frames is twice the change
   over one, so δ of a motion grows ≈ 4× while that of the sensor noise does not (independent draws), and
@@ -242,9 +243,9 @@ NOTES = """
   0.851), σ 0.015 +0.016, σ 0.02 1.606 → 1.701, σ 0.03 1.188 → 1.635, 0.5 + 5.0 rad/s +0.026, but
   −0.003 without noise and −0.003, −0.029, −0.006 on the calibration report's other held-out sets.
   The defaults stay; that point (`boundaries.noisy_camera_params()`, `segment --tau 0.2 --noise-gate 4
-  --smooth 2 --join-gap 16`; last column of the tables above) is the rule for a noisy camera, and a
-  calibration over several speeds, not only
-  noise levels, is where the next choice should be made. Also tried: the wider gate only before the
+  --smooth 2 --join-gap 16`; last column of the tables above) is the rule for a noisy camera. A
+  calibration over several speeds, tried since ("How the one setting was chosen"), does not move the
+  defaults either. Also tried: the wider gate only before the
   first confirmed action (when ν has seen still frames with ζ > 0, so streams whose opening pause has
   ζ = 0, as at σ ≤ 0.015, are unchanged to the frame): gate 10 there takes σ 0.02 to 1.664 (spurious
   27 → 7) but σ 0.03 only to 1.303, against 1.676 / 1.583 for gate 5 throughout: from σ 0.02 the
