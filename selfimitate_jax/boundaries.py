@@ -91,6 +91,12 @@ def default_params(dtype=jnp.float32) -> BoundaryParams:
     return make_params(dtype=dtype)
 
 
+def replace_params(params: BoundaryParams, **values) -> BoundaryParams:
+    """``params`` (one decision point) with ``values`` in place of its own, checked as
+    :func:`make_params` checks them (InputError names the bad value)."""
+    return make_params(**{**to_python(params), **values})
+
+
 #: A decision point for a noisier camera (sensor noise σ ≳ 0.02 on [0, 1] pixels), not the default: best
 #: over 1.0 / 2.5 / 4.0 rad/s at σ 0.01 in a decision-only grid, within the calibration's margin of the
 #: defaults there, ahead of them from σ 0.015 on held-out episodes, behind them on some at σ ≤ 0.01

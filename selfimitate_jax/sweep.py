@@ -114,7 +114,7 @@ def detect_segments(zetas: list[np.ndarray], taus, rule=()) -> list[list[list[tu
 
     base = boundaries.default_params()
     if rule:
-        base = boundaries.make_params(**{**boundaries.to_python(base), **dict(rule)})
+        base = boundaries.replace_params(base, **dict(rule))
 
     def one(tau, zeta, valid):
         info = boundaries.detect(zeta, valid, base._replace(tau=jnp.asarray(tau, base.tau.dtype)))

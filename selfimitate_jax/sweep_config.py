@@ -82,7 +82,6 @@ _TABLES = {
     "run": {"segments", "chunk_size"},
     "segmentation": {"hysteresis", "noise_gate", "onset_gate", "min_duration", "min_gap", "smooth", "join_gap"},
 }
-_RULE_INTS = ("min_duration", "min_gap", "smooth", "join_gap")
 
 
 def _floats(table: str, key: str, value, *, lo=None, hi=None, lo_open=False, hi_open=False) -> tuple[float, ...]:
@@ -162,10 +161,14 @@ def parse_config(raw: dict, *, source: str = "config") -> SweepConfig:
 
 def _rule(body: dict, source: str) -> tuple:
     """The [segmentation] table as sorted (name, value) pairs, each checked by boundaries.make_params."""
+    if not body:
+        return ()
+    from selfimitate_jax import boundaries
+
     out = []
     for key in sorted(body):
         v = body[key]
-        if key in _RULE_INTS:
+        if key in boundaries.INT_FIELDS:
             if isinstance(v, bool) or not isinstance(v, int):
                 raise InputError(f"{source}: [segmentation] {key} = {v!r} must be a whole number of frames")
         elif isinstance(v, list):
@@ -174,13 +177,10 @@ def _rule(body: dict, source: str) -> tuple:
         else:
             v = _floats("segmentation", key, v)[0]
         out.append((key, v))
-    if out:
-        from selfimitate_jax import boundaries
-
-        try:
-            boundaries.make_params(**dict(out))
-        except InputError as err:
-            raise InputError(f"{source}: [segmentation] {err}") from None
+    try:
+        boundaries.make_params(**dict(out))
+    except InputError as err:
+        raise InputError(f"{source}: [segmentation] {err}") from None
     return tuple(out)
 
 

@@ -225,3 +225,11 @@ def test_rule_matches_its_plain_python_reference():
                 assert (segs, decided) == ref.detect(z, **kw), kw
                 num_segments += len(segs)
     assert num_segments > 500  # the series exercise the rule, not an empty case
+
+
+def test_replace_params_checks_like_make_params():
+    """replace_params keeps every other value of the point it is given and checks the new ones."""
+    p = bd.make_params(tau=0.3, join_gap=4)
+    assert bd.to_python(bd.replace_params(p, smooth=2)) == bd.to_python(bd.make_params(tau=0.3, join_gap=4, smooth=2))
+    with pytest.raises(InputError, match="smooth must be in"):
+        bd.replace_params(p, smooth=0)

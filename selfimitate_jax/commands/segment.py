@@ -156,10 +156,9 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, tau: float |
     bparams = bparams or boundaries.default_params()
     if sigma is not None:
         kparams = kparams._replace(sigma=ksfa.make_params(sigma=sigma).sigma)
-    rule = {**({} if tau is None else {"tau": tau}), **({} if noise_gate is None else {"noise_gate": noise_gate}),
-            **(rule or {})}
-    if rule:
-        bparams = boundaries.make_params(**{**boundaries.to_python(bparams), **rule})
+    given = {k: v for k, v in (("tau", tau), ("noise_gate", noise_gate)) if v is not None}
+    if given or rule:
+        bparams = boundaries.replace_params(bparams, **{**given, **(rule or {})})
     xs = np.asarray(xs, np.float32)
     ksfa.check_frames(cfg, xs)
     num = len(xs)

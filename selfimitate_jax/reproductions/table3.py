@@ -416,6 +416,9 @@ def per_action(episodes):
     return rows
 
 
+ALT_HEADER = " noisy-camera rule: start / end / F1 (segments, spurious) |"  # the alt column's header
+
+
 def _alt_cell(r) -> str:
     return f"{r['acc_start']:.2f} / {r['acc_end']:.2f} / {r['f1']:.3f} ({r['segments']}, {r['spurious']})"
 
@@ -521,8 +524,7 @@ def write(episodes, out: Path, command: str, visible=None, noise=None, speeds=No
                "`boundaries.noisy_camera_params()`), with its segments and spurious ones." if alt else ""),
             "",
             f"| sensor noise σ | start % | end % | F1@±3 | segments (true: {here['true']}) | spurious "
-            "| first segment vs first action (fr) |" + (" noisy-camera rule: start / end / F1 (segments, "
-                                                         "spurious) |" if alt else ""),
+            "| first segment vs first action (fr) |" + (ALT_HEADER if alt else ""),
             "|---|---|---|---|---|---|---|" + ("---|" if alt else "")]
         for r in rows:
             tag = " (table above)" if r is here else ""
@@ -537,7 +539,7 @@ def write(episodes, out: Path, command: str, visible=None, noise=None, speeds=No
             f"{SEED}), the same settings. Why the slow episodes fragment: notes, \"Slow motion\".",
             "",
             "| group | speed (rad/s) | median action (frames) | start % | end % | F1@±3 | segments (true) "
-            "| spurious |" + (" noisy-camera rule: start / end / F1 (segments, spurious) |" if salt else ""),
+            "| spurious |" + (ALT_HEADER if salt else ""),
             "|---|---|---|---|---|---|---|---|" + ("---|" if salt else "")]
         for r in speeds:
             lines.append(f"| {r['group']} | {r['speed']:g} | {r['length']:.0f} | {r['acc_start']:.2f} | "
