@@ -452,11 +452,13 @@ def hold_partition(num_frames: int, starts) -> list[tuple[int, int]]:
 
 
 # --------------------------------------------------------------------------------- CLI support
-def add_stream_arguments(p) -> None:
-    """Flags for a feature-stream INPUT (.dat/.csv/.npy), shared by ``segment`` and ``learn``."""
+def add_stream_arguments(p, fps_help: str = "") -> None:
+    """Flags for a feature-stream INPUT (.dat/.csv/.npy), shared by ``segment`` and ``learn``;
+    ``fps_help`` is added to ``--fps``'s help (where the command takes it for frame inputs too)."""
     g = p.add_argument_group("feature streams (.dat, .txt, .csv, .npy inputs)")
     g.add_argument("--fps", type=float, default=None,
-                   help="frame rate of the stream (default: its JSON sidecar / header / known layout)")
+                   help="frame rate of the stream (default: its JSON sidecar / header / known layout)"
+                        + fps_help)
     g.add_argument("--channels", default=None, metavar="A,B,...", help="channel names, comma-separated")
     g.add_argument("--units", default=None, metavar="U[,U...]",
                    help="channel units, comma-separated, or one for all (e.g. deg)")
@@ -467,10 +469,11 @@ def add_stream_arguments(p) -> None:
 STREAM_FLAGS = ("fps", "channels", "units", "nonfinite")  # add_stream_arguments' flags (None: not given)
 
 
-def check_stream_flags(args, inputs) -> None:
+def check_stream_flags(args, inputs, frames_take: tuple[str, ...] = ()) -> None:
     """The feature-stream flags apply to stream inputs only: given with none of ``inputs`` a stream (an
-    episode .npz, a video), they would be ignored, so that is an InputError naming them."""
-    given = [f"--{k}" for k in STREAM_FLAGS if getattr(args, k, None) is not None]
+    episode .npz, a video), they would be ignored, so that is an InputError naming them. Those in
+    ``frames_take`` are the command's for frame inputs too (``segment``'s ``--fps``)."""
+    given = [f"--{k}" for k in STREAM_FLAGS if k not in frames_take and getattr(args, k, None) is not None]
     if given and not any(is_stream_path(x) for x in inputs):
         raise InputError(f"{', '.join(given)} appl{'ies' if len(given) == 1 else 'y'} to feature streams "
                          f"({', '.join(SUFFIXES)}) only, and {', '.join(str(x) for x in inputs)} "

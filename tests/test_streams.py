@@ -266,16 +266,18 @@ def test_boundary_params_pinned_and_in_seconds():
 
 
 def test_stream_flags_with_no_stream_input_are_an_error(tmp_path, capsys):
-    """--fps / --channels / --units / --nonfinite would be ignored for an episode .npz or a video: exit 2,
-    one line naming them, nothing written."""
+    """--channels / --units / --nonfinite (and, for ``learn``, --fps) would be ignored for an episode .npz
+    or a video: exit 2, one line naming them, nothing written. ``segment`` takes --fps for frames too."""
     from selfimitate_jax.cli import main
 
     ep = tmp_path / "ep.npz"
     np.savez(ep, frames=np.zeros((20, 30, 40), np.uint8))
     out = tmp_path / "seg.json"
-    assert main(["segment", str(ep), "--fps", "10", "--out", str(out)]) == 2
+    assert main(["segment", str(ep), "--channels", "a,b", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip()
-    assert "--fps applies to feature streams" in err and str(ep) in err and "\n" not in err
+    assert "--channels applies to feature streams" in err and str(ep) in err and "\n" not in err
+    assert main(["learn", str(ep), "--fps", "10", "--out", str(tmp_path / "lib.npz")]) == 2
+    assert "--fps applies to feature streams" in capsys.readouterr().err
     assert main(["learn", str(ep), "--units", "deg", "--nonfinite", "hold", "--out",
                  str(tmp_path / "lib.npz")]) == 2
     assert "--units, --nonfinite apply to feature streams" in capsys.readouterr().err

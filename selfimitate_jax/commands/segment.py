@@ -12,12 +12,17 @@ each start and end was decided online, the ζ series, the settings used (frame s
 metrics (accuracy of starts and ends, |error| in frames, F1 within ±3 frames, detection latency).
 
 Defaults are the values chosen once for all episodes (see results/segmentation_calibration.md for how);
-the third example is the rule for a noisier camera (results/table3.md).
+the third example is the rule for a noisier camera (results/table3.md). They were chosen at 30 fps: frames
+of a faster camera are averaged in groups of round(fps / 30) (a 60 fps video: pairs) and the defaults'
+frame counts scaled to the rate then seen (selfimitate_jax.rate); segments, decision frames and metrics
+stay in the input's frames, ζ has one value per group. --native-rate keeps every frame and the counts as
+stated; --fps overrides the rate a video or .npz gives.
 
 examples:
   selfimitate segment ep.npz --out seg.json
   selfimitate segment demo.mp4 --tau 0.3 --sigma 0.05 --out seg.json
   selfimitate segment noisy.mp4 --tau 0.2 --noise-gate 4 --smooth 2 --join-gap 16 --out seg.json
+  selfimitate segment phone_60fps.mp4 --out seg.json
   selfimitate segment walk.csv --fps 30 --units deg --out seg.json
 """
 
@@ -69,9 +74,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--join-gap", type=int, default=None, metavar="FRAMES",
                    help=f"an action starting within this many frames of the last one's end shares its "
                         f"boundary (default: {int(bp.join_gap)}; a feature stream's {so.join_gap_s:g} s)")
-    p.add_argument("--margin", type=int, default=3, help="F1 tolerance in frames (default: 3)")
+    p.add_argument("--native-rate", action="store_true",
+                   help="segment every frame with the frame counts as stated, whatever the frame rate "
+                        "(default: frames of a camera at 45 fps or more are averaged in groups of "
+                        "round(fps / 30), and the defaults' frame counts, stated at 30 fps, are scaled to "
+                        "the rate seen; counts you give are in the input's frames)")
+    p.add_argument("--margin", type=int, default=None, metavar="FRAMES",
+                   help="F1 tolerance in the input's frames (default: ±0.1 s, 3 frames at 30 fps)")
     p.add_argument("--out", type=Path, required=True, metavar="SEG.json", help="output JSON")
-    streams.add_stream_arguments(p)
+    streams.add_stream_arguments(p, fps_help="; for a video or an episode .npz, the rate it was "
+                                 "recorded at, in place of what the file says (a video that says none: 30)")
 
 
 # Each flag that sets a value of the Inc-KSFA kernel or the decision rule: what it must be. None = not given.
@@ -125,14 +137,40 @@ def _frame_rate(value, path) -> float:
     return float(fps.item())
 
 
-def segment_frames(frames: np.ndarray, *, sigma: float | None = None, tau: float | None = None,
-                   cfg=None, kparams=None, bparams=None, progress: bool = True):
-    """Preprocess ``frames`` (T,H,W[,3]) to the Inc-KSFA frame size, then :func:`segment_features`."""
+def segment_frames(frames: np.ndarray, *, fps: float = 30.0, native_rate: bool = False,
+                   sigma: float | None = None, tau: float | None = None, cfg=None, kparams=None,
+                   bparams=None, progress: bool = True):
+    """Preprocess ``frames`` (T,H,W[,3]) at ``fps`` to the Inc-KSFA frame size, then
+    :func:`segment_at_rate`."""
     from selfimitate_jax import frames as fr, ksfa
 
     cfg = cfg or ksfa.default_config()
-    return segment_features(fr.preprocess(frames, cfg.frame_size), sigma=sigma, tau=tau, cfg=cfg,
-                            kparams=kparams, bparams=bparams, progress=progress)
+    return segment_at_rate(fr.preprocess(frames, cfg.frame_size), fps, native=native_rate, sigma=sigma,
+                           rule=None if tau is None else {"tau": tau}, cfg=cfg, kparams=kparams,
+                           bparams=bparams, progress=progress)
+
+
+def segment_at_rate(xs: np.ndarray, fps: float, *, native: bool = False, sigma: float | None = None,
+                    rule: dict | None = None, cfg=None, kparams=None, bparams=None, progress: bool = True):
+    """:func:`segment_features` of preprocessed frames ``xs`` (T, m) recorded at ``fps``, matched to the
+    30 fps the defaults were chosen at (:mod:`selfimitate_jax.rate`): frames averaged in groups, the
+    lag and the rule's frame counts scaled; ``rule``'s frame counts are in the input's frames.
+
+    Returns :func:`segment_features`' dict with ``segments`` and ``decided`` in the input's frames,
+    ``num_frames`` the input's, ``zeta`` one value per group, and ``rate`` (:meth:`RatePlan.to_json`
+    and ``num_seen``, the frames Inc-KSFA saw).
+    """
+    from selfimitate_jax import boundaries, ksfa, rate
+
+    p = rate.plan(fps, native)
+    cfg = rate.match_config(cfg or ksfa.default_config(), p)
+    bparams = rate.match_rule(bparams or boundaries.default_params(), p, rule)
+    res = segment_features(rate.group_frames(xs, p.group), sigma=sigma, cfg=cfg, kparams=kparams,
+                           bparams=bparams, progress=progress)
+    res["rate"] = {**p.to_json(), "num_seen": res["num_frames"], "counts": rate.counts(cfg, bparams)}
+    res["segments"], res["decided"] = rate.to_input_frames(p, len(xs), res["segments"], res["decided"])
+    res["num_frames"] = len(xs)
+    return res
 
 
 def segment_features(xs: np.ndarray, *, sigma: float | None = None, tau: float | None = None,
@@ -206,13 +244,18 @@ def run(args: argparse.Namespace) -> int:
         value = getattr(args, name)
         if value is not None and not (np.isfinite(value) and ok(value)):  # None: not given
             raise InputError(f"--{name.replace('_', '-')} must be {rule}, got {value}")
-    if args.margin < 0:
+    if args.margin is not None and args.margin < 0:
         raise InputError(f"--margin must be ≥ 0, got {args.margin}")
+    if args.fps is not None and not (np.isfinite(args.fps) and args.fps > 0):
+        raise InputError(f"--fps must be a positive number of frames per second, got {args.fps}")
     check_writable(args.out)
     from selfimitate_jax import streams
 
-    streams.check_stream_flags(args, [args.input])
+    streams.check_stream_flags(args, [args.input], frames_take=("fps",))
     if streams.is_stream_path(args.input):  # joint angles or any feature stream, not frames
+        if args.native_rate:  # a stream's rule is stated in seconds already
+            raise InputError(f"--native-rate applies to frame inputs (a video, an episode .npz) only, "
+                             f"and {args.input} is a feature stream")
         out = streams.segment_to_json(args)
         with atomic_path(args.out) as tmp:
             tmp.write_text(json.dumps(_clean(out), allow_nan=False))
@@ -226,21 +269,29 @@ def run(args: argparse.Namespace) -> int:
         print(f"selfimitate segment: warning: read {video['frames_read']} of the "
               f"{video['frames_reported']} frames {args.input} reports (decoding stopped early); "
               f"segmenting those", file=sys.stderr)
+    if args.fps is not None:
+        fps = args.fps
     rule = {k: v for k in RULE_FLAGS if (v := getattr(args, k)) is not None}
-    result = segment_features(xs, sigma=args.sigma, rule=rule)
-    result["settings"]["given"] = sorted("--" + k.replace("_", "-") for k in FLAG_RULES
-                                         if getattr(args, k) is not None)
+    result = segment_at_rate(xs, fps, native=args.native_rate, sigma=args.sigma, rule=rule)
+    result["settings"]["given"] = sorted("--" + k.replace("_", "-") for k in (*FLAG_RULES, "fps", "native_rate")
+                                         if getattr(args, k) not in (None, False))
+    rate = result["rate"]
+    if rate["group"] > 1 or rate["count_scale"] != 1.0:
+        _say_rate(fps, rate)
     out = {"input": str(args.input), "fps": fps, "num_frames": result["num_frames"],
-           "segments": result["segments"], "decided": result["decided"],
-           "zeta": [float(z) for z in result["zeta"]], "settings": result["settings"],
-           "dictionary": result["dictionary"]}
+           "segments": result["segments"], "decided": result["decided"], "rate": rate,
+           "zeta": [float(z) for z in result["zeta"]], "zeta_fps": rate["seen_fps"],
+           "settings": result["settings"], "dictionary": result["dictionary"]}
     if video:
         out["video"] = video
     if truth is not None:
-        sc = score_segments(result["segments"], truth["starts"], truth["ends"], margin=args.margin,
+        from selfimitate_jax.rate import margin_frames
+
+        margin = margin_frames(fps) if args.margin is None else args.margin
+        sc = score_segments(result["segments"], truth["starts"], truth["ends"], margin=margin,
                             decided_at=[d[0] for d in result["decided"]])
         out["metrics"] = sc.as_dict()
-        out["metrics"]["margin"] = args.margin
+        out["metrics"]["margin"] = margin
         out["truth"] = truth
     with atomic_path(args.out) as tmp:
         tmp.write_text(json.dumps(_clean(out), allow_nan=False))
@@ -248,9 +299,24 @@ def run(args: argparse.Namespace) -> int:
     if truth is not None:
         m = out["metrics"]
         msg += (f"; accuracy start {m['acc_start']:.2f}% end {m['acc_end']:.2f}%, "
-                f"F1@±{args.margin} {m['f1']:.3f}")
+                f"F1@±{margin} {m['f1']:.3f}")
     print(msg)
     return 0
+
+
+def _say_rate(fps: float, rate: dict) -> None:
+    """One stderr line on how a frame input off 30 fps was matched (nothing changes silently)."""
+    from selfimitate_jax import boundaries, ksfa
+    from selfimitate_jax.rate import counts
+
+    stated = counts(ksfa.default_config(), boundaries.default_params())
+    what = [f"frames averaged in groups of {rate['group']}"] if rate["group"] > 1 else []
+    what.append(f"seen at {rate['seen_fps']:g} fps")
+    changed = [f"{k.replace('_', ' ')} {stated[k]} → {v}" for k, v in rate["counts"].items() if v != stated[k]]
+    if changed:
+        what.append("frame counts " + ", ".join(changed))
+    print(f"selfimitate segment: {fps:g} fps input: {'; '.join(what)} (--native-rate keeps every frame "
+          "and the counts as stated)", file=sys.stderr)
 
 
 def _clean(v):

@@ -226,14 +226,15 @@ class Schedule(NamedTuple):
             q[active] = seg.q0 + s[:, None] * (seg.q1 - seg.q0)
         return q
 
-    def frame_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(starts, ends)``: each action's first and last 30 Hz frame whose commanded velocity ≠ 0.
+    def frame_bounds(self, fps: float = FPS) -> tuple[np.ndarray, np.ndarray]:
+        """``(starts, ends)``: each action's first and last frame (30 Hz, or ``fps``) whose commanded
+        velocity ≠ 0.
 
         Motion is commanded on the open interval (t_start, t_end), so start = the first frame time
         strictly after t_start and end = the last strictly before t_end.
         """
-        starts = np.floor(self.t_start * FPS + 1e-9).astype(np.int64) + 1
-        ends = np.ceil(self.t_end * FPS - 1e-9).astype(np.int64) - 1
+        starts = np.floor(self.t_start * fps + 1e-9).astype(np.int64) + 1
+        ends = np.ceil(self.t_end * fps - 1e-9).astype(np.int64) - 1
         return starts, ends
 
     def peak_speeds(self) -> np.ndarray:

@@ -252,6 +252,52 @@ def simulate_batch(specs, *, cache: bool = True, progress: bool = True) -> list[
     return [_with_noise(found[c.key()], s) for c, s in zip(clean, specs)]
 
 
+def simulate_at_rate(spec: EpisodeSpec, fps: float, *, cache: bool = True,
+                     progress: bool = False) -> Episode:
+    """The episode of ``spec`` as a camera at ``fps`` frames per second records it (sensor noise per
+    recorded frame), for the segmenter's held-out frame rates (results/table3.md).
+
+    The dataset itself is 30 fps from MJX (:func:`simulate`). Here MuJoCo's C engine steps the same servo
+    targets at the physics rate and the state is sampled every ``1 / fps`` s, so ``fps`` must divide the
+    physics rate (300 Hz: 15, 20, 50, 60, 100, 150, ...). At 30 fps its frames are those of MJX to 0.004–
+    0.055 grey levels on average (of 255). Ground truth: :meth:`Schedule.frame_bounds` at ``fps``.
+    Cached (clean) beside the MJX episodes.
+    """
+    import mujoco
+
+    from selfimitate_jax.sim.model import load_model, settled_state
+    from selfimitate_jax.sim.render import render_frames
+
+    model = load_model()
+    per = 1.0 / (float(fps) * model.opt.timestep)
+    if not (np.isfinite(per) and per >= 1 and abs(per - round(per)) < 1e-6):
+        raise InputError(f"fps must divide the physics rate ({1 / model.opt.timestep:g} Hz), got {fps!r}")
+    per = int(round(per))
+    path = cache_path(spec).with_name(f"{spec.clean().key()}_{float(fps):g}fps_c.npz")
+    if cache and path.is_file():
+        try:
+            return _with_noise(load_episode(path), spec)
+        except InputError:
+            path.unlink(missing_ok=True)
+    sch = spec.schedule()
+    n = int(math.floor(sch.duration * fps + 1e-9)) + 1
+    ctrl = sch.targets(np.arange((n - 1) * per) * model.opt.timestep)
+    qpos0, qvel0 = settled_state(model, act.standing_pose())
+    data = mujoco.MjData(model)
+    data.qpos[:], data.qvel[:] = qpos0, qvel0
+    qpos = np.empty((n, model.nq))
+    qpos[0] = qpos0
+    for k, row in enumerate(ctrl):
+        data.ctrl[:] = row
+        mujoco.mj_step(model, data)
+        if (k + 1) % per == 0:
+            qpos[(k + 1) // per] = data.qpos
+    ep = make_episode(model, spec.clean(), sch, qpos, render_frames(model, qpos, progress=progress), fps)
+    if cache:
+        save_episode(ep, path)
+    return _with_noise(ep, spec)
+
+
 def _simulate_clean(specs: list[EpisodeSpec], *, progress: bool) -> list[Episode]:
     from selfimitate_jax.sim.model import load_model, settled_state
     from selfimitate_jax.sim.render import render_frames
@@ -298,15 +344,15 @@ def torso_pose(model, qpos_seq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def make_episode(model, spec: EpisodeSpec, schedule: act.Schedule, qpos: np.ndarray,
-                 frames: np.ndarray) -> Episode:
-    """Assemble an :class:`Episode` from a rollout's qpos and its rendered frames."""
+                 frames: np.ndarray, fps: float = FPS) -> Episode:
+    """Assemble an :class:`Episode` from a rollout's qpos and its rendered frames (``fps`` apart)."""
     idx = Indices(model)
-    times = np.arange(schedule.num_frames) / FPS
-    starts, ends = schedule.frame_bounds()
+    times = np.arange(len(qpos)) / fps
+    starts, ends = schedule.frame_bounds(fps)
     height, tilt = torso_pose(model, qpos)
     return Episode(
         frames=frames, joints=qpos[:, idx.qpos].astype(np.float32), labels=schedule.labels,
-        starts=starts, ends=ends, fps=FPS, spec=spec.clean(),
+        starts=starts, ends=ends, fps=float(fps), spec=spec.clean(),
         commanded=schedule.targets(times).astype(np.float32), moving=schedule.moving(times),
         qpos=qpos.astype(np.float32), torso_height=height.astype(np.float32),
         torso_tilt=tilt.astype(np.float32),

@@ -1,0 +1,140 @@
+"""Frame rate: the segmentation defaults are stated at 30 fps; a camera at another rate is matched to it.
+
+The defaults were chosen on 30 fps episodes, and several of them are frame counts: the temporal
+difference of Inc-KSFA over ``lag`` = 2 frames (67 ms), and the rule's minimum duration (6 frames,
+0.2 s), join gap (12, 0.4 s), minimum gap and ζ smoothing. Read at another rate they mean other times, and
+per-frame changes are another size against the sensor noise. Held out (results/table3.md, "Other frame
+rates"), the Table 3 episodes recorded at 60 fps and segmented frame by frame fragment (F1 ≈ 0.70
+against 0.84 at 30 fps), and at 15 fps fluid actions merge. So before Inc-KSFA a frame input is matched:
+
+- a faster camera (``fps`` ≥ 45) has its frames averaged in consecutive groups of ``k = round(fps / 30)``
+  (area resampling in time, as :func:`selfimitate_jax.frames.preprocess` resamples in space; a trailing
+  part group is the mean of the frames it has): 60 and 120 fps are seen at 30, 50 fps at 25;
+- the defaults' frame counts are scaled to the rate Inc-KSFA then sees, ``round(n · seen_fps / 30)``
+  (at least 1; a join gap of 0 stays 0): at 15 fps lag 1, minimum duration 3, join gap 6; at 30 fps
+  (and 60, 120) every count is unchanged, so 30 fps results are exactly those of the unmatched rule;
+- counts the user gives (``--min-duration`` …) are in the input's frames and are divided by ``k``.
+
+Segments, the frames at which they were decided, and metrics are in the input's frames; ζ has one value
+per group. :func:`plan` with ``native=True`` turns all of it off (every frame, the counts as stated).
+
+The sensor-noise rate of the rule's running level ν (``noise_rate``, per frame) is not a count and is
+left as it is.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from selfimitate_jax.errors import InputError
+
+#: The frame rate the segmentation defaults were chosen at (the simulated camera's).
+REFERENCE_FPS = 30.0
+
+#: The decision rule's frame counts, with the least value each may take.
+RULE_COUNTS = {"min_duration": 1, "min_gap": 1, "smooth": 1, "join_gap": 0}
+
+
+class RatePlan(NamedTuple):
+    """How frames at ``fps`` are matched to :data:`REFERENCE_FPS` (see the module docstring)."""
+
+    fps: float     # the input's frame rate
+    group: int     # consecutive input frames averaged into one frame that Inc-KSFA sees
+    native: bool   # True: no matching (group 1, counts as stated)
+
+    @property
+    def seen_fps(self) -> float:
+        """The rate of the frames Inc-KSFA sees."""
+        return self.fps / self.group
+
+    @property
+    def scale(self) -> float:
+        """Factor on the defaults' frame counts (1 at 30 fps and where ``native``)."""
+        return 1.0 if self.native else self.seen_fps / REFERENCE_FPS
+
+    def to_json(self) -> dict:
+        return {"input_fps": self.fps, "group": self.group, "seen_fps": self.seen_fps,
+                "count_scale": self.scale, "native": self.native}
+
+
+def plan(fps: float, native: bool = False) -> RatePlan:
+    """The :class:`RatePlan` of a frame input at ``fps`` frames per second (InputError if not > 0)."""
+    try:
+        ok = math.isfinite(float(fps)) and float(fps) > 0
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise InputError(f"the frame rate must be a positive number of frames per second, got {fps!r}")
+    fps = float(fps)
+    group = 1 if native else max(1, _round(fps / REFERENCE_FPS))
+    return RatePlan(fps=fps, group=group, native=bool(native))
+
+
+def _round(x: float) -> int:
+    return int(math.floor(x + 0.5))  # half up, not to even: the same count for the same rate everywhere
+
+
+def scale_count(n: int, scale: float, least: int = 1) -> int:
+    """``round(n · scale)``, at least ``least`` (a count of 0 stays 0 where ``least`` is 0)."""
+    return max(int(least), _round(int(n) * scale))
+
+
+def margin_frames(fps: float, seconds: float = 0.1) -> int:
+    """The F1 tolerance of ±``seconds`` in whole frames at ``fps`` (±3 at 30 fps, ±6 at 60), at least 1."""
+    return max(1, math.floor(seconds * float(fps) + 1e-9))
+
+
+def counts(cfg, bparams) -> dict:
+    """The frame counts that :func:`match_config` and :func:`match_rule` set, by name."""
+    return {"lag": int(cfg.lag), **{k: int(getattr(bparams, k)) for k in RULE_COUNTS}}
+
+
+def group_frames(xs: np.ndarray, group: int) -> np.ndarray:
+    """Mean of each ``group`` consecutive rows of ``xs`` ``(T, ...)``; the last, part group the mean of
+    the rows it has. ``group`` 1 returns ``xs`` itself."""
+    xs = np.asarray(xs)
+    if group == 1:
+        return xs
+    n = len(xs)
+    full = n // group * group
+    out = xs[:full].reshape(n // group, group, *xs.shape[1:]).mean(axis=1, dtype=np.float64)
+    if full < n:
+        out = np.concatenate([out, xs[full:].mean(axis=0, dtype=np.float64)[None]])
+    return out.astype(xs.dtype if np.issubdtype(xs.dtype, np.floating) else np.float32)
+
+
+def match_config(cfg, p: RatePlan):
+    """``cfg`` (``ksfa.KSFAConfig``) with its temporal-difference lag scaled to the seen rate."""
+    lag = scale_count(cfg.lag, p.scale)
+    return cfg if lag == cfg.lag else dataclasses.replace(cfg, lag=lag)
+
+
+def match_rule(bparams, p: RatePlan, given: dict | None = None):
+    """``bparams`` (``boundaries.BoundaryParams``) at the seen rate: its frame counts scaled by
+    ``p.scale``, then the values in ``given`` (any of ``boundaries.make_params``' arguments; its frame
+    counts in the input's frames, divided by ``p.group``) in their place."""
+    from selfimitate_jax import boundaries
+
+    given = dict(given or {})
+    values = {k: scale_count(int(getattr(bparams, k)), p.scale, least) for k, least in RULE_COUNTS.items()}
+    for k, v in given.items():
+        values[k] = scale_count(v, 1.0 / p.group, RULE_COUNTS[k]) if k in RULE_COUNTS else v
+    if p.scale == 1.0 and not given:
+        return bparams
+    return boundaries.replace_params(bparams, **values)
+
+
+def to_input_frames(p: RatePlan, num_frames: int, segments, decided):
+    """Segments ``[[start, end], ...]`` and their decision frames ``[[at_start, at_end], ...]`` on the
+    seen frames, in the input's ``num_frames`` frames: a start at the first frame of its group, an end
+    and a decision at the last (a decision is known once its group is complete)."""
+    k, last = p.group, int(num_frames) - 1
+    if k == 1:
+        return [list(map(int, s)) for s in segments], [list(map(int, d)) for d in decided]
+    segs = [[int(a) * k, min(last, int(b) * k + k - 1)] for a, b in segments]
+    dec = [[min(last, int(x) * k + k - 1) for x in d] for d in decided]
+    return segs, dec

@@ -1,0 +1,237 @@
+"""Frame-rate matching (selfimitate_jax.rate): the plan, the scaled counts, grouping and the way back to
+the input's frames, the segment command's --fps / --native-rate, and exactness against 30 fps."""
+
+import json
+
+import numpy as np
+import pytest
+
+from selfimitate_jax import boundaries, ksfa, rate
+from selfimitate_jax.errors import InputError
+
+
+@pytest.mark.parametrize("fps, group, seen", [
+    (10, 1, 10), (15, 1, 15), (25, 1, 25), (29.97, 1, 29.97), (30, 1, 30), (44, 1, 44),
+    (45, 2, 22.5), (50, 2, 25), (60, 2, 30), (90, 3, 30), (120, 4, 30), (240, 8, 30),
+])
+def test_plan_groups_fast_cameras_to_about_30_fps(fps, group, seen):
+    p = rate.plan(fps)
+    assert (p.group, p.native) == (group, False)
+    assert p.seen_fps == pytest.approx(seen)
+    assert p.scale == pytest.approx(seen / 30)
+    native = rate.plan(fps, native=True)
+    assert (native.group, native.scale, native.seen_fps) == (1, 1.0, float(fps))
+
+
+@pytest.mark.parametrize("bad", [0, -30, float("nan"), float("inf"), "fast", None])
+def test_plan_names_a_bad_rate(bad):
+    with pytest.raises(InputError, match="frame rate must be a positive number.*got " + repr(bad)[:3]):
+        rate.plan(bad)
+
+
+def test_counts_are_unchanged_where_frames_are_seen_at_30_fps():
+    """30, 60 and 120 fps (grouped to 30) keep the very objects: the defaults' results are untouched."""
+    cfg, bp = ksfa.default_config(), boundaries.default_params()
+    for fps in (30, 60, 120):
+        p = rate.plan(fps)
+        assert rate.match_config(cfg, p) is cfg
+        assert rate.match_rule(bp, p) is bp
+    assert rate.match_rule(bp, rate.plan(7, native=True)) is bp
+
+
+def test_counts_scale_with_the_seen_rate():
+    cfg = ksfa.default_config()
+    bp = boundaries.make_params(min_duration=6, min_gap=1, smooth=2, join_gap=12)
+    at15 = rate.match_rule(bp, rate.plan(15))
+    assert (rate.match_config(cfg, rate.plan(15)).lag, int(at15.min_duration), int(at15.min_gap),
+            int(at15.smooth), int(at15.join_gap)) == (1, 3, 1, 1, 6)
+    at40 = rate.match_rule(bp, rate.plan(40))
+    assert (rate.match_config(cfg, rate.plan(40)).lag, int(at40.min_duration), int(at40.smooth),
+            int(at40.join_gap)) == (3, 8, 3, 16)
+    at50 = rate.match_rule(bp, rate.plan(50))  # seen at 25 fps
+    assert (int(at50.min_duration), int(at50.join_gap)) == (5, 10)
+    # a join gap of 0 stays 0, every other count stays ≥ 1; what is not a count is untouched
+    low = rate.match_rule(boundaries.make_params(join_gap=0, min_duration=1), rate.plan(5))
+    assert (int(low.join_gap), int(low.min_duration), int(low.min_gap)) == (0, 1, 1)
+    assert float(at15.tau) == float(bp.tau) and float(at15.noise_rate) == float(bp.noise_rate)
+
+
+def test_given_counts_are_in_the_input_frames():
+    bp = boundaries.default_params()
+    got = rate.match_rule(bp, rate.plan(60), {"min_duration": 12, "join_gap": 0, "smooth": 1, "tau": 0.3})
+    assert (int(got.min_duration), int(got.join_gap), int(got.smooth)) == (6, 0, 1)
+    assert float(got.tau) == pytest.approx(0.3)
+    # at 15 fps (group 1) a given count is taken as it is, the others scaled
+    got = rate.match_rule(bp, rate.plan(15), {"min_duration": 6})
+    assert (int(got.min_duration), int(got.join_gap)) == (6, 6)
+
+
+def test_group_frames_means_and_keeps_the_last_part_group():
+    xs = np.arange(14, dtype=np.float32).reshape(7, 2)
+    got = rate.group_frames(xs, 3)
+    np.testing.assert_array_equal(got, [[2, 3], [8, 9], [12, 13]])
+    assert got.dtype == np.float32
+    assert rate.group_frames(xs, 1) is xs
+    np.testing.assert_array_equal(rate.group_frames(np.array([[1], [2]], np.uint8), 2), [[1.5]])
+
+
+def test_to_input_frames_maps_groups_back():
+    p = rate.plan(60)
+    segs, dec = rate.to_input_frames(p, 9, [[0, 1], [3, 4]], [[2, 3], [4, 4]])
+    assert segs == [[0, 3], [6, 8]]  # start: first frame of its group; end: last (clipped to the input)
+    assert dec == [[5, 7], [8, 8]]   # decided once the group is complete
+    assert rate.to_input_frames(rate.plan(15), 9, [(1, 2)], [(3, 4)]) == ([[1, 2]], [[3, 4]])
+
+
+@pytest.fixture(scope="module")
+def two_actions():
+    from selfimitate_jax.sim import EpisodeSpec, simulate
+
+    return simulate(EpisodeSpec(("RAR90", "RAL90"), 4.0, "fluid", noise=0.01), progress=False)
+
+
+@pytest.mark.lenient_promotion  # simulates the episode (MJX) when the cache is cold
+def test_a_60_fps_copy_of_30_fps_frames_segments_exactly_as_the_30_fps_frames(two_actions):
+    """Each frame shown twice at 60 fps: the pairs average back to the 30 fps frames exactly, so ζ is
+    the same series and each segment is the 30 fps one in 60 fps frames (start 2a, end 2b + 1)."""
+    from selfimitate_jax.commands.segment import segment_frames
+
+    raw = two_actions.frames
+    at30 = segment_frames(raw, progress=False)
+    at60 = segment_frames(np.repeat(raw, 2, axis=0), fps=60, progress=False)
+    assert at30["rate"]["group"] == 1 and at60["rate"]["group"] == 2
+    np.testing.assert_array_equal(at60["zeta"], at30["zeta"])
+    assert len(at30["segments"]) >= 2
+    assert at60["segments"] == [[2 * a, 2 * b + 1] for a, b in at30["segments"]]
+    assert at60["decided"] == [[2 * a + 1, 2 * b + 1] for a, b in at30["decided"]]
+    assert at60["num_frames"] == 2 * len(raw) and at60["rate"]["num_seen"] == len(raw)
+    native = segment_frames(np.repeat(raw, 2, axis=0), fps=60, native_rate=True, progress=False)
+    assert native["rate"]["group"] == 1 and len(native["zeta"]) == 2 * len(raw)
+
+
+@pytest.mark.lenient_promotion
+def test_segment_cli_matches_the_rate_and_says_so(tmp_path, capsys, two_actions):
+    from selfimitate_jax.cli import main
+
+    ep = tmp_path / "ep60.npz"
+    raw = np.repeat(two_actions.frames, 2, axis=0)
+    starts, ends = 2 * np.asarray(two_actions.starts), 2 * np.asarray(two_actions.ends) + 1
+    np.savez(ep, frames=raw, starts=starts, ends=ends, labels=np.asarray(two_actions.labels), fps=60.0)
+    out = tmp_path / "seg.json"
+    assert main(["segment", str(ep), "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "60 fps input: frames averaged in groups of 2; seen at 30 fps (--native-rate" in err
+    d = json.loads(out.read_text())
+    assert d["fps"] == 60 and d["rate"]["group"] == 2 and d["zeta_fps"] == 30
+    assert len(d["zeta"]) == len(raw) // 2 and d["num_frames"] == len(raw)
+    assert all(0 <= a <= b < len(raw) for a, b in d["segments"])
+    from selfimitate_jax.metrics import score_segments  # scored in the input's frames, ±0.1 s
+
+    want = score_segments(d["segments"], starts, ends, margin=6, decided_at=[x[0] for x in d["decided"]])
+    assert d["metrics"]["margin"] == 6
+    assert (d["metrics"]["acc_start"], d["metrics"]["f1"]) == (want.acc_start, want.f1)
+
+    # --native-rate: every frame, the counts as stated; --fps overrides the file's rate
+    assert main(["segment", str(ep), "--native-rate", "--out", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["rate"] == {"input_fps": 60.0, "group": 1, "seen_fps": 60.0, "count_scale": 1.0,
+                         "native": True, "num_seen": len(raw),
+                         "counts": {"lag": 2, "min_duration": 6, "min_gap": 1, "smooth": 1, "join_gap": 12}}
+    assert "--native-rate" in d["settings"]["given"] and "averaged" not in capsys.readouterr().err
+    assert main(["segment", str(ep), "--fps", "30", "--margin", "2", "--out", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["fps"] == 30 and d["rate"]["group"] == 1 and len(d["zeta"]) == len(raw)
+    assert d["metrics"]["margin"] == 2 and "fps input" not in capsys.readouterr().err
+    assert main(["segment", str(ep), "--fps", "15", "--out", str(out)]) == 0
+    assert ("15 fps input: seen at 15 fps; frame counts lag 2 → 1, min duration 6 → 3, join gap 12 → 6"
+            in capsys.readouterr().err)
+    assert json.loads(out.read_text())["rate"]["counts"] == {"lag": 1, "min_duration": 3, "min_gap": 1,
+                                                             "smooth": 1, "join_gap": 6}
+
+
+def test_segment_cli_rejects_a_bad_fps_and_native_rate_on_a_stream(tmp_path, capsys):
+    from selfimitate_jax.cli import main
+
+    ep = tmp_path / "ep.npz"
+    np.savez(ep, frames=np.zeros((20, 30, 40), np.uint8))
+    out = tmp_path / "seg.json"
+    assert main(["segment", str(ep), "--fps", "-5", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--fps must be a positive number of frames per second, got -5.0" in err and "\n" not in err
+    stream = tmp_path / "s.csv"
+    np.savetxt(stream, np.random.default_rng(0).normal(size=(50, 3)), delimiter=",")
+    assert main(["segment", str(stream), "--fps", "10", "--native-rate", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--native-rate applies to frame inputs" in err and str(stream) in err and "\n" not in err
+    assert not out.exists()
+
+
+@pytest.mark.lenient_promotion
+def test_simulate_at_rate_samples_one_c_engine_run_at_the_rate(two_actions, tmp_path, monkeypatch):
+    """At 60 fps every second frame is the 30 fps episode of the same engine, exactly; at 30 fps the C
+    engine is the MJX dataset's episode (same ground truth, joints to float32 rounding); ground truth at
+    60 fps is the schedule's frame bounds at 60. A rate that does not divide the physics rate is refused."""
+    from selfimitate_jax.sim import EpisodeSpec, simulate_at_rate
+
+    monkeypatch.setenv("SELFIMITATE_CACHE", str(tmp_path))
+    spec = EpisodeSpec(("RAR90", "RAL90"), 4.0, "fluid", noise=0.01)
+    at30, at60 = simulate_at_rate(spec, 30), simulate_at_rate(spec, 60)
+    assert (at30.fps, at60.fps) == (30.0, 60.0)
+    clean30, clean60 = (simulate_at_rate(spec.clean(), f, cache=False) for f in (30, 60))
+    np.testing.assert_array_equal(clean60.frames[::2], clean30.frames)
+    np.testing.assert_array_equal(clean60.joints[::2], clean30.joints)
+    np.testing.assert_array_equal(at30.starts, two_actions.starts)
+    np.testing.assert_array_equal(at30.ends, two_actions.ends)
+    np.testing.assert_allclose(at30.joints, two_actions.joints, atol=1e-3)
+    s60, e60 = spec.schedule().frame_bounds(60)
+    np.testing.assert_array_equal(at60.starts, s60)
+    np.testing.assert_array_equal(at60.ends, e60)
+    assert len(at60.frames) == 2 * len(at30.frames)
+    assert not np.array_equal(at60.frames, clean60.frames)  # sensor noise on every recorded frame
+    assert any(p.name.endswith("_60fps_c.npz") for p in tmp_path.rglob("*.npz"))  # cached, clean
+    with pytest.raises(InputError, match="fps must divide the physics rate.*got 7"):
+        simulate_at_rate(spec, 7)
+
+
+def test_frame_rates_report_writes_one_row_per_rate_and_mode(tmp_path):
+    from selfimitate_jax.reproductions import frame_rates
+
+    base = dict(group="fixed", speed=2.5, err_start=1.0, err_end=2.0, latency_s=0.3, actions=30)
+    rows = [dict(base, fps=60, mode="native", group_of_frames=1, seen_fps=60.0, acc_start=80.0, acc_end=90.0,
+                 f1=0.7, segments=40),
+            dict(base, fps=60, mode="matched", group_of_frames=2, seen_fps=30.0, acc_start=90.0, acc_end=92.0,
+                 f1=0.8, segments=31)]
+    summ = frame_rates.summary(rows)
+    assert [(s["fps"], s["mode"]) for s in summ] == [(60, "native"), (60, "matched")]
+    assert summ[1]["score"] == pytest.approx(0.91 + 0.8)
+    csv_path, md_path = frame_rates.write(rows, tmp_path, "cmd")
+    assert len(csv_path.read_text().strip().splitlines()) == 3
+    md = md_path.read_text()
+    assert "| 60 | matched | 30 | 90.00 | 92.00 | 0.800 | 1.7100 | 0.30 | 31 |" in md
+    assert [rate.margin_frames(f) for f in (10, 15, 20, 30, 50, 60)] == [1, 1, 2, 3, 5, 6]
+
+
+def test_a_60_fps_video_is_matched_by_the_rate_its_container_gives(tmp_path, capsys, two_actions):
+    """The rate comes from the file (OpenCV's CAP_PROP_FPS): the same frames written at 60 fps are
+    averaged in pairs, at 30 fps they are not; --fps overrides the container."""
+    cv2 = pytest.importorskip("cv2")
+    from selfimitate_jax.cli import main
+
+    frames = two_actions.frames[:60]
+    out = tmp_path / "seg.json"
+    zetas = {}
+    for fps in (30, 60):
+        video = tmp_path / f"clip{fps}.avi"
+        writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), fps, (160, 120), False)
+        for f in frames:
+            writer.write(f)
+        writer.release()
+        assert main(["segment", str(video), "--out", str(out)]) == 0
+        d = json.loads(out.read_text())
+        assert d["fps"] == pytest.approx(fps) and d["num_frames"] == 60
+        assert d["rate"]["group"] == fps // 30 and len(d["zeta"]) == 60 // (fps // 30)
+        zetas[fps] = d["zeta"]
+    assert "60 fps input: frames averaged in groups of 2" in capsys.readouterr().err
+    assert main(["segment", str(tmp_path / "clip60.avi"), "--fps", "30", "--out", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["rate"]["group"] == 1 and d["zeta"] == zetas[30]  # the same decoded frames, every one
