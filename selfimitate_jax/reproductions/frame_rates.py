@@ -1,10 +1,11 @@
-"""Held-out frame rates: the Table 3 episodes recorded by cameras at 15, 20, 50 and 60 fps, segmented
-frame by frame with the defaults as stated (native) and matched to the 30 fps they were chosen at
-(:mod:`selfimitate_jax.rate`, what ``selfimitate segment`` does by default).
+"""Held-out frame rates: the Table 3 episodes recorded by cameras at 15, 20, 25, 50, 60 and 100 fps,
+segmented frame by frame with the defaults as stated (native) and matched to the 30 fps they were chosen
+at (:mod:`selfimitate_jax.rate`, what ``selfimitate segment`` does by default).
 
 Each episode is :func:`selfimitate_jax.sim.simulate_at_rate` (MuJoCo's C engine sampled at the rate),
 sensor noise σ = 0.01 (seed 0) on every recorded frame. Scores as Table 3's, in the input's frames; the
-F1 margin is ±0.1 s (±3 frames at 30 fps, ±6 at 60, ±5 at 50, ±2 at 20, ±1 at 15).
+F1 margin is ±0.1 s (±3 frames at 30 fps, ±10 at 100, ±6 at 60, ±5 at 50, ±2 at 20 and 25, ±1 at
+15).
 
 Writes results/frame_rates.csv (one row per rate, mode and episode) and results/frame_rates.md.
 """
@@ -17,9 +18,9 @@ from pathlib import Path
 import numpy as np
 
 NAME = "frame_rates"
-HELP = "Inc-KSFA on cameras at 15, 20, 50, 60 fps: every frame as stated, against matched to 30 fps"
+HELP = "Inc-KSFA on cameras at 15-100 fps: every frame as stated, against matched to 30 fps"
 
-RATES = (15, 20, 50, 60)
+RATES = (15, 20, 25, 50, 60, 100)
 MODES = ("native", "matched")
 NOISE, SEED = 0.01, 0
 FIELDS = ("fps", "mode", "group", "speed", "group_of_frames", "seen_fps", "acc_start", "acc_end", "f1",
@@ -69,8 +70,8 @@ NOTES = """
   are frame counts. Frame by frame at 60 fps each difference spans half the motion against the same
   sensor noise, so slow actions fragment (1.0 rad/s: 61 and 65 segments for 30); at 15 fps the lag-2
   difference spans 133 ms and the brief reversals between fluid actions fall inside it, so they merge.
-- How (`selfimitate_jax.rate`, fixed before any of these rates was scored except 60 and 15, on which
-  it was designed): frames of a camera at ≥ 45 fps are averaged in groups of round(fps / 30); the
+- How (`selfimitate_jax.rate`; designed on 60 and 15 fps, then fixed before 20, 25, 50 and 100 fps
+  were scored): frames of a camera at ≥ 45 fps are averaged in groups of round(fps / 30); the
   defaults' frame counts are scaled to the rate then seen (round(n · seen / 30), at least 1). At 60 fps
   picking every second frame instead of averaging scored the same (1.7306 against 1.7257 with noise
   seed 0, 1.7544 against 1.7548 with seed 1); averaging was kept because it is the same area resampling
@@ -81,7 +82,8 @@ NOTES = """
 - Where matching loses: at 50 fps (seen at 25) the starts of the fluid 2.5 and 4.0 rad/s episodes
   (94.3 → 87.9 %, 91.1 → 79.3 %) while F1 rises in five of six episodes; at 20 fps the fixed 2.5 rad/s
   starts (92.2 → 83.9 %) while the fluid 4.0 rad/s episode stops merging (58.0 → 86.1 %). At 20 fps the
-  lag rounds from 1.33 to 1 frame, and matching gains least there (score +0.007).
+  lag rounds from 1.33 to 1 frame, and matching gains least there (score +0.007); at 25 fps (minimum
+  duration 5, join gap 10 instead of 6 and 12) it loses 0.007, the one rate where it does not help.
 - Not scaled: the rule's noise-level rate (per frame) and the Inc-KSFA kernel.
 """
 
@@ -116,7 +118,7 @@ def write(rows: list[dict], out: Path, command: str) -> list[Path]:
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for s in summ:
-        lines.append(f"| {s['fps']:g} | {s['mode']} | {s['seen_fps']:g} | {s['acc_start']:.2f} | "
+        lines.append(f"| {s['fps']:g} | {s['mode']} | {s['seen_fps']:.4g} | {s['acc_start']:.2f} | "
                      f"{s['acc_end']:.2f} | {s['f1']:.3f} | {s['score']:.4f} | {s['latency_s']:.2f} | "
                      f"{', '.join(map(str, s['segments']))} |")
     lines += ["", "Score: (start % + end %)/200 + F1, the calibration's. Per episode:", "",

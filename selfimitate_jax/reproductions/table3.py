@@ -261,6 +261,12 @@ NOTES = """
   the matched piece, stay 80–93 %. At 5.0 rad/s (17-frame actions) the scores are a few points below
   4.0 rad/s's (fixed 87.8 / 96.0 / 0.899, fluid 89.2 / 89.1 / 0.853).
   The calibration (2.5 rad/s) sees none of this; the 1.0 rad/s bullet above is the same effect, milder.
+- **Other frame rates (held out, results/frame_rates.md).** A 60 fps camera segmented frame by frame
+  halves every per-frame change as 0.5 rad/s does here, and fragments the same way (61 and 65 segments
+  for 30 at 1.0 rad/s); at 15 fps fluid actions merge. `selfimitate segment` therefore matches a frame
+  input to 30 fps (`selfimitate_jax.rate`: frames averaged in groups of round(fps / 30), the frame
+  counts scaled to the rate seen): score 1.615 → 1.726 at 60 fps and 1.466 → 1.629 at 15, against
+  1.754 here. Every result in this file is at 30 fps, where matching changes nothing.
 """
 
 
