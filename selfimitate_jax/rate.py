@@ -138,5 +138,5 @@ def to_input_frames(p: RatePlan, num_frames: int, segments, decided):
     if k == 1:
         return [list(map(int, s)) for s in segments], [list(map(int, d)) for d in decided]
     segs = [[int(a) * k, min(last, int(b) * k + k - 1)] for a, b in segments]
-    dec = [[min(last, int(x) * k + k - 1) for x in d] for d in decided]
+    dec = [[int(x) if int(x) < 0 else min(last, int(x) * k + k - 1) for x in d] for d in decided]  # −1: none
     return segs, dec

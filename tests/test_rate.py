@@ -81,6 +81,7 @@ def test_to_input_frames_maps_groups_back():
     assert segs == [[0, 3], [6, 8]]  # start: first frame of its group; end: last (clipped to the input)
     assert dec == [[5, 7], [8, 8]]   # decided once the group is complete
     assert rate.to_input_frames(rate.plan(15), 9, [(1, 2)], [(3, 4)]) == ([[1, 2]], [[3, 4]])
+    assert rate.to_input_frames(p, 9, [[0, 1]], [[2, -1]])[1] == [[5, -1]]  # no decision stays none
 
 
 @pytest.fixture(scope="module")
