@@ -236,3 +236,38 @@ def test_a_60_fps_video_is_matched_by_the_rate_its_container_gives(tmp_path, cap
     assert main(["segment", str(tmp_path / "clip60.avi"), "--fps", "30", "--out", str(out)]) == 0
     d = json.loads(out.read_text())
     assert d["rate"]["group"] == 1 and d["zeta"] == zetas[30]  # the same decoded frames, every one
+
+
+def test_a_video_that_reports_no_frame_rate_is_taken_at_30_fps_and_said(tmp_path, capsys, monkeypatch):
+    cv2 = pytest.importorskip("cv2")
+    from selfimitate_jax.cli import main
+
+    rng = np.random.default_rng(0)
+
+    class Capture:  # a decoder whose container gives no frame rate (CAP_PROP_FPS 0)
+        def __init__(self, _path):
+            self.frames = [rng.integers(0, 255, (60, 80), dtype=np.uint8) for _ in range(40)]
+
+        def isOpened(self):  # noqa: N802 - OpenCV's name
+            return True
+
+        def read(self):
+            return (True, self.frames.pop(0)) if self.frames else (False, None)
+
+        def get(self, prop):
+            return 40.0 if prop == cv2.CAP_PROP_FRAME_COUNT else 0.0
+
+        def release(self):
+            pass
+
+    monkeypatch.setattr(cv2, "VideoCapture", Capture)
+    video = tmp_path / "norate.avi"
+    video.write_bytes(b"")
+    out = tmp_path / "seg.json"
+    assert main(["segment", str(video), "--out", str(out)]) == 0
+    assert f"{video} reports no frame rate; taking 30 fps (--fps sets it)" in capsys.readouterr().err
+    d = json.loads(out.read_text())
+    assert d["fps"] == 30 and d["video"]["fps_reported"] is False and d["rate"]["group"] == 1
+    assert main(["segment", str(video), "--fps", "60", "--out", str(out)]) == 0
+    assert "reports no frame rate" not in capsys.readouterr().err
+    assert json.loads(out.read_text())["rate"]["group"] == 2

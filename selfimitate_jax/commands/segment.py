@@ -104,7 +104,8 @@ def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | No
     """Inc-KSFA's input ``(T, height·width)`` (:func:`selfimitate_jax.frames.preprocess` to ``size``,
     default the Inc-KSFA frame size), the ground truth dict (starts, ends, labels) or None, and the
     frame rate. A video is converted chunk by chunk as it is read (never held at its own size); its
-    frame counts go to ``stats`` (:func:`selfimitate_jax.frames.iter_video`)."""
+    frame counts go to ``stats`` (:func:`selfimitate_jax.frames.iter_video`), and ``fps_reported``:
+    whether its container gives a frame rate (where it does not, 30 is returned)."""
     from selfimitate_jax import frames as fr
     from selfimitate_jax import ksfa
 
@@ -126,7 +127,10 @@ def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | No
             truth = {"starts": starts.tolist(), "ends": ends.tolist(), "labels": labels}
         fps = _frame_rate(data["fps"], path) if "fps" in data else 30.0
         return fr.preprocess(frames, size), truth, fps
-    return fr.preprocess_video(path, size, stats=stats), None, fr.video_fps(path)
+    fps = fr.video_fps(path, default=0.0)
+    if stats is not None:
+        stats["fps_reported"] = fps > 0
+    return fr.preprocess_video(path, size, stats=stats), None, fps if fps > 0 else 30.0
 
 
 def _frame_rate(value, path) -> float:
@@ -271,6 +275,9 @@ def run(args: argparse.Namespace) -> int:
               f"segmenting those", file=sys.stderr)
     if args.fps is not None:
         fps = args.fps
+    elif video and not video["fps_reported"]:
+        print(f"selfimitate segment: warning: {args.input} reports no frame rate; taking {fps:g} fps "
+              "(--fps sets it)", file=sys.stderr)
     rule = {k: v for k in RULE_FLAGS if (v := getattr(args, k)) is not None}
     result = segment_at_rate(xs, fps, native=args.native_rate, sigma=args.sigma, rule=rule)
     result["settings"]["given"] = sorted("--" + k.replace("_", "-") for k in (*FLAG_RULES, "fps", "native_rate")
