@@ -255,7 +255,7 @@ def simulate_batch(specs, *, cache: bool = True, progress: bool = True) -> list[
 def simulate_at_rate(spec: EpisodeSpec, fps: float, *, cache: bool = True,
                      progress: bool = False) -> Episode:
     """The episode of ``spec`` as a camera at ``fps`` frames per second records it (sensor noise per
-    recorded frame), for the segmenter's held-out frame rates (results/table3.md).
+    recorded frame), for the segmenter's held-out frame rates (results/frame_rates.md).
 
     The dataset itself is 30 fps from MJX (:func:`simulate`). Here MuJoCo's C engine steps the same servo
     targets at the physics rate and the state is sampled every ``1 / fps`` s, so ``fps`` must divide the
