@@ -121,12 +121,11 @@ def match_rule(bparams, p: RatePlan, given: dict | None = None):
     counts in the input's frames, divided by ``p.group``) in their place."""
     from selfimitate_jax import boundaries
 
-    given = dict(given or {})
-    values = {k: scale_count(int(getattr(bparams, k)), p.scale, least) for k, least in RULE_COUNTS.items()}
-    for k, v in given.items():
-        values[k] = scale_count(v, 1.0 / p.group, RULE_COUNTS[k]) if k in RULE_COUNTS else v
     if p.scale == 1.0 and not given:
         return bparams
+    values = {k: scale_count(int(getattr(bparams, k)), p.scale, least) for k, least in RULE_COUNTS.items()}
+    for k, v in (given or {}).items():
+        values[k] = scale_count(v, 1.0 / p.group, RULE_COUNTS[k]) if k in RULE_COUNTS else v
     return boundaries.replace_params(bparams, **values)
 
 

@@ -39,6 +39,10 @@ def test_counts_are_unchanged_where_frames_are_seen_at_30_fps():
     assert rate.match_rule(bp, rate.plan(7, native=True)) is bp
 
 
+def test_the_scaled_rule_counts_are_the_rules_integer_fields():
+    assert set(rate.RULE_COUNTS) == set(boundaries.INT_FIELDS)
+
+
 def test_counts_scale_with_the_seen_rate():
     cfg = ksfa.default_config()
     bp = boundaries.make_params(min_duration=6, min_gap=1, smooth=2, join_gap=12)

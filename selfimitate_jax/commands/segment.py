@@ -177,13 +177,11 @@ def segment_at_rate(xs: np.ndarray, fps: float, *, native: bool = False, sigma: 
     return res
 
 
-def segment_features(xs: np.ndarray, *, sigma: float | None = None, tau: float | None = None,
-                     noise_gate: float | None = None, rule: dict | None = None, cfg=None, kparams=None,
+def segment_features(xs: np.ndarray, *, sigma: float | None = None, cfg=None, kparams=None,
                      bparams=None, progress: bool = True):
     """Run Inc-KSFA over preprocessed frames ``xs`` (T, m) in chunks (progress bar) and decide the
-    boundaries. ``tau``, ``noise_gate`` and ``rule`` (any of :func:`boundaries.make_params`' arguments by
-    name, e.g. ``{"smooth": 2, "join_gap": 16}``) replace those values of ``bparams`` (default: the
-    package defaults).
+    boundaries with ``bparams`` (default: the package defaults), frame for frame: a rule given by name
+    and a frame rate are :func:`segment_at_rate`'s.
 
     Returns a dict with ``segments``, ``decided``, ``zeta``, the KSFA state counters and the settings.
     """
@@ -198,9 +196,6 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, tau: float |
     bparams = bparams or boundaries.default_params()
     if sigma is not None:
         kparams = kparams._replace(sigma=ksfa.make_params(sigma=sigma).sigma)
-    given = {k: v for k, v in (("tau", tau), ("noise_gate", noise_gate)) if v is not None}
-    if given or rule:
-        bparams = boundaries.replace_params(bparams, **{**given, **(rule or {})})
     xs = np.asarray(xs, np.float32)
     ksfa.check_frames(cfg, xs)
     num = len(xs)

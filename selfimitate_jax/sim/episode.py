@@ -263,10 +263,9 @@ def simulate_at_rate(spec: EpisodeSpec, fps: float, *, cache: bool = True,
     0.055 grey levels on average (of 255). Ground truth: :meth:`Schedule.frame_bounds` at ``fps``.
     Cached (clean) beside the MJX episodes.
     """
-    import mujoco
-
     from selfimitate_jax.sim.model import load_model, settled_state
     from selfimitate_jax.sim.render import render_frames
+    from selfimitate_jax.sim.rollout import rollout_c
 
     model = load_model()
     per = 1.0 / (float(fps) * model.opt.timestep)
@@ -283,15 +282,7 @@ def simulate_at_rate(spec: EpisodeSpec, fps: float, *, cache: bool = True,
     n = int(math.floor(sch.duration * fps + 1e-9)) + 1
     ctrl = sch.targets(np.arange((n - 1) * per) * model.opt.timestep)
     qpos0, qvel0 = settled_state(model, act.standing_pose())
-    data = mujoco.MjData(model)
-    data.qpos[:], data.qvel[:] = qpos0, qvel0
-    qpos = np.empty((n, model.nq))
-    qpos[0] = qpos0
-    for k, row in enumerate(ctrl):
-        data.ctrl[:] = row
-        mujoco.mj_step(model, data)
-        if (k + 1) % per == 0:
-            qpos[(k + 1) // per] = data.qpos
+    qpos = rollout_c(model, qpos0, qvel0, ctrl, steps_per_frame=per)
     ep = make_episode(model, spec.clean(), sch, qpos, render_frames(model, qpos, progress=progress), fps)
     if cache:
         save_episode(ep, path)

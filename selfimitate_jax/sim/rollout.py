@@ -122,13 +122,16 @@ def rollout_batch_mjx(model, qpos0, qvel0, ctrl_batch: np.ndarray, valid: np.nda
     return np.concatenate(out, axis=1)[:, : num_steps + 1]
 
 
-def rollout_c(model, qpos0, qvel0, ctrl: np.ndarray, *, nthread: int | None = None) -> np.ndarray:
-    """The same rollout on MuJoCo's C engine (``mujoco.rollout``), for checks and benchmarks.
+def rollout_c(model, qpos0, qvel0, ctrl: np.ndarray, *, nthread: int | None = None,
+              steps_per_frame: int = STEPS_PER_FRAME) -> np.ndarray:
+    """The same rollout on MuJoCo's C engine (``mujoco.rollout``), for checks, benchmarks and cameras
+    at other rates (:func:`selfimitate_jax.sim.simulate_at_rate`).
 
     Args:
-      ctrl: ``(N, nu)`` servo targets at the physics rate (``N`` a multiple of STEPS_PER_FRAME) or a
+      ctrl: ``(N, nu)`` servo targets at the physics rate (``N`` a multiple of ``steps_per_frame``) or a
         batch ``(B, N, nu)``.
       nthread: threads for a batch (``mujoco.rollout`` runs one MjData per thread); default 1.
+      steps_per_frame: physics steps between two returned states (default: the 30 Hz camera's).
 
     Returns:
       ``(T, nq)`` (or ``(B, T, nq)``) qpos at the frame times, row 0 the start state.
@@ -151,6 +154,6 @@ def rollout_c(model, qpos0, qvel0, ctrl: np.ndarray, *, nthread: int | None = No
     state, _ = mj_rollout.rollout(model, datas if len(datas) > 1 else data,
                                   np.repeat(state0[None], batch, 0), ctrl, nstep=num_steps)
     qadr = 1 + np.arange(model.nq)  # FULLPHYSICS layout: time, qpos, qvel, act, ...
-    qpos = state[:, STEPS_PER_FRAME - 1::STEPS_PER_FRAME][..., qadr]
+    qpos = state[:, steps_per_frame - 1::steps_per_frame][..., qadr]
     out = np.concatenate([np.repeat(np.asarray(qpos0)[None, None], batch, 0), qpos], axis=1)
     return out[0] if single else out
