@@ -162,16 +162,21 @@ def segment_at_rate(xs: np.ndarray, fps: float, *, native: bool = False, sigma: 
 
     Returns :func:`segment_features`' dict with ``segments`` and ``decided`` in the input's frames,
     ``num_frames`` the input's, ``zeta`` one value per group, and ``rate`` (:meth:`RatePlan.to_json`
-    and ``num_seen``, the frames Inc-KSFA saw).
+    and ``num_seen``, the frames Inc-KSFA saw; ``counts`` the frame counts used, on the seen frames,
+    and ``counts_stated`` those asked for: the defaults' or ``cfg``/``bparams``', and ``rule``'s in the
+    input's frames).
     """
     from selfimitate_jax import boundaries, ksfa, rate
 
     p = rate.plan(fps, native)
-    cfg = rate.match_config(cfg or ksfa.default_config(), p)
-    bparams = rate.match_rule(bparams or boundaries.default_params(), p, rule)
+    cfg, bparams = cfg or ksfa.default_config(), bparams or boundaries.default_params()
+    stated = {**rate.counts(cfg, bparams),
+              **{k: int(v) for k, v in (rule or {}).items() if k in rate.RULE_COUNTS}}
+    cfg, bparams = rate.match_config(cfg, p), rate.match_rule(bparams, p, rule)
     res = segment_features(rate.group_frames(xs, p.group), sigma=sigma, cfg=cfg, kparams=kparams,
                            bparams=bparams, progress=progress)
-    res["rate"] = {**p.to_json(), "num_seen": res["num_frames"], "counts": rate.counts(cfg, bparams)}
+    res["rate"] = {**p.to_json(), "num_seen": res["num_frames"], "counts_stated": stated,
+                   "counts": rate.counts(cfg, bparams)}
     res["segments"], res["decided"] = rate.to_input_frames(p, len(xs), res["segments"], res["decided"])
     res["num_frames"] = len(xs)
     return res
@@ -278,7 +283,7 @@ def run(args: argparse.Namespace) -> int:
     result["settings"]["given"] = sorted("--" + k.replace("_", "-") for k in (*FLAG_RULES, "fps", "native_rate")
                                          if getattr(args, k) not in (None, False))
     rate = result["rate"]
-    if rate["group"] > 1 or rate["count_scale"] != 1.0:
+    if rate["group"] > 1 or rate["counts"] != rate["counts_stated"]:
         _say_rate(fps, rate)
     out = {"input": str(args.input), "fps": fps, "num_frames": result["num_frames"],
            "segments": result["segments"], "decided": result["decided"], "rate": rate,
@@ -308,10 +313,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _say_rate(fps: float, rate: dict) -> None:
     """One stderr line on how a frame input off 30 fps was matched (nothing changes silently)."""
-    from selfimitate_jax import boundaries, ksfa
-    from selfimitate_jax.rate import counts
-
-    stated = counts(ksfa.default_config(), boundaries.default_params())
+    stated = rate["counts_stated"]
     what = [f"frames averaged in groups of {rate['group']}"] if rate["group"] > 1 else []
     what.append(f"seen at {rate['seen_fps']:g} fps")
     changed = [f"{k.replace('_', ' ')} {stated[k]} → {v}" for k, v in rate["counts"].items() if v != stated[k]]
