@@ -51,18 +51,61 @@ def _to_float_gray(frames: np.ndarray) -> np.ndarray:
     return out
 
 
-def preprocess(frames: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE) -> np.ndarray:
-    """Grayscale, resize with ``INTER_AREA`` and flatten: the input of :func:`selfimitate_jax.ksfa.run`.
+def parse_crop(text: str) -> tuple[int, int, int, int]:
+    """``"X,Y,W,H"`` (pixels) as the tuple :func:`preprocess` takes.
+
+    Raises:
+      InputError: not four integers, or a negative corner or a width or height below 1.
+    """
+    parts = str(text).split(",")
+    try:
+        box = tuple(int(v) for v in parts)
+    except ValueError:
+        box = ()
+    if len(box) != 4:
+        raise InputError(f"crop must be X,Y,WIDTH,HEIGHT in pixels (four integers), got {text!r}")
+    return check_crop(box)
+
+
+def check_crop(crop, frame_shape: tuple[int, int] | None = None) -> tuple[int, int, int, int]:
+    """``crop`` = (x, y, width, height) in pixels, the region of interest of frames of ``frame_shape``
+    ``(H, W)`` (unchecked against the frame where None): corner ≥ 0, size ≥ 1, inside the frame.
+
+    Raises:
+      InputError: naming the box and the frame size.
+    """
+    try:
+        x, y, w, h = (int(v) for v in crop)
+    except (TypeError, ValueError):
+        raise InputError(f"crop must be (x, y, width, height) in pixels, got {crop!r}") from None
+    if x < 0 or y < 0 or w < 1 or h < 1:
+        raise InputError(f"crop {x},{y},{w},{h} must have x, y ≥ 0 and a width and height of at least 1")
+    if frame_shape is not None:
+        fh, fw = (int(v) for v in frame_shape)
+        if x + w > fw or y + h > fh:
+            raise InputError(f"crop {x},{y},{w},{h} does not fit frames of {fw}×{fh} pixels (needs x + "
+                             f"width ≤ {fw} and y + height ≤ {fh})")
+    return x, y, w, h
+
+
+def preprocess(frames: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE,
+               crop: tuple[int, int, int, int] | None = None) -> np.ndarray:
+    """Crop, grayscale, resize with ``INTER_AREA`` and flatten: the input of
+    :func:`selfimitate_jax.ksfa.run`.
 
     Args:
       frames: ``(T, H, W)`` or ``(T, H, W, 3)`` (RGB), uint8 or float in [0, 1].
       size: ``(width, height)`` of the output, e.g. ``(40, 30)``.
+      crop: ``(x, y, width, height)`` in pixels of ``frames``: the region of interest, taken before the
+        resize (None: the whole frame). Where the demonstrator fills little of the picture, the resize
+        would leave it a few pixels: results/camera_placement.md.
 
     Returns:
       float32 ``(T, height * width)`` in [0, 1].
 
     Raises:
-      InputError: bad shape or dtype, NaN/inf values, values outside [0, 1], bad size.
+      InputError: bad shape or dtype, NaN/inf values, values outside [0, 1], bad size, a crop outside the
+        frame.
     """
     import cv2
 
@@ -72,6 +115,12 @@ def preprocess(frames: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE) -> np.n
         raise InputError(f"size must be (width, height), got {size!r}") from None
     if width < 1 or height < 1:
         raise InputError(f"size must be positive, got {size!r}")
+    if crop is not None:
+        arr = np.asarray(frames)
+        if arr.ndim not in (3, 4):
+            raise InputError(f"frames must have shape (T,H,W) or (T,H,W,3), got {arr.shape}")
+        x, y, w, h = check_crop(crop, arr.shape[1:3])
+        frames = arr[:, y:y + h, x:x + w]
     gray = _to_float_gray(frames)
     num, h, w = gray.shape
     if (w, h) == (width, height):
@@ -150,12 +199,13 @@ def read_video(path: str | Path, max_frames: int | None = None) -> np.ndarray:
 
 
 def preprocess_video(path: str | Path, size: tuple[int, int] = DEFAULT_SIZE,
-                     max_frames: int | None = None, stats: dict | None = None) -> np.ndarray:
+                     max_frames: int | None = None, stats: dict | None = None,
+                     crop: tuple[int, int, int, int] | None = None) -> np.ndarray:
     """:func:`preprocess` of a video file, read and converted chunk by chunk: ``(T, height * width)``
-    float32, the same values as ``preprocess(read_video(path), size)``, in memory proportional to the
-    output (a 10-minute 1080p video is 37 GB as grayscale frames, 86 MB at 40×30). ``stats``: as
+    float32, the same values as ``preprocess(read_video(path), size, crop)``, in memory proportional to
+    the output (a 10-minute 1080p video is 37 GB as grayscale frames, 86 MB at 40×30). ``stats``: as
     :func:`iter_video`."""
-    return np.concatenate([preprocess(chunk, size)
+    return np.concatenate([preprocess(chunk, size, crop)
                            for chunk in iter_video(path, max_frames, stats=stats)])
 
 

@@ -214,3 +214,54 @@ def test_preprocess_checks():
     rgb[..., 1] = 255
     g = fr.preprocess(rgb, (40, 30))
     np.testing.assert_allclose(g, 0.587, atol=1e-3)
+
+
+def test_crop_takes_the_region_before_the_resize(tmp_path, capsys):
+    """--crop X,Y,W,H: the frames' region (x, y, width, height) resized to the Inc-KSFA size, the same for
+    an .npz, a video and the library; the JSON records it; a bad box is one line and exit 2."""
+    cv2 = pytest.importorskip("cv2")
+    frames = _frames()
+    box = (4, 12, 64, 36)
+    want = fr.preprocess(frames[:, 12:48, 4:68])
+    np.testing.assert_array_equal(fr.preprocess(frames, crop=box), want)
+    rgb = np.repeat(frames[..., None], 3, axis=-1)
+    np.testing.assert_allclose(fr.preprocess(rgb, crop=box), want, atol=1e-6)
+    video = tmp_path / "clip.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 30, (80, 60), False)
+    for f in frames[:40]:
+        writer.write(f)
+    writer.release()
+    chunks = list(fr.iter_video(video, chunk_bytes=7 * 4 * 60 * 80))
+    np.testing.assert_array_equal(fr.preprocess_video(video, crop=box),
+                                  np.concatenate([fr.preprocess(c[:, 12:48, 4:68]) for c in chunks]))
+
+    path = tmp_path / "ep.npz"
+    np.savez(path, frames=frames, starts=np.array([40, 110]), ends=np.array([69, 139]))
+    out = tmp_path / "seg.json"
+    assert main(["segment", str(path), "--crop", "4,12,64,36", "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert res["settings"]["crop"] == list(box) and "--crop" in res["settings"]["given"]
+    from selfimitate_jax.commands.segment import segment_frames
+
+    lib = segment_frames(frames, crop=box, progress=False)
+    assert res["segments"] == lib["segments"]
+    np.testing.assert_allclose(res["zeta"], lib["zeta"], rtol=1e-6)
+    assert main(["segment", str(path), "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["settings"]["crop"] is None
+
+    capsys.readouterr()
+    for value, says in (("4,12,64", "crop must be X,Y,WIDTH,HEIGHT in pixels (four integers), got '4,12,64'"),
+                        ("a,b,c,d", "got 'a,b,c,d'"),
+                        ("-1,0,10,10", "crop -1,0,10,10 must have x, y ≥ 0"),
+                        ("0,0,0,10", "crop 0,0,0,10 must have x, y ≥ 0 and a width and height of at least 1"),
+                        ("30,0,60,10", "crop 30,0,60,10 does not fit frames of 80×60 pixels (needs x + width ≤ 80")):
+        for target in (path, video):
+            assert main(["segment", str(target), f"--crop={value}", "--out", str(out)]) == 2
+            err = capsys.readouterr().err.strip().splitlines()
+            assert len(err) == 1 and says in err[0], err
+    stream = tmp_path / "s.csv"
+    np.savetxt(stream, np.random.default_rng(0).normal(size=(50, 3)), delimiter=",")
+    out.unlink()
+    assert main(["segment", str(stream), "--crop", "0,0,2,2", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--crop applies to frame inputs" in err and "\n" not in err and not out.exists()

@@ -79,6 +79,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(default: frames of a camera at 45 fps or more are averaged in groups of "
                         "round(fps / 30), and the defaults' frame counts, stated at 30 fps, are scaled to "
                         "the rate seen; counts you give are in the input's frames)")
+    p.add_argument("--crop", default=None, metavar="X,Y,W,H",
+                   help="segment only this region of each frame (pixels of the input: left, top, width, "
+                        "height), resized to the Inc-KSFA frame size; for a demonstrator that fills "
+                        "little of the picture (results/camera_placement.md). Default: the whole frame")
     p.add_argument("--margin", type=int, default=None, metavar="FRAMES",
                    help="F1 tolerance in the input's frames (default: ±0.1 s, 3 frames at 30 fps)")
     p.add_argument("--out", type=Path, required=True, metavar="SEG.json", help="output JSON")
@@ -99,11 +103,11 @@ FLAG_RULES = {
 RULE_FLAGS = tuple(k for k in FLAG_RULES if k != "sigma")  # the decision rule's: boundaries.make_params'
 
 
-def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | None = None
-               ) -> tuple[np.ndarray, dict | None, float]:
+def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | None = None,
+               crop: tuple[int, int, int, int] | None = None) -> tuple[np.ndarray, dict | None, float]:
     """Inc-KSFA's input ``(T, height·width)`` (:func:`selfimitate_jax.frames.preprocess` to ``size``,
-    default the Inc-KSFA frame size), the ground truth dict (starts, ends, labels) or None, and the
-    frame rate. A video is converted chunk by chunk as it is read (never held at its own size); its
+    default the Inc-KSFA frame size, of the region ``crop`` = (x, y, width, height) where given), the
+    ground truth dict (starts, ends, labels) or None, and the frame rate. A video is converted chunk by chunk as it is read (never held at its own size); its
     frame counts go to ``stats`` (:func:`selfimitate_jax.frames.iter_video`), and ``fps_reported``:
     whether its container gives a frame rate (where it does not, 30 is returned)."""
     from selfimitate_jax import frames as fr
@@ -126,11 +130,11 @@ def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | No
                                                       len(frames), path)
             truth = {"starts": starts.tolist(), "ends": ends.tolist(), "labels": labels}
         fps = _frame_rate(data["fps"], path) if "fps" in data else 30.0
-        return fr.preprocess(frames, size), truth, fps
+        return fr.preprocess(frames, size, crop), truth, fps
     fps = fr.video_fps(path, default=0.0)
     if stats is not None:
         stats["fps_reported"] = fps > 0
-    return fr.preprocess_video(path, size, stats=stats), None, fps if fps > 0 else 30.0
+    return fr.preprocess_video(path, size, stats=stats, crop=crop), None, fps if fps > 0 else 30.0
 
 
 def _frame_rate(value, path) -> float:
@@ -143,13 +147,13 @@ def _frame_rate(value, path) -> float:
 
 def segment_frames(frames: np.ndarray, *, fps: float = 30.0, native_rate: bool = False,
                    sigma: float | None = None, tau: float | None = None, cfg=None, kparams=None,
-                   bparams=None, progress: bool = True):
-    """Preprocess ``frames`` (T,H,W[,3]) at ``fps`` to the Inc-KSFA frame size, then
-    :func:`segment_at_rate`."""
+                   bparams=None, crop: tuple[int, int, int, int] | None = None, progress: bool = True):
+    """Preprocess ``frames`` (T,H,W[,3]) at ``fps`` (their region ``crop`` = (x, y, width, height)
+    where given) to the Inc-KSFA frame size, then :func:`segment_at_rate`."""
     from selfimitate_jax import frames as fr, ksfa
 
     cfg = cfg or ksfa.default_config()
-    return segment_at_rate(fr.preprocess(frames, cfg.frame_size), fps, native=native_rate, sigma=sigma,
+    return segment_at_rate(fr.preprocess(frames, cfg.frame_size, crop), fps, native=native_rate, sigma=sigma,
                            rule=None if tau is None else {"tau": tau}, cfg=cfg, kparams=kparams,
                            bparams=bparams, progress=progress)
 
@@ -252,14 +256,19 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--margin must be ≥ 0, got {args.margin}")
     if args.fps is not None and not (np.isfinite(args.fps) and args.fps > 0):
         raise InputError(f"--fps must be a positive number of frames per second, got {args.fps}")
+    from selfimitate_jax import frames as fr
+
+    crop = None if args.crop is None else fr.parse_crop(args.crop)
     check_writable(args.out)
     from selfimitate_jax import streams
 
     streams.check_stream_flags(args, [args.input], frames_take=("fps",))
     if streams.is_stream_path(args.input):  # joint angles or any feature stream, not frames
-        if args.native_rate:  # a stream's rule is stated in seconds already
-            raise InputError(f"--native-rate applies to frame inputs (a video, an episode .npz) only, "
-                             f"and {args.input} is a feature stream")
+        frame_only = [f for f, on in (("--native-rate", args.native_rate), ("--crop", crop)) if on]
+        if frame_only:  # a stream's rule is stated in seconds already; it has no pixels
+            raise InputError(f"{', '.join(frame_only)} appl{'ies' if len(frame_only) == 1 else 'y'} to "
+                             f"frame inputs (a video, an episode .npz) only, and {args.input} is a "
+                             "feature stream")
         out = streams.segment_to_json(args)
         with atomic_path(args.out) as tmp:
             tmp.write_text(json.dumps(_clean(out), allow_nan=False))
@@ -267,7 +276,7 @@ def run(args: argparse.Namespace) -> int:
               f"({out['num_frames'] / out['fps']:.1f} s at {out['fps']:g} fps) -> {args.out}")
         return 0
     video: dict = {}
-    xs, truth, fps = load_input(args.input, stats=video)
+    xs, truth, fps = load_input(args.input, stats=video, crop=crop)
     short = video.get("frames_reported", -1) > video.get("frames_read", 0)
     if short:
         print(f"selfimitate segment: warning: read {video['frames_read']} of the "
@@ -280,8 +289,10 @@ def run(args: argparse.Namespace) -> int:
               "(--fps sets it)", file=sys.stderr)
     rule = {k: v for k in RULE_FLAGS if (v := getattr(args, k)) is not None}
     result = segment_at_rate(xs, fps, native=args.native_rate, sigma=args.sigma, rule=rule)
-    result["settings"]["given"] = sorted("--" + k.replace("_", "-") for k in (*FLAG_RULES, "fps", "native_rate")
+    result["settings"]["given"] = sorted("--" + k.replace("_", "-") for k in (*FLAG_RULES, "fps", "native_rate",
+                                                                              "crop")
                                          if getattr(args, k) not in (None, False))
+    result["settings"]["crop"] = None if crop is None else list(crop)
     rate = result["rate"]
     if rate["group"] > 1 or rate["counts"] != rate["counts_stated"]:
         _say_rate(fps, rate)
