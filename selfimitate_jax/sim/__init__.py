@@ -9,7 +9,8 @@ Public API::
 
 The pieces, for batched / at-scale work: :func:`load_model`, :func:`build_schedule` and
 :func:`control_targets` (servo targets at the physics rate, shared by the MJX and C paths),
-:func:`rollout` (pure MJX ``lax.scan``), :func:`rollout_c` (MuJoCo C), :func:`render_frames`.
+:func:`rollout` (pure MJX ``lax.scan``), :func:`rollout_c` (MuJoCo C), :func:`render_frames`
+(with :func:`place_observer` for another camera pose).
 Importing this package does no JAX work and no file I/O; it only picks MuJoCo's headless GL backend
 (``MUJOCO_GL``, read when mujoco is first imported) unless the user already chose one.
 """
@@ -51,6 +52,7 @@ from selfimitate_jax.sim.model import (
     STEPS_PER_FRAME,
     Indices,
     load_model,
+    place_observer,
     settled_state,
 )
 from selfimitate_jax.sim.render import add_sensor_noise, render_frames
@@ -60,7 +62,7 @@ __all__ = [
     "ACTION_LABELS", "DESCRIPTIONS", "FIXED_PAUSE", "FPS", "GROUPS", "JOINT_NAMES", "LEAD_IN", "PAIRS",
     "SPEEDS", "STEPS_PER_FRAME", "TAIL", "Episode", "EpisodeSpec", "Indices", "Schedule",
     "add_sensor_noise", "build_schedule", "cache_path", "control_targets", "library", "load_episode",
-    "load_model", "render_frames", "rollout", "rollout_batch_mjx", "rollout_c", "rollout_chunk",
-    "save_episode", "settled_state", "shuffled_units", "simulate", "simulate_at_rate", "simulate_batch",
+    "load_model", "place_observer", "render_frames", "rollout", "rollout_batch_mjx", "rollout_c",
+    "rollout_chunk", "save_episode", "settled_state", "shuffled_units", "simulate", "simulate_at_rate", "simulate_batch",
     "standing_pose", "torso_pose",
 ]

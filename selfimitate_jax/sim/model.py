@@ -103,6 +103,43 @@ def load_model(path: str | Path | None = None):
     return copy.copy(_compiled(str(path)))
 
 
+#: The observer's distance in the scene (m, torso to torso): ``mirror_scene.xml``'s ``observer`` body.
+OBSERVER_DISTANCE = 0.95
+
+
+def place_observer(model, distance: float = OBSERVER_DISTANCE, yaw_deg: float = 0.0, lateral: float = 0.0):
+    """A copy of ``model`` with the observer moved, still upright and facing the demonstrator's start
+    position (the world origin): on the circle of radius ``distance`` m at ``yaw_deg`` degrees
+    counter-clockwise from the scene's front view (+x; 90 = the demonstrator's left side), then
+    ``lateral`` m to its own left without turning (the demonstrator then stands right of the picture's
+    centre). Only the picture changes (the observer is a rigid
+    tree that touches nothing); the defaults give the scene as it is.
+
+    Raises:
+      InputError: a distance not > 0.3 m (inside the demonstrator), or a value that is not finite.
+    """
+    import copy
+
+    import mujoco
+
+    vals = {"distance": distance, "yaw_deg": yaw_deg, "lateral": lateral}
+    for k, v in vals.items():
+        if not (isinstance(v, (int, float)) and math.isfinite(v)):
+            raise InputError(f"place_observer: {k} must be a finite number, got {v!r}")
+    if distance <= 0.3:
+        raise InputError(f"place_observer: distance must be > 0.3 m, got {distance}")
+    model = copy.copy(model)
+    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "observer")
+    yaw = math.radians(yaw_deg)
+    c, s = math.cos(yaw), math.sin(yaw)
+    # at (d·c, d·s) its x axis points at the origin and its y axis, its left, is (s, −c)
+    x, y = distance * c + lateral * s, distance * s - lateral * c
+    model.body_pos[body] = [x, y, model.body_pos[body][2]]
+    half = (math.pi + yaw) / 2.0
+    model.body_quat[body] = [math.cos(half), 0.0, 0.0, math.sin(half)]
+    return model
+
+
 class Indices:
     """Addresses of the demonstrator's pieces in a compiled scene model."""
 
