@@ -36,6 +36,20 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
             tmp_path.unlink()
 
 
+def write_rows_csv(path: str | os.PathLike, rows: Iterable[dict], fields: tuple[str, ...]) -> Path:
+    """``rows`` (dicts with every key of ``fields``) as a CSV at ``path``, atomically; floats with 4
+    decimals. Returns the path."""
+    import csv
+
+    path = Path(path)
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{r[k]:.4f}" if isinstance(r[k], float) else r[k]) for k in fields})
+    return path
+
+
 def _writable_folder(path: Path) -> Path:
     """The folder ``path`` would be written into; InputError if it is missing or read-only."""
     folder = path.parent if str(path.parent) else Path(".")

@@ -12,7 +12,6 @@ Writes results/frame_rates.csv (one row per rate, mode and episode) and results/
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
@@ -89,15 +88,10 @@ NOTES = """
 
 
 def write(rows: list[dict], out: Path, command: str) -> list[Path]:
-    from selfimitate_jax.io import atomic_path
+    from selfimitate_jax.io import atomic_path, write_rows_csv
 
     out.mkdir(parents=True, exist_ok=True)
-    csv_path, md_path = out / "frame_rates.csv", out / "frame_rates.md"
-    with atomic_path(csv_path) as tmp, open(tmp, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=FIELDS)
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: (f"{r[k]:.4f}" if isinstance(r[k], float) else r[k]) for k in FIELDS})
+    csv_path, md_path = write_rows_csv(out / "frame_rates.csv", rows, FIELDS), out / "frame_rates.md"
     summ = summary(rows)
     lines = [
         "# Held-out frame rates — Inc-KSFA every frame (native) against matched to 30 fps",
