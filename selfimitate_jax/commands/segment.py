@@ -289,8 +289,8 @@ def run(args: argparse.Namespace) -> int:
               "(--fps sets it)", file=sys.stderr)
     rule = {k: v for k in RULE_FLAGS if (v := getattr(args, k)) is not None}
     result = segment_at_rate(xs, fps, native=args.native_rate, sigma=args.sigma, rule=rule)
-    result["settings"]["given"] = sorted("--" + k.replace("_", "-") for k in (*FLAG_RULES, "fps", "native_rate",
-                                                                              "crop")
+    flags = (*FLAG_RULES, "fps", "native_rate", "crop")
+    result["settings"]["given"] = sorted("--" + k.replace("_", "-") for k in flags
                                          if getattr(args, k) not in (None, False))
     result["settings"]["crop"] = None if crop is None else list(crop)
     rate = result["rate"]

@@ -267,6 +267,11 @@ NOTES = """
   input to 30 fps (`selfimitate_jax.rate`: frames averaged in groups of round(fps / 30), the frame
   counts scaled to the rate seen): score 1.615 → 1.726 at 60 fps and 1.466 → 1.629 at 15, against
   1.754 here. Every result in this file is at 30 fps, where matching changes nothing.
+- **Other camera placements (held out, results/camera_placement.md).** The same motion re-rendered
+  with the observer elsewhere: at 0.8 and 1.3 m, 30° round and 0.15 m to either side the score is
+  1.694–1.769 against 1.754 here; at 1.7 m, where the demonstrator stands 4×10 pixels of the 40×30,
+  1.485, and 1.695 with `segment --crop` round where it moves; from the side (90°), 1.433, the lateral
+  arm raises moving along the line of sight (RAR90, RAL90, LAR90 never found).
 """
 
 
