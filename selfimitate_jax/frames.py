@@ -1,9 +1,10 @@
 """Frame preprocessing shared by every path into Inc-KSFA: episode .npz, real video files, sweeps.
 
-One conversion for all inputs (DESIGN.md "Frames"): optionally cropped to a region of interest, grayscale,
-float in [0, 1], resized with OpenCV's ``INTER_AREA`` (a box filter, which also averages sensor noise
-down) to ``size = (width, height)``, then flattened row-major to ``(T, height * width)`` float32. Sensor noise, when simulated, is added by the
-caller *before* this step on the native-resolution frames (``sim.add_sensor_noise``), as a camera would.
+One conversion for all inputs (DESIGN.md "Frames"): optionally cropped to a region of interest,
+grayscale, float in [0, 1], resized with OpenCV's ``INTER_AREA`` (a box filter, which also averages
+sensor noise down) to ``size = (width, height)``, then flattened row-major to ``(T, height * width)``
+float32. Sensor noise, when simulated, is added by the caller *before* this step on the
+native-resolution frames (``sim.add_sensor_noise``), as a camera would.
 """
 
 from __future__ import annotations

@@ -107,9 +107,10 @@ def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | No
                crop: tuple[int, int, int, int] | None = None) -> tuple[np.ndarray, dict | None, float]:
     """Inc-KSFA's input ``(T, height·width)`` (:func:`selfimitate_jax.frames.preprocess` to ``size``,
     default the Inc-KSFA frame size, of the region ``crop`` = (x, y, width, height) where given), the
-    ground truth dict (starts, ends, labels) or None, and the frame rate. A video is converted chunk by chunk as it is read (never held at its own size); its
-    frame counts go to ``stats`` (:func:`selfimitate_jax.frames.iter_video`), and ``fps_reported``:
-    whether its container gives a frame rate (where it does not, 30 is returned)."""
+    ground truth dict (starts, ends, labels) or None, and the frame rate. A video is converted chunk by
+    chunk as it is read (never held at its own size); its frame counts go to ``stats``
+    (:func:`selfimitate_jax.frames.iter_video`), and ``fps_reported``: whether its container gives a
+    frame rate (where it does not, 30 is returned)."""
     from selfimitate_jax import frames as fr
     from selfimitate_jax import ksfa
 
@@ -153,9 +154,9 @@ def segment_frames(frames: np.ndarray, *, fps: float = 30.0, native_rate: bool =
     from selfimitate_jax import frames as fr, ksfa
 
     cfg = cfg or ksfa.default_config()
-    return segment_at_rate(fr.preprocess(frames, cfg.frame_size, crop), fps, native=native_rate, sigma=sigma,
-                           rule=None if tau is None else {"tau": tau}, cfg=cfg, kparams=kparams,
-                           bparams=bparams, progress=progress)
+    return segment_at_rate(fr.preprocess(frames, cfg.frame_size, crop), fps, native=native_rate,
+                           sigma=sigma, rule=None if tau is None else {"tau": tau}, cfg=cfg,
+                           kparams=kparams, bparams=bparams, progress=progress)
 
 
 def segment_at_rate(xs: np.ndarray, fps: float, *, native: bool = False, sigma: float | None = None,

@@ -5,8 +5,8 @@ with the defaults, on the whole frame and on a region of interest around the dem
 The demonstrator's recorded motion (``Episode.qpos``) is re-rendered from each pose
 (:func:`selfimitate_jax.sim.place_observer`): nearer and farther (0.8, 1.3, 1.7 m against the scene's
 0.95), walked round the demonstrator (30°, 60°, 90° = a side view, toward the demonstrator's left) and
-stepped sideways without turning (0.15 m either way: the demonstrator off centre). Sensor noise σ = 0.01 (seed 0) on the 160×120 frames as in Table 3. The
-crop at a placement is the box a user would draw round where the demonstrator moves: the bounding box
+stepped sideways without turning (0.15 m either way: the demonstrator off centre). Sensor noise
+σ = 0.01 (seed 0) on the 160×120 frames as in Table 3. The crop at a placement is the box a user would draw round where the demonstrator moves: the bounding box
 of every pixel that changes by more than 8 grey levels in the six clean episodes, grown by 10 % of its
 size on each side and then to 4:3 (the Inc-KSFA frame's shape), inside the frame.
 
@@ -105,8 +105,8 @@ def summary(rows: list[dict]) -> list[dict]:
     for key in dict.fromkeys((r["placement"], r["crop"]) for r in rows):
         sel = [r for r in rows if (r["placement"], r["crop"]) == key]
         m = {k: float(np.mean([r[k] for r in sel])) for k in ("acc_start", "acc_end", "f1")}
-        out.append(dict(placement=key[0], crop=key[1], **m, score=(m["acc_start"] + m["acc_end"]) / 200 + m["f1"],
-                        segments=[r["segments"] for r in sel], actions=sum(r["actions"] for r in sel)))
+        out.append(dict(placement=key[0], crop=key[1], **m,
+                        score=(m["acc_start"] + m["acc_end"]) / 200 + m["f1"], segments=[r["segments"] for r in sel], actions=sum(r["actions"] for r in sel)))
     return out
 
 

@@ -63,6 +63,6 @@ __all__ = [
     "SPEEDS", "STEPS_PER_FRAME", "TAIL", "Episode", "EpisodeSpec", "Indices", "Schedule",
     "add_sensor_noise", "build_schedule", "cache_path", "control_targets", "library", "load_episode",
     "load_model", "place_observer", "render_frames", "rollout", "rollout_batch_mjx", "rollout_c",
-    "rollout_chunk", "save_episode", "settled_state", "shuffled_units", "simulate", "simulate_at_rate", "simulate_batch",
-    "standing_pose", "torso_pose",
+    "rollout_chunk", "save_episode", "settled_state", "shuffled_units", "simulate", "simulate_at_rate",
+    "simulate_batch", "standing_pose", "torso_pose",
 ]
