@@ -23,6 +23,7 @@ examples:
   selfimitate segment demo.mp4 --tau 0.3 --sigma 0.05 --out seg.json
   selfimitate segment noisy.mp4 --tau 0.2 --noise-gate 4 --smooth 2 --join-gap 16 --out seg.json
   selfimitate segment phone_60fps.mp4 --out seg.json
+  selfimitate segment far_camera.mp4 --crop 640,200,640,480 --out seg.json
   selfimitate segment walk.csv --fps 30 --units deg --out seg.json
 """
 
