@@ -116,12 +116,9 @@ def preprocess(frames: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE,
         raise InputError(f"size must be (width, height), got {size!r}") from None
     if width < 1 or height < 1:
         raise InputError(f"size must be positive, got {size!r}")
-    if crop is not None:
-        arr = np.asarray(frames)
-        if arr.ndim not in (3, 4):
-            raise InputError(f"frames must have shape (T,H,W) or (T,H,W,3), got {arr.shape}")
-        x, y, w, h = check_crop(crop, arr.shape[1:3])
-        frames = arr[:, y:y + h, x:x + w]
+    if crop is not None and np.ndim(frames) in (3, 4):  # other shapes: _to_float_gray says so
+        x, y, w, h = check_crop(crop, np.shape(frames)[1:3])
+        frames = np.asarray(frames)[:, y:y + h, x:x + w]
     gray = _to_float_gray(frames)
     num, h, w = gray.shape
     if (w, h) == (width, height):

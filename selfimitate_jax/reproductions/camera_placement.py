@@ -101,13 +101,9 @@ def evaluate(placements=PLACEMENTS, speeds=(1.0, 2.5, 4.0), groups=("fixed", "fl
 
 def summary(rows: list[dict]) -> list[dict]:
     """Means over the episodes of each (placement, crop)."""
-    out = []
-    for key in dict.fromkeys((r["placement"], r["crop"]) for r in rows):
-        sel = [r for r in rows if (r["placement"], r["crop"]) == key]
-        m = {k: float(np.mean([r[k] for r in sel])) for k in ("acc_start", "acc_end", "f1")}
-        out.append(dict(placement=key[0], crop=key[1], **m,
-                        score=(m["acc_start"] + m["acc_end"]) / 200 + m["f1"], segments=[r["segments"] for r in sel], actions=sum(r["actions"] for r in sel)))
-    return out
+    from selfimitate_jax.reproductions._heldout import mean_by
+
+    return mean_by(rows, ("placement", "crop"))
 
 
 NOTES = """
@@ -138,6 +134,7 @@ NOTES = """
 
 def write(rows: list[dict], out: Path, command: str) -> list[Path]:
     from selfimitate_jax.io import atomic_path, write_rows_csv
+    from selfimitate_jax.reproductions._heldout import per_episode_lines
 
     out.mkdir(parents=True, exist_ok=True)
     csv_path, md_path = write_rows_csv(out / "camera_placement.csv", rows, FIELDS), out / "camera_placement.md"
@@ -159,12 +156,7 @@ def write(rows: list[dict], out: Path, command: str) -> list[Path]:
     for s in summary(rows):
         lines.append(f"| {s['placement']} | {s['crop'] or '–'} | {s['acc_start']:.2f} | {s['acc_end']:.2f} | "
                      f"{s['f1']:.3f} | {s['score']:.4f} | {', '.join(map(str, s['segments']))} |")
-    lines += ["", "Score: (start % + end %)/200 + F1, the calibration's. Per episode:", "",
-              "| observer | crop | group | speed | start % | end % | F1 | segments |",
-              "|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(f"| {r['placement']} | {r['crop'] or '–'} | {r['group']} | {r['speed']:g} | "
-                     f"{r['acc_start']:.2f} | {r['acc_end']:.2f} | {r['f1']:.3f} | {r['segments']} |")
+    lines += per_episode_lines(rows, ("observer", "crop"), lambda r: (r["placement"], r["crop"] or "–"))
     with atomic_path(md_path) as tmp:
         tmp.write_text("\n".join(lines) + "\n" + NOTES)
     return [csv_path, md_path]

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 
 NAME = "frame_rates"
 HELP = "Inc-KSFA on cameras at 15-100 fps: every frame as stated, against matched to 30 fps"
@@ -51,14 +50,9 @@ def evaluate(rates=RATES, speeds=(1.0, 2.5, 4.0), groups=("fixed", "fluid"), pro
 
 def summary(rows: list[dict]) -> list[dict]:
     """Means over the episodes of each (rate, mode)."""
-    out = []
-    for key in dict.fromkeys((r["fps"], r["mode"]) for r in rows):
-        sel = [r for r in rows if (r["fps"], r["mode"]) == key]
-        m = {k: float(np.mean([r[k] for r in sel])) for k in ("acc_start", "acc_end", "f1", "latency_s")}
-        out.append(dict(fps=key[0], mode=key[1], seen_fps=sel[0]["seen_fps"], **m,
-                        score=(m["acc_start"] + m["acc_end"]) / 200 + m["f1"],
-                        segments=[r["segments"] for r in sel], actions=sum(r["actions"] for r in sel)))
-    return out
+    from selfimitate_jax.reproductions._heldout import SCORED, mean_by
+
+    return mean_by(rows, ("fps", "mode"), SCORED + ("latency_s",), first=("seen_fps",))
 
 
 NOTES = """
@@ -89,6 +83,7 @@ NOTES = """
 
 def write(rows: list[dict], out: Path, command: str) -> list[Path]:
     from selfimitate_jax.io import atomic_path, write_rows_csv
+    from selfimitate_jax.reproductions._heldout import per_episode_lines
 
     out.mkdir(parents=True, exist_ok=True)
     csv_path, md_path = write_rows_csv(out / "frame_rates.csv", rows, FIELDS), out / "frame_rates.md"
@@ -115,11 +110,7 @@ def write(rows: list[dict], out: Path, command: str) -> list[Path]:
         lines.append(f"| {s['fps']:g} | {s['mode']} | {s['seen_fps']:.4g} | {s['acc_start']:.2f} | "
                      f"{s['acc_end']:.2f} | {s['f1']:.3f} | {s['score']:.4f} | {s['latency_s']:.2f} | "
                      f"{', '.join(map(str, s['segments']))} |")
-    lines += ["", "Score: (start % + end %)/200 + F1, the calibration's. Per episode:", "",
-              "| fps | mode | group | speed | start % | end % | F1 | segments |", "|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(f"| {r['fps']:g} | {r['mode']} | {r['group']} | {r['speed']:g} | {r['acc_start']:.2f} | "
-                     f"{r['acc_end']:.2f} | {r['f1']:.3f} | {r['segments']} |")
+    lines += per_episode_lines(rows, ("fps", "mode"), lambda r: (f"{r['fps']:g}", r["mode"]))
     with atomic_path(md_path) as tmp:
         tmp.write_text("\n".join(lines) + "\n" + NOTES)
     return [csv_path, md_path]

@@ -107,13 +107,14 @@ def load_model(path: str | Path | None = None):
 OBSERVER_DISTANCE = 0.95
 
 
-def place_observer(model, distance: float = OBSERVER_DISTANCE, yaw_deg: float = 0.0, lateral: float = 0.0):
+def place_observer(model, distance: float = OBSERVER_DISTANCE, yaw_deg: float = 0.0,
+                   lateral: float = 0.0):
     """A copy of ``model`` with the observer moved, still upright and facing the demonstrator's start
     position (the world origin): on the circle of radius ``distance`` m at ``yaw_deg`` degrees
     counter-clockwise from the scene's front view (+x; 90 = the demonstrator's left side), then
     ``lateral`` m to its own left without turning (the demonstrator then stands right of the picture's
-    centre). Only the picture changes (the observer is a rigid
-    tree that touches nothing); the defaults give the scene as it is.
+    centre). Only the picture changes (the observer is a rigid tree that touches nothing); the
+    defaults give the scene as it is.
 
     Raises:
       InputError: a distance not > 0.3 m (inside the demonstrator), or a value that is not finite.

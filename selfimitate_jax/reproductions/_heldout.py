@@ -1,0 +1,35 @@
+"""Pieces shared by the held-out reports (frame_rates, camera_placement): their rows are one episode
+each, with ``group``, ``speed``, ``acc_start``, ``acc_end``, ``f1``, ``segments`` and ``actions``."""
+
+from __future__ import annotations
+
+import numpy as np
+
+SCORED = ("acc_start", "acc_end", "f1")
+
+
+def mean_by(rows: list[dict], key: tuple[str, ...], means: tuple[str, ...] = SCORED,
+            first: tuple[str, ...] = ()) -> list[dict]:
+    """One dict per distinct value of the fields ``key``, in the order met: those fields, the fields
+    ``first`` from its first row, the means of ``means`` over its episodes, ``score`` (start % + end %)
+    / 200 + F1, ``segments`` (one count per episode) and ``actions`` (summed)."""
+    out = []
+    for value in dict.fromkeys(tuple(r[f] for f in key) for r in rows):
+        sel = [r for r in rows if tuple(r[f] for f in key) == value]
+        m = {f: float(np.mean([r[f] for r in sel])) for f in means}
+        out.append({**dict(zip(key, value)), **{f: sel[0][f] for f in first}, **m,
+                    "score": (m["acc_start"] + m["acc_end"]) / 200 + m["f1"],
+                    "segments": [r["segments"] for r in sel], "actions": sum(r["actions"] for r in sel)})
+    return out
+
+
+def per_episode_lines(rows: list[dict], heads: tuple[str, ...], lead) -> list[str]:
+    """The per-episode table under a report's summary: the columns ``heads`` (cells ``lead(row)``), then
+    group, speed, start %, end %, F1 and segments."""
+    lines = ["", "Score: (start % + end %)/200 + F1, the calibration's. Per episode:", "",
+             "| " + " | ".join(heads) + " | group | speed | start % | end % | F1 | segments |",
+             "|---" * (len(heads) + 6) + "|"]
+    for r in rows:
+        lines.append("| " + " | ".join(lead(r)) + f" | {r['group']} | {r['speed']:g} | {r['acc_start']:.2f} | "
+                     f"{r['acc_end']:.2f} | {r['f1']:.3f} | {r['segments']} |")
+    return lines
