@@ -32,3 +32,21 @@ def _strict_promotion(request):
 
     with jax.numpy_rank_promotion("raise"), jax.numpy_dtype_promotion("strict"):
         yield
+
+
+@pytest.fixture
+def write_video():
+    """``write_video(path, frames, fps=30)``: ``(T, H, W)`` uint8 grayscale frames to an MJPG ``.avi``;
+    returns ``path``."""
+    cv2 = pytest.importorskip("cv2")
+
+    def write(path, frames, fps=30):
+        frames = list(frames)
+        h, w = frames[0].shape
+        writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps, (w, h), False)
+        for f in frames:
+            writer.write(f)
+        writer.release()
+        return path
+
+    return write

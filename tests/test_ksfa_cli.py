@@ -82,14 +82,10 @@ def test_decision_rule_flags_reach_the_rule(tmp_path):
     assert got == boundaries.to_python(boundaries.noisy_camera_params())
 
 
-def test_video_input_is_converted_like_npz(tmp_path):
-    cv2 = pytest.importorskip("cv2")
+def test_video_input_is_converted_like_npz(tmp_path, write_video):
     frames = _frames()[:90]
     video = tmp_path / "clip.avi"
-    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 30, (80, 60), False)
-    for f in frames:
-        writer.write(f)
-    writer.release()
+    write_video(video, frames)
     back = fr.read_video(video)
     assert back.shape == (90, 60, 80) and back.dtype == np.uint8
     assert fr.preprocess(back).shape == (90, 1200)
@@ -133,13 +129,9 @@ def test_video_whose_frames_change_size_is_refused(tmp_path, monkeypatch):
         fr.preprocess_video(video)
 
 
-def test_truncated_video_is_segmented_and_reported(tmp_path, capsys):
-    cv2 = pytest.importorskip("cv2")
+def test_truncated_video_is_segmented_and_reported(tmp_path, capsys, write_video):
     video = tmp_path / "clip.avi"
-    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 30, (80, 60), False)
-    for f in _frames()[:90]:
-        writer.write(f)
-    writer.release()
+    write_video(video, _frames()[:90])
     data = video.read_bytes()
     video.write_bytes(data[:len(data) // 2])  # the container still says 90 frames
     out = tmp_path / "seg.json"
@@ -216,10 +208,9 @@ def test_preprocess_checks():
     np.testing.assert_allclose(g, 0.587, atol=1e-3)
 
 
-def test_crop_takes_the_region_before_the_resize(tmp_path, capsys):
+def test_crop_takes_the_region_before_the_resize(tmp_path, capsys, write_video):
     """--crop X,Y,W,H: the frames' region (x, y, width, height) resized to the Inc-KSFA size, the same for
     an .npz, a video and the library; the JSON records it; a bad box is one line and exit 2."""
-    cv2 = pytest.importorskip("cv2")
     frames = _frames()
     box = (4, 12, 64, 36)
     want = fr.preprocess(frames[:, 12:48, 4:68])
@@ -227,10 +218,7 @@ def test_crop_takes_the_region_before_the_resize(tmp_path, capsys):
     rgb = np.repeat(frames[..., None], 3, axis=-1)
     np.testing.assert_allclose(fr.preprocess(rgb, crop=box), want, atol=1e-6)
     video = tmp_path / "clip.avi"
-    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 30, (80, 60), False)
-    for f in frames[:40]:
-        writer.write(f)
-    writer.release()
+    write_video(video, frames[:40])
     chunks = list(fr.iter_video(video, chunk_bytes=7 * 4 * 60 * 80))
     np.testing.assert_array_equal(fr.preprocess_video(video, crop=box),
                                   np.concatenate([fr.preprocess(c[:, 12:48, 4:68]) for c in chunks]))

@@ -226,10 +226,10 @@ def test_frame_rates_report_writes_one_row_per_rate_and_mode(tmp_path):
     assert [rate.margin_frames(f) for f in (10, 15, 20, 30, 50, 60)] == [1, 1, 2, 3, 5, 6]
 
 
-def test_a_60_fps_video_is_matched_by_the_rate_its_container_gives(tmp_path, capsys, two_actions):
+def test_a_60_fps_video_is_matched_by_the_rate_its_container_gives(tmp_path, capsys, two_actions,
+                                                                     write_video):
     """The rate comes from the file (OpenCV's CAP_PROP_FPS): the same frames written at 60 fps are
     averaged in pairs, at 30 fps they are not; --fps overrides the container."""
-    cv2 = pytest.importorskip("cv2")
     from selfimitate_jax.cli import main
 
     frames = two_actions.frames[:60]
@@ -237,10 +237,7 @@ def test_a_60_fps_video_is_matched_by_the_rate_its_container_gives(tmp_path, cap
     zetas = {}
     for fps in (30, 60):
         video = tmp_path / f"clip{fps}.avi"
-        writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), fps, (160, 120), False)
-        for f in frames:
-            writer.write(f)
-        writer.release()
+        write_video(video, frames, fps)
         assert main(["segment", str(video), "--out", str(out)]) == 0
         d = json.loads(out.read_text())
         assert d["fps"] == pytest.approx(fps) and d["num_frames"] == 60
