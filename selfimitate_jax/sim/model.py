@@ -88,19 +88,42 @@ def _in_observer(element) -> bool:
 
 
 @functools.lru_cache(maxsize=4)
-def _compiled(path: str):
-    return load_spec(path).compile()
+def _compiled(path: str, textured: bool = False):
+    spec = load_spec(path)
+    if textured:
+        _texture_room(spec)
+    return spec.compile()
 
 
-def load_model(path: str | Path | None = None):
+def _texture_room(spec) -> None:
+    """Give the back wall a pattern of random light marks and the floor a checker of 0.75 m tiles (the
+    scene's own colours), so that a picture of the room has structure of its own: a real room's."""
+    import mujoco
+
+    spec.add_texture(name="wall_marks", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_FLAT, width=64, height=64,
+                     rgb1=[0.30, 0.32, 0.36], rgb2=[0.30, 0.32, 0.36], mark=mujoco.mjtMark.mjMARK_RANDOM,
+                     random=0.08, markrgb=[0.75, 0.75, 0.70])
+    spec.add_texture(name="floor_tiles", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=64, height=64,
+                     rgb1=[0.55, 0.55, 0.52], rgb2=[0.42, 0.42, 0.40])
+    for material, texture, repeat in (("wall", "wall_marks", 2), ("floor", "floor_tiles", 4)):
+        m = spec.material(material)
+        m.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = texture
+        m.rgba, m.texrepeat = [1, 1, 1, 1], [repeat, repeat]
+
+
+def load_model(path: str | Path | None = None, *, textured: bool = False):
     """The mirror scene as a ``mujoco.MjModel`` (demonstrator simulated, observer frozen).
 
-    Returns a fresh copy each call (the compiled model is cached), so callers may edit it.
+    ``textured``: the room with a marked back wall and a tiled floor instead of plain ones; the robots
+    and the physics are the same (results/camera_shake.md). Returns a fresh copy each call (the
+    compiled model is cached), so callers may edit it.
     """
     import copy
 
     path = Path(path) if path is not None else scene_path()
-    return copy.copy(_compiled(str(path)))
+    return copy.copy(_compiled(str(path), bool(textured)))
 
 
 #: The observer's distance in the scene (m, torso to torso): ``mirror_scene.xml``'s ``observer`` body.

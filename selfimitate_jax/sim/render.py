@@ -33,13 +33,14 @@ def _headless_context_if_unchosen() -> None:
     glc._MUJOCO_GL = backend
 
 
-def make_renderer(model):
-    """A ``mujoco.Renderer`` at 160×120 on a headless backend (EGL where libEGL loads, else OSMesa)."""
+def make_renderer(model, height: int = HEIGHT, width: int = WIDTH):
+    """A ``mujoco.Renderer`` (default 160×120) on a headless backend (EGL where libEGL loads, else
+    OSMesa). The model's offscreen buffer must be at least that size."""
     import mujoco
 
     _headless_context_if_unchosen()
     try:
-        return mujoco.Renderer(model, HEIGHT, WIDTH)
+        return mujoco.Renderer(model, height, width)
     except Exception as err:  # noqa: BLE001 - surface a clear message, not a GL stack
         backend = os.environ.get("MUJOCO_GL", "unset")
         raise RuntimeError(f"cannot open a headless MuJoCo renderer with MUJOCO_GL={backend}: {err}; "
@@ -47,43 +48,128 @@ def make_renderer(model):
                            "MUJOCO_GL=osmesa") from err
 
 
+def _quat_axis(axis: int, angle: float) -> np.ndarray:
+    q = np.zeros(4)
+    q[0], q[1 + axis] = np.cos(angle / 2.0), np.sin(angle / 2.0)
+    return q
+
+
+class _Head:
+    """The observer's neck (pan) and head (tilt) bodies of a model, and their fixed poses."""
+
+    def __init__(self, model):
+        import mujoco
+
+        from selfimitate_jax.errors import InputError
+
+        self.model = model
+        self.neck, self.skull = (mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "observer/" + b)
+                                 for b in ("neck", "head"))
+        if min(self.neck, self.skull) < 0:
+            raise InputError("head motion needs the observer's 'observer/neck' and 'observer/head' bodies")
+        self.neck0, self.skull0 = model.body_quat[self.neck].copy(), model.body_quat[self.skull].copy()
+
+    def turn(self, pan: float, tilt: float) -> None:
+        import mujoco
+
+        mujoco.mju_mulQuat(self.model.body_quat[self.neck], self.neck0, _quat_axis(2, pan))
+        mujoco.mju_mulQuat(self.model.body_quat[self.skull], self.skull0, _quat_axis(1, tilt))
+
+
+def head_shift(model, head: np.ndarray, point, *, camera: str = "observer/head_cam") -> np.ndarray:
+    """``(T, 2)`` how far (pixels of 160×120; + right, down) the observer's head motion ``head``
+    (``(T, 2)`` pan, tilt in radians, as :func:`render_frames` takes it) moves the world ``point``
+    (3,) in the picture, against the head still: the rotation and the camera's own small travel
+    round the neck's and head's axes."""
+    import copy
+    import math
+
+    import mujoco
+
+    model = copy.copy(model)
+    head = np.asarray(head, np.float64)
+    pivot = _Head(model)
+    data = mujoco.MjData(model)
+    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+    focal = (HEIGHT / 2) / math.tan(math.radians(model.cam_fovy[cam]) / 2)
+
+    def pixel(pan, tilt):
+        pivot.turn(pan, tilt)
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_camlight(model, data)
+        rel = data.cam_xmat[cam].reshape(3, 3).T @ (np.asarray(point, np.float64) - data.cam_xpos[cam])
+        return np.array([focal * rel[0] / -rel[2], -focal * rel[1] / -rel[2]])  # looks along −z, y up
+
+    still = pixel(0.0, 0.0)
+    return np.array([pixel(*h) - still for h in head]).reshape(len(head), 2)
+
+
 def render_frames(model, qpos_seq: np.ndarray, *, camera: str = "observer/head_cam",
-                  progress: bool = False) -> np.ndarray:
+                  progress: bool = False, supersample: int = 1, head: np.ndarray | None = None) -> np.ndarray:
     """Render the observer's view of each qpos row.
 
     Args:
-      model: the compiled mirror scene (``load_model()``).
+      model: the compiled mirror scene (``load_model()``); not modified.
       qpos_seq: ``(T, nq)`` positions (velocities do not matter for a picture).
       camera: the camera name.
       progress: show a progress bar.
+      supersample: render ``k × k`` samples per pixel and average them, as a camera's pixel integrates
+        the light over its area (1: one sample at each pixel's centre, the scene's own setting and
+        Table 3's frames: an edge then jumps a whole pixel at once).
+      head: ``(T, 2)`` the observer's head pan (about its neck's vertical axis; + turns to its left)
+        and tilt (+ looks down), in radians, added to its fixed pose frame by frame: the jitter or
+        sway of its head servos (results/camera_shake.md). None: still.
 
     Returns:
       ``(T, 120, 160)`` uint8 grayscale frames.
+
+    Raises:
+      InputError: ``supersample`` not a whole number from 1 to 8, or ``head`` not ``(T, 2)`` finite.
     """
+    import copy
+
     import mujoco
 
+    from selfimitate_jax.errors import InputError
     from selfimitate_jax.io import progress as bar
 
     qpos_seq = np.asarray(qpos_seq, dtype=np.float64)
+    if not (isinstance(supersample, (int, np.integer)) and 1 <= supersample <= 8):
+        raise InputError(f"supersample must be a whole number from 1 to 8, got {supersample!r}")
+    k = int(supersample)
+    if head is not None:
+        head = np.asarray(head, np.float64)
+        if head.shape != (len(qpos_seq), 2) or not np.all(np.isfinite(head)):
+            raise InputError(f"head must be ({len(qpos_seq)}, 2) finite pan and tilt angles (radians), "
+                             f"got shape {head.shape}")
+    if k > 1 or head is not None:
+        model = copy.copy(model)  # the caller's model keeps its buffer size and head pose
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, WIDTH * k)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, HEIGHT * k)
     data = mujoco.MjData(model)
-    renderer = make_renderer(model)
+    renderer = make_renderer(model, HEIGHT * k, WIDTH * k)
     flags = renderer.scene.flags
     for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION,
                  mujoco.mjtRndFlag.mjRND_SKYBOX):
         flags[flag] = 0
     cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+    pivot = _Head(model) if head is not None else None
     out = np.empty((len(qpos_seq), HEIGHT, WIDTH), dtype=np.uint8)
     opt = mujoco.MjvOption()
     try:
         quiet = {} if progress else {"disable": True}   # else the SELFIMITATE_NO_PROGRESS default
         rows = bar(range(len(qpos_seq)), desc="render", unit="frame", **quiet)
         for t in rows:
+            if pivot is not None:
+                pivot.turn(*head[t])
             data.qpos[:] = qpos_seq[t]
             mujoco.mj_kinematics(model, data)
             mujoco.mj_camlight(model, data)
             renderer.update_scene(data, camera=cam, scene_option=opt)
-            rgb = renderer.render()
-            out[t] = np.clip(np.rint(rgb @ _LUMA), 0, 255).astype(np.uint8)
+            gray = renderer.render() @ _LUMA
+            if k > 1:
+                gray = gray.reshape(HEIGHT, k, WIDTH, k).mean(axis=(1, 3))
+            out[t] = np.clip(np.rint(gray), 0, 255).astype(np.uint8)
     finally:
         renderer.close()
     return out
