@@ -1,15 +1,17 @@
 """Frame preprocessing shared by every path into Inc-KSFA: episode .npz, real video files, sweeps.
 
-One conversion for all inputs (DESIGN.md "Frames"): optionally cropped to a region of interest,
-grayscale, float in [0, 1], resized with OpenCV's ``INTER_AREA`` (a box filter, which also averages
-sensor noise down) to ``size = (width, height)``, then flattened row-major to ``(T, height * width)``
-float32. Sensor noise, when simulated, is added by the caller *before* this step on the
-native-resolution frames (``sim.add_sensor_noise``), as a camera would.
+One conversion for all inputs (DESIGN.md "Frames"): grayscale, float in [0, 1], optionally steadied
+against camera shake (:func:`stabilize_frames`) and cropped to a region of interest, resized with OpenCV's
+``INTER_AREA`` (a box filter, which also averages sensor noise down) to ``size = (width, height)``,
+then flattened row-major to ``(T, height * width)`` float32. Sensor noise, when simulated, is added by
+the caller *before* this step on the native-resolution frames (``sim.add_sensor_noise``), as a camera
+would.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -89,9 +91,161 @@ def check_crop(crop, frame_shape: tuple[int, int] | None = None) -> tuple[int, i
     return x, y, w, h
 
 
+#: Registration works on a copy at most this wide (INTER_AREA): a 1080p frame registers as fast as a
+#: 320×180 one; the shift found is scaled back to the frame's pixels.
+REGISTER_WIDTH = 320
+#: Corners tracked (OpenCV ``goodFeaturesToTrack``: at most this many, quality 0.01 of the best, 4
+#: pixels apart), and the fewest that must agree for a frame to be registered.
+MAX_CORNERS, MIN_AGREE = 300, 5
+#: Tracks within this many registration pixels of the median displacement agree (the rest moved with
+#: the demonstrator, or were lost behind it).
+AGREE_PX = 0.3
+#: A shift larger than this fraction of the frame's width counts as failed.
+MAX_SHIFT_FRACTION = 0.1
+#: After this many failed frames in a row the reference is renewed from the current steadied frame.
+RENEW_AFTER = 30
+_LK = dict(winSize=(11, 11), maxLevel=2, criteria=(3, 30, 1e-3))  # COUNT | EPS
+
+
+class StabilizeState(NamedTuple):
+    """What :func:`stabilize_frames` carries from one frame (or chunk of a video) to the next."""
+
+    reference: np.ndarray | None  # (h, w) uint8: the reference frame at registration size
+    corners: np.ndarray | None    # (n, 1, 2) float32: its corners, in registration pixels
+    origin: np.ndarray            # (2,) float64: the reference's own shift (0 unless renewed)
+    shift: np.ndarray             # (2,) float64: the last frame's shift (dx, dy), in the frames' pixels
+    run_failed: int               # failed frames in a row, up to the last
+    num_frames: int               # frames seen
+    num_failed: int               # frames not registered (each kept the previous shift)
+    num_renewed: int              # times the reference was renewed
+
+
+def stabilize_init() -> StabilizeState:
+    return StabilizeState(None, None, np.zeros(2), np.zeros(2), 0, 0, 0, 0)
+
+
+def _register_image(gray: np.ndarray) -> tuple[np.ndarray, float]:
+    """uint8 copy of a [0, 1] frame at most :data:`REGISTER_WIDTH` wide, and its scale."""
+    import cv2
+
+    h, w = gray.shape
+    scale = min(1.0, REGISTER_WIDTH / w)
+    if scale < 1.0:
+        gray = cv2.resize(gray, (REGISTER_WIDTH, max(1, round(h * scale))), interpolation=cv2.INTER_AREA)
+    return np.clip(np.rint(gray * 255.0), 0, 255).astype(np.uint8), scale
+
+
+def _corners(image: np.ndarray) -> np.ndarray | None:
+    import cv2
+
+    pts = cv2.goodFeaturesToTrack(image, MAX_CORNERS, 0.01, 4, blockSize=5)
+    return pts.astype(np.float32) if pts is not None and len(pts) >= MIN_AGREE else None
+
+
+def _track(state: StabilizeState, image: np.ndarray, scale: float) -> np.ndarray | None:
+    """The frame's displacement from the reference, in registration pixels (None: not registered)."""
+    import cv2
+
+    guess = ((state.shift - state.origin) * scale).astype(np.float32)
+    moved, ok, _ = cv2.calcOpticalFlowPyrLK(state.reference, image, state.corners, state.corners + guess,
+                                            flags=cv2.OPTFLOW_USE_INITIAL_FLOW, **_LK)
+    d = (moved - state.corners).reshape(-1, 2)[ok.ravel() == 1]
+    if len(d) < MIN_AGREE:
+        return None
+    agree = np.all(np.abs(d - np.median(d, axis=0)) <= AGREE_PX, axis=1)
+    return d[agree].mean(axis=0).astype(np.float64) if agree.sum() >= MIN_AGREE else None
+
+
+def _warp_back(frame: np.ndarray, shift: np.ndarray) -> np.ndarray:
+    import cv2
+
+    if not shift.any():
+        return frame
+    h, w = frame.shape
+    m = np.float32([[1, 0, shift[0]], [0, 1, shift[1]]])
+    return cv2.warpAffine(frame, m, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                          borderMode=cv2.BORDER_REPLICATE)
+
+
+def stabilize_frames(gray: np.ndarray, state: StabilizeState | None = None
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, StabilizeState]:
+    """Steady the frames of a camera that shakes (a robot's head servos, a hand), online.
+
+    A small rotation of the camera moves the whole picture by nearly a translation (1° ≈ 2.5 pixels
+    of a 160-pixel, 58° frame), and Inc-KSFA's defaults see a shake of 0.02° (0.05 pixels) in the
+    pauses as motion (results/camera_shake.md). Corners of the first frame that has some
+    (``goodFeaturesToTrack``) are the reference; each frame's are found by pyramidal Lucas–Kanade
+    (``calcOpticalFlowPyrLK``, from the previous frame's shift), the tracks within :data:`AGREE_PX`
+    of their median displacement agree (those that moved with the demonstrator do not), and their mean
+    is the frame's shift, which is warped back (bilinear, edges replicated). The reference stays fixed,
+    so errors do not add up over the stream. It works on what stands still: in a room with texture the walls and floor; in a
+    bare room only the demonstrator has corners, and while it moves as a whole (a squat, a kick) the
+    tracks that agree follow its body, not the camera (shifts of up to 16 pixels with the camera still,
+    results/camera_shake.md).
+
+    Args:
+      gray: ``(T, H, W)`` float32 grayscale in [0, 1] (:func:`preprocess` converts first).
+      state: from the previous chunk of the same stream (None: a new stream).
+
+    Returns:
+      ``(steadied, shifts, failed, state)``: ``steadied`` like ``gray``; ``shifts`` ``(T, 2)`` float64,
+      each frame's (dx, dy) in pixels, the way the picture moved (positive: right, down); ``failed``
+      ``(T,)`` bool, frames not registered (fewer than :data:`MIN_AGREE` tracks agree, a flat frame,
+      a shift beyond :data:`MAX_SHIFT_FRACTION` of the width), which keep the previous frame's shift
+      and are counted in ``state.num_failed``. After :data:`RENEW_AFTER` failures in a row the current
+      steadied frame becomes the reference (``state.num_renewed``).
+    """
+    gray = np.asarray(gray, np.float32)
+    st = state or stabilize_init()
+    out = np.empty_like(gray)
+    shifts = np.empty((len(gray), 2))
+    failed = np.zeros(len(gray), bool)
+    width = gray.shape[2]
+    for t, frame in enumerate(gray):
+        image, scale = _register_image(frame)
+        if st.reference is None:
+            found = None  # no reference yet: this frame may become it, at the shift it keeps
+        else:
+            d = _track(st, image, scale)
+            found = None if d is None else st.origin + d / scale
+            if found is not None and not np.hypot(*found) <= MAX_SHIFT_FRACTION * width:
+                found = None
+        if found is not None:
+            st = st._replace(shift=found, run_failed=0)
+        elif st.reference is not None:
+            failed[t] = True
+            st = st._replace(run_failed=st.run_failed + 1, num_failed=st.num_failed + 1)
+        out[t] = _warp_back(frame, st.shift)
+        shifts[t] = st.shift
+        if st.reference is None or st.run_failed >= RENEW_AFTER:
+            ref = _register_image(out[t])[0]
+            corners = _corners(ref)
+            if corners is not None:
+                renewed = st.reference is not None
+                st = st._replace(reference=ref, corners=corners, origin=st.shift.copy(), run_failed=0,
+                                 num_renewed=st.num_renewed + int(renewed))
+            elif st.reference is None:
+                failed[t] = True
+                st = st._replace(num_failed=st.num_failed + 1)
+    st = st._replace(num_frames=st.num_frames + len(gray))
+    return out, shifts, failed, st
+
+
+def stabilize_report(shifts: np.ndarray, failed: np.ndarray, state: StabilizeState) -> dict:
+    """The JSON summary of a stream's :func:`stabilize_frames`: counts, the first 100 failed frames, the
+    largest and median |shift|, and every frame's shift (pixels, 3 decimals)."""
+    mag = np.hypot(shifts[:, 0], shifts[:, 1]) if len(shifts) else np.zeros(0)
+    return {"frames": int(len(shifts)), "failed": int(np.sum(failed)), "renewed": int(state.num_renewed),
+            "failed_frames": np.flatnonzero(failed).tolist()[:100],
+            "max_shift_px": float(mag.max()) if len(mag) else 0.0,
+            "median_shift_px": float(np.median(mag)) if len(mag) else 0.0,
+            "shift": np.round(shifts, 3).tolist()}
+
+
 def preprocess(frames: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE,
-               crop: tuple[int, int, int, int] | None = None) -> np.ndarray:
-    """Crop, grayscale, resize with ``INTER_AREA`` and flatten: the input of
+               crop: tuple[int, int, int, int] | None = None, stabilize: bool = False,
+               stats: dict | None = None) -> np.ndarray:
+    """Grayscale, steady (where asked), crop, resize with ``INTER_AREA`` and flatten: the input of
     :func:`selfimitate_jax.ksfa.run`.
 
     Args:
@@ -100,6 +254,9 @@ def preprocess(frames: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE,
       crop: ``(x, y, width, height)`` in pixels of ``frames``: the region of interest, taken before the
         resize (None: the whole frame). Where the demonstrator fills little of the picture, the resize
         would leave it a few pixels: results/camera_placement.md.
+      stabilize: steady a shaking camera first (:func:`stabilize_frames`, on the whole frame, before the
+        crop).
+      stats: receives ``stabilize`` (:func:`stabilize_report`) where ``stabilize`` is on.
 
     Returns:
       float32 ``(T, height * width)`` in [0, 1].
@@ -108,18 +265,39 @@ def preprocess(frames: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE,
       InputError: bad shape or dtype, NaN/inf values, values outside [0, 1], bad size, a crop outside the
         frame.
     """
-    import cv2
+    width, height = _check_size(size)
+    xs, shifts, failed, state = _preprocess(frames, width, height, crop,
+                                            stabilize_init() if stabilize else None)
+    if stabilize and stats is not None:
+        stats["stabilize"] = stabilize_report(shifts, failed, state)
+    return xs
 
+
+def _check_size(size) -> tuple[int, int]:
     try:
         width, height = (int(s) for s in size)
     except (TypeError, ValueError):
         raise InputError(f"size must be (width, height), got {size!r}") from None
     if width < 1 or height < 1:
         raise InputError(f"size must be positive, got {size!r}")
-    if crop is not None and np.ndim(frames) in (3, 4):  # other shapes: _to_float_gray says so
-        x, y, w, h = check_crop(crop, np.shape(frames)[1:3])
-        frames = np.asarray(frames)[:, y:y + h, x:x + w]
-    gray = _to_float_gray(frames)
+    return width, height
+
+
+def _preprocess(frames, width: int, height: int, crop, state: StabilizeState | None):
+    """:func:`preprocess` of one chunk, carrying the stabiliser's ``state`` (None: off)."""
+    import cv2
+
+    shifts = failed = None
+    if state is not None:  # steadied on the whole frame, then cropped
+        gray, shifts, failed, state = stabilize_frames(_to_float_gray(frames), state)
+        if crop is not None:
+            x, y, w, h = check_crop(crop, gray.shape[1:3])
+            gray = gray[:, y:y + h, x:x + w]
+    else:
+        if crop is not None and np.ndim(frames) in (3, 4):  # other shapes: _to_float_gray says so
+            x, y, w, h = check_crop(crop, np.shape(frames)[1:3])
+            frames = np.asarray(frames)[:, y:y + h, x:x + w]
+        gray = _to_float_gray(frames)
     num, h, w = gray.shape
     if (w, h) == (width, height):
         small = gray
@@ -127,7 +305,7 @@ def preprocess(frames: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE,
         small = np.empty((num, height, width), np.float32)
         for i in range(num):
             small[i] = cv2.resize(gray[i], (width, height), interpolation=cv2.INTER_AREA)
-    return np.clip(small, 0.0, 1.0).reshape(num, height * width)
+    return np.clip(small, 0.0, 1.0).reshape(num, height * width), shifts, failed, state
 
 
 CHUNK_BYTES = 64 << 20  # native-size float32 frames converted at once by preprocess_video
@@ -198,13 +376,23 @@ def read_video(path: str | Path, max_frames: int | None = None) -> np.ndarray:
 
 def preprocess_video(path: str | Path, size: tuple[int, int] = DEFAULT_SIZE,
                      max_frames: int | None = None, stats: dict | None = None,
-                     crop: tuple[int, int, int, int] | None = None) -> np.ndarray:
+                     crop: tuple[int, int, int, int] | None = None, stabilize: bool = False) -> np.ndarray:
     """:func:`preprocess` of a video file, read and converted chunk by chunk: ``(T, height * width)``
-    float32, the same values as ``preprocess(read_video(path), size, crop)``, in memory proportional to
-    the output (a 10-minute 1080p video is 37 GB as grayscale frames, 86 MB at 40×30). ``stats``: as
-    :func:`iter_video`."""
-    return np.concatenate([preprocess(chunk, size, crop)
-                           for chunk in iter_video(path, max_frames, stats=stats)])
+    float32, the same values as ``preprocess(read_video(path), size, crop, stabilize)``, in memory
+    proportional to the output (a 10-minute 1080p video is 37 GB as grayscale frames, 86 MB at 40×30).
+    ``stats``: as :func:`iter_video`, and ``stabilize`` as :func:`preprocess`'s."""
+    width, height = _check_size(size)
+    state = stabilize_init() if stabilize else None
+    parts, shifts, failed = [], [], []
+    for chunk in iter_video(path, max_frames, stats=stats):
+        xs, sh, fa, state = _preprocess(chunk, width, height, crop, state)
+        parts.append(xs)
+        if stabilize:
+            shifts.append(sh)
+            failed.append(fa)
+    if stabilize and stats is not None:
+        stats["stabilize"] = stabilize_report(np.concatenate(shifts), np.concatenate(failed), state)
+    return np.concatenate(parts)
 
 
 def video_fps(path: str | Path, default: float = 30.0) -> float:

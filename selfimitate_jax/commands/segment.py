@@ -24,6 +24,7 @@ examples:
   selfimitate segment noisy.mp4 --tau 0.2 --noise-gate 4 --smooth 2 --join-gap 16 --out seg.json
   selfimitate segment phone_60fps.mp4 --out seg.json
   selfimitate segment far_camera.mp4 --crop 640,200,640,480 --out seg.json
+  selfimitate segment robot_head.mp4 --stabilize --out seg.json
   selfimitate segment walk.csv --fps 30 --units deg --out seg.json
 """
 
@@ -84,6 +85,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="segment only this region of each frame (pixels of the input: left, top, width, "
                         "height), resized to the Inc-KSFA frame size; for a demonstrator that fills "
                         "little of the picture (results/camera_placement.md). Default: the whole frame")
+    p.add_argument("--stabilize", action="store_true",
+                   help="steady a camera that shakes (a robot's head, a hand) before segmenting: each "
+                        "frame registered to a fixed reference by tracked corners and warped back; the "
+                        "defaults see 0.02° of shake as motion (results/camera_shake.md). Default: off")
     p.add_argument("--margin", type=int, default=None, metavar="FRAMES",
                    help="F1 tolerance in the input's frames (default: ±0.1 s, 3 frames at 30 fps)")
     p.add_argument("--out", type=Path, required=True, metavar="SEG.json", help="output JSON")
@@ -105,13 +110,15 @@ RULE_FLAGS = tuple(k for k in FLAG_RULES if k != "sigma")  # the decision rule's
 
 
 def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | None = None,
-               crop: tuple[int, int, int, int] | None = None) -> tuple[np.ndarray, dict | None, float]:
+               crop: tuple[int, int, int, int] | None = None, stabilize: bool = False
+               ) -> tuple[np.ndarray, dict | None, float]:
     """Inc-KSFA's input ``(T, height·width)`` (:func:`selfimitate_jax.frames.preprocess` to ``size``,
-    default the Inc-KSFA frame size, of the region ``crop`` = (x, y, width, height) where given), the
-    ground truth dict (starts, ends, labels) or None, and the frame rate. A video is converted chunk by
-    chunk as it is read (never held at its own size); its frame counts go to ``stats``
-    (:func:`selfimitate_jax.frames.iter_video`), and ``fps_reported``: whether its container gives a
-    frame rate (where it does not, 30 is returned)."""
+    default the Inc-KSFA frame size, steadied where ``stabilize``, of the region ``crop`` = (x, y,
+    width, height) where given), the ground truth dict (starts, ends, labels) or None, and the frame
+    rate. A video is converted chunk by chunk as it is read (never held at its own size); its frame
+    counts go to ``stats`` (:func:`selfimitate_jax.frames.iter_video`), and ``fps_reported``: whether
+    its container gives a frame rate (where it does not, 30 is returned); the stabiliser's report to
+    ``stats["stabilize"]``."""
     from selfimitate_jax import frames as fr
     from selfimitate_jax import ksfa
 
@@ -132,11 +139,12 @@ def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | No
                                                       len(frames), path)
             truth = {"starts": starts.tolist(), "ends": ends.tolist(), "labels": labels}
         fps = _frame_rate(data["fps"], path) if "fps" in data else 30.0
-        return fr.preprocess(frames, size, crop), truth, fps
+        return fr.preprocess(frames, size, crop, stabilize, stats), truth, fps
     fps = fr.video_fps(path, default=0.0)
     if stats is not None:
         stats["fps_reported"] = fps > 0
-    return fr.preprocess_video(path, size, stats=stats, crop=crop), None, fps if fps > 0 else 30.0
+    xs = fr.preprocess_video(path, size, stats=stats, crop=crop, stabilize=stabilize)
+    return xs, None, fps if fps > 0 else 30.0
 
 
 def _frame_rate(value, path) -> float:
@@ -149,15 +157,21 @@ def _frame_rate(value, path) -> float:
 
 def segment_frames(frames: np.ndarray, *, fps: float = 30.0, native_rate: bool = False,
                    sigma: float | None = None, tau: float | None = None, cfg=None, kparams=None,
-                   bparams=None, crop: tuple[int, int, int, int] | None = None, progress: bool = True):
-    """Preprocess ``frames`` (T,H,W[,3]) at ``fps`` (their region ``crop`` = (x, y, width, height)
-    where given) to the Inc-KSFA frame size, then :func:`segment_at_rate`."""
+                   bparams=None, crop: tuple[int, int, int, int] | None = None, stabilize: bool = False,
+                   progress: bool = True):
+    """Preprocess ``frames`` (T,H,W[,3]) at ``fps`` (steadied where ``stabilize``: the result then
+    holds the stabiliser's report as ``stabilize``; their region ``crop`` = (x, y, width, height) where
+    given) to the Inc-KSFA frame size, then :func:`segment_at_rate`."""
     from selfimitate_jax import frames as fr, ksfa
 
     cfg = cfg or ksfa.default_config()
-    return segment_at_rate(fr.preprocess(frames, cfg.frame_size, crop), fps, native=native_rate,
-                           sigma=sigma, rule=None if tau is None else {"tau": tau}, cfg=cfg,
-                           kparams=kparams, bparams=bparams, progress=progress)
+    stats: dict = {}
+    res = segment_at_rate(fr.preprocess(frames, cfg.frame_size, crop, stabilize, stats), fps,
+                          native=native_rate, sigma=sigma, rule=None if tau is None else {"tau": tau},
+                          cfg=cfg, kparams=kparams, bparams=bparams, progress=progress)
+    if stabilize:
+        res["stabilize"] = stats["stabilize"]
+    return res
 
 
 def segment_at_rate(xs: np.ndarray, fps: float, *, native: bool = False, sigma: float | None = None,
@@ -266,7 +280,8 @@ def run(args: argparse.Namespace) -> int:
 
     streams.check_stream_flags(args, [args.input], frames_take=("fps",))
     if streams.is_stream_path(args.input):  # joint angles or any feature stream, not frames
-        frame_only = [f for f, on in (("--native-rate", args.native_rate), ("--crop", crop)) if on]
+        frame_only = [f for f, on in (("--native-rate", args.native_rate), ("--crop", crop),
+                                      ("--stabilize", args.stabilize)) if on]
         if frame_only:  # a stream's rule is stated in seconds already; it has no pixels
             raise InputError(f"{', '.join(frame_only)} appl{'ies' if len(frame_only) == 1 else 'y'} to "
                              f"frame inputs (a video, an episode .npz) only, and {args.input} is a "
@@ -278,7 +293,8 @@ def run(args: argparse.Namespace) -> int:
               f"({out['num_frames'] / out['fps']:.1f} s at {out['fps']:g} fps) -> {args.out}")
         return 0
     video: dict = {}
-    xs, truth, fps = load_input(args.input, stats=video, crop=crop)
+    xs, truth, fps = load_input(args.input, stats=video, crop=crop, stabilize=args.stabilize)
+    steady = video.pop("stabilize", None)
     short = video.get("frames_reported", -1) > video.get("frames_read", 0)
     if short:
         print(f"selfimitate segment: warning: read {video['frames_read']} of the "
@@ -291,10 +307,18 @@ def run(args: argparse.Namespace) -> int:
               "(--fps sets it)", file=sys.stderr)
     rule = {k: v for k in RULE_FLAGS if (v := getattr(args, k)) is not None}
     result = segment_at_rate(xs, fps, native=args.native_rate, sigma=args.sigma, rule=rule)
-    flags = (*FLAG_RULES, "fps", "native_rate", "crop")
+    flags = (*FLAG_RULES, "fps", "native_rate", "crop", "stabilize")
     result["settings"]["given"] = sorted("--" + k.replace("_", "-") for k in flags
                                          if getattr(args, k) not in (None, False))
     result["settings"]["crop"] = None if crop is None else list(crop)
+    result["settings"]["stabilize"] = bool(args.stabilize)
+    if steady is not None and steady["failed"]:
+        first = ", ".join(map(str, steady["failed_frames"][:5]))
+        print(f"selfimitate segment: warning: {steady['failed']} of {steady['frames']} frames could not "
+              f"be steadied (too few still corners agree: a flat or changed picture, or a bare room "
+              f"where the demonstrator moves as a whole; first {first}); each kept the shift before it"
+              + (f"; the reference was renewed {steady['renewed']} times" if steady["renewed"] else ""),
+              file=sys.stderr)
     rate = result["rate"]
     if rate["group"] > 1 or rate["counts"] != rate["counts_stated"]:
         _say_rate(fps, rate)
@@ -304,6 +328,8 @@ def run(args: argparse.Namespace) -> int:
            "settings": result["settings"], "dictionary": result["dictionary"]}
     if video:
         out["video"] = video
+    if steady is not None:
+        out["stabilize"] = steady
     if truth is not None:
         from selfimitate_jax.rate import margin_frames
 
