@@ -16,28 +16,29 @@ from selfimitate_jax.errors import InputError
 cv2 = pytest.importorskip("cv2")
 
 
-def _world(rng, num=160):
+def _world(rng, num=160, scale=1):
     """A textured room (smoothed noise) with a bright block that slides across it (the demonstrator:
     its motion is not shake), seen by a camera that shakes by a known shift: jitter of 0.3 pixels and a
     slow drift of 2 pixels. The scene is band-limited and shifted by a phase ramp of its Fourier
     transform, an exact sub-pixel shift (an interpolating warp would add its own error of a few
-    hundredths of a pixel). Returns float32 frames (T, 120, 160) and the true shifts (T, 2)."""
-    h, w = 160, 200
+    hundredths of a pixel). ``scale``: the same world at ``scale`` times the size (shifts in its pixels).
+    Returns float32 frames (T, 120·scale, 160·scale) and the true shifts (T, 2)."""
+    h, w = 160 * scale, 200 * scale
     ky, kx = np.fft.fftfreq(h)[:, None], np.fft.fftfreq(w)[None, :]
-    blur = np.exp(-(kx ** 2 + ky ** 2) * (2 * np.pi * 1.5) ** 2 / 2)  # Gaussian, 1.5 pixels
+    blur = np.exp(-(kx ** 2 + ky ** 2) * (2 * np.pi * 1.5 * scale) ** 2 / 2)  # Gaussian, 1.5 pixels
     room = np.real(np.fft.ifft2(np.fft.fft2(rng.random((h, w))) * blur ** 2))
     room = 0.2 + 0.6 * (room - room.min()) / (room.max() - room.min())
     t = np.arange(num)
     shift = np.stack([0.3 * rng.standard_normal(num) + 2.0 * np.sin(t / 40),
                       0.3 * rng.standard_normal(num) - 1.5 * np.sin(t / 55)], axis=1)
-    shift -= shift[0]
-    frames = np.empty((num, 120, 160), np.float32)
+    shift = (shift - shift[0]) * scale
+    frames = np.empty((num, 120 * scale, 160 * scale), np.float32)
     for i in t:
         scene = room.copy()
-        x = 80 + int(i * 0.4)
-        scene[90:120, x:x + 24] = 0.95
+        x = (80 + int(i * 0.4)) * scale
+        scene[90 * scale:120 * scale, x:x + 24 * scale] = 0.95
         moved = np.fft.ifft2(np.fft.fft2(scene) * blur * np.exp(-2j * np.pi * (kx * shift[i, 0] + ky * shift[i, 1])))
-        frames[i] = np.real(moved)[20:140, 20:180]  # content moves by +shift
+        frames[i] = np.real(moved)[20 * scale:140 * scale, 20 * scale:180 * scale]  # content moves by +shift
     noisy = frames + rng.normal(0, 0.004, frames.shape).astype(np.float32)
     return np.clip(noisy, 0, 1), shift
 
@@ -58,6 +59,15 @@ def test_stabilize_finds_the_shake_and_not_the_demonstrator():
     after = np.abs(steady[1:] - steady[:1])[:, room].mean()
     assert after < 0.25 * before, (before, after)
     np.testing.assert_array_equal(steady[0], frames[0])  # the reference passes as it is
+
+
+def test_stabilize_registers_a_large_frame_at_a_smaller_size():
+    # 640×480 registers at REGISTER_WIDTH (320) wide; the shifts come back in the frame's own pixels
+    frames, truth = _world(np.random.default_rng(6), num=60, scale=4)
+    steady, shifts, failed, state = fr.stabilize_frames(frames)
+    assert not failed.any() and steady.shape == frames.shape
+    err = np.hypot(*(shifts - truth).T) / 4  # in pixels of 160
+    assert np.median(err) < 0.02 and err.max() < 0.05, (np.median(err), err.max())
 
 
 def test_stabilize_carries_its_state_across_chunks():
