@@ -67,10 +67,12 @@ def torso_point(model, qpos: np.ndarray) -> np.ndarray:
     """The demonstrator's torso centre (world, m) in the pose ``qpos``."""
     import mujoco
 
+    from selfimitate_jax.sim.model import TORSO
+
     data = mujoco.MjData(model)
     data.qpos[:] = qpos
     mujoco.mj_kinematics(model, data)
-    return data.xpos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "demo/torso")].copy()
+    return data.xpos[model.body(TORSO).id].copy()
 
 
 def evaluate(speeds=(1.0, 2.5, 4.0), groups=("fixed", "fluid"), rooms=ROOMS, shakes=SHAKES,

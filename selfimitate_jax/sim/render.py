@@ -10,6 +10,8 @@ import os
 
 import numpy as np
 
+from selfimitate_jax.sim.model import CAMERA, OBSERVER_PREFIX
+
 WIDTH, HEIGHT = 160, 120
 
 # BT.601 luma, the weights OpenCV's RGB2GRAY uses.
@@ -63,7 +65,7 @@ class _Head:
         from selfimitate_jax.errors import InputError
 
         self.model = model
-        self.neck, self.skull = (mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "observer/" + b)
+        self.neck, self.skull = (mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, OBSERVER_PREFIX + b)
                                  for b in ("neck", "head"))
         if min(self.neck, self.skull) < 0:
             raise InputError("head motion needs the observer's 'observer/neck' and 'observer/head' bodies")
@@ -76,7 +78,7 @@ class _Head:
         mujoco.mju_mulQuat(self.model.body_quat[self.skull], self.skull0, _quat_axis(1, tilt))
 
 
-def head_shift(model, head: np.ndarray, point, *, camera: str = "observer/head_cam") -> np.ndarray:
+def head_shift(model, head: np.ndarray, point, *, camera: str = CAMERA) -> np.ndarray:
     """``(T, 2)`` how far (pixels of 160×120; + right, down) the observer's head motion ``head``
     (``(T, 2)`` pan, tilt in radians, as :func:`render_frames` takes it) moves the world ``point``
     (3,) in the picture, against the head still: the rotation and the camera's own small travel
@@ -104,7 +106,7 @@ def head_shift(model, head: np.ndarray, point, *, camera: str = "observer/head_c
     return np.array([pixel(*h) - still for h in head]).reshape(len(head), 2)
 
 
-def render_frames(model, qpos_seq: np.ndarray, *, camera: str = "observer/head_cam",
+def render_frames(model, qpos_seq: np.ndarray, *, camera: str = CAMERA,
                   progress: bool = False, supersample: int = 1, head: np.ndarray | None = None) -> np.ndarray:
     """Render the observer's view of each qpos row.
 
