@@ -212,9 +212,14 @@ def test_render_head_motion_and_supersampling(standing):
     for bad, says in (({"supersample": 0}, "supersample must be a whole number from 1 to 8"),
                       ({"supersample": 2.5}, "got 2.5"),
                       ({"head": np.zeros((2, 2))}, r"head must be \(1, 2\)"),
-                      ({"head": np.full((1, 2), np.nan)}, "finite pan and tilt")):
+                      ({"head": np.full((1, 2), np.nan)}, "finite pan and tilt"),
+                      ({"camera": "observer/no_cam"}, "model has no camera 'observer/no_cam'")):
         with pytest.raises(InputError, match=says):
             render_frames(scene, qpos, **bad)
+    with pytest.raises(InputError, match=rf"qpos_seq must have shape \(T, {scene.nq}\), got \(1, 3\)"):
+        render_frames(scene, qpos[:, :3])
+    with pytest.raises(InputError, match="model has no camera 'head'"):
+        head_shift(scene, np.zeros((1, 2)), torso, camera="head")
 
 
 def test_textured_room_changes_only_the_room(standing):

@@ -42,6 +42,7 @@ from typing import NamedTuple
 import numpy as np
 
 from selfimitate_jax.errors import InputError
+from selfimitate_jax.sim.model import CAMERA
 
 #: BT.601 luma weights (OpenCV's RGB2GRAY), as in :mod:`selfimitate_jax.sim.render`.
 LUMA = (0.299, 0.587, 0.114)
@@ -114,7 +115,7 @@ def _inside(model, data, g: int, point: np.ndarray) -> bool:
     return False
 
 
-def make_config(model, width: int = 80, height: int = 60, camera: str = "observer/head_cam", *,
+def make_config(model, width: int = 80, height: int = 60, camera: str = CAMERA, *,
                 chunk: int = 256) -> RayRenderConfig:
     """The ray caster's settings for ``model``'s camera ``camera`` at ``width × height``.
 
@@ -335,7 +336,7 @@ def render_qpos(cfg: RayRenderConfig, tables: RayRenderTables, m, data0, qpos):
     return jax.lax.map(one, qpos, batch_size=min(cfg.chunk, qpos.shape[0]))
 
 
-def render_frames_ray(model, qpos_seq, *, camera: str = "observer/head_cam", width: int = 160,
+def render_frames_ray(model, qpos_seq, *, camera: str = CAMERA, width: int = 160,
                       height: int = 120, chunk: int = 256, progress: bool = False) -> np.ndarray:
     """A drop-in for :func:`selfimitate_jax.sim.render.render_frames` on the default JAX device.
 
