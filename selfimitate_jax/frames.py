@@ -3,7 +3,8 @@
 One conversion for all inputs (DESIGN.md "Frames"): grayscale, float in [0, 1], optionally steadied
 against camera shake (:func:`stabilize_frames`) and cropped to a region of interest, resized with OpenCV's
 ``INTER_AREA`` (a box filter, which also averages sensor noise down) to ``size = (width, height)``,
-then flattened row-major to ``(T, height * width)`` float32. Sensor noise, when simulated, is added by
+then flattened row-major to ``(T, height * width)`` float32, and optionally divided by each frame's
+global gain against flicker and auto-exposure (:func:`normalize_gain`). Sensor noise, when simulated, is added by
 the caller *before* this step on the native-resolution frames (``sim.add_sensor_noise``), as a camera
 would.
 """
@@ -242,11 +243,113 @@ def stabilize_report(shifts: np.ndarray, failed: np.ndarray, state: StabilizeSta
             "shift": np.round(shifts, 3).tolist()}
 
 
+#: Reference pixels a frame's gain is measured on: neither near black (their ratio is mostly noise) nor
+#: near white (clipped where the light rises).
+GAIN_LO, GAIN_HI = 0.05, 0.95
+#: The fewest such pixels, as a fraction of the frame, for a frame to become the reference.
+GAIN_MIN_FRACTION = 0.25
+#: ``selfimitate segment`` warns, with --deflicker off, where the median frame-to-frame change of the
+#: gain is above FLICKER_STEP (flicker) or its largest over the smallest is above 1 + FLICKER_RANGE (a
+#: drift, a light switched on); with steady light they are 0.025 % and about 0.2 % (results/flicker.md,
+#: which shows what the defaults make of each).
+FLICKER_STEP, FLICKER_RANGE = 0.002, 0.05
+#: A gain below this (the picture nearly black: the light off, the lens covered) is not divided out: the
+#: frame is left as it is and counted.
+GAIN_MIN = 0.1
+
+
+class GainState(NamedTuple):
+    """What :func:`normalize_gain` carries from one chunk of a stream to the next."""
+
+    reference: np.ndarray | None  # (m,) float32: the reference frame (None until one qualifies)
+    use: np.ndarray | None        # (m,) bool: its pixels inside [GAIN_LO, GAIN_HI]
+    reference_frame: int          # the reference's index in the stream (-1: none yet)
+    num_frames: int               # frames seen
+    num_unreferenced: int         # frames before the reference, left as they are
+    num_dark: int                 # frames whose gain was below GAIN_MIN, left as they are
+
+
+def gain_init() -> GainState:
+    return GainState(None, None, -1, 0, 0, 0)
+
+
+def normalize_gain(xs: np.ndarray, state: GainState | None = None
+                   ) -> tuple[np.ndarray, np.ndarray, GainState]:
+    """Divide out the camera's global brightness changes, online: flicker of the room's lights,
+    auto-exposure and auto-gain, a lamp switched on.
+
+    Such a change multiplies every pixel by one gain g_t. Inc-KSFA sees it as motion of the whole
+    picture, far larger than the demonstrator's: a frame-to-frame gain noise of 0.5 % or a 10 Hz beat of
+    3 % (the 100 Hz flicker of 50 Hz mains lighting seen at 30 fps) costs Table 3's episodes 0.1–1.5 of
+    score (results/flicker.md). The first frame with at least :data:`GAIN_MIN_FRACTION` of its pixels in
+    [:data:`GAIN_LO`, :data:`GAIN_HI`] is the reference r; each frame's gain is the median over those
+    pixels of x_t / r, which the demonstrator (a minority of the pixels) does not move, and the frame is
+    divided by it (clipped to [0, 1]). The reference stays fixed, so errors do not add up over the
+    stream; a lasting change of the scene itself (the camera turned to another wall) would be read as a
+    gain.
+
+    Args:
+      xs: ``(T, m)`` float32 frames in [0, 1] (:func:`preprocess`'s output, before normalisation).
+      state: from the previous chunk of the same stream (None: a new stream).
+
+    Returns:
+      ``(normalised, gains, state)``: ``normalised`` like ``xs``; ``gains`` ``(T,)`` float64, each
+      frame's gain, nan where the frame was left as it is (before the reference, counted in
+      ``state.num_unreferenced``; a gain below :data:`GAIN_MIN`, in ``state.num_dark``).
+    """
+    xs = np.asarray(xs, np.float32)
+    st = state or gain_init()
+    gains = np.full(len(xs), np.nan)
+    first = 0
+    if st.reference is None:
+        inside = (xs >= GAIN_LO) & (xs <= GAIN_HI)
+        ok = np.flatnonzero(inside.mean(axis=1) >= GAIN_MIN_FRACTION) if xs.size else np.zeros(0, int)
+        if len(ok) == 0:
+            return xs.copy(), gains, st._replace(num_frames=st.num_frames + len(xs),
+                                                 num_unreferenced=st.num_unreferenced + len(xs))
+        first = int(ok[0])
+        st = st._replace(reference=xs[first].copy(), use=inside[first].copy(),
+                         reference_frame=st.num_frames + first, num_unreferenced=st.num_unreferenced + first)
+    out = xs.copy()
+    g = np.median(xs[first:, st.use] / st.reference[st.use], axis=1).astype(np.float64)
+    dark = g < GAIN_MIN
+    g[dark] = np.nan
+    gains[first:] = g
+    fine = np.flatnonzero(~dark) + first
+    out[fine] = np.clip(xs[fine] / g[~dark, None].astype(np.float32), 0.0, 1.0)
+    return out, gains, st._replace(num_frames=st.num_frames + len(xs), num_dark=st.num_dark + int(dark.sum()))
+
+
+def gain_steps(gains: np.ndarray) -> np.ndarray:
+    """``(T − 1,)`` |g_t / g_{t−1} − 1| between consecutive frames' gains; nan where either was left as
+    it is."""
+    g = np.asarray(gains, np.float64)
+    return np.abs(g[1:] / g[:-1] - 1.0)
+
+
+def gain_report(gains: np.ndarray, state: GainState, normalised: bool) -> dict:
+    """The JSON summary of a stream's :func:`normalize_gain`: whether the gains were divided out, the
+    counts, the reference frame, the median and largest frame-to-frame change of the gain (the
+    flicker), its least and largest value and ``range`` (largest / least − 1), and every frame's gain (4
+    decimals, None where left as it is)."""
+    steps = gain_steps(gains)
+    steps = steps[np.isfinite(steps)]
+    g = gains[np.isfinite(gains)]
+    return {"normalised": bool(normalised), "frames": int(state.num_frames),
+            "reference_frame": int(state.reference_frame), "unreferenced": int(state.num_unreferenced),
+            "dark": int(state.num_dark),
+            "median_step": float(np.median(steps)) if len(steps) else None,
+            "max_step": float(steps.max()) if len(steps) else None,
+            "min_gain": float(g.min()) if len(g) else None, "max_gain": float(g.max()) if len(g) else None,
+            "range": float(g.max() / g.min() - 1.0) if len(g) else None,
+            "gain": [None if not np.isfinite(v) else round(float(v), 4) for v in gains]}
+
+
 def preprocess(frames: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE,
                crop: tuple[int, int, int, int] | None = None, stabilize: bool = False,
-               stats: dict | None = None) -> np.ndarray:
-    """Grayscale, steady (where asked), crop, resize with ``INTER_AREA`` and flatten: the input of
-    :func:`selfimitate_jax.ksfa.run`.
+               stats: dict | None = None, deflicker: bool = False) -> np.ndarray:
+    """Grayscale, steady (where asked), crop, resize with ``INTER_AREA``, flatten and divide out the
+    brightness changes (where asked): the input of :func:`selfimitate_jax.ksfa.run`.
 
     Args:
       frames: ``(T, H, W)`` or ``(T, H, W, 3)`` (RGB), uint8 or float in [0, 1].
@@ -256,7 +359,9 @@ def preprocess(frames: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE,
         would leave it a few pixels: results/camera_placement.md.
       stabilize: steady a shaking camera first (:func:`stabilize_frames`, on the whole frame, before the
         crop).
-      stats: receives ``stabilize`` (:func:`stabilize_report`) where ``stabilize`` is on.
+      stats: receives ``stabilize`` (:func:`stabilize_report`) where ``stabilize`` is on, and
+        ``brightness`` (:func:`gain_report`: the gains measured, divided out or not).
+      deflicker: divide each frame by its global gain (:func:`normalize_gain`), after the resize.
 
     Returns:
       float32 ``(T, height * width)`` in [0, 1].
@@ -270,6 +375,12 @@ def preprocess(frames: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE,
                                             stabilize_init() if stabilize else None)
     if stabilize and stats is not None:
         stats["stabilize"] = stabilize_report(shifts, failed, state)
+    if deflicker or stats is not None:
+        normalised, gains, gstate = normalize_gain(xs)
+        if stats is not None:
+            stats["brightness"] = gain_report(gains, gstate, deflicker)
+        if deflicker:
+            xs = normalised
     return xs
 
 
@@ -376,22 +487,33 @@ def read_video(path: str | Path, max_frames: int | None = None) -> np.ndarray:
 
 def preprocess_video(path: str | Path, size: tuple[int, int] = DEFAULT_SIZE,
                      max_frames: int | None = None, stats: dict | None = None,
-                     crop: tuple[int, int, int, int] | None = None, stabilize: bool = False) -> np.ndarray:
+                     crop: tuple[int, int, int, int] | None = None, stabilize: bool = False,
+                     deflicker: bool = False) -> np.ndarray:
     """:func:`preprocess` of a video file, read and converted chunk by chunk: ``(T, height * width)``
-    float32, the same values as ``preprocess(read_video(path), size, crop, stabilize)``, in memory
-    proportional to the output (a 10-minute 1080p video is 37 GB as grayscale frames, 86 MB at 40×30).
-    ``stats``: as :func:`iter_video`, and ``stabilize`` as :func:`preprocess`'s."""
+    float32, the same values as ``preprocess(read_video(path), size, crop, stabilize, deflicker=...)``,
+    in memory proportional to the output (a 10-minute 1080p video is 37 GB as grayscale frames, 86 MB
+    at 40×30). ``stats``: as :func:`iter_video`, and ``stabilize`` and ``brightness`` as
+    :func:`preprocess`'s."""
     width, height = _check_size(size)
     state = stabilize_init() if stabilize else None
-    parts, shifts, failed = [], [], []
+    measure = deflicker or stats is not None
+    gstate = gain_init()
+    parts, shifts, failed, gains = [], [], [], []
     for chunk in iter_video(path, max_frames, stats=stats):
         xs, sh, fa, state = _preprocess(chunk, width, height, crop, state)
+        if measure:
+            normalised, g, gstate = normalize_gain(xs, gstate)
+            gains.append(g)
+            if deflicker:
+                xs = normalised
         parts.append(xs)
         if stabilize:
             shifts.append(sh)
             failed.append(fa)
     if stabilize and stats is not None:
         stats["stabilize"] = stabilize_report(np.concatenate(shifts), np.concatenate(failed), state)
+    if stats is not None:
+        stats["brightness"] = gain_report(np.concatenate(gains), gstate, deflicker)
     return np.concatenate(parts)
 
 

@@ -17,6 +17,10 @@ function of a fixed-size :class:`SegmenterState` (memory constant in the stream'
         if info.decision.ended: ...     # the open action ended at frame info.decision.end
     last = segmenter.finish(state)      # an action still open at the end of the stream
 
+Under flickering light, divide each frame by its brightness gain first, carrying the normaliser's state
+as the segmenter's: ``x, _, gstate = frames.normalize_gain(x[None], gstate); x = x[0]`` (``gstate = None``
+before the first frame; what ``selfimitate segment --deflicker`` does).
+
 A decision may name an earlier frame than the one it is made at (a start is confirmed after the minimum
 duration and traced back to its onset; an end after the minimum gap); the difference is the detection
 latency. A start that ``joined`` the action before it (no pause between them) also moves that action's

@@ -50,3 +50,14 @@ def write_video():
         return path
 
     return write
+
+
+@pytest.fixture
+def small_video_chunks(monkeypatch):
+    """``frames.iter_video`` reads 17 frames of 160×120 at a time (a state carried across chunks is then
+    exercised on a short video)."""
+    from selfimitate_jax import frames as fr
+
+    real_iter = fr.iter_video
+    monkeypatch.setattr(fr, "iter_video", lambda p, m=None, stats=None: real_iter(
+        p, m, chunk_bytes=17 * 4 * 120 * 160, stats=stats))

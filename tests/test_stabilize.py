@@ -117,7 +117,7 @@ def _shaky_episode(path, rng):
     return u8
 
 
-def test_segment_stabilize_flag(tmp_path, capsys, monkeypatch, write_video):
+def test_segment_stabilize_flag(tmp_path, capsys, write_video, small_video_chunks):
     path = tmp_path / "shaky.npz"
     u8 = _shaky_episode(path, np.random.default_rng(5))
     out = tmp_path / "seg.json"
@@ -142,9 +142,6 @@ def test_segment_stabilize_flag(tmp_path, capsys, monkeypatch, write_video):
     video = tmp_path / "shaky.avi"
     write_video(video, u8)
     decoded = fr.read_video(video)
-    real_iter = fr.iter_video
-    monkeypatch.setattr(fr, "iter_video", lambda p, m=None, stats=None: real_iter(
-        p, m, chunk_bytes=17 * 4 * 120 * 160, stats=stats))
     stats: dict = {}
     np.testing.assert_array_equal(fr.preprocess_video(video, stabilize=True, stats=stats),
                                   fr.preprocess(decoded, stabilize=True))

@@ -8,7 +8,9 @@ input is converted the same way (grayscale, INTER_AREA resize to the Inc-KSFA fr
 The JSON written holds ``segments`` ([[start, end], ...] inclusive frame indices), the frames at which
 each start and end was decided online, the ζ series, the settings used (frame size, dictionary, rank,
 σ, τ, ...), the dictionary counters, for a video the frames read and the frames its container reports
-(fewer read: decoding stopped early, also said on stderr), and — for an .npz with ground truth — the
+(fewer read: decoding stopped early, also said on stderr), the frames' global brightness (``brightness``:
+each frame's gain against a reference frame and its frame-to-frame change; a flickering picture is said on
+stderr, and --deflicker divides it out), and — for an .npz with ground truth — the
 metrics (accuracy of starts and ends, |error| in frames, F1 within ±3 frames, detection latency).
 
 Defaults are the values chosen once for all episodes (see results/segmentation_calibration.md for how);
@@ -25,6 +27,7 @@ examples:
   selfimitate segment phone_60fps.mp4 --out seg.json
   selfimitate segment far_camera.mp4 --crop 640,200,640,480 --out seg.json
   selfimitate segment robot_head.mp4 --stabilize --out seg.json
+  selfimitate segment lab_lights.mp4 --deflicker --out seg.json
   selfimitate segment walk.csv --fps 30 --units deg --out seg.json
 """
 
@@ -89,6 +92,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="steady a camera that shakes (a robot's head, a hand) before segmenting: each "
                         "frame registered to a fixed reference by tracked corners and warped back; the "
                         "defaults see 0.02° of shake as motion (results/camera_shake.md). Default: off")
+    p.add_argument("--deflicker", action="store_true",
+                   help="divide each frame by its global brightness gain against a reference frame (the "
+                        "median over its mid-grey pixels), against flickering lights and auto-exposure; "
+                        "the defaults see a 0.5 %% frame-to-frame flicker as motion "
+                        "(results/flicker.md). Default: off (the gain is measured and reported either way)")
     p.add_argument("--margin", type=int, default=None, metavar="FRAMES",
                    help="F1 tolerance in the input's frames (default: ±0.1 s, 3 frames at 30 fps)")
     p.add_argument("--out", type=Path, required=True, metavar="SEG.json", help="output JSON")
@@ -110,15 +118,16 @@ RULE_FLAGS = tuple(k for k in FLAG_RULES if k != "sigma")  # the decision rule's
 
 
 def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | None = None,
-               crop: tuple[int, int, int, int] | None = None, stabilize: bool = False
-               ) -> tuple[np.ndarray, dict | None, float]:
+               crop: tuple[int, int, int, int] | None = None, stabilize: bool = False,
+               deflicker: bool = False) -> tuple[np.ndarray, dict | None, float]:
     """Inc-KSFA's input ``(T, height·width)`` (:func:`selfimitate_jax.frames.preprocess` to ``size``,
     default the Inc-KSFA frame size, steadied where ``stabilize``, of the region ``crop`` = (x, y,
-    width, height) where given), the ground truth dict (starts, ends, labels) or None, and the frame
+    width, height) where given, brightness-normalised where ``deflicker``), the ground truth dict (starts, ends, labels) or None, and the frame
     rate. A video is converted chunk by chunk as it is read (never held at its own size); its frame
     counts go to ``stats`` (:func:`selfimitate_jax.frames.iter_video`), and ``fps_reported``: whether
     its container gives a frame rate (where it does not, 30 is returned); the stabiliser's report to
-    ``stats["stabilize"]``."""
+    ``stats["stabilize"]``, the gains measured (:func:`selfimitate_jax.frames.gain_report`) to
+    ``stats["brightness"]``."""
     from selfimitate_jax import frames as fr
     from selfimitate_jax import ksfa
 
@@ -139,11 +148,11 @@ def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | No
                                                       len(frames), path)
             truth = {"starts": starts.tolist(), "ends": ends.tolist(), "labels": labels}
         fps = _frame_rate(data["fps"], path) if "fps" in data else 30.0
-        return fr.preprocess(frames, size, crop, stabilize, stats), truth, fps
+        return fr.preprocess(frames, size, crop, stabilize, stats, deflicker), truth, fps
     fps = fr.video_fps(path, default=0.0)
     if stats is not None:
         stats["fps_reported"] = fps > 0
-    xs = fr.preprocess_video(path, size, stats=stats, crop=crop, stabilize=stabilize)
+    xs = fr.preprocess_video(path, size, stats=stats, crop=crop, stabilize=stabilize, deflicker=deflicker)
     return xs, None, fps if fps > 0 else 30.0
 
 
@@ -158,19 +167,21 @@ def _frame_rate(value, path) -> float:
 def segment_frames(frames: np.ndarray, *, fps: float = 30.0, native_rate: bool = False,
                    sigma: float | None = None, tau: float | None = None, cfg=None, kparams=None,
                    bparams=None, crop: tuple[int, int, int, int] | None = None, stabilize: bool = False,
-                   progress: bool = True):
+                   deflicker: bool = False, progress: bool = True):
     """Preprocess ``frames`` (T,H,W[,3]) at ``fps`` (steadied where ``stabilize``: the result then
     holds the stabiliser's report as ``stabilize``; their region ``crop`` = (x, y, width, height) where
-    given) to the Inc-KSFA frame size, then :func:`segment_at_rate`."""
+    given) to the Inc-KSFA frame size, divided by each frame's brightness gain where ``deflicker``
+    (the result holds the gains measured as ``brightness`` either way), then :func:`segment_at_rate`."""
     from selfimitate_jax import frames as fr, ksfa
 
     cfg = cfg or ksfa.default_config()
     stats: dict = {}
-    res = segment_at_rate(fr.preprocess(frames, cfg.frame_size, crop, stabilize, stats), fps,
+    res = segment_at_rate(fr.preprocess(frames, cfg.frame_size, crop, stabilize, stats, deflicker), fps,
                           native=native_rate, sigma=sigma, rule=None if tau is None else {"tau": tau},
                           cfg=cfg, kparams=kparams, bparams=bparams, progress=progress)
     if stabilize:
         res["stabilize"] = stats["stabilize"]
+    res["brightness"] = stats["brightness"]
     return res
 
 
@@ -281,7 +292,8 @@ def run(args: argparse.Namespace) -> int:
     streams.check_stream_flags(args, [args.input], frames_take=("fps",))
     if streams.is_stream_path(args.input):  # joint angles or any feature stream, not frames
         frame_only = [f for f, on in (("--native-rate", args.native_rate), ("--crop", crop),
-                                      ("--stabilize", args.stabilize)) if on]
+                                      ("--stabilize", args.stabilize), ("--deflicker", args.deflicker))
+                      if on]
         if frame_only:  # a stream's rule is stated in seconds already; it has no pixels
             raise InputError(f"{', '.join(frame_only)} appl{'ies' if len(frame_only) == 1 else 'y'} to "
                              f"frame inputs (a video, an episode .npz) only, and {args.input} is a "
@@ -293,8 +305,10 @@ def run(args: argparse.Namespace) -> int:
               f"({out['num_frames'] / out['fps']:.1f} s at {out['fps']:g} fps) -> {args.out}")
         return 0
     video: dict = {}
-    xs, truth, fps = load_input(args.input, stats=video, crop=crop, stabilize=args.stabilize)
+    xs, truth, fps = load_input(args.input, stats=video, crop=crop, stabilize=args.stabilize,
+                                deflicker=args.deflicker)
     steady = video.pop("stabilize", None)
+    light = video.pop("brightness")
     short = video.get("frames_reported", -1) > video.get("frames_read", 0)
     if short:
         print(f"selfimitate segment: warning: read {video['frames_read']} of the "
@@ -307,11 +321,12 @@ def run(args: argparse.Namespace) -> int:
               "(--fps sets it)", file=sys.stderr)
     rule = {k: v for k in RULE_FLAGS if (v := getattr(args, k)) is not None}
     result = segment_at_rate(xs, fps, native=args.native_rate, sigma=args.sigma, rule=rule)
-    flags = (*FLAG_RULES, "fps", "native_rate", "crop", "stabilize")
+    flags = (*FLAG_RULES, "fps", "native_rate", "crop", "stabilize", "deflicker")
     result["settings"]["given"] = sorted("--" + k.replace("_", "-") for k in flags
                                          if getattr(args, k) not in (None, False))
     result["settings"]["crop"] = None if crop is None else list(crop)
     result["settings"]["stabilize"] = bool(args.stabilize)
+    result["settings"]["deflicker"] = bool(args.deflicker)
     if steady is not None and steady["failed"]:
         first = ", ".join(map(str, steady["failed_frames"][:5]))
         print(f"selfimitate segment: warning: {steady['failed']} of {steady['frames']} frames could not "
@@ -319,6 +334,7 @@ def run(args: argparse.Namespace) -> int:
               f"where the demonstrator moves as a whole; first {first}); each kept the shift before it"
               + (f"; the reference was renewed {steady['renewed']} times" if steady["renewed"] else ""),
               file=sys.stderr)
+    _say_brightness(light)
     rate = result["rate"]
     if rate["group"] > 1 or rate["counts"] != rate["counts_stated"]:
         _say_rate(fps, rate)
@@ -330,6 +346,7 @@ def run(args: argparse.Namespace) -> int:
         out["video"] = video
     if steady is not None:
         out["stabilize"] = steady
+    out["brightness"] = light
     if truth is not None:
         from selfimitate_jax.rate import margin_frames
 
@@ -348,6 +365,25 @@ def run(args: argparse.Namespace) -> int:
                 f"F1@±{margin} {m['f1']:.3f}")
     print(msg)
     return 0
+
+
+def _say_brightness(light: dict) -> None:
+    """A stderr line where the picture's brightness flickers or moves and --deflicker is off, or where
+    frames could not be normalised."""
+    from selfimitate_jax.frames import FLICKER_RANGE, FLICKER_STEP
+
+    step, span = light["median_step"], light["range"]
+    if not light["normalised"] and step is not None and (step > FLICKER_STEP or span > FLICKER_RANGE):
+        print(f"selfimitate segment: warning: the picture's brightness changes by a median "
+              f"{100 * step:.2g} % from frame to frame and by {100 * span:.2g} % over the stream "
+              f"(flicker, auto-exposure, a light switched on; above {100 * FLICKER_STEP:g} % or "
+              f"{100 * FLICKER_RANGE:g} % the defaults read such changes as motion: results/flicker.md); "
+              "--deflicker divides them out", file=sys.stderr)
+    left = light["unreferenced"] + light["dark"] if light["normalised"] else 0
+    if left:
+        print(f"selfimitate segment: warning: {left} of {light['frames']} frames kept their brightness "
+              f"({light['unreferenced']} before the first frame with enough mid-grey pixels to be the "
+              f"reference, {light['dark']} nearly black)", file=sys.stderr)
 
 
 def _say_rate(fps: float, rate: dict) -> None:
