@@ -198,12 +198,14 @@ def test_flicker_conditions_and_report(tmp_path):
     lit = flicker.apply(frames, "step_offset", 0.2)
     assert lit.dtype == np.float32 and lit[0, 0, 0] == 100 and lit[3, 0, 0] == pytest.approx(132.0)
 
-    base = dict(condition="10 Hz beat 3 %", group="fixed", speed=2.5, err_start=1.0, err_end=2.0,
+    base = dict(codec="raw", condition="10 Hz beat 3 %", group="fixed", speed=2.5, err_start=1.0, err_end=2.0,
                 actions=30, frames=1000, median_step_pct=3.0, max_step_pct=6.0, gain_range_pct=6.1)
     rows = [dict(base, deflicker=False, acc_start=13.0, acc_end=14.0, f1=0.2, segments=15, gain_error_pct=0.03),
             dict(base, deflicker=True, acc_start=93.0, acc_end=91.0, f1=0.85, segments=32, gain_error_pct=0.03)]
+    rows.append(dict(rows[1], codec="mp4v", acc_start=90.0, acc_end=90.0, f1=0.8, segments=33))
     csv_path, md_path = flicker.write(rows, tmp_path, "selfimitate reproduce flicker")
     text = md_path.read_text()
+    assert "| mp4v | 10 Hz beat 3 % | on | 90.00 | 90.00 | 0.800 | 1.7000 | 1.7700 | 33 |" in text
     assert "| 10 Hz beat 3 % | off | 13.00 | 14.00 | 0.200 | 0.3350 | 3.000 | 6.10 | – | 15 |" in text
     assert "| 10 Hz beat 3 % | on | 93.00 | 91.00 | 0.850 | 1.7700 | 3.000 | 6.10 | 0.030 | 32 |" in text
     assert csv_path.read_text().splitlines()[0] == ",".join(flicker.FIELDS)
@@ -217,11 +219,12 @@ def test_committed_flicker_report_is_made_from_its_csv(tmp_path):
     from selfimitate_jax.reproductions import flicker
 
     results = Path(__file__).resolve().parents[1] / "results"
-    ints, texts = ("segments", "actions", "frames"), ("condition", "group")
+    ints, texts = ("segments", "actions", "frames"), ("codec", "condition", "group")
     with open(results / "flicker.csv", newline="") as f:
         rows = [{k: v if k in texts else v == "True" if k == "deflicker" else int(v) if k in ints else float(v)
                  for k, v in r.items()} for r in csv.DictReader(f)]
-    assert len(rows) == 2 * 6 * len(flicker.CONDITIONS)
+    codec = 2 * 2 * len(flicker.CODEC_SPEEDS) * len(flicker.CODEC_CONDITIONS)
+    assert len(rows) == 2 * 6 * len(flicker.CONDITIONS) + codec and sum(r["codec"] == "mp4v" for r in rows) == codec
     flicker.write(rows, tmp_path, "selfimitate reproduce flicker")
     assert (tmp_path / "flicker.md").read_text() == (results / "flicker.md").read_text()
     assert (tmp_path / "flicker.csv").read_text() == (results / "flicker.csv").read_text()

@@ -17,7 +17,11 @@ uint8 once (``sim.add_sensor_noise``), as a camera's light reaches the sensor be
 - **step ×1.2 + 12**: the same with an offset of 12 grey levels as well (robustness.md's lighting
   change), which a gain alone does not model.
 
-Writes results/flicker.csv (one row per condition, setting and episode) and results/flicker.md.
+Also, on the 2.5 rad/s episodes, some of the conditions written to an mp4 (``simulate --preview``'s
+writer, OpenCV mp4v) and segmented from the file, as a real recording would be: the codec's own errors
+change with the brightness.
+
+Writes results/flicker.csv (one row per codec, condition, setting and episode) and results/flicker.md.
 """
 
 from __future__ import annotations
@@ -36,7 +40,10 @@ CONDITIONS = (("steady", "steady", 0.0), ("gain noise 0.1 %", "noise", 0.001),
               ("gain noise 2 %", "noise", 0.02), ("10 Hz beat 1 %", "beat", 0.01),
               ("10 Hz beat 3 %", "beat", 0.03), ("drift 3 %", "drift", 0.03), ("drift 10 %", "drift", 0.1),
               ("step ×1.05", "step", 0.05), ("step ×1.2", "step", 0.2), ("step ×1.2 + 12", "step_offset", 0.2))
-FIELDS = ("condition", "deflicker", "group", "speed", "acc_start", "acc_end", "f1", "err_start", "err_end",
+#: the conditions also written through the codec, at these speeds
+CODEC_CONDITIONS = ("steady", "gain noise 0.5 %", "10 Hz beat 1 %", "10 Hz beat 3 %", "drift 10 %", "step ×1.2")
+CODEC_SPEEDS = (2.5,)
+FIELDS = ("codec", "condition", "deflicker", "group", "speed", "acc_start", "acc_end", "f1", "err_start", "err_end",
           "segments", "actions", "frames", "median_step_pct", "max_step_pct", "gain_range_pct",
           "gain_error_pct")
 
@@ -68,8 +75,24 @@ def apply(frames: np.ndarray, kind: str, size: float, fps: float = FPS) -> np.nd
     return out
 
 
-def evaluate(speeds=(1.0, 2.5, 4.0), groups=("fixed", "fluid"), conditions=CONDITIONS, progress=True
-             ) -> list[dict]:
+def _through_codec(frames: np.ndarray, on: bool, tmp: Path) -> dict:
+    """``frames`` written to an mp4 with ``simulate --preview``'s writer, then segmented from the file
+    as ``selfimitate segment`` reads a video."""
+    from selfimitate_jax import frames as fr
+    from selfimitate_jax.commands.segment import segment_at_rate
+    from selfimitate_jax.commands.simulate import write_preview
+
+    path = write_preview(frames, tmp / "flicker.mp4", FPS)
+    stats: dict = {}
+    res = segment_at_rate(fr.preprocess_video(path, deflicker=on, stats=stats), FPS, progress=False)
+    res["brightness"] = stats["brightness"]
+    return res
+
+
+def evaluate(speeds=(1.0, 2.5, 4.0), groups=("fixed", "fluid"), conditions=CONDITIONS,
+             codec_conditions=CODEC_CONDITIONS, codec_speeds=CODEC_SPEEDS, progress=True) -> list[dict]:
+    import tempfile
+
     from selfimitate_jax.commands.segment import segment_frames
     from selfimitate_jax.io import progress as pbar
     from selfimitate_jax.metrics import score_segments
@@ -77,36 +100,41 @@ def evaluate(speeds=(1.0, 2.5, 4.0), groups=("fixed", "fluid"), conditions=CONDI
 
     eps = [simulate(EpisodeSpec(ACTION_LABELS, s, g, noise=0.0, seed=SEED), progress=progress)
            for g in groups for s in speeds]
+    runs = [("raw", c, ep) for ep in eps for c in conditions]
+    runs += [("mp4v", c, ep) for ep in eps if ep.spec.speed in codec_speeds for c in conditions
+             if c[0] in codec_conditions]
     rows = []
-    with pbar(total=len(eps) * len(conditions), enabled=progress, desc="flicker", unit="run") as bar:
-        for ep in eps:
-            for name, kind, size in conditions:
-                frames = add_sensor_noise(apply(ep.frames, kind, size), NOISE, SEED)
-                truth = gains(kind, size, len(frames))
-                for on in (False, True):
-                    res = segment_frames(frames, deflicker=on, progress=False)
-                    sc = score_segments(res["segments"], ep.starts, ep.ends, margin=MARGIN)
-                    light = res["brightness"]
-                    measured = np.array([np.nan if v is None else v for v in light["gain"]])
-                    # the gains are measured against the first frame: compare with the truth's ratio
-                    err = np.nanmedian(np.abs(measured / (truth / truth[0]) - 1.0))
-                    rows.append(dict(condition=name, deflicker=on, group=ep.spec.group, speed=ep.spec.speed,
-                                     acc_start=sc.acc_start, acc_end=sc.acc_end, f1=sc.f1,
-                                     err_start=sc.err_start, err_end=sc.err_end,
-                                     segments=len(res["segments"]), actions=len(ep.starts),
-                                     frames=len(frames), median_step_pct=100 * light["median_step"],
-                                     max_step_pct=100 * light["max_step"],
-                                     gain_range_pct=100 * light["range"], gain_error_pct=100 * float(err)))
-                bar.update(1)
+    with pbar(total=len(runs), enabled=progress, desc="flicker", unit="run") as bar, \
+            tempfile.TemporaryDirectory() as tmp:
+        for codec, (name, kind, size), ep in runs:
+            frames = add_sensor_noise(apply(ep.frames, kind, size), NOISE, SEED)
+            truth = gains(kind, size, len(frames))
+            for on in (False, True):
+                res = (segment_frames(frames, deflicker=on, progress=False) if codec == "raw"
+                       else _through_codec(frames, on, Path(tmp)))
+                sc = score_segments(res["segments"], ep.starts, ep.ends, margin=MARGIN)
+                light = res["brightness"]
+                measured = np.array([np.nan if v is None else v for v in light["gain"]])
+                # the gains are measured against the first frame: compare with the truth's ratio
+                err = np.nanmedian(np.abs(measured / (truth / truth[0]) - 1.0))
+                rows.append(dict(codec=codec, condition=name, deflicker=on, group=ep.spec.group,
+                                 speed=ep.spec.speed, acc_start=sc.acc_start, acc_end=sc.acc_end, f1=sc.f1,
+                                 err_start=sc.err_start, err_end=sc.err_end,
+                                 segments=len(res["segments"]), actions=len(ep.starts),
+                                 frames=len(frames), median_step_pct=100 * light["median_step"],
+                                 max_step_pct=100 * light["max_step"],
+                                 gain_range_pct=100 * light["range"], gain_error_pct=100 * float(err)))
+            bar.update(1)
     return rows
 
 
 NOTES = """
 ## Notes
 
-- Nothing was chosen here: the segmentation defaults are Table 3's, and the normaliser's settings
+- Nothing was tuned here: the segmentation defaults are Table 3's. The normaliser
   (`frames.normalize_gain`: reference pixels in [0.05, 0.95], a quarter of the frame for a reference,
-  the median ratio) were written down before any of these episodes was scored. The warning's levels
+  the median ratio) was tried first as a prototype on the 2.5 rad/s episodes (the median ratio over
+  reference pixels above 0.05) and not changed once the other episodes were scored. The warning's levels
   (`frames.FLICKER_STEP` 0.2 %, `FLICKER_RANGE` 5 %) were set from the steady rows (median step
   0.025 %, range 0.2 %: the sensor noise) and the conditions here.
 - The steady rows are Table 3's setting. Where the episodes were simulated on another machine than
@@ -125,6 +153,11 @@ NOTES = """
   error 0.015–0.027 %); the reference stays fixed, so errors do not add up over the stream. Every
   gain condition comes back to 1.740–1.759 (steady light, normalised: 1.760), the 10 Hz beat of 3 %
   from 0.333.
+- **Through a codec** (mp4v, the 2.5 rad/s episodes) the steady picture loses a little already
+  (1.803 against 1.837 from the frames) and the normaliser still brings every condition back, to
+  1.752–1.816 from 0.494–1.737. The codec's errors change with the brightness and are not a gain:
+  normalised, the coded conditions score 0.02–0.08 below the same conditions from the frames (steady
+  light: 0.035 below).
 - A gain does not model an offset: under the step ×1.2 + 12 (robustness.md's lighting change) the
   measured gain is off by 5.8 % (the offset read as gain) and that row recovers less (1.725).
 - With steady light the normaliser changes the scores by a few hundredths of a point (steady rows:
@@ -161,16 +194,33 @@ def write(rows: list[dict], out: Path, command: str) -> list[Path]:
         "segments (true 30): fixed 1.0, 2.5, 4.0, fluid 1.0, 2.5, 4.0 rad/s |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for s in mean_by(rows, ("condition", "deflicker")):
-        sel = [r for r in rows if r["condition"] == s["condition"] and r["deflicker"] == s["deflicker"]]
+    raw = [r for r in rows if r["codec"] == "raw"]
+    for s in mean_by(raw, ("condition", "deflicker")):
+        sel = [r for r in raw if r["condition"] == s["condition"] and r["deflicker"] == s["deflicker"]]
         step = float(np.median([r["median_step_pct"] for r in sel]))
         span = float(np.median([r["gain_range_pct"] for r in sel]))
         err = f"{float(np.median([r['gain_error_pct'] for r in sel])):.3f}" if s["deflicker"] else "–"
         lines.append(f"| {s['condition']} | {'on' if s['deflicker'] else 'off'} | {s['acc_start']:.2f} | "
                      f"{s['acc_end']:.2f} | {s['f1']:.3f} | {s['score']:.4f} | {step:.3f} | {span:.2f} | {err} | "
                      f"{', '.join(map(str, s['segments']))} |")
-    lines += per_episode_lines(rows, ("condition", "deflicker"),
-                               lambda r: (r["condition"], "on" if r["deflicker"] else "off"))
+    coded = [r for r in rows if r["codec"] != "raw"]
+    if coded:
+        speeds = sorted({r["speed"] for r in coded})
+        same = {(r["condition"], r["deflicker"]): r for r in mean_by(
+            [r for r in raw if r["speed"] in speeds], ("condition", "deflicker"))}
+        lines += ["", f"Through a codec: the {', '.join(f'{v:g}' for v in speeds)} rad/s episodes (fixed and "
+                  "fluid) written to an mp4 (`simulate --preview`'s writer, OpenCV mp4v) and segmented from the "
+                  "file; beside, the same episodes' score from the frames themselves.", "",
+                  "| codec | condition | deflicker | start % | end % | F1@±3 | score | score from the frames | "
+                  "segments (true 30) |", "|---|---|---|---|---|---|---|---|---|"]
+        for s in mean_by(coded, ("codec", "condition", "deflicker")):
+            ref = same.get((s["condition"], s["deflicker"]))
+            lines.append(f"| {s['codec']} | {s['condition']} | {'on' if s['deflicker'] else 'off'} | "
+                         f"{s['acc_start']:.2f} | {s['acc_end']:.2f} | {s['f1']:.3f} | {s['score']:.4f} | "
+                         f"{'–' if ref is None else format(ref['score'], '.4f')} | "
+                         f"{', '.join(map(str, s['segments']))} |")
+    lines += per_episode_lines(rows, ("codec", "condition", "deflicker"),
+                               lambda r: (r["codec"], r["condition"], "on" if r["deflicker"] else "off"))
     with atomic_path(md_path) as tmp:
         tmp.write_text("\n".join(lines) + "\n" + NOTES)
     return [csv_path, md_path]
@@ -179,6 +229,7 @@ def write(rows: list[dict], out: Path, command: str) -> list[Path]:
 def run(args) -> list[Path]:
     quick = bool(getattr(args, "quick", False))
     rows = evaluate(speeds=(2.5,) if quick else (1.0, 2.5, 4.0), groups=("fixed",) if quick else ("fixed", "fluid"),
-                    conditions=CONDITIONS[:1] + CONDITIONS[3:4] if quick else CONDITIONS)
+                    conditions=CONDITIONS[:1] + CONDITIONS[3:4] if quick else CONDITIONS,
+                    codec_conditions=("gain noise 0.5 %",) if quick else CODEC_CONDITIONS)
     command = "selfimitate reproduce flicker" + (" --quick" if quick else "")
     return write(rows, Path(args.out), command)
