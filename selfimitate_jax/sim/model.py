@@ -183,6 +183,16 @@ class Indices:
         self.camera = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, CAMERA)
 
 
+def camera_id(model, camera: str) -> int:
+    """``camera``'s index in ``model``; :class:`InputError` naming it when the model has none."""
+    import mujoco
+
+    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+    if cam < 0:
+        raise InputError(f"model has no camera {camera!r}")
+    return cam
+
+
 def joints_of(qpos: np.ndarray, model) -> np.ndarray:
     """The 20 joint angles (servo-ID order) from qpos rows ``(..., nq)``."""
     return np.asarray(qpos)[..., Indices(model).qpos]

@@ -42,7 +42,7 @@ from typing import NamedTuple
 import numpy as np
 
 from selfimitate_jax.errors import InputError
-from selfimitate_jax.sim.model import CAMERA
+from selfimitate_jax.sim.model import CAMERA, camera_id
 
 #: BT.601 luma weights (OpenCV's RGB2GRAY), as in :mod:`selfimitate_jax.sim.render`.
 LUMA = (0.299, 0.587, 0.114)
@@ -129,9 +129,7 @@ def make_config(model, width: int = 80, height: int = 60, camera: str = CAMERA, 
     """
     import mujoco
 
-    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
-    if cam < 0:
-        raise InputError(f"model has no camera {camera!r}")
+    cam = camera_id(model, camera)
     groups = tuple(int(v) for v in mujoco.MjvOption().geomgroup)
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)

@@ -10,7 +10,7 @@ import os
 
 import numpy as np
 
-from selfimitate_jax.sim.model import CAMERA, OBSERVER_PREFIX
+from selfimitate_jax.sim.model import CAMERA, OBSERVER_PREFIX, camera_id
 
 WIDTH, HEIGHT = 160, 120
 
@@ -78,18 +78,6 @@ class _Head:
         mujoco.mju_mulQuat(self.model.body_quat[self.skull], self.skull0, _quat_axis(1, tilt))
 
 
-def _camera_id(model, camera: str) -> int:
-    """``camera``'s index in ``model``; :class:`InputError` naming it when the model has none."""
-    import mujoco
-
-    from selfimitate_jax.errors import InputError
-
-    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
-    if cam < 0:
-        raise InputError(f"model has no camera {camera!r}")
-    return cam
-
-
 def head_shift(model, head: np.ndarray, point, *, camera: str = CAMERA) -> np.ndarray:
     """``(T, 2)`` how far (pixels of 160×120; + right, down) the observer's head motion ``head``
     (``(T, 2)`` pan, tilt in radians, as :func:`render_frames` takes it) moves the world ``point``
@@ -104,7 +92,7 @@ def head_shift(model, head: np.ndarray, point, *, camera: str = CAMERA) -> np.nd
     head = np.asarray(head, np.float64)
     pivot = _Head(model)
     data = mujoco.MjData(model)
-    cam = _camera_id(model, camera)
+    cam = camera_id(model, camera)
     focal = (HEIGHT / 2) / math.tan(math.radians(model.cam_fovy[cam]) / 2)
 
     def pixel(pan, tilt):
@@ -151,7 +139,7 @@ def render_frames(model, qpos_seq: np.ndarray, *, camera: str = CAMERA,
     qpos_seq = np.asarray(qpos_seq, dtype=np.float64)
     if qpos_seq.ndim != 2 or qpos_seq.shape[1] != model.nq:
         raise InputError(f"qpos_seq must have shape (T, {model.nq}), got {qpos_seq.shape}")
-    cam = _camera_id(model, camera)
+    cam = camera_id(model, camera)
     if not (isinstance(supersample, (int, np.integer)) and 1 <= supersample <= 8):
         raise InputError(f"supersample must be a whole number from 1 to 8, got {supersample!r}")
     k = int(supersample)
