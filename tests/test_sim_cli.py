@@ -103,6 +103,19 @@ def test_bad_order(tmp_path, capsys):
            "put RAR90 before it")
 
 
+@pytest.mark.parametrize("flags, match", [
+    (["--pause", "-0.5"], "pause must be a number of seconds >= 0, got -0.5"),
+    (["--pause", "nan"], "pause must be a number of seconds >= 0, got nan"),
+    (["--pause-max", "2"], "pause_max 2 s needs a pause"),
+    (["--pause", "2", "--pause-max", "1"], "pause_max 1 s is below pause 2 s"),
+    (["--pause", "0.5", "--group", "fluid"], "the 'fluid' group has no pauses"),
+])
+def test_bad_pause(tmp_path, capsys, flags, match):
+    _fails(capsys, ["simulate", "--actions", "all", "--speed", "1", *flags, "--out", str(tmp_path / "x.npz")],
+           match)
+    assert not list(tmp_path.iterdir())
+
+
 def test_unwritable_output(tmp_path, capsys):
     _fails(capsys, ["simulate", *SMALL, "--out", str(tmp_path / "missing" / "x.npz")], "does not exist")
     _fails(capsys, ["simulate", *SMALL, "--out", str(tmp_path)], "is a folder")

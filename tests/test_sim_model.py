@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
 
 import mujoco
@@ -216,6 +218,53 @@ def test_schedule_timing_and_ground_truth():
         assert np.abs(q[s] - q[s - 1]).max() > 0 and np.abs(q[e + 1] - q[e]).max() > 0
         assert np.abs(q[s - 1] - q[s - 2]).max() == 0 and np.abs(q[e + 2] - q[e + 1]).max() == 0
     assert moving.sum() == sum(e - s + 1 for s, e in zip(starts, ends))
+
+
+def _assert_same_schedule(a, b):
+    assert a.num_frames == b.num_frames
+    np.testing.assert_array_equal(a.t_start, b.t_start)
+    np.testing.assert_array_equal(a.t_end, b.t_end)
+    times = np.arange(a.num_frames) / mdl.FPS
+    np.testing.assert_array_equal(a.targets(times), b.targets(times))
+
+
+def test_pauses_set_the_still_time_between_actions():
+    labels = ("RAR90", "RAL90", "BOD", "BOU")
+    default = act.build_schedule(labels, 2.5, "fixed")
+    one = act.build_schedule(labels, 2.5, "fixed", 0.25)
+    each = act.build_schedule(labels, 2.5, "fixed", [0.0, 2.0, 0.5])
+    np.testing.assert_allclose(one.t_start[1:] - one.t_end[:-1], 0.25)
+    np.testing.assert_allclose(each.t_start[1:] - each.t_end[:-1], [0.0, 2.0, 0.5])
+    # the actions themselves are the same, only moved in time
+    np.testing.assert_allclose(each.t_end - each.t_start, default.t_end - default.t_start)
+    _assert_same_schedule(act.build_schedule(labels, 2.5, "fixed", 1.0), default)
+    with pytest.raises(InputError, match="4 actions need 3 pauses, got 2"):
+        act.build_schedule(labels, 2.5, "fixed", [1.0, 1.0])
+    with pytest.raises(InputError, match="a pause must be a number of seconds >= 0, got -1.0"):
+        act.build_schedule(labels, 2.5, "fixed", [1.0, -1.0, 1.0])
+    with pytest.raises(InputError, match="the 'fluid' group has none"):
+        act.build_schedule(labels, 2.5, "fluid", 0.5)
+
+
+def test_spec_pauses_are_seeded_and_keep_the_default_keys():
+    base = EpisodeSpec(act.ACTION_LABELS, 2.5, "fixed", seed=3, noise=0.01)
+    assert "pause" not in base.to_json() and base.pauses() is None
+    # a spec written before the pause fields existed reads back as the same spec, with the same key
+    old = json.loads(base.to_json())
+    assert EpisodeSpec.from_json(json.dumps(old)) == base
+    _assert_same_schedule(EpisodeSpec(act.ACTION_LABELS, 2.5, "fixed", pause=1.0).schedule(),
+                          base.schedule())
+    spread = EpisodeSpec(act.ACTION_LABELS, 2.5, "fixed", seed=3, pause=0.25, pause_max=2.0)
+    gaps = spread.pauses()
+    assert gaps.shape == (29,) and gaps.min() >= 0.25 and gaps.max() <= 2.0 and gaps.std() > 0.3
+    np.testing.assert_array_equal(gaps, spread.pauses())
+    assert not np.array_equal(gaps, dataclasses.replace(spread, seed=4).pauses())
+    sch = spread.schedule()
+    np.testing.assert_allclose(sch.t_start[1:] - sch.t_end[:-1], gaps)
+    # the seed shapes the motion now, so the cached clean episode keeps it; noise alone does not
+    assert spread.clean().seed == 3 and EpisodeSpec.from_json(spread.to_json()) == spread
+    assert base.clean().seed == 0
+    assert spread.key() != dataclasses.replace(spread, seed=4).key()
 
 
 def test_shuffle_keeps_pairs_in_order_and_is_seeded():

@@ -13,6 +13,7 @@ examples:
   selfimitate simulate --actions all --speed 1.0 --group fixed --out ep.npz
   selfimitate simulate --actions RAR180,RAL180,RKE --speed 2.5 --group fluid --noise 0.01 \\
       --out ep.npz --preview ep.mp4
+  selfimitate simulate --actions all --speed 2.5 --pause 0.3 --pause-max 3 --seed 1 --out ep.npz
 """
 
 from __future__ import annotations
@@ -35,13 +36,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "short to reach it within its velocity ramps peaks lower, and the command "
                         "names those actions")
     p.add_argument("--group", choices=("fixed", "fluid"), default="fixed",
-                   help="'fixed': 1.0 s still between actions; 'fluid': no pause (default: fixed)")
+                   help="'fixed': 1.0 s (or --pause) still between actions; 'fluid': no pause "
+                        "(default: fixed)")
     p.add_argument("--seed", type=int, default=0,
                    help="seed of the sensor noise and of --shuffle (default: 0)")
     p.add_argument("--noise", type=float, default=0.0, metavar="STD",
                    help="Gaussian sensor noise std on the [0,1] intensity scale (default: 0)")
     p.add_argument("--shuffle", action="store_true",
                    help="perform the actions in a seeded random order of raise/lower pairs")
+    p.add_argument("--pause", type=float, default=None, metavar="S",
+                   help="seconds still between actions in the fixed group (default: 1.0)")
+    p.add_argument("--pause-max", type=float, default=None, metavar="S",
+                   help="with --pause, draw each pause uniformly from [pause, pause-max] s, seeded by "
+                        "--seed (a demonstrator who does not keep time)")
     p.add_argument("--out", type=Path, required=True, metavar="PATH.npz",
                    help="output episode file (written atomically: nothing partial is left on failure)")
     p.add_argument("--preview", type=Path, default=None, metavar="PATH.mp4",
@@ -99,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
     from selfimitate_jax.sim.model import load_model
 
     spec = EpisodeSpec(parse_actions(args.actions), args.speed, args.group, seed=args.seed,
-                       noise=args.noise, shuffle=args.shuffle)
+                       noise=args.noise, shuffle=args.shuffle, pause=args.pause, pause_max=args.pause_max)
     spec.schedule()  # reject bad orders before any long work
     check_writable(args.out)
     if args.preview is not None:

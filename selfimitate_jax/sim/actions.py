@@ -33,7 +33,8 @@ one normalised velocity profile (:func:`profile`): a trapezoid whose ramps are r
 two ramps runs ramp-up then ramp-down (its peak is lower); the kick's weight shift is such a segment at
 every speed, which keeps it gentle enough to balance.
 
-Schedules: a "fixed" group holds :data:`FIXED_PAUSE` s still between actions, a "fluid" group none;
+Schedules: a "fixed" group holds :data:`FIXED_PAUSE` s still between actions (or the pauses given), a
+"fluid" group none;
 every episode opens with :data:`LEAD_IN` s and closes with :data:`TAIL` s of standing still. Actions come
 in pairs (raise then lower, down then up) that must stay in order, because each "lower" action starts
 from the pose its "raise" reached; RKE and LKE start and end standing. A seeded shuffle permutes the 16
@@ -287,18 +288,52 @@ def shuffled_units(seed: int, labels=ACTION_LABELS) -> tuple[str, ...]:
     return tuple(label for k in order for label in units[k])
 
 
-def build_schedule(labels, speed: float, group: str) -> Schedule:
-    """The commanded trajectory of an episode performing ``labels`` in order.
+def check_pauses(pauses, group: str, num_actions: int) -> np.ndarray:
+    """The still time between consecutive actions, ``(num_actions - 1,)`` float64 s.
+
+    ``pauses`` None: :data:`FIXED_PAUSE` each ("fixed") or none ("fluid"); a number: that each; a
+    sequence: one per gap. Only the "fixed" group pauses.
 
     Raises:
-      InputError: an unknown label, an empty list, speed ≤ 0, an unknown group, or an action whose
-        starting pose is not where the previous actions left the robot (e.g. RAL180 before RAR180).
+      InputError: a negative or non-finite pause, a sequence of the wrong length, or pauses given to the
+        "fluid" group.
+    """
+    gaps = max(num_actions - 1, 0)
+    if pauses is None:
+        return np.full(gaps, FIXED_PAUSE if group == "fixed" else 0.0)
+    if group != "fixed":
+        raise InputError(f"pauses are for the 'fixed' group; the {group!r} group has none")
+    try:
+        arr = np.asarray(pauses, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"pauses must be numbers of seconds, got {pauses!r}") from None
+    if arr.ndim == 0:
+        arr = np.full(gaps, float(arr))
+    if arr.shape != (gaps,):
+        raise InputError(f"{num_actions} actions need {gaps} pauses, got {arr.size}")
+    bad = arr[~(np.isfinite(arr) & (arr >= 0))]
+    if bad.size:
+        raise InputError(f"a pause must be a number of seconds >= 0, got {bad[0]}")
+    return arr
+
+
+def build_schedule(labels, speed: float, group: str, pauses=None) -> Schedule:
+    """The commanded trajectory of an episode performing ``labels`` in order.
+
+    ``pauses``: the still time between actions (:func:`check_pauses`; default :data:`FIXED_PAUSE` in
+    the "fixed" group).
+
+    Raises:
+      InputError: an unknown label, an empty list, speed ≤ 0, an unknown group, a bad pause, or an
+        action whose starting pose is not where the previous actions left the robot (e.g. RAL180 before
+        RAR180).
     """
     labels = check_labels(labels)
     if not (isinstance(speed, (int, float)) and math.isfinite(speed) and speed > 0):
         raise InputError(f"speed must be a positive number of rad/s, got {speed}")
     if group not in GROUPS:
         raise InputError(f"unknown group {group!r}; valid: {', '.join(GROUPS)}")
+    gaps = check_pauses(pauses, group, len(labels))
     lib = library()
     pose = standing_pose()
     pose0 = pose.copy()
@@ -313,8 +348,8 @@ def build_schedule(labels, speed: float, group: str) -> Schedule:
                 hint = f" (put {need[0]} before it)" if need else ""
                 raise InputError(f"action {label!r} at position {n + 1} expects {joint}={value:.3f} rad "
                                  f"but the robot is at {pose[_J[joint]]:.3f}{hint}")
-        if n > 0 and group == "fixed":
-            t += FIXED_PAUSE
+        if n > 0:
+            t += float(gaps[n - 1])
         t_start.append(t)
         for key in action.keyframes:
             target = pose.copy()

@@ -31,6 +31,12 @@ class EpisodeSpec:
       seed: seeds the sensor noise and, with ``shuffle``, the order of the action pairs.
       noise: Gaussian sensor noise std on the [0, 1] intensity scale (0 = clean frames).
       shuffle: perform ``actions`` in a seeded random order of their units (pairs stay together).
+      pause: s still between actions in the "fixed" group (None: ``FIXED_PAUSE``, 1.0 s).
+      pause_max: with ``pause``, each pause is drawn uniformly from [pause, pause_max], seeded by
+        ``seed`` (a demonstrator who does not keep time); None: every pause is ``pause``.
+
+    The two pause fields are left out of the JSON (and so of the cache key) while they are None, so the
+    episodes of the default schedule keep the keys they had before the fields existed.
     """
 
     actions: tuple[str, ...]
@@ -39,6 +45,8 @@ class EpisodeSpec:
     seed: int = 0
     noise: float = 0.0
     shuffle: bool = False
+    pause: float | None = None
+    pause_max: float | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "actions", act.check_labels(self.actions))
@@ -52,25 +60,55 @@ class EpisodeSpec:
         object.__setattr__(self, "noise", float(self.noise))
         object.__setattr__(self, "seed", int(self.seed))
         object.__setattr__(self, "shuffle", bool(self.shuffle))
+        for name in ("pause", "pause_max"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value)
+                                               and value >= 0):
+                raise InputError(f"{name} must be a number of seconds >= 0, got {value!r}")
+            object.__setattr__(self, name, float(value))
+        if self.pause is None and self.pause_max is not None:
+            raise InputError(f"pause_max {self.pause_max:g} s needs a pause (the shortest) as well")
+        if self.pause_max is not None and self.pause_max < self.pause:
+            raise InputError(f"pause_max {self.pause_max:g} s is below pause {self.pause:g} s")
+        if self.pause is not None and self.group != "fixed":
+            raise InputError(f"pause {self.pause:g} s is for the 'fixed' group; the {self.group!r} group "
+                             "has no pauses")
 
     @property
     def order(self) -> tuple[str, ...]:
         """The labels in the order they are performed."""
         return act.shuffled_units(self.seed, self.actions) if self.shuffle else self.actions
 
+    def pauses(self) -> np.ndarray | None:
+        """The pause before each action but the first (s), or None for the group's default."""
+        if self.pause is None:
+            return None
+        gaps = max(len(self.actions) - 1, 0)
+        if self.pause_max is None:
+            return np.full(gaps, self.pause)
+        # Its own stream of the seed: the shuffle's order and the sensor noise draw from others.
+        return np.random.default_rng([self.seed, 1]).uniform(self.pause, self.pause_max, gaps)
+
     def schedule(self) -> act.Schedule:
-        return act.build_schedule(self.order, self.speed, self.group)
+        return act.build_schedule(self.order, self.speed, self.group, self.pauses())
 
     def clean(self) -> "EpisodeSpec":
         """The same motion without sensor noise (what the cache stores).
 
-        The seed only matters to the motion through ``shuffle``; without it, the clean spec has seed 0 so
-        that every noise seed of an episode shares one simulation.
+        The seed only matters to the motion through ``shuffle`` and ``pause_max``; without them, the clean
+        spec has seed 0 so that every noise seed of an episode shares one simulation.
         """
-        return dataclasses.replace(self, noise=0.0, seed=self.seed if self.shuffle else 0)
+        seeded = self.shuffle or self.pause_max is not None
+        return dataclasses.replace(self, noise=0.0, seed=self.seed if seeded else 0)
 
     def to_json(self) -> str:
-        return json.dumps(dataclasses.asdict(self), sort_keys=True)
+        d = dataclasses.asdict(self)
+        for name in ("pause", "pause_max"):
+            if d[name] is None:
+                del d[name]
+        return json.dumps(d, sort_keys=True)
 
     @classmethod
     def from_json(cls, text: str) -> "EpisodeSpec":
