@@ -78,7 +78,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"decide on the mean ζ over this many frames (default: {int(bp.smooth)}, per-frame ζ)")
     p.add_argument("--join-gap", type=int, default=None, metavar="FRAMES",
                    help=f"an action starting within this many frames of the last one's end shares its "
-                        f"boundary (default: {int(bp.join_gap)}; a feature stream's {so.join_gap_s:g} s)")
+                        f"boundary (default: {int(bp.join_gap)}; a feature stream's {so.join_gap_s:g} s); a "
+                        f"shorter pause is read as a fluid boundary: 0 for a demonstrator who always "
+                        f"holds still between actions, even briefly (results/pauses.md)")
     p.add_argument("--native-rate", action="store_true",
                    help="segment every frame with the frame counts as stated, whatever the frame rate "
                         "(default: frames of a camera at 45 fps or more are averaged in groups of "

@@ -1,11 +1,17 @@
-"""Pieces shared by the held-out reports (frame_rates, camera_placement): their rows are one episode
-each, with ``group``, ``speed``, ``acc_start``, ``acc_end``, ``f1``, ``segments`` and ``actions``."""
+"""Pieces shared by the held-out reports (frame_rates, camera_placement, flicker, pauses, ...): their rows
+are one episode each, with ``group``, ``speed``, ``acc_start``, ``acc_end``, ``f1``, ``segments`` and ``actions``."""
 
 from __future__ import annotations
 
 import numpy as np
 
 SCORED = ("acc_start", "acc_end", "f1")
+
+
+def rounded(rows: list[dict], digits: int = 4) -> list[dict]:
+    """The rows with their floats rounded as the CSV writes them, so that a report made from a committed
+    CSV is the committed report to the byte."""
+    return [{k: round(v, digits) if isinstance(v, float) else v for k, v in r.items()} for r in rows]
 
 
 def mean_by(rows: list[dict], key: tuple[str, ...], means: tuple[str, ...] = SCORED,

@@ -170,11 +170,10 @@ NOTES = """
 
 def write(rows: list[dict], out: Path, command: str) -> list[Path]:
     from selfimitate_jax.io import atomic_path, write_rows_csv
-    from selfimitate_jax.reproductions._heldout import mean_by, per_episode_lines
+    from selfimitate_jax.reproductions._heldout import mean_by, per_episode_lines, rounded
 
     out.mkdir(parents=True, exist_ok=True)
-    # the CSV's 4 decimals, so that the report made from the committed CSV is this one to the byte
-    rows = [{k: round(v, 4) if isinstance(v, float) else v for k, v in r.items()} for r in rows]
+    rows = rounded(rows)
     csv_path, md_path = write_rows_csv(out / "flicker.csv", rows, FIELDS), out / "flicker.md"
     lines = [
         "# Held-out flicker — Inc-KSFA when the picture's brightness changes",
