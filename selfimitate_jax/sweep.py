@@ -47,9 +47,12 @@ MANIFEST_VERSION = 2  # 2: the mse_nodes column
 def episode_specs(cfg: SweepConfig):
     from selfimitate_jax.sim import ACTION_LABELS, EpisodeSpec
 
-    actions = ACTION_LABELS if cfg.episodes.actions == "all" else tuple(cfg.episodes.actions)
-    return [EpisodeSpec(actions=tuple(actions), speed=s, group=g, seed=seed, noise=cfg.episodes.noise)
-            for s in cfg.episodes.speeds for g in cfg.episodes.groups for seed in cfg.episodes.seeds]
+    e = cfg.episodes
+    actions = ACTION_LABELS if e.actions == "all" else tuple(e.actions)
+    # the pauses are the fixed group's; a fluid episode has none
+    return [EpisodeSpec(actions=tuple(actions), speed=s, group=g, seed=seed, noise=e.noise, shuffle=e.shuffle,
+                        pause=e.pause if g == "fixed" else None, pause_max=e.pause_max if g == "fixed" else None)
+            for s in e.speeds for g in e.groups for seed in e.seeds]
 
 
 def load_episodes(cfg: SweepConfig, show_progress: bool = True):

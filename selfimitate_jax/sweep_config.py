@@ -8,6 +8,9 @@ A config file has up to four tables (every key optional except the grid's ``rho`
     groups = ["fixed"]      # "fixed" (pauses) and/or "fluid"
     seeds = [0]
     noise = 0.01            # sensor noise std on the [0, 1] intensity scale
+    shuffle = false         # perform the actions in a seeded random order of their pairs
+    pause = 1.0             # s still between actions of the fixed-group episodes (fluid: none)
+    pause_max = 2.0         # with pause: each pause uniform in [pause, pause_max] s, seeded
 
     [grid]
     rho = [0.5, 0.6, 0.7]   # vigilance, each in (0, 1)
@@ -49,6 +52,12 @@ class EpisodeSet:
     groups: tuple[str, ...] = ("fixed",)
     seeds: tuple[int, ...] = (0,)
     noise: float = 0.01
+    shuffle: bool = False
+    pause: float | None = None  # None: the scene's 1.0 s (sim.FIXED_PAUSE)
+    pause_max: float | None = None
+
+    #: the keys that are left out of the digest while at their default (added after configs existed)
+    LATER = (("shuffle", False), ("pause", None), ("pause_max", None))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,17 +76,21 @@ class SweepConfig:
 
     def digest(self) -> str:
         """A stable hash of everything that changes the results (the chunk size does not; an empty
-        [segmentation] table hashes as the configs written before it existed)."""
+        [segmentation] table, and [episodes] shuffle / pause / pause_max at their defaults, hash as the
+        configs written before they existed)."""
         d = self.to_json()
         d.pop("chunk_size")
         if not d["rule"]:
             d.pop("rule")
+        for key, default in EpisodeSet.LATER:
+            if d["episodes"][key] == default:
+                d["episodes"].pop(key)
         blob = json.dumps(d, sort_keys=True, default=list).encode()
         return hashlib.sha256(blob).hexdigest()[:16]
 
 
 _TABLES = {
-    "episodes": {"actions", "speeds", "groups", "seeds", "noise"},
+    "episodes": {"actions", "speeds", "groups", "seeds", "noise", "shuffle", "pause", "pause_max"},
     "grid": {"rho", "gamma", "tau", "sigma"},
     "run": {"segments", "chunk_size"},
     "segmentation": {"hysteresis", "noise_gate", "onset_gate", "min_duration", "min_gap", "smooth", "join_gap"},
@@ -98,6 +111,13 @@ def _floats(table: str, key: str, value, *, lo=None, hi=None, lo_open=False, hi_
             raise InputError(f"[{table}] {key} = {v!r} is out of range (must be {'<' if hi_open else '<='} {hi})")
         out.append(float(v))
     return tuple(out)
+
+
+def _one_float(table: str, key: str, value, **bounds) -> float:
+    """A single number (not a list), range-checked as :func:`_floats` does."""
+    if isinstance(value, list):
+        raise InputError(f"[{table}] {key} = {value!r} must be one number, not a list")
+    return _floats(table, key, value, **bounds)[0]
 
 
 def parse_config(raw: dict, *, source: str = "config") -> SweepConfig:
@@ -134,12 +154,26 @@ def parse_config(raw: dict, *, source: str = "config") -> SweepConfig:
     seeds = seeds if isinstance(seeds, list) else [seeds]
     if not seeds or any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in seeds):
         raise InputError(f"{source}: [episodes] seeds = {seeds!r} must be non-negative integers")
+    shuffle = ep.get("shuffle", False)
+    if not isinstance(shuffle, bool):
+        raise InputError(f"{source}: [episodes] shuffle = {shuffle!r} must be true or false")
+    pause, pause_max = (_one_float("episodes", k, ep[k], lo=0) if k in ep else None for k in ("pause", "pause_max"))
+    if pause_max is not None and pause is None:
+        raise InputError(f"{source}: [episodes] pause_max = {pause_max!r} needs a pause (the shortest) as well")
+    if pause_max is not None and pause_max < pause:
+        raise InputError(f"{source}: [episodes] pause_max = {pause_max!r} is below pause = {pause!r}")
+    if pause is not None and "fixed" not in groups:
+        raise InputError(f"{source}: [episodes] pause = {pause!r} is for the fixed group, and groups = "
+                         f"{groups!r} has none")
     episodes = EpisodeSet(
         actions=actions,
         speeds=_floats("episodes", "speeds", ep.get("speeds", [1.0]), lo=0, lo_open=True),
         groups=tuple(groups),
         seeds=tuple(int(s) for s in seeds),
         noise=_floats("episodes", "noise", ep.get("noise", 0.01), lo=0)[0],
+        shuffle=shuffle,
+        pause=pause,
+        pause_max=pause_max,
     )
     segments = run.get("segments", "ksfa")
     if segments not in ("ksfa", "truth"):

@@ -39,6 +39,41 @@ def test_segmentation_table_sets_the_rule_and_enters_the_digest():
     assert {k: v for k, v in noisy.rule} == {k: v for k, v in boundaries.NOISY_CAMERA.items() if k != "tau"}
 
 
+def test_episode_schedule_keys_reach_the_specs_and_the_digest():
+    """[episodes] shuffle / pause / pause_max: held-out schedules for a sweep. The pauses are the fixed
+    group's (a fluid episode has none); at their defaults the digest is the one configs had before the
+    keys existed (the pinned digest above)."""
+    from selfimitate_jax.sweep import episode_specs
+
+    raw = {"grid": {"rho": [0.5, 0.9]}, "episodes": {"groups": ["fixed", "fluid"], "seeds": [1, 2],
+                                                     "shuffle": True, "pause": 0.25, "pause_max": 2.0}}
+    cfg = parse_config(raw)
+    specs = episode_specs(cfg)
+    assert [(s.group, s.seed, s.shuffle, s.pause, s.pause_max) for s in specs] == [
+        ("fixed", 1, True, 0.25, 2.0), ("fixed", 2, True, 0.25, 2.0),
+        ("fluid", 1, True, None, None), ("fluid", 2, True, None, None)]
+    assert not (specs[0].pauses() == specs[1].pauses()).all()  # each seed its own draw
+    plain = parse_config({"grid": {"rho": [0.5, 0.9]}})
+    assert plain.digest() == "e0c759d389f75be1"
+    assert parse_config({"grid": {"rho": [0.5, 0.9]}, "episodes": {"shuffle": False}}).digest() == plain.digest()
+    digests = {parse_config({"grid": {"rho": [0.5, 0.9]}, "episodes": e}).digest()
+               for e in ({"shuffle": True}, {"pause": 0.5}, {"pause": 0.5, "pause_max": 1.0})}
+    assert len(digests) == 3 and plain.digest() not in digests
+
+
+@pytest.mark.parametrize("episodes, match", [
+    ({"shuffle": 1}, r"shuffle = 1 must be true or false"),
+    ({"pause": -0.5}, r"pause = -0.5 is out of range"),
+    ({"pause": [0.5, 1.0]}, r"pause = \[0.5, 1.0\] must be one number"),
+    ({"pause_max": 2.0}, r"pause_max = 2.0 needs a pause"),
+    ({"pause": 2.0, "pause_max": 1.0}, r"pause_max = 1.0 is below pause = 2.0"),
+    ({"pause": 0.5, "groups": ["fluid"]}, r"pause = 0.5 is for the fixed group"),
+])
+def test_bad_episode_schedule_values_name_the_value(episodes, match):
+    with pytest.raises(InputError, match=match):
+        parse_config({"grid": {"rho": [0.5]}, "episodes": episodes})
+
+
 @pytest.mark.parametrize("raw, match", [
     ({"grid": {"rho": [0.5]}, "segmentation": {"smooth": 31}}, r"\[segmentation\] smooth must be in \[1, 30\]"),
     ({"grid": {"rho": [0.5]}, "segmentation": {"smooth": 2.5}}, r"smooth = 2.5 must be a whole number"),
