@@ -16,7 +16,7 @@ RESULTS = Path(__file__).resolve().parents[1] / "results"
 
 
 @pytest.mark.lenient_promotion  # simulates the episode (MJX) when the cache is cold
-def test_brief_pauses_are_joined_by_default_and_kept_with_join_gap_0(tmp_path):
+def test_brief_pauses_are_joined_by_default_and_kept_with_join_gap_0(tmp_path, capsys):
     """``simulate --pause 0.25`` (7-8 still frames between six arm actions) through ``segment``: the
     default join gap (12 frames) puts each end and the next start on one shared boundary inside the
     pause; ``--join-gap 0`` keeps every pause as a gap, and the ends and F1 come back."""
@@ -25,6 +25,7 @@ def test_brief_pauses_are_joined_by_default_and_kept_with_join_gap_0(tmp_path):
     ep = tmp_path / "ep.npz"
     assert main(["simulate", "--actions", "RAR90,RAL90,LAR90,LAL90,BAR90,BAL90", "--speed", "2.5",
                  "--pause", "0.25", "--noise", "0.01", "--out", str(ep)]) == 0
+    assert "6 actions, speed 2.5 rad/s, group fixed, pauses 0.25 s" in capsys.readouterr().out
     with np.load(ep) as z:
         starts, ends = z["starts"], z["ends"]
     still = starts[1:] - ends[:-1] - 1

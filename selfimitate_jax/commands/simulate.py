@@ -114,8 +114,11 @@ def run(args: argparse.Namespace) -> int:
     load_model()  # a missing or broken asset fails here, in one line
     episode = simulate(spec, cache=not args.no_cache, progress=True)
     save_episode(episode, args.out)
+    gaps = spec.pauses()
+    paused = "" if gaps is None or not len(gaps) else (
+        f", pauses {gaps[0]:g} s" if spec.pause_max is None else f", pauses {gaps.min():.2f}-{gaps.max():.2f} s")
     print(f"wrote {args.out}: {episode.num_frames} frames ({episode.num_frames / episode.fps:.1f} s), "
-          f"{len(episode.labels)} actions, speed {spec.speed} rad/s, group {spec.group}")
+          f"{len(episode.labels)} actions, speed {spec.speed} rad/s, group {spec.group}{paused}")
     capped = capped_speed_note(spec.schedule(), spec.speed)
     if capped:
         print(capped)
