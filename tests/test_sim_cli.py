@@ -109,8 +109,10 @@ def test_bad_order(tmp_path, capsys):
     (["--pause-max", "2"], "pause_max 2 s needs a pause"),
     (["--pause", "2", "--pause-max", "1"], "pause_max 1 s is below pause 2 s"),
     (["--pause", "0.5", "--group", "fluid"], "the 'fluid' group has no pauses"),
+    (["--speed-max", "0.5"], "speed_max 0.5 rad/s is below speed 1 rad/s"),
+    (["--speed-max", "inf"], "speed_max must be a number of rad/s, got inf"),
 ])
-def test_bad_pause(tmp_path, capsys, flags, match):
+def test_bad_pause_or_speed_range(tmp_path, capsys, flags, match):
     _fails(capsys, ["simulate", "--actions", "all", "--speed", "1", *flags, "--out", str(tmp_path / "x.npz")],
            match)
     assert not list(tmp_path.iterdir())

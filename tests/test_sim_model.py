@@ -200,6 +200,10 @@ def test_peak_speeds_match_the_commanded_velocity_and_flag_capped_actions():
             np.testing.assert_allclose(peaks[:4], [2 * math.pi, 2 * math.pi, 4.0, 4.0])
             assert note.startswith("note: 5 of 5 actions peak below 8 rad/s (rad/s: RAR90 6.28, RAL90 6.28, "
                                    "BOD 4.00, BOU 4.00, RKE 4.80)"), note
+    # one speed per action: only those asked above what their moves allow are named
+    each = [1.0, 8.0, 2.5, 8.0, 1.0]
+    note = capped_speed_note(act.build_schedule(labels, each, "fixed"), each)
+    assert note.startswith("note: 2 of 5 actions peak below their own speeds (rad/s: RAL90 6.28, BOU 4.00)"), note
 
 
 def test_schedule_timing_and_ground_truth():
@@ -265,6 +269,29 @@ def test_spec_pauses_are_seeded_and_keep_the_default_keys():
     assert spread.clean().seed == 3 and EpisodeSpec.from_json(spread.to_json()) == spread
     assert base.clean().seed == 0
     assert spread.key() != dataclasses.replace(spread, seed=4).key()
+
+
+def test_per_action_speeds_and_a_seeded_speed_range():
+    labels = ("RAR90", "RAL90", "BOD", "BOU")
+    slow, fast = act.build_schedule(labels, 1.0, "fixed"), act.build_schedule(labels, 4.0, "fixed")
+    mixed = act.build_schedule(labels, [1.0, 4.0, 4.0, 1.0], "fixed")
+    np.testing.assert_allclose(mixed.t_end - mixed.t_start, [
+        (slow.t_end - slow.t_start)[0], (fast.t_end - fast.t_start)[1], (fast.t_end - fast.t_start)[2],
+        (slow.t_end - slow.t_start)[3]])
+    _assert_same_schedule(act.build_schedule(labels, [2.5] * 4, "fixed"), act.build_schedule(labels, 2.5, "fixed"))
+    with pytest.raises(InputError, match="4 actions need 1 or 4 speeds, got 3"):
+        act.build_schedule(labels, [1.0, 2.0, 3.0], "fixed")
+    with pytest.raises(InputError, match="speed must be a positive number of rad/s, got -1"):
+        act.build_schedule(labels, [1.0, -1.0, 1.0, 1.0], "fixed")
+    spec = EpisodeSpec(act.ACTION_LABELS, 1.0, "fluid", seed=5, speed_max=4.0)
+    v = spec.speeds()
+    assert v.shape == (30,) and v.min() >= 1.0 and v.max() <= 4.0 and v.std() > 0.5
+    assert not np.array_equal(v, dataclasses.replace(spec, seed=6).speeds())
+    np.testing.assert_allclose(spec.schedule().peak_speeds()[[0, 1, 24]], v[[0, 1, 24]])  # RAR180, RAL180, BOD
+    assert spec.clean().seed == 5 and EpisodeSpec.from_json(spec.to_json()) == spec
+    assert "speed_max" not in EpisodeSpec(act.ACTION_LABELS, 1.0, "fluid").to_json()
+    with pytest.raises(InputError, match="speed_max 0.5 rad/s is below speed 1 rad/s"):
+        EpisodeSpec(act.ACTION_LABELS, 1.0, "fluid", speed_max=0.5)
 
 
 def test_shuffle_keeps_pairs_in_order_and_is_seeded():

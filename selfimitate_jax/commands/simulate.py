@@ -14,12 +14,15 @@ examples:
   selfimitate simulate --actions RAR180,RAL180,RKE --speed 2.5 --group fluid --noise 0.01 \\
       --out ep.npz --preview ep.mp4
   selfimitate simulate --actions all --speed 2.5 --pause 0.3 --pause-max 3 --seed 1 --out ep.npz
+  selfimitate simulate --actions all --speed 1.0 --speed-max 4.0 --group fluid --seed 1 --out ep.npz
 """
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
+
+import numpy as np
 
 from selfimitate_jax.errors import InputError
 
@@ -44,6 +47,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="Gaussian sensor noise std on the [0,1] intensity scale (default: 0)")
     p.add_argument("--shuffle", action="store_true",
                    help="perform the actions in a seeded random order of raise/lower pairs")
+    p.add_argument("--speed-max", type=float, default=None, metavar="RAD_S",
+                   help="draw each action's peak speed uniformly from [speed, speed-max] rad/s, seeded by "
+                        "--seed (a demonstrator who does not keep one pace)")
     p.add_argument("--pause", type=float, default=None, metavar="S",
                    help="seconds still between actions in the fixed group (default: 1.0)")
     p.add_argument("--pause-max", type=float, default=None, metavar="S",
@@ -87,16 +93,19 @@ def write_preview(frames, path: Path, fps: float) -> Path:
     return path
 
 
-def capped_speed_note(schedule, speed: float) -> str | None:
-    """One line naming the actions whose moves are too short to reach ``speed`` (None if all do)."""
+def capped_speed_note(schedule, speed) -> str | None:
+    """One line naming the actions whose moves are too short to reach ``speed`` (one for all, or one per
+    action) (None if all do)."""
     from selfimitate_jax.sim.actions import RAMP_TIME
 
     peaks = schedule.peak_speeds()
-    slow = [(label, p) for label, p in zip(schedule.labels, peaks) if p < speed * (1 - 1e-6)]
+    asked = np.broadcast_to(np.asarray(speed, np.float64), peaks.shape)
+    slow = [(label, p) for label, p, a in zip(schedule.labels, peaks, asked) if p < a * (1 - 1e-6)]
     if not slow:
         return None
     shown = ", ".join(f"{label} {p:.2f}" for label, p in slow[:6]) + (" ..." if len(slow) > 6 else "")
-    return (f"note: {len(slow)} of {len(peaks)} actions peak below {speed:g} rad/s (rad/s: {shown}): "
+    target = f"{float(asked[0]):g} rad/s" if np.ndim(speed) == 0 else "their own speeds"
+    return (f"note: {len(slow)} of {len(peaks)} actions peak below {target} (rad/s: {shown}): "
             f"a move of d rad with its two {RAMP_TIME:g} s velocity ramps cannot exceed d / {RAMP_TIME:g} s")
 
 
@@ -106,7 +115,8 @@ def run(args: argparse.Namespace) -> int:
     from selfimitate_jax.sim.model import load_model
 
     spec = EpisodeSpec(parse_actions(args.actions), args.speed, args.group, seed=args.seed,
-                       noise=args.noise, shuffle=args.shuffle, pause=args.pause, pause_max=args.pause_max)
+                       noise=args.noise, shuffle=args.shuffle, pause=args.pause, pause_max=args.pause_max,
+                       speed_max=args.speed_max)
     spec.schedule()  # reject bad orders before any long work
     check_writable(args.out)
     if args.preview is not None:
@@ -117,9 +127,11 @@ def run(args: argparse.Namespace) -> int:
     gaps = spec.pauses()
     paused = "" if gaps is None or not len(gaps) else (
         f", pauses {gaps[0]:g} s" if spec.pause_max is None else f", pauses {gaps.min():.2f}-{gaps.max():.2f} s")
+    speeds = spec.speeds()
+    pace = f"{spec.speed}" if np.ndim(speeds) == 0 else f"{np.min(speeds):.2f}-{np.max(speeds):.2f}"
     print(f"wrote {args.out}: {episode.num_frames} frames ({episode.num_frames / episode.fps:.1f} s), "
-          f"{len(episode.labels)} actions, speed {spec.speed} rad/s, group {spec.group}{paused}")
-    capped = capped_speed_note(spec.schedule(), spec.speed)
+          f"{len(episode.labels)} actions, speed {pace} rad/s, group {spec.group}{paused}")
+    capped = capped_speed_note(spec.schedule(), speeds)
     if capped:
         print(capped)
     if args.preview is not None:

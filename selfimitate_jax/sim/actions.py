@@ -317,11 +317,34 @@ def check_pauses(pauses, group: str, num_actions: int) -> np.ndarray:
     return arr
 
 
-def build_schedule(labels, speed: float, group: str, pauses=None) -> Schedule:
+def check_speeds(speed, num_actions: int) -> np.ndarray:
+    """Each action's peak joint speed, ``(num_actions,)`` float64 rad/s, from one number for all or one
+    per action.
+
+    Raises:
+      InputError: a speed that is not a positive finite number, or a sequence of the wrong length.
+    """
+    if isinstance(speed, (int, float)) and not isinstance(speed, bool):
+        arr = np.full(num_actions, float(speed))
+    else:
+        try:
+            arr = np.asarray(speed, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            raise InputError(f"speed must be a positive number of rad/s, got {speed!r}") from None
+        if arr.shape != (num_actions,):
+            raise InputError(f"{num_actions} actions need 1 or {num_actions} speeds, got {arr.size}")
+    bad = arr[~(np.isfinite(arr) & (arr > 0))]
+    if bad.size:
+        raise InputError(f"speed must be a positive number of rad/s, got {bad[0]:g}")
+    return arr
+
+
+def build_schedule(labels, speed, group: str, pauses=None) -> Schedule:
     """The commanded trajectory of an episode performing ``labels`` in order.
 
-    ``pauses``: the still time between actions (:func:`check_pauses`; default :data:`FIXED_PAUSE` in
-    the "fixed" group).
+    ``speed``: the peak joint speed in rad/s, one for all actions or one per action
+    (:func:`check_speeds`). ``pauses``: the still time between actions (:func:`check_pauses`; default
+    :data:`FIXED_PAUSE` in the "fixed" group).
 
     Raises:
       InputError: an unknown label, an empty list, speed ≤ 0, an unknown group, a bad pause, or an
@@ -329,8 +352,7 @@ def build_schedule(labels, speed: float, group: str, pauses=None) -> Schedule:
         RAR180).
     """
     labels = check_labels(labels)
-    if not (isinstance(speed, (int, float)) and math.isfinite(speed) and speed > 0):
-        raise InputError(f"speed must be a positive number of rad/s, got {speed}")
+    speeds = check_speeds(speed, len(labels))
     if group not in GROUPS:
         raise InputError(f"unknown group {group!r}; valid: {', '.join(GROUPS)}")
     gaps = check_pauses(pauses, group, len(labels))
@@ -355,7 +377,7 @@ def build_schedule(labels, speed: float, group: str, pauses=None) -> Schedule:
             target = pose.copy()
             for joint, value in key.items():
                 target[_J[joint]] = value
-            dur = segment_duration(float(np.max(np.abs(target - pose))), float(speed))
+            dur = segment_duration(float(np.max(np.abs(target - pose))), float(speeds[n]))
             if dur > 0:
                 segments.append(Segment(t, dur, pose.copy(), target))
             t += dur

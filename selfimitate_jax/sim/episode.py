@@ -34,9 +34,11 @@ class EpisodeSpec:
       pause: s still between actions in the "fixed" group (None: ``FIXED_PAUSE``, 1.0 s).
       pause_max: with ``pause``, each pause is drawn uniformly from [pause, pause_max], seeded by
         ``seed`` (a demonstrator who does not keep time); None: every pause is ``pause``.
+      speed_max: each action's peak speed drawn uniformly from [speed, speed_max], seeded by ``seed``
+        (a demonstrator who does not keep one pace); None: every action at ``speed``.
 
-    The two pause fields are left out of the JSON (and so of the cache key) while they are None, so the
-    episodes of the default schedule keep the keys they had before the fields existed.
+    The pause and speed_max fields are left out of the JSON (and so of the cache key) while they are
+    None, so the episodes of the default schedule keep the keys they had before the fields existed.
     """
 
     actions: tuple[str, ...]
@@ -47,6 +49,7 @@ class EpisodeSpec:
     shuffle: bool = False
     pause: float | None = None
     pause_max: float | None = None
+    speed_max: float | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "actions", act.check_labels(self.actions))
@@ -72,6 +75,13 @@ class EpisodeSpec:
             raise InputError(f"pause_max {self.pause_max:g} s needs a pause (the shortest) as well")
         if self.pause_max is not None and self.pause_max < self.pause:
             raise InputError(f"pause_max {self.pause_max:g} s is below pause {self.pause:g} s")
+        if self.speed_max is not None:
+            if isinstance(self.speed_max, bool) or not (isinstance(self.speed_max, (int, float))
+                                                        and math.isfinite(self.speed_max)):
+                raise InputError(f"speed_max must be a number of rad/s, got {self.speed_max!r}")
+            if self.speed_max < self.speed:
+                raise InputError(f"speed_max {self.speed_max:g} rad/s is below speed {self.speed:g} rad/s")
+            object.__setattr__(self, "speed_max", float(self.speed_max))
         if self.pause is not None and self.group != "fixed":
             raise InputError(f"pause {self.pause:g} s is for the 'fixed' group; the {self.group!r} group "
                              "has no pauses")
@@ -91,21 +101,28 @@ class EpisodeSpec:
         # Its own stream of the seed: the shuffle's order and the sensor noise draw from others.
         return np.random.default_rng([self.seed, 1]).uniform(self.pause, self.pause_max, gaps)
 
+    def speeds(self) -> np.ndarray | float:
+        """Each action's peak speed in the order performed (rad/s), or ``speed`` for all."""
+        if self.speed_max is None:
+            return self.speed
+        # Its own stream of the seed, as the pauses'.
+        return np.random.default_rng([self.seed, 2]).uniform(self.speed, self.speed_max, len(self.actions))
+
     def schedule(self) -> act.Schedule:
-        return act.build_schedule(self.order, self.speed, self.group, self.pauses())
+        return act.build_schedule(self.order, self.speeds(), self.group, self.pauses())
 
     def clean(self) -> "EpisodeSpec":
         """The same motion without sensor noise (what the cache stores).
 
-        The seed only matters to the motion through ``shuffle`` and ``pause_max``; without them, the clean
-        spec has seed 0 so that every noise seed of an episode shares one simulation.
+        The seed only matters to the motion through ``shuffle``, ``pause_max`` and ``speed_max``; without
+        them, the clean spec has seed 0 so that every noise seed of an episode shares one simulation.
         """
-        seeded = self.shuffle or self.pause_max is not None
+        seeded = self.shuffle or self.pause_max is not None or self.speed_max is not None
         return dataclasses.replace(self, noise=0.0, seed=self.seed if seeded else 0)
 
     def to_json(self) -> str:
         d = dataclasses.asdict(self)
-        for name in ("pause", "pause_max"):
+        for name in ("pause", "pause_max", "speed_max"):
             if d[name] is None:
                 del d[name]
         return json.dumps(d, sort_keys=True)
