@@ -51,7 +51,8 @@ def episode_specs(cfg: SweepConfig):
     actions = ACTION_LABELS if e.actions == "all" else tuple(e.actions)
     # the pauses are the fixed group's; a fluid episode has none
     return [EpisodeSpec(actions=tuple(actions), speed=s, group=g, seed=seed, noise=e.noise, shuffle=e.shuffle,
-                        pause=e.pause if g == "fixed" else None, pause_max=e.pause_max if g == "fixed" else None)
+                        pause=e.pause if g == "fixed" else None, pause_max=e.pause_max if g == "fixed" else None,
+                        speed_max=e.speed_max)
             for s in e.speeds for g in e.groups for seed in e.seeds]
 
 

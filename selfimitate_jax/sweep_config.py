@@ -11,6 +11,7 @@ A config file has up to four tables (every key optional except the grid's ``rho`
     shuffle = false         # perform the actions in a seeded random order of their pairs
     pause = 1.0             # s still between actions of the fixed-group episodes (fluid: none)
     pause_max = 2.0         # with pause: each pause uniform in [pause, pause_max] s, seeded
+    speed_max = 4.0         # each action's speed uniform in [speed, speed_max] rad/s, seeded
 
     [grid]
     rho = [0.5, 0.6, 0.7]   # vigilance, each in (0, 1)
@@ -55,9 +56,10 @@ class EpisodeSet:
     shuffle: bool = False
     pause: float | None = None  # None: the scene's 1.0 s (sim.FIXED_PAUSE)
     pause_max: float | None = None
+    speed_max: float | None = None  # None: every action at its episode's speed
 
     #: the keys that are left out of the digest while at their default (added after configs existed)
-    LATER = (("shuffle", False), ("pause", None), ("pause_max", None))
+    LATER = (("shuffle", False), ("pause", None), ("pause_max", None), ("speed_max", None))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,7 +78,7 @@ class SweepConfig:
 
     def digest(self) -> str:
         """A stable hash of everything that changes the results (the chunk size does not; an empty
-        [segmentation] table, and [episodes] shuffle / pause / pause_max at their defaults, hash as the
+        [segmentation] table, and [episodes] shuffle / pause / pause_max / speed_max at their defaults, hash as the
         configs written before they existed)."""
         d = self.to_json()
         d.pop("chunk_size")
@@ -90,7 +92,7 @@ class SweepConfig:
 
 
 _TABLES = {
-    "episodes": {"actions", "speeds", "groups", "seeds", "noise", "shuffle", "pause", "pause_max"},
+    "episodes": {"actions", "speeds", "groups", "seeds", "noise", "shuffle", "pause", "pause_max", "speed_max"},
     "grid": {"rho", "gamma", "tau", "sigma"},
     "run": {"segments", "chunk_size"},
     "segmentation": {"hysteresis", "noise_gate", "onset_gate", "min_duration", "min_gap", "smooth", "join_gap"},
@@ -157,7 +159,8 @@ def parse_config(raw: dict, *, source: str = "config") -> SweepConfig:
     shuffle = ep.get("shuffle", False)
     if not isinstance(shuffle, bool):
         raise InputError(f"{source}: [episodes] shuffle = {shuffle!r} must be true or false")
-    pause, pause_max = (_one_float("episodes", k, ep[k], lo=0) if k in ep else None for k in ("pause", "pause_max"))
+    pause, pause_max = (_one_float("episodes", k, ep[k], lo=0) if k in ep else None
+                        for k in ("pause", "pause_max"))
     if pause_max is not None and pause is None:
         raise InputError(f"{source}: [episodes] pause_max = {pause_max!r} needs a pause (the shortest) as well")
     if pause_max is not None and pause_max < pause:
@@ -165,15 +168,22 @@ def parse_config(raw: dict, *, source: str = "config") -> SweepConfig:
     if pause is not None and "fixed" not in groups:
         raise InputError(f"{source}: [episodes] pause = {pause!r} is for the fixed group, and groups = "
                          f"{groups!r} has none")
+    speeds = _floats("episodes", "speeds", ep.get("speeds", [1.0]), lo=0, lo_open=True)
+    speed_max = (_one_float("episodes", "speed_max", ep["speed_max"], lo=0, lo_open=True)
+                 if "speed_max" in ep else None)
+    if speed_max is not None and speed_max < max(speeds):
+        raise InputError(f"{source}: [episodes] speed_max = {speed_max!r} is below speeds = {list(speeds)!r} "
+                         "(each episode's actions are drawn from [speed, speed_max])")
     episodes = EpisodeSet(
         actions=actions,
-        speeds=_floats("episodes", "speeds", ep.get("speeds", [1.0]), lo=0, lo_open=True),
+        speeds=speeds,
         groups=tuple(groups),
         seeds=tuple(int(s) for s in seeds),
         noise=_floats("episodes", "noise", ep.get("noise", 0.01), lo=0)[0],
         shuffle=shuffle,
         pause=pause,
         pause_max=pause_max,
+        speed_max=speed_max,
     )
     segments = run.get("segments", "ksfa")
     if segments not in ("ksfa", "truth"):

@@ -40,7 +40,7 @@ def test_segmentation_table_sets_the_rule_and_enters_the_digest():
 
 
 def test_episode_schedule_keys_reach_the_specs_and_the_digest():
-    """[episodes] shuffle / pause / pause_max: held-out schedules for a sweep. The pauses are the fixed
+    """[episodes] shuffle / pause / pause_max / speed_max: held-out schedules for a sweep. The pauses are the fixed
     group's (a fluid episode has none); at their defaults the digest is the one configs had before the
     keys existed (the pinned digest above)."""
     from selfimitate_jax.sweep import episode_specs
@@ -57,8 +57,11 @@ def test_episode_schedule_keys_reach_the_specs_and_the_digest():
     assert plain.digest() == "e0c759d389f75be1"
     assert parse_config({"grid": {"rho": [0.5, 0.9]}, "episodes": {"shuffle": False}}).digest() == plain.digest()
     digests = {parse_config({"grid": {"rho": [0.5, 0.9]}, "episodes": e}).digest()
-               for e in ({"shuffle": True}, {"pause": 0.5}, {"pause": 0.5, "pause_max": 1.0})}
-    assert len(digests) == 3 and plain.digest() not in digests
+               for e in ({"shuffle": True}, {"pause": 0.5}, {"pause": 0.5, "pause_max": 1.0}, {"speed_max": 4.0})}
+    assert len(digests) == 4 and plain.digest() not in digests
+    mixed = episode_specs(parse_config({"grid": {"rho": [0.5]}, "episodes": {"speeds": [1.0, 2.0], "speed_max": 4.0}}))
+    assert [(s.speed, s.speed_max) for s in mixed] == [(1.0, 4.0), (2.0, 4.0)]
+    assert mixed[0].speeds().min() >= 1.0 and mixed[1].speeds().min() >= 2.0
 
 
 @pytest.mark.parametrize("episodes, match", [
@@ -68,6 +71,8 @@ def test_episode_schedule_keys_reach_the_specs_and_the_digest():
     ({"pause_max": 2.0}, r"pause_max = 2.0 needs a pause"),
     ({"pause": 2.0, "pause_max": 1.0}, r"pause_max = 1.0 is below pause = 2.0"),
     ({"pause": 0.5, "groups": ["fluid"]}, r"pause = 0.5 is for the fixed group"),
+    ({"speeds": [1.0, 2.5], "speed_max": 2.0}, r"speed_max = 2.0 is below speeds = \[1.0, 2.5\]"),
+    ({"speed_max": 0.0}, r"speed_max = 0.0 is out of range"),
 ])
 def test_bad_episode_schedule_values_name_the_value(episodes, match):
     with pytest.raises(InputError, match=match):

@@ -1,5 +1,6 @@
 """Pieces shared by the held-out reports (frame_rates, camera_placement, flicker, pauses, ...): their rows
-are one episode each, with ``group``, ``speed``, ``acc_start``, ``acc_end``, ``f1``, ``segments`` and ``actions``."""
+are one episode each, with ``group``, ``speed``, ``acc_start``, ``acc_end``, ``f1``, ``segments`` and
+``actions``."""
 
 from __future__ import annotations
 
