@@ -429,7 +429,7 @@ def iter_video(path: str | Path, max_frames: int | None = None, chunk_bytes: int
     Each chunk holds as many frames as fit ``chunk_bytes`` once converted to float32 (at least one), so
     a long or large video is never held whole. ``stats``, if given, receives ``frames_read`` and
     ``frames_reported`` (the container's frame count, −1 where it gives none): decoding that stops
-    early (a damaged file) shows as fewer read than reported.
+    early (a damaged file) shows as fewer read than reported; and the frames' ``height`` and ``width``.
 
     Raises:
       InputError: the file is missing, unreadable as video, holds no frame, or its frames change size.
@@ -470,6 +470,8 @@ def iter_video(path: str | Path, max_frames: int | None = None, chunk_bytes: int
         cap.release()
     if stats is not None:
         stats.update(frames_read=count, frames_reported=reported if reported > 0 else -1)
+        if shape is not None:
+            stats.update(height=int(shape[0]), width=int(shape[1]))
     if count == 0:
         raise InputError(f"video {path} holds no readable frame")
 

@@ -253,3 +253,33 @@ def test_crop_takes_the_region_before_the_resize(tmp_path, capsys, write_video):
     assert main(["segment", str(stream), "--crop", "0,0,2,2", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert "--crop applies to frame inputs" in err and "\n" not in err and not out.exists()
+
+
+def test_too_short_and_too_small_inputs_are_said(tmp_path, capsys, write_video):
+    """Nothing silent: an input shorter than an action can be (lag + minimum duration frames) and a
+    picture or crop smaller than Inc-KSFA's 40×30 frame each get one stderr warning; the run goes on.
+    A video's JSON records its frame size."""
+    frames = _frames()
+    short = tmp_path / "short.npz"
+    np.savez(short, frames=frames[:5])
+    out = tmp_path / "seg.json"
+    capsys.readouterr()
+    assert main(["segment", str(short), "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "gives 5 frames at 30 fps, fewer than the 8 an action needs to be found (Inc-KSFA's lag 2 + " \
+           "the rule's minimum duration 6)" in err
+    assert json.loads(out.read_text())["segments"] == []
+    tiny = tmp_path / "tiny.npz"
+    np.savez(tiny, frames=frames[:, ::3, ::3])  # 27×20
+    assert main(["segment", str(tiny), "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "the picture of" in err and "is 27×20 pixels, smaller than the 40×30 frames" in err
+    assert "fewer than" not in err
+    video = tmp_path / "clip.avi"
+    write_video(video, frames[:60])
+    assert main(["segment", str(video), "--out", str(out)]) == 0
+    assert "warning" not in capsys.readouterr().err  # 80×60, 60 frames: nothing to say
+    assert json.loads(out.read_text())["video"]["width"] == 80
+    assert main(["segment", str(video), "--crop", "0,0,30,30", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "the crop of" in err and "is 30×30 pixels, smaller than the 40×30 frames" in err

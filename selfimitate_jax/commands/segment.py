@@ -150,6 +150,8 @@ def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | No
                                                       len(frames), path)
             truth = {"starts": starts.tolist(), "ends": ends.tolist(), "labels": labels}
         fps = _frame_rate(data["fps"], path) if "fps" in data else 30.0
+        if stats is not None and frames.ndim >= 3:
+            stats["source_size"] = [int(frames.shape[2]), int(frames.shape[1])]  # width, height
         return fr.preprocess(frames, size, crop, stabilize, stats, deflicker), truth, fps
     fps = fr.video_fps(path, default=0.0)
     if stats is not None:
@@ -311,6 +313,8 @@ def run(args: argparse.Namespace) -> int:
                                 deflicker=args.deflicker)
     steady = video.pop("stabilize", None)
     light = video.pop("brightness")
+    source = video.pop("source_size", None) or ([video["width"], video["height"]] if "width" in video else None)
+    _say_upscaled(args.input, source, crop)
     short = video.get("frames_reported", -1) > video.get("frames_read", 0)
     if short:
         print(f"selfimitate segment: warning: read {video['frames_read']} of the "
@@ -338,6 +342,13 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr)
     _say_brightness(light)
     rate = result["rate"]
+    need = rate["counts"]["lag"] + rate["counts"]["min_duration"]
+    if rate["num_seen"] < need:
+        n = rate["num_seen"]
+        print(f"selfimitate segment: warning: {args.input} gives {n} frame{'' if n == 1 else 's'} at "
+              f"{rate['seen_fps']:g} fps, fewer than the {need} an action needs to be found (Inc-KSFA's "
+              f"lag {rate['counts']['lag']} + the rule's minimum duration {rate['counts']['min_duration']})",
+              file=sys.stderr)
     if rate["group"] > 1 or rate["counts"] != rate["counts_stated"]:
         _say_rate(fps, rate)
     out = {"input": str(args.input), "fps": fps, "num_frames": result["num_frames"],
@@ -367,6 +378,22 @@ def run(args: argparse.Namespace) -> int:
                 f"F1@±{margin} {m['f1']:.3f}")
     print(msg)
     return 0
+
+
+def _say_upscaled(path, source, crop) -> None:
+    """A stderr line where the picture (or its crop) is smaller than Inc-KSFA's frame: it is enlarged,
+    and its motions are coarser than the defaults were chosen on."""
+    from selfimitate_jax import ksfa
+
+    if source is None:
+        return
+    width, height = (crop[2], crop[3]) if crop is not None else source
+    fw, fh = ksfa.default_config().frame_size
+    if width < fw or height < fh:
+        what = "crop" if crop is not None else "picture"
+        print(f"selfimitate segment: warning: the {what} of {path} is {width}×{height} pixels, smaller "
+              f"than the {fw}×{fh} frames Inc-KSFA segments: it is enlarged, and the defaults were "
+              f"chosen on 160×120 pictures", file=sys.stderr)
 
 
 def _say_brightness(light: dict) -> None:
