@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from selfimitate_jax.reproductions import mixed_speeds
@@ -41,13 +42,30 @@ def test_committed_mixed_speeds_report_is_made_from_its_csvs(tmp_path):
     assert len(actions) == 30 * len(mixed)
     assert all(mixed_speeds.LO <= a["speed"] <= mixed_speeds.HI for a in actions)
     # the speeds are the spec's draw: the same seed gives the same speeds in both groups
-    from selfimitate_jax.sim import ACTION_LABELS, EpisodeSpec
-
     for seed in mixed_speeds.SEEDS:
-        drawn = EpisodeSpec(ACTION_LABELS, mixed_speeds.LO, "fixed", seed=seed, speed_max=mixed_speeds.HI).speeds()
+        drawn = mixed_speeds.mixed_spec("fixed", seed).speeds()
         for group in mixed_speeds.GROUPS:
             got = [a["speed"] for a in actions if (a["group"], a["seed"]) == (group, seed)]
             assert got == pytest.approx(drawn, abs=1e-4)
     mixed_speeds.write(rows, actions, tmp_path, "selfimitate reproduce mixed_speeds")
     for name in ("mixed_speeds.md", "mixed_speeds.csv", "mixed_speeds_actions.csv"):
         assert (tmp_path / name).read_text() == (RESULTS / name).read_text(), name
+
+
+def test_committed_imitation_on_mixed_speeds_covers_every_action_at_every_rho():
+    """results/imitation_mixed_speeds*.csv: the imitation experiment on the same episodes, every action
+    imitated by the default library (per-action rows) and at each ρ of the grid (per-ρ rows), the two
+    agreeing at the default ρ."""
+    from selfimitate_jax import library
+    from selfimitate_jax.reproductions import imitation
+    from selfimitate_jax.sim import ACTION_LABELS
+
+    rows = _read("imitation_mixed_speeds.csv", ("label", "model_label"), ())
+    per_rho = _read("imitation_mixed_speeds_rho.csv", ("fallen",), ())
+    rho0 = float(library.default_params().rho)
+    assert sorted(r["label"] for r in rows) == sorted(ACTION_LABELS)
+    assert all(r["rho"] == pytest.approx(rho0) for r in rows)
+    assert sorted(r["rho"] for r in per_rho) == pytest.approx(sorted(imitation.RHO_GRID))
+    at0 = next(r for r in per_rho if r["rho"] == pytest.approx(rho0))
+    assert at0["actions"] == 30 and at0["upright"] == sum(r["upright"] for r in rows)
+    assert at0["joint_mse_mean"] == pytest.approx(np.mean([r["joint_mse"] for r in rows]), rel=1e-4)

@@ -31,6 +31,13 @@ ACTION_FIELDS = ("group", "seed", "index", "label", "speed", "prev_speed", "fram
 BINS, STEP = ((1.0, 2.0), (2.0, 3.0), (3.0, 4.0)), 1.0
 
 
+def mixed_spec(group: str, seed: int):
+    """The mixed-speed episode of ``group`` and draw ``seed`` (sensor noise σ = NOISE, seeded too)."""
+    from selfimitate_jax.sim import ACTION_LABELS, EpisodeSpec
+
+    return EpisodeSpec(ACTION_LABELS, LO, group, seed=seed, noise=NOISE, speed_max=HI)
+
+
 def evaluate(seeds=SEEDS, groups=GROUPS, table3_speeds=TABLE3_SPEEDS, progress=True):
     """``(rows, action_rows)``: per episode, and per action of the mixed episodes."""
     from selfimitate_jax.commands.segment import segment_frames
@@ -43,8 +50,8 @@ def evaluate(seeds=SEEDS, groups=GROUPS, table3_speeds=TABLE3_SPEEDS, progress=T
     rows, action_rows = [], []
     for condition, group, seed, speed in pbar(todo, enabled=progress, desc="mixed speeds", unit="episode"):
         mixed = condition == "mixed"
-        spec = EpisodeSpec(ACTION_LABELS, LO if mixed else speed, group, seed=seed, noise=NOISE,
-                           speed_max=HI if mixed else None)
+        spec = mixed_spec(group, seed) if mixed else EpisodeSpec(ACTION_LABELS, speed, group, seed=seed,
+                                                                  noise=NOISE)
         ep = simulate(spec, progress=False)
         res = segment_frames(ep.frames, progress=False)
         sc = score_segments(res["segments"], ep.starts, ep.ends, margin=MARGIN)
