@@ -111,6 +111,7 @@ def test_bad_order(tmp_path, capsys):
     (["--pause", "0.5", "--group", "fluid"], "the 'fluid' group has no pauses"),
     (["--speed-max", "0.5"], "speed_max 0.5 rad/s is below speed 1 rad/s"),
     (["--speed-max", "inf"], "speed_max must be a number of rad/s, got inf"),
+    (["--seed", "-1", "--noise", "0.01"], "seed must be an integer >= 0, got -1"),
 ])
 def test_bad_pause_or_speed_range(tmp_path, capsys, flags, match):
     _fails(capsys, ["simulate", "--actions", "all", "--speed", "1", *flags, "--out", str(tmp_path / "x.npz")],

@@ -7,6 +7,7 @@ import hashlib
 import importlib.metadata
 import json
 import math
+import numbers
 from pathlib import Path
 
 import numpy as np
@@ -61,6 +62,8 @@ class EpisodeSpec:
         if not (isinstance(self.noise, (int, float)) and math.isfinite(self.noise) and self.noise >= 0):
             raise InputError(f"noise std must be a number >= 0, got {self.noise}")
         object.__setattr__(self, "noise", float(self.noise))
+        if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral) or self.seed < 0:
+            raise InputError(f"seed must be an integer >= 0, got {self.seed!r}")
         object.__setattr__(self, "seed", int(self.seed))
         object.__setattr__(self, "shuffle", bool(self.shuffle))
         for name in ("pause", "pause_max"):
