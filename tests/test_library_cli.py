@@ -62,6 +62,11 @@ def test_learn_cli_bad_files(tmp_path, capsys):
     bad.write_text(json.dumps({"segments": [[100, 500]]}))
     assert main(["learn", str(ep), "--segments", str(bad), "--out", str(tmp_path / "x.npz")]) == 2
     assert "outside the episode" in capsys.readouterr().err
+    # segments `segment` made of another input (its frame count is in the JSON) are not this episode's
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps({"input": "clip.mp4", "num_frames": 120, "segments": [[12, 56]]}))
+    assert main(["learn", str(ep), "--segments", str(other), "--out", str(tmp_path / "x.npz")]) == 2
+    assert "holds the segments of clip.mp4 (120 frames), and the episode has 125 frames" in capsys.readouterr().err
     (tmp_path / "junk.npz").write_bytes(b"junk")
     assert main(["learn", str(tmp_path / "junk.npz"), "--out", str(tmp_path / "x.npz")]) == 2
     assert "cannot read" in capsys.readouterr().err

@@ -248,6 +248,9 @@ def test_pauses_set_the_still_time_between_actions():
         act.build_schedule(labels, 2.5, "fixed", [1.0, -1.0, 1.0])
     with pytest.raises(InputError, match="the 'fluid' group has none"):
         act.build_schedule(labels, 2.5, "fluid", 0.5)
+    for huge in (1200.0, 1e308):  # an hour's cap, and a pause whose sum overflows
+        with pytest.raises(InputError, match=r"the episode would last .* s, more than 3600 s"):
+            act.build_schedule(labels, 2.5, "fixed", huge)
 
 
 def test_spec_pauses_are_seeded_and_keep_the_default_keys():

@@ -88,6 +88,10 @@ def load_segments(path: Path, num_frames: int) -> list[tuple[int, int]]:
         segs = [(int(s), int(e)) for s, e in data["segments"]]
     except (OSError, ValueError, KeyError, TypeError) as err:
         raise InputError(f"{path} is not a segments JSON with 'segments': [[start, end], ...] ({err})") from None
+    made_from = data.get("num_frames") if isinstance(data, dict) else None
+    if isinstance(made_from, int) and not isinstance(made_from, bool) and made_from != num_frames:
+        raise InputError(f"{path} holds the segments of {data.get('input', 'another input')} ({made_from} "
+                         f"frames), and the episode has {num_frames} frames: pass the segments of this episode")
     for s, e in segs:
         if not (0 <= s <= e < num_frames):
             raise InputError(f"{path}: segment [{s}, {e}] is outside the episode's frames 0..{num_frames - 1}")

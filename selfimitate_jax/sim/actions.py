@@ -75,6 +75,7 @@ RAMP_TIME = 0.25   # s, each raised-cosine acceleration / deceleration ramp
 FIXED_PAUSE = 1.0  # s of stillness between actions in the "fixed" group
 LEAD_IN = 1.5      # s of standing still before the first action
 TAIL = 1.0         # s of standing still after the last action
+MAX_DURATION = 3600.0  # s: the longest episode a schedule may describe (108,000 frames, ~2 GB of frames)
 
 _J = {name: i for i, name in enumerate(JOINT_NAMES)}
 HALF_PI = math.pi / 2
@@ -383,6 +384,9 @@ def build_schedule(labels, speed, group: str, pauses=None) -> Schedule:
             t += dur
             pose = target
         t_end.append(t)
+    if not t + TAIL <= MAX_DURATION:
+        raise InputError(f"the episode would last {t + TAIL:.4g} s, more than {MAX_DURATION:g} s "
+                         f"({int(MAX_DURATION * FPS)} frames of 160×120); use shorter pauses or fewer actions")
     return Schedule(labels, np.array(t_start), np.array(t_end), t + TAIL, tuple(segments), pose0)
 
 
