@@ -386,7 +386,8 @@ def build_schedule(labels, speed, group: str, pauses=None) -> Schedule:
         t_end.append(t)
     if not t + TAIL <= MAX_DURATION:
         raise InputError(f"the episode would last {t + TAIL:.4g} s, more than {MAX_DURATION:g} s "
-                         f"({int(MAX_DURATION * FPS)} frames of 160×120); use shorter pauses, higher speeds or fewer actions")
+                         f"({int(MAX_DURATION * FPS)} frames of 160×120); use shorter pauses, higher "
+                         "speeds or fewer actions")
     return Schedule(labels, np.array(t_start), np.array(t_end), t + TAIL, tuple(segments), pose0)
 
 
