@@ -129,7 +129,7 @@ def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | No
     counts go to ``stats`` (:func:`selfimitate_jax.frames.iter_video`), and ``fps_reported``: whether
     its container gives a frame rate (where it does not, 30 is returned); the stabiliser's report to
     ``stats["stabilize"]``, the gains measured (:func:`selfimitate_jax.frames.gain_report`) to
-    ``stats["brightness"]``."""
+    ``stats["brightness"]``, the input's frame size (width, height) to ``stats["source_size"]``."""
     from selfimitate_jax import frames as fr
     from selfimitate_jax import ksfa
 
@@ -157,6 +157,8 @@ def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | No
     if stats is not None:
         stats["fps_reported"] = fps > 0
     xs = fr.preprocess_video(path, size, stats=stats, crop=crop, stabilize=stabilize, deflicker=deflicker)
+    if stats is not None and "width" in stats:
+        stats["source_size"] = [stats["width"], stats["height"]]
     return xs, None, fps if fps > 0 else 30.0
 
 
@@ -313,8 +315,7 @@ def run(args: argparse.Namespace) -> int:
                                 deflicker=args.deflicker)
     steady = video.pop("stabilize", None)
     light = video.pop("brightness")
-    source = video.pop("source_size", None) or ([video["width"], video["height"]] if "width" in video else None)
-    _say_upscaled(args.input, source, crop)
+    _say_upscaled(args.input, video.pop("source_size", None), crop)
     short = video.get("frames_reported", -1) > video.get("frames_read", 0)
     if short:
         print(f"selfimitate segment: warning: read {video['frames_read']} of the "

@@ -117,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
     spec = EpisodeSpec(parse_actions(args.actions), args.speed, args.group, seed=args.seed,
                        noise=args.noise, shuffle=args.shuffle, pause=args.pause, pause_max=args.pause_max,
                        speed_max=args.speed_max)
-    spec.schedule()  # reject bad orders before any long work
+    schedule = spec.schedule()  # reject bad orders before any long work
     check_writable(args.out)
     if args.preview is not None:
         check_writable(args.preview)
@@ -131,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
     pace = f"{spec.speed}" if np.ndim(speeds) == 0 else f"{np.min(speeds):.2f}-{np.max(speeds):.2f}"
     print(f"wrote {args.out}: {episode.num_frames} frames ({episode.num_frames / episode.fps:.1f} s), "
           f"{len(episode.labels)} actions, speed {pace} rad/s, group {spec.group}{paused}")
-    capped = capped_speed_note(spec.schedule(), speeds)
+    capped = capped_speed_note(schedule, speeds)
     if capped:
         print(capped)
     if args.preview is not None:
