@@ -332,7 +332,9 @@ def check_speeds(speed, num_actions: int) -> np.ndarray:
             arr = np.asarray(speed, dtype=np.float64).reshape(-1)
         except (TypeError, ValueError):
             raise InputError(f"speed must be a positive number of rad/s, got {speed!r}") from None
-        if arr.shape != (num_actions,):
+        if arr.size == 1:  # a one-element array or a NumPy scalar: one speed for all
+            arr = np.full(num_actions, float(arr[0]))
+        elif arr.shape != (num_actions,):
             raise InputError(f"{num_actions} actions need 1 or {num_actions} speeds, got {arr.size}")
     bad = arr[~(np.isfinite(arr) & (arr > 0))]
     if bad.size:
