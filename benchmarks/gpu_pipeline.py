@@ -353,8 +353,10 @@ def _c_baseline(model, qpos0, qvel0, ctrl_all, mjx_qpos, frames: int, tiny: bool
     return res
 
 
-def _egl_frames(model, cam: int, qpos: np.ndarray, width: int, height: int) -> tuple[np.ndarray, float]:
-    """mujoco.Renderer (render_frames' flags) at width×height: (uint8 frames, seconds incl. readback)."""
+def _egl_frames(model, cam: int, qpos: np.ndarray, width: int, height: int,
+                repeats: int = 3) -> tuple[np.ndarray, float, list[float]]:
+    """mujoco.Renderer (render_frames' flags) at width×height over ``repeats`` passes of the poses:
+    (uint8 frames, median seconds of a pass incl. readback, every pass's seconds)."""
     import mujoco
 
     from selfimitate_jax.sim.render import _LUMA
@@ -371,17 +373,19 @@ def _egl_frames(model, cam: int, qpos: np.ndarray, width: int, height: int) -> t
             mujoco.mj_kinematics(model, data)
             renderer.update_scene(data, camera=cam)
             renderer.render()
-        t = time.perf_counter()
-        for i, q in enumerate(qpos):
-            data.qpos[:] = q
-            mujoco.mj_kinematics(model, data)
-            mujoco.mj_camlight(model, data)
-            renderer.update_scene(data, camera=cam)
-            out[i] = np.clip(np.rint(renderer.render() @ _LUMA), 0, 255).astype(np.uint8)
-        t = time.perf_counter() - t
+        times = []
+        for _ in range(max(1, repeats)):
+            t = time.perf_counter()
+            for i, q in enumerate(qpos):
+                data.qpos[:] = q
+                mujoco.mj_kinematics(model, data)
+                mujoco.mj_camlight(model, data)
+                renderer.update_scene(data, camera=cam)
+                out[i] = np.clip(np.rint(renderer.render() @ _LUMA), 0, 255).astype(np.uint8)
+            times.append(time.perf_counter() - t)
     finally:
         renderer.close()
-    return out, t
+    return out, statistics.median(times), times
 
 
 def stage_render(tiny: bool, ceil: dict, state: dict, deadline: float) -> dict:
@@ -451,7 +455,7 @@ def _render_size(width: int, height: int, ceil: dict, setup: dict) -> dict:
     # Baseline: mujoco.Renderer (EGL) on the same poses, and the frames' agreement.
     nb = min(num, 16 if tiny else 500)
     try:
-        ref, t_egl = _egl_frames(model, cfg.camera, poses[:nb], width, height)
+        ref, t_egl, t_egl_all = _egl_frames(model, cfg.camera, poses[:nb], width, height)
     except Exception as err:  # noqa: BLE001 - no EGL: keep the ray figures
         entry["egl_baseline"] = {"error": f"{type(err).__name__}: {err}", "frames_per_s": float("nan")}
         entry["ratio_vs_egl"] = float("nan")
@@ -459,12 +463,12 @@ def _render_size(width: int, height: int, ceil: dict, setup: dict) -> dict:
         return entry
     a, b = rr.to_uint8(frames[:nb]).astype(np.float64), ref.astype(np.float64)
     corr = [np.corrcoef(x.ravel(), y.ravel())[0, 1] for x, y in zip(a, b)]
-    entry["egl_baseline"] = {"frames": nb, "seconds": t_egl, "frames_per_s": nb / t_egl}
+    entry["egl_baseline"] = {"frames": nb, "seconds": t_egl, "times_s": t_egl_all, "frames_per_s": nb / t_egl}
     entry["agreement_vs_egl"] = {"frames": nb, "mean_abs_diff_255": float(np.abs(a - b).mean()),
                                  "max_frac_pixels_off_8": float((np.abs(a - b) > 8).mean(axis=(1, 2)).max()),
                                  "min_corr": float(np.nanmin(corr))}
     entry["ratio_vs_egl"] = entry["frames_per_s"] / entry["egl_baseline"]["frames_per_s"]
-    log(f"  mujoco.Renderer {key}: {nb / t_egl:,.0f} frames/s; agreement {entry['agreement_vs_egl']}")
+    log(f"  mujoco.Renderer {key}: {nb / t_egl:,.0f} frames/s (median of {len(t_egl_all)} passes); agreement {entry['agreement_vs_egl']}")
     return entry
 
 
