@@ -33,7 +33,7 @@ from selfimitate_jax._batch import max_in_batch as _max_in_batch
 __all__ = [
     "HMM", "HMMPosterior", "structure_mask", "from_tgarm", "grow", "emission_log_probs",
     "forward_backward", "smoother_from_log_probs", "log_likelihood", "log_likelihood_per_model", "viterbi",
-    "viterbi_from_log_probs", "baum_welch_step", "blend", "viterbi_mse", "generate",
+    "viterbi_from_log_probs", "baum_welch_step", "blend", "blend_seen", "viterbi_mse", "generate",
 ]
 
 
@@ -519,6 +519,35 @@ def blend(old: HMM, new: HMM, num_seen) -> HMM:
     w = 1.0 / n
     pi = w * jnp.exp(new.log_pi) + (1.0 - w) * jnp.exp(old.log_pi)
     a = w * jnp.exp(new.log_A) + (1.0 - w) * jnp.exp(old.log_A)
+    return new._replace(log_pi=_safe_log(pi), log_A=_safe_log(a))
+
+
+def blend_seen(old: HMM, old_allowed: Array, new: HMM, num_seen) -> HMM:
+    """Eqs. (27)–(28) as a running average over the sequences that had each entry.
+
+    ``old`` is the model *before* the new sequence grew it (its states ``old.active``, its transitions
+    ``old_allowed``), ``new`` the Baum–Welch estimate from the grown model (whose new states and edges
+    started at ``π0`` / ``a0``, §4.3) and ``num_seen`` ``N_p``, including the new sequence. An entry the
+    earlier ``N_p − 1`` sequences did not have — the ``π`` of a new state, a new edge out of an old
+    state — is one they never used, so it counts ``0`` for them: ``(π̄_i + (N_p − 1)·0) / N_p``. A new
+    state's row has been seen by this sequence alone and is its estimate. Everything else is
+    :func:`blend`. ``π`` and every row still sum to one.
+
+    Why not :func:`blend` on the grown model: there the ``(N_p − 1) / N_p`` share of the earlier
+    sequences goes to the ``a0`` that initialised a new edge. A later demonstration that leaves the
+    chain for one frame (a new node it never leaves by a forward edge: a dead end) then gets
+    ``a ≈ (N_p − 1) / (N_p · (row + 1))`` on its entry edge from wherever it branched — 0.38 out of the
+    first node, against 0.16 for the chain's own next step (measured on ``reproduce
+    imitation_mixed_speeds``' true segments), so the chain a model plays left its first node for the
+    dead end and played 4 frames for a 50-frame action.
+    """
+    n = jnp.asarray(num_seen, jnp.float32)
+    w = 1.0 / n
+    old_pi = jnp.where(old.active, jnp.exp(old.log_pi), 0.0)
+    old_a = jnp.where(old_allowed, jnp.exp(old.log_A), 0.0)
+    pi = w * jnp.exp(new.log_pi) + (1.0 - w) * old_pi
+    a_new = jnp.exp(new.log_A)
+    a = jnp.where(old.active[:, None], w * a_new + (1.0 - w) * old_a, a_new)
     return new._replace(log_pi=_safe_log(pi), log_A=_safe_log(a))
 
 

@@ -7,7 +7,9 @@ Each segment of joint angles (from Inc-KSFA, or ground truth) is, in order:
    free slot (a full bank: the segment is not learned and ``num_model_overflow`` counts it);
 3. learned by that model's TGARM (eqs. (19)–(24)), which grows the HMM's states and edges (§4.3);
 4. used for one Baum–Welch step of ``π`` and ``A`` (eqs. (25)–(26)) blended into the model with weight
-   ``1 / N_p`` (eqs. (27)–(28)).
+   ``1 / N_p`` (eqs. (27)–(28)), over the sequences that had each entry (``LibraryConfig.blend``: an
+   entry this sequence added counts 0 for the earlier ones; ``π0`` / ``a0`` only start the
+   Baum–Welch step).
 
 The threshold. A per-frame log-likelihood has the scale of the Gaussians, so it is stated relative to
 ``(ρ, γ)``: a segment is "explained" when its frames are on average at least as likely as a point on
@@ -45,24 +47,38 @@ __all__ = [
     "threshold", "model_hmm", "learn_segments", "score_segments", "segment_mse", "mse", "segment_node_mse",
     "node_mse", "compression_ratio",
     "purity", "adjusted_rand_index", "save_library", "load_library", "segments_from_bounds",
-    "FORMAT", "FORMAT_VERSION", "default_config", "default_params", "LibrarySummary", "summarize",
+    "FORMAT", "FORMAT_VERSION", "BLENDS", "default_config", "default_params", "LibrarySummary", "summarize",
     "summary_row",
 ]
 
 FORMAT = "selfimitate-jax action library"
 FORMAT_VERSION = 1
+#: How eqs. (27)–(28) treat the entries a new sequence adds (``LibraryConfig.blend``).
+BLENDS = ("seen", "prior")
 
 
 @dataclasses.dataclass(frozen=True)
 class LibraryConfig:
-    """Static sizes: ``num_models`` model slots, each a TGARM of ``tgarm.capacity`` nodes."""
+    """Static settings: ``num_models`` model slots, each a TGARM of ``tgarm.capacity`` nodes, and how
+    eqs. (27)–(28) treat the entries a sequence adds (``blend``, one of :data:`BLENDS`):
+
+    - ``"seen"`` (default): a running average over the sequences that had each entry — a new state's
+      ``π`` and a new edge count 0 for the earlier sequences, a new state's row is its first estimate
+      (:func:`selfimitate_jax.hmm.blend_seen`);
+    - ``"prior"``: the grown model, ``π0`` / ``a0`` on new entries, stands for the earlier sequences
+      (:func:`selfimitate_jax.hmm.blend`; the release before). A branch a later demonstration took for
+      one frame then keeps most of ``a0``, and the chain a model plays can take it and stop.
+    """
 
     num_models: int = 48
     tgarm: tgarm.TGARMConfig = tgarm.TGARMConfig()
+    blend: str = "seen"
 
     def __post_init__(self):
         if int(self.num_models) < 1:
             raise InputError(f"library num_models must be >= 1, got {self.num_models}")
+        if self.blend not in BLENDS:
+            raise InputError(f"unknown library blend {self.blend!r}; valid: {', '.join(BLENDS)}")
 
 
 class LibraryParams(NamedTuple):
@@ -237,7 +253,10 @@ def learn_segments(
         grown = hmm_lib.grow(old_h, old_allowed, new_t, params.pi0, params.a0)
         est = hmm_lib.baum_welch_step(grown, x, v)
         n_p = jnp.where(found, 0, lib.num_seen[m]) + 1
-        blended = hmm_lib.blend(grown, est, n_p)
+        if cfg.blend == "seen":
+            blended = hmm_lib.blend_seen(old_h, old_allowed, est, n_p)
+        else:
+            blended = hmm_lib.blend(grown, est, n_p)
 
         def put(buf, val):
             return buf.at[m].set(jnp.where(learn, val, buf[m]))
@@ -490,6 +509,7 @@ def save_library(path, state: LibraryState, cfg: LibraryConfig, params: LibraryP
         "cfg_capacity": np.array(cfg.tgarm.capacity, np.int64),
         "cfg_dim": np.array(cfg.tgarm.dim, np.int64),
         "cfg_cov_floor": np.array(cfg.tgarm.cov_floor, np.float64),
+        "cfg_blend": np.array(cfg.blend),
     }
     for name, val in params._asdict().items():
         arrays[f"params_{name}"] = np.asarray(val)
@@ -519,8 +539,13 @@ def load_library(path) -> tuple[LibraryState, LibraryConfig, LibraryParams]:
     if version != FORMAT_VERSION:
         raise InputError(f"{path} has library format version {version}; this build reads {FORMAT_VERSION}")
     try:
+        # A file without cfg_blend was learned by the release before, with the "prior" blend; it
+        # goes on learning the way it was made.
+        blend = str(data["cfg_blend"]) if "cfg_blend" in data else "prior"
+        if blend not in BLENDS:
+            raise InputError(f"{path} has an unknown library blend {blend!r}; valid: {', '.join(BLENDS)}")
         cfg = LibraryConfig(int(data["cfg_num_models"]), tgarm.TGARMConfig(
-            int(data["cfg_capacity"]), int(data["cfg_dim"]), float(data["cfg_cov_floor"])))
+            int(data["cfg_capacity"]), int(data["cfg_dim"]), float(data["cfg_cov_floor"])), blend)
         params = LibraryParams(*(jnp.asarray(data[f"params_{n}"], jnp.float32)
                                  for n in LibraryParams._fields))
         t = tgarm.TGARMState(*(jnp.asarray(data[f"tgarm_{n}"]) for n in tgarm.TGARMState._fields))

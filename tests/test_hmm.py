@@ -150,6 +150,35 @@ def test_blend_eqs_27_28_hand_computed():
     np.testing.assert_allclose(np.asarray(H.blend(old, new, 1).log_A), np.asarray(new.log_A))
 
 
+def test_blend_seen_counts_new_entries_zero_for_earlier_sequences():
+    # Before: states 0, 1 (of 3 slots) with 0 → 1; the sequence added state 2 and the edge 0 → 2.
+    old = H.HMM(jnp.log(jnp.asarray([1.0, 0.0, 0.0])),
+                jnp.log(jnp.asarray([[0.5, 0.5, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0]])),
+                jnp.zeros((3, 1)), jnp.ones((3, 1, 1)), jnp.asarray([True, True, False]))
+    old_allowed = jnp.asarray([[True, True, False], [False, True, False], [False, False, False]])
+    new = old._replace(log_pi=jnp.log(jnp.asarray([0.4, 0.0, 0.6])),
+                       log_A=jnp.log(jnp.asarray([[0.6, 0.1, 0.3], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])),
+                       active=jnp.ones(3, bool))
+    out = H.blend_seen(old, old_allowed, new, 3)
+    pi, a = np.exp(np.asarray(out.log_pi)), np.exp(np.asarray(out.log_A))
+    # Old entries as eq. (27): (0.6 + 2·0.5)/3, (0.1 + 2·0.5)/3; the new edge 0 → 2: (0.3 + 2·0)/3.
+    np.testing.assert_allclose(a[0], [1.6 / 3, 1.1 / 3, 0.3 / 3], rtol=1e-6)
+    np.testing.assert_allclose(a[2], [0.0, 0.0, 1.0])        # the new state's row: its estimate
+    np.testing.assert_allclose(pi, [2.4 / 3, 0.0, 0.6 / 3], rtol=1e-6)
+    np.testing.assert_allclose(a.sum(axis=1), 1.0, rtol=1e-6)
+    # blend() on the grown model would give the new edge the a0 share: not what this one does.
+    grown_a = jnp.log(jnp.asarray([[1 / 3, 1 / 3, 1 / 3], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]))
+    prior = np.exp(np.asarray(H.blend(old._replace(log_A=grown_a), new, 3).log_A))
+    assert prior[0, 2] == pytest.approx((0.3 + 2 / 3) / 3)
+    # The NumPy reference, written from the same rule on unpadded arrays.
+    rpi, ra = R.blend_seen(np.array([1.0, 0.0]), np.array([[0.5, 0.5], [0.0, 1.0]]),
+                           np.array([0.4, 0.0, 0.6]), np.array([[0.6, 0.1, 0.3], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]), 3)
+    np.testing.assert_allclose(ra, a, rtol=1e-6)
+    np.testing.assert_allclose(rpi, pi, rtol=1e-6)
+    # N_p = 1: the first sequence's estimate is taken as is.
+    np.testing.assert_allclose(np.asarray(H.blend_seen(old, old_allowed, new, 1).log_A), np.asarray(new.log_A))
+
+
 def _hand_map():
     """A TGARM state of 4 nodes (slots 0..3 of 6) with edges 0→1, 1→2, 2→1 (backward), 1→3."""
     cfg = tgarm.TGARMConfig(capacity=6, dim=2)

@@ -373,3 +373,41 @@ def test_summary_names_the_actions_that_fell():
     assert imitate_run.upright_text(s) == "upright 1/3 (fell: RKE SQD)"
     assert imitate_run.summary(rows[:1])["fallen"] == ""
     assert imitate_run.upright_text(imitate_run.summary(rows[:1])) == "upright 1/1"
+
+
+@pytest.mark.parametrize("blend", ["seen", "prior"])
+def test_a_one_frame_branch_of_a_later_demonstration_does_not_cut_the_chain(blend):
+    """Three demonstrations along a line, then a fourth that leaves it for one frame (a new node whose
+    only way on is backward: a dead end of the left-to-right chain). The chain the model plays must
+    still be the line (blend "seen"); with the release before's "prior" blend the dead end's entry edge
+    keeps most of a0 and the chain takes it and stops (mixed_speeds' 4-frame motions)."""
+    import dataclasses
+
+    from selfimitate_jax import library
+
+    n = 30
+    line = np.stack([np.linspace(0.0, 1.0, n), np.zeros(n)], axis=1).astype(np.float32)
+    branch = line.copy()
+    branch[1] = (0.0, 0.3)
+    demos = [line, line, line, branch]
+    segs, valid = library.segments_from_bounds(np.concatenate(demos), _bounds(demos))
+    cfg = dataclasses.replace(library.default_config(dim=2, num_models=2, capacity=32), blend=blend)
+    params = library.make_params(rho=0.85, gamma=0.01, loglik_margin=-1e3)  # one model learns all four
+    state, info = jax.jit(library.learn_segments, static_argnums=0)(cfg, params, jnp.asarray(segs),
+                                                                     jnp.asarray(valid))
+    assert np.asarray(info.model).tolist() == [0, 0, 0, 0]
+    k = int(state.tgarm.num_active[0])
+    dead_end = k - 1                                     # the branch frame's node, made last
+    assert bool(info.new_nodes[3] == 1) and float(state.tgarm.means[0, dead_end, 1]) == pytest.approx(0.3)
+    hmm = library.model_hmm(state, 0)
+    states, stays = im.chain_durations(hmm, im.occupancy(state, jnp.asarray([0]))[0])
+    chain = [int(s) for s in np.asarray(states) if s >= 0]
+    a = np.exp(np.asarray(hmm.log_A))
+    if blend == "seen":
+        assert dead_end not in chain
+        assert a[0, dead_end] < 0.05 and a[0, 1] > a[0, dead_end]
+        assert float(np.sum(stays)) >= 0.8 * n           # the line's frames, not a few
+    else:
+        assert chain == [0, dead_end]
+        assert a[0, dead_end] > a[0, 1]
+        assert float(np.sum(stays)) < 0.25 * n

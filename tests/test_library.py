@@ -207,12 +207,20 @@ def test_save_load_roundtrip_and_bad_files(learned, tmp_path):
     with pytest.raises(InputError, match="version 99"):
         L.load_library(tmp_path / "future.npz")
     # a file from before visits were kept: each active node counted as visited by every learned segment
-    old = {k: v for k, v in data.items() if k != "state_visits"}
+    old = {k: v for k, v in data.items() if k not in ("state_visits", "cfg_blend")}
     np.savez(tmp_path / "old.npz", **old)
     s3, _, _ = L.load_library(tmp_path / "old.npz")
     expect = np.where(np.asarray(state.tgarm.counts) > 0, np.asarray(state.num_seen)[:, None], 0)
     np.testing.assert_array_equal(np.asarray(s3.visits), expect)
     assert (np.asarray(state.visits) <= expect).all() and (np.asarray(state.visits) < expect).any()
+    # the blend is kept; a file from before it was (learned with the "prior" blend) goes on with that
+    assert cfg2.blend == "seen"
+    assert L.load_library(tmp_path / "old.npz")[1].blend == "prior"
+    np.savez(tmp_path / "odd_blend.npz", **{**data, "cfg_blend": np.array("median")})
+    with pytest.raises(InputError, match="unknown library blend 'median'"):
+        L.load_library(tmp_path / "odd_blend.npz")
+    with pytest.raises(InputError, match="unknown library blend 'mean'"):
+        L.LibraryConfig(blend="mean")
     del data["tgarm_means"]
     np.savez(tmp_path / "damaged.npz", **data)
     with pytest.raises(InputError, match="tgarm_means"):

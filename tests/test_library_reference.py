@@ -1,5 +1,7 @@
 """The JAX action library equals its sequential NumPy oracle (reference/library.py) on joint-like data."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -22,11 +24,11 @@ def _segments(seed=0, num=6, dim=4):
     return segs
 
 
-@pytest.mark.parametrize("rho, gamma", [(0.6, 0.05), (0.9, 0.02)])
-def test_jax_library_equals_numpy_reference(rho, gamma):
+@pytest.mark.parametrize("rho, gamma, blend", [(0.6, 0.05, "seen"), (0.9, 0.02, "seen"), (0.9, 0.02, "prior")])
+def test_jax_library_equals_numpy_reference(rho, gamma, blend):
     segs = _segments()
     dim = segs[0].shape[1]
-    cfg = library.default_config(dim=dim, num_models=4, capacity=24)
+    cfg = dataclasses.replace(library.default_config(dim=dim, num_models=4, capacity=24), blend=blend)
     params = library.make_params(rho=rho, gamma=gamma)
     padded, valid = library.segments_from_bounds(np.concatenate(segs), _bounds(segs), length=24)
     state, info = jax.jit(library.learn_segments, static_argnums=0)(cfg, params, jnp.asarray(padded),
@@ -35,7 +37,7 @@ def test_jax_library_equals_numpy_reference(rho, gamma):
                                                     jnp.asarray(valid)))
     winners = []
     models, assignment, overflow = ref.learn_segments(segs, rho=rho, gamma=gamma, num_models=4, capacity=24,
-                                                      winners=winners)
+                                                      winners=winners, blend=blend)
     expected = ref.summarize(models, assignment, segs, winners)
     assert expected["num_models"] >= 2 and expected["num_nodes"] > 2 * expected["num_models"]  # non-trivial case
 

@@ -51,6 +51,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"nodes per model (default: {cfg.tgarm.capacity})")
     p.add_argument("--cov-floor", type=float, default=cfg.tgarm.cov_floor,
                    help=f"covariance floor ε, rad² (default: {cfg.tgarm.cov_floor:g})")
+    p.add_argument("--blend", choices=library.BLENDS, default=cfg.blend,
+                   help="eqs. (27)-(28) on the states and edges a segment adds: 'seen' counts them 0 for "
+                        "the segments before it, 'prior' lets their initial pi0 / a0 stand for them (the "
+                        f"release before) (default: {cfg.blend})")
     p.add_argument("--out", type=Path, required=True, metavar="LIBRARY.npz", help="output library")
     from selfimitate_jax import streams
 
@@ -187,7 +191,8 @@ def run(args: argparse.Namespace) -> int:
     if not pieces:
         raise InputError("no segments to learn")
 
-    cfg = library.LibraryConfig(args.num_models, tgarm.TGARMConfig(args.capacity, dim, args.cov_floor))
+    cfg = library.LibraryConfig(args.num_models, tgarm.TGARMConfig(args.capacity, dim, args.cov_floor),
+                                args.blend)
     params = library.make_params(args.rho, args.gamma, loglik_margin=args.margin)
     length = max(len(x) for x in pieces)
     length = -(-length // 16) * 16  # a few compiled shapes, not one per data set

@@ -85,6 +85,22 @@ def blend(old, new, num_seen: int):
     return (new + (num_seen - 1) * old) / num_seen
 
 
+def blend_seen(old_pi, old_a, new_pi, new_a, num_seen: int):
+    """Eqs. (27)–(28) over the sequences that had each entry: ``old_pi`` (K_old,) and ``old_a``
+    (K_old, K_old) are the model before the sequence grew it to K states, ``new_*`` the Baum–Welch
+    estimate (K,), (K, K). An entry the earlier sequences did not have counts 0 for them; the rows of
+    the new states are their estimate."""
+    k_old = len(old_pi)
+    pi = np.zeros_like(new_pi)
+    pi[:k_old] = old_pi
+    a = np.zeros_like(new_a)
+    a[:k_old, :k_old] = old_a
+    pi = blend(pi, new_pi, num_seen)
+    out = blend(a, new_a, num_seen)
+    out[k_old:] = new_a[k_old:]
+    return pi, out
+
+
 def viterbi(pi, a, log_b) -> np.ndarray:
     t_len, k = log_b.shape
     with np.errstate(divide="ignore"):

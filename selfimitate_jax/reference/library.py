@@ -10,7 +10,9 @@ at a time, with the NumPy TGARM (:mod:`selfimitate_jax.reference.tgarm`) and the
    new model (none when ``num_models`` are in use: the segment is counted as overflow);
 3. that model's TGARM learns the frames (eqs. 19–24), new nodes become states with ``π0`` and new edges
    ``a0`` (§4.3), rows normalised;
-4. one Baum–Welch step (eqs. 25–26) blended with weight ``1 / N_p`` (eqs. 27–28).
+4. one Baum–Welch step (eqs. 25–26) blended with weight ``1 / N_p`` (eqs. 27–28): with ``blend="seen"``
+   over the sequences that had each entry (what the sequence added counts 0 for the earlier ones),
+   with ``"prior"`` into the grown model.
 
 It is the baseline of ``benchmarks/sweep.py`` (one grid point after the other, as a sequential
 implementation would run them) and is tested equal to the JAX library.
@@ -93,7 +95,7 @@ def log_baum_welch_step(pi, a, log_b):
 
 def learn_segments(segments, *, rho: float, gamma: float, pi0: float = 1.0, a0: float = 1.0,
                    loglik_margin: float = 0.0, num_models: int = 48, capacity: int = 64,
-                   cov_floor: float = 1e-4, winners: list | None = None):
+                   cov_floor: float = 1e-4, winners: list | None = None, blend: str = "seen"):
     """Learn ``segments`` (a list of (T_s, D) arrays) in order.
 
     Returns ``(models, assignment, overflow)``: the learned models, the model index of each segment
@@ -138,8 +140,11 @@ def learn_segments(segments, *, rho: float, gamma: float, pi0: float = 1.0, a0: 
         pi, a = pi / pi.sum(), a / a.sum(axis=1, keepdims=True)
         new_pi, new_a = log_baum_welch_step(pi, a, _log_b(model, xs))
         model.num_seen += 1
-        model.pi = rhmm.blend(pi, new_pi, model.num_seen)
-        model.a = rhmm.blend(a, new_a, model.num_seen)
+        if blend == "seen":
+            model.pi, model.a = rhmm.blend_seen(model.pi, model.a, new_pi, new_a, model.num_seen)
+        else:
+            model.pi = rhmm.blend(pi, new_pi, model.num_seen)
+            model.a = rhmm.blend(a, new_a, model.num_seen)
         model.num_samples += len(xs)
         for node in set(learned_by) - {-1}:
             model.visits[node] = model.visits.get(node, 0) + 1
