@@ -536,8 +536,9 @@ def blend_seen(old: HMM, old_allowed: Array, new: HMM, num_seen) -> HMM:
     Why not :func:`blend` on the grown model: there the ``(N_p − 1) / N_p`` share of the earlier
     sequences goes to the ``a0`` that initialised a new edge. A later demonstration that leaves the
     chain for one frame (a new node it never leaves by a forward edge: a dead end) then gets
-    ``a ≈ (N_p − 1) / (N_p · (row + 1))`` on its entry edge from wherever it branched — 0.38 out of the
-    first node, against 0.16 for the chain's own next step (measured on ``reproduce
+    ``a ≈ (N_p − 1) / (2 N_p)`` on its entry edge from wherever it branched (``a0 = 1`` beside a row
+    that summed to one) — 0.38 out of the first node at ``N_p = 4``, against 0.16 for the chain's own
+    next step (measured on ``reproduce
     imitation_mixed_speeds``' true segments), so the chain a model plays left its first node for the
     dead end and played 4 frames for a 50-frame action.
     """
