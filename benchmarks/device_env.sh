@@ -41,6 +41,10 @@ tail -3 "$LOG"
 
 # XLA flags the MJX documentation recommends on GPU; dropped if this XLA rejects them.
 FLAGS="--xla_gpu_triton_gemm_any=true"
+# GPU_DETERMINISTIC=1: XLA's deterministic ops, so that a sweep repeats bit for bit from one process to
+# the next (measured: MJX's simulation does not otherwise; ≈ 20 % more time to simulate). Off by default
+# here, where speed is what is measured.
+if [ "${GPU_DETERMINISTIC:-0}" = 1 ]; then FLAGS="$FLAGS --xla_gpu_deterministic_ops=true"; fi
 if XLA_FLAGS="$FLAGS" python3 -c "import jax; jax.numpy.zeros(1).block_until_ready()" >/dev/null 2>&1; then
   export XLA_FLAGS="$FLAGS"
 else

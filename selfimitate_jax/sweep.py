@@ -41,6 +41,21 @@ COLUMNS = (
     "num_samples_learned", "node_overflow", "model_overflow",
 )
 MANIFEST_VERSION = 2  # 2: the mse_nodes column
+#: The XLA flag that makes a GPU sweep the same bits from one process to the next. Without it MJX's
+#: simulation on a GPU is not: two processes on one H200 gave different joint angles for every episode
+#: of sweeps/vigilance.toml, and 220 / 223 segments at τ 0.15 (XLA's autotuning off did not change
+#: that); with it the joints, frames, ζ and segments were identical, at ≈ 20 % more time to simulate
+#: (results/gpu/determinism/, benchmarks/device_determinism.sh). The CPU is deterministic without it.
+DETERMINISTIC_FLAG = "--xla_gpu_deterministic_ops=true"
+
+
+def deterministic_ops(platform: str, xla_flags: str | None = None) -> bool:
+    """Whether this process's results repeat bit for bit on ``platform`` (``"cpu"``, ``"gpu"``, …):
+    always on the CPU, on a GPU only with :data:`DETERMINISTIC_FLAG` in ``XLA_FLAGS``."""
+    if platform != "gpu":
+        return True
+    flags = os.environ.get("XLA_FLAGS", "") if xla_flags is None else xla_flags
+    return DETERMINISTIC_FLAG in flags.split()
 
 
 # ----------------------------------------------------------------------------------------------- stages
@@ -321,6 +336,10 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, restart: bool = False, show_
     t0 = time.perf_counter()
     _prepare_out(out, cfg, restart)
     timings = {}
+    repeatable = deterministic_ops(jax.devices()[0].platform)
+    if not repeatable:
+        print(f"note: XLA_FLAGS lacks {DETERMINISTIC_FLAG}: on a GPU the simulation (and so every result) "
+              "can differ from one run to the next; set it for repeatable sweeps", file=sys.stderr)
 
     episodes = load_episodes(cfg, show_progress)
     timings["episodes_s"] = time.perf_counter() - t0
@@ -394,7 +413,8 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, restart: bool = False, show_
     meta = {"versions": _versions(), "devices": [str(d) for d in jax.devices()[:num_dev]],
             "platform": jax.devices()[0].platform, "config": cfg.to_json(), "digest": cfg.digest(),
             "num_points": n, "num_chunks": num_chunks, "chunk_size": chunk,
-            "segment_table_shape": list(tables[0].segs.shape), "wall_time_s": time.perf_counter() - t0,
+            "segment_table_shape": list(tables[0].segs.shape), "deterministic_ops": repeatable,
+            "wall_time_s": time.perf_counter() - t0,
             **timings}
     with atomic_path(out / "meta.json") as tmp:
         tmp.write_text(json.dumps(meta, indent=2, default=list))

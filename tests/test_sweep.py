@@ -8,6 +8,7 @@ persistent compilation cache.
 from __future__ import annotations
 
 import csv
+import json
 import os
 import signal
 import subprocess
@@ -85,6 +86,16 @@ def test_results_have_every_column_and_point(reference_run):
         assert int(r["num_samples"]) > 0 and float(r["mse"]) >= 0
     meta = (reference_run / "meta.json").read_text()
     assert '"wall_time_s"' in meta and '"versions"' in meta
+    assert json.loads(meta)["deterministic_ops"] is True       # the CPU repeats bit for bit
+
+
+def test_deterministic_ops_flag_is_read_from_xla_flags():
+    from selfimitate_jax.sweep import DETERMINISTIC_FLAG, deterministic_ops
+
+    assert deterministic_ops("cpu", "")
+    assert not deterministic_ops("gpu", "--xla_gpu_triton_gemm_any=true")
+    assert deterministic_ops("gpu", f"--xla_gpu_triton_gemm_any=true {DETERMINISTIC_FLAG}")
+    assert not deterministic_ops("gpu", "--xla_gpu_deterministic_ops=false")
 
 
 def test_same_seed_gives_identical_csv(config, reference_run, tmp_path):
