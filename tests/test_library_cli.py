@@ -33,8 +33,14 @@ def test_learn_cli_ground_truth_and_segments(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "2 models" in text and "purity 1.000" in text and "overflow: 0 frames" in text
     state, cfg, params = L.load_library(out)
-    assert int(state.num_models) == 2 and cfg.tgarm.dim == 20
+    assert int(state.num_models) == 2 and cfg.tgarm.dim == 20 and cfg.blend == "seen"
     np.testing.assert_array_equal(np.asarray(state.num_seen)[:2], [2, 2])
+    prior = tmp_path / "prior.npz"
+    assert main(["learn", str(ep1), str(ep2), "--blend", "prior", "--out", str(prior)]) == 0
+    assert L.load_library(prior)[1].blend == "prior"
+    with pytest.raises(SystemExit) as exit_:                  # argparse's choices: one line, exit 2
+        main(["learn", str(ep1), "--blend", "mean", "--out", str(tmp_path / "x.npz")])
+    assert exit_.value.code == 2 and "--blend: invalid choice: 'mean'" in capsys.readouterr().err
 
     seg = tmp_path / "seg.json"
     seg.write_text(json.dumps({"segments": [[12, 56], [68, 112]]}))
