@@ -411,3 +411,12 @@ def test_a_one_frame_branch_of_a_later_demonstration_does_not_cut_the_chain(blen
         assert chain == [0, dead_end]
         assert a[0, dead_end] > a[0, 1]
         assert float(np.sum(stays)) < 0.25 * n
+    # reproduce chain_lengths' reading of the same model: chain frames / mean demonstration frames
+    from types import SimpleNamespace
+
+    from selfimitate_jax.reproductions.chain_lengths import chain_ratios
+
+    learned = SimpleNamespace(library=lambda g: state, labels=["LINE"] * 4, models=np.asarray(info.model)[None])
+    episodes = [SimpleNamespace(starts=[0], ends=[n - 1], labels=["LINE"]) for _ in demos]
+    ratio = chain_ratios(learned, episodes, ["LINE", "ABSENT"])
+    assert list(ratio) == ["LINE"] and ratio["LINE"] == pytest.approx(float(np.sum(stays)) / n)
