@@ -542,14 +542,10 @@ def blend_seen(old: HMM, old_allowed: Array, new: HMM, num_seen) -> HMM:
     imitation_mixed_speeds``' true segments), so the chain a model plays left its first node for the
     dead end and played 4 frames for a 50-frame action.
     """
-    n = jnp.asarray(num_seen, jnp.float32)
-    w = 1.0 / n
-    old_pi = jnp.where(old.active, jnp.exp(old.log_pi), 0.0)
-    old_a = jnp.where(old_allowed, jnp.exp(old.log_A), 0.0)
-    pi = w * jnp.exp(new.log_pi) + (1.0 - w) * old_pi
-    a_new = jnp.exp(new.log_A)
-    a = jnp.where(old.active[:, None], w * a_new + (1.0 - w) * old_a, a_new)
-    return new._replace(log_pi=_safe_log(pi), log_A=_safe_log(a))
+    had = old._replace(log_pi=jnp.where(old.active, old.log_pi, -jnp.inf),
+                       log_A=jnp.where(old_allowed, old.log_A, -jnp.inf))
+    mixed = blend(had, new, num_seen)
+    return mixed._replace(log_A=jnp.where(old.active[:, None], mixed.log_A, _safe_log(jnp.exp(new.log_A))))
 
 
 def viterbi_mse(hmm: HMM, xs: Array, valid: Array | None = None) -> Array:

@@ -542,10 +542,11 @@ def load_library(path) -> tuple[LibraryState, LibraryConfig, LibraryParams]:
         # A file without cfg_blend was learned by the release before, with the "prior" blend; it
         # goes on learning the way it was made.
         blend = str(data["cfg_blend"]) if "cfg_blend" in data else "prior"
-        if blend not in BLENDS:
-            raise InputError(f"{path} has an unknown library blend {blend!r}; valid: {', '.join(BLENDS)}")
-        cfg = LibraryConfig(int(data["cfg_num_models"]), tgarm.TGARMConfig(
-            int(data["cfg_capacity"]), int(data["cfg_dim"]), float(data["cfg_cov_floor"])), blend)
+        try:
+            cfg = LibraryConfig(int(data["cfg_num_models"]), tgarm.TGARMConfig(
+                int(data["cfg_capacity"]), int(data["cfg_dim"]), float(data["cfg_cov_floor"])), blend)
+        except InputError as err:  # the config's own checks, naming the file
+            raise InputError(f"{path}: {err}") from None
         params = LibraryParams(*(jnp.asarray(data[f"params_{n}"], jnp.float32)
                                  for n in LibraryParams._fields))
         t = tgarm.TGARMState(*(jnp.asarray(data[f"tgarm_{n}"]) for n in tgarm.TGARMState._fields))
