@@ -21,6 +21,11 @@ The rule (a four-state machine: still → pending start → action → pending e
   ζ stays above the onset level ``onset_gate · ν`` (at most ``HISTORY − 2`` frames, never into the
   previous action): a motion that starts slowly (a velocity ramp) is visible near the noise floor before
   it crosses τ.
+- **Start lead**: a start that follows a pause (or opens the stream) is reported ``start_lead`` frames
+  before the traced-back one, but never closer than one still frame to the last end: the opening frames
+  of a motion that starts on a velocity ramp change the picture less than the noise, so the trace-back
+  stops a few frames after the motion began (results/start_calibration.md). A shared boundary (join,
+  below) is not moved. The decision is made at the same frame either way.
 - **Minimum gap**: an end is confirmed only after ``min_gap`` consecutive frames below the low level (a
   dip where the motion slows, e.g. the top of an arc, does not split an action); the end reported is the
   last frame before them (the falling crossing), carried forward over the following frames that stay
@@ -32,8 +37,9 @@ The rule (a four-state machine: still → pending start → action → pending e
   crossing of the next action lags that instant by its velocity ramp. Otherwise b is the traced-back
   start. The earlier action ends at b − 1, the later starts at b.
 
-δ_t compares frame t with t−k (k = ``KSFAConfig.lag``, 2 by default), so the first frame of motion t₀ is
-the first with a high ζ: the reported start is t₀. ζ stays high k − 1 frames past the last moving frame,
+δ_t compares frame t with t−k (k = ``KSFAConfig.lag``, 2 by default), so the first frame of motion t₀ that
+the picture shows is the first with a high ζ: the trace-back ends at t₀, and the start lead reports the
+start before it. ζ stays high k − 1 frames past the last moving frame,
 but a motion that stops on a velocity ramp falls below the low level first; the reported end is the last
 frame above it, not shifted (end errors have median 0 at lag 1 and 2: results/table3.md).
 """
@@ -51,7 +57,7 @@ from selfimitate_jax.errors import InputError
 
 STILL, PENDING_START, ACTION, PENDING_END = 0, 1, 2, 3
 HISTORY = 32  # frames of ζ kept to trace a confirmed start back to its onset
-INT_FIELDS = ("min_duration", "min_gap", "smooth", "join_gap")  # BoundaryParams fields held as int32
+INT_FIELDS = ("min_duration", "min_gap", "smooth", "join_gap", "start_lead")  # BoundaryParams fields held as int32
 BOOL_FIELDS = ("join_at_min",)  # ... and as bool; the others are floats
 
 
@@ -70,6 +76,8 @@ class BoundaryParams(NamedTuple):
     join_gap: Array  # () int32 ≥ 0: a start this close after the last end (frames between) joins it
     join_at_min: Array  # () bool: a joined boundary goes to the frame of least ζ in the gap (the
     #   motion's slowest instant), not to the traced-back start
+    start_lead: Array  # () int32 in [0, HISTORY−2]: a start after a pause is reported this many frames
+    #   before the traced-back one (never within a frame of the last end); a shared boundary is not moved
 
 
 class BoundaryInfo(NamedTuple):
@@ -86,8 +94,10 @@ class BoundaryInfo(NamedTuple):
 
 
 def default_params(dtype=jnp.float32) -> BoundaryParams:
-    """The decision parameters chosen once for all episodes, jointly with Inc-KSFA's σ / admit / J / lag, by
-    ``selfimitate reproduce segmentation_calibration`` (results/segmentation_calibration.md)."""
+    """The decision parameters chosen once for all episodes: with Inc-KSFA's σ / admit / J / rank / lag by
+    ``selfimitate reproduce segmentation_calibration`` (stage 1, results/segmentation_calibration.md),
+    then with the start lead and the onset gate by ``selfimitate reproduce start_calibration`` (stage 2,
+    results/start_calibration.md)."""
     return make_params(dtype=dtype)
 
 
@@ -97,12 +107,14 @@ def replace_params(params: BoundaryParams, **values) -> BoundaryParams:
     return make_params(**{**to_python(params), **values})
 
 
-#: A decision point for a noisier camera (sensor noise σ ≳ 0.02 on [0, 1] pixels), not the default: best
-#: over 1.0 / 2.5 / 4.0 rad/s at σ 0.01 in a decision-only grid, within the calibration's margin of the
-#: defaults there, ahead of them from σ 0.015 on held-out episodes, behind them on some at σ ≤ 0.01
-#: (results/table3.md, "Other sensor-noise levels"). :func:`noisy_camera_flags` gives the same rule to
-#: ``selfimitate segment``.
-NOISY_CAMERA = {"tau": 0.2, "noise_gate": 4.0, "smooth": 2, "join_gap": 16}
+#: A decision point for a noisier camera (sensor noise σ ≳ 0.02 on [0, 1] pixels), not the default, stated
+#: whole: chosen before the start lead, on stage 1's decision point (every start at its trace-back), as
+#: the best over 1.0 / 2.5 / 4.0 rad/s at σ 0.01 in a decision-only grid, within the calibration's
+#: margin of stage 1's point there, ahead of it from σ 0.015 on held-out episodes (results/table3.md,
+#: "Other sensor-noise levels", which scores it beside the defaults). :func:`noisy_camera_flags` gives
+#: the same rule to ``selfimitate segment``.
+NOISY_CAMERA = {"tau": 0.2, "hysteresis": 0.3, "noise_gate": 4.0, "onset_gate": 1.0, "min_gap": 1, "smooth": 2,
+                "join_gap": 16, "start_lead": 0}
 
 
 def noisy_camera_flags() -> str:
@@ -123,9 +135,9 @@ def to_python(params: BoundaryParams) -> dict:
     return {k: value(k, v) for k, v in params._asdict().items()}
 
 
-def make_params(tau=0.1, hysteresis=0.3, noise_gate=1.5, noise_rate=0.05, noise_init=1.0,
-                onset_gate=1.0, min_duration=6, min_gap=1, smooth=1, join_gap=12, join_at_min=True,
-                dtype=jnp.float32) -> BoundaryParams:
+def make_params(tau=0.1, hysteresis=0.7, noise_gate=1.5, noise_rate=0.05, noise_init=1.0,
+                onset_gate=3.0, min_duration=6, min_gap=2, smooth=1, join_gap=12, join_at_min=True,
+                start_lead=3, dtype=jnp.float32) -> BoundaryParams:
     """Build :class:`BoundaryParams`, checking ranges (InputError names the bad value)."""
     if np.any(np.asarray(tau) < 0) or not np.all(np.isfinite(np.asarray(tau, np.float64))):
         raise InputError(f"tau must be a finite number ≥ 0, got {tau!r}")
@@ -147,11 +159,13 @@ def make_params(tau=0.1, hysteresis=0.3, noise_gate=1.5, noise_rate=0.05, noise_
         raise InputError(f"join_gap must be ≥ 0 frames, got {join_gap!r}")
     if np.any(np.asarray(min_gap) < 1):
         raise InputError(f"min_gap must be ≥ 1 frame, got {min_gap!r}")
+    if np.any(np.asarray(start_lead) < 0) or np.any(np.asarray(start_lead) > HISTORY - 2):
+        raise InputError(f"start_lead must be in [0, {HISTORY - 2}] frames, got {start_lead!r}")
     f = lambda v: jnp.asarray(v, dtype)  # noqa: E731
     i = lambda v: jnp.asarray(v, jnp.int32)  # noqa: E731
     return BoundaryParams(f(tau), f(hysteresis), f(noise_gate), f(noise_rate), f(noise_init),
                           f(onset_gate), i(min_duration), i(min_gap), i(smooth), i(join_gap),
-                          jnp.asarray(join_at_min, bool))
+                          jnp.asarray(join_at_min, bool), i(start_lead))
 
 
 class DecisionState(NamedTuple):
@@ -261,7 +275,10 @@ def decide(params: BoundaryParams, c: DecisionState, z: Array, ok: Array = True
     gap = start_frame - jnp.arange(0, HISTORY - 2, dtype=jnp.int32)
     in_gap = (gap > c.last_end) & (gap > t - HISTORY) & (gap >= 0)
     slowest = gap[jnp.argmin(jnp.where(in_gap, hist[gap % HISTORY], jnp.inf))]
-    start_frame = jnp.where(join & p.join_at_min, slowest, start_frame)
+    # a start after a pause: start_lead frames earlier, but at least one still frame after the last end
+    led = jnp.maximum(start_frame - p.start_lead, jnp.where(c.last_end >= 0, c.last_end + 2, 0))
+    start_frame = jnp.where(join, jnp.where(p.join_at_min, slowest, start_frame),
+                            jnp.minimum(start_frame, led))
     # the end: the falling crossing, carried forward over the frames that stay above the onset level
     # (a motion that stops slowly is visible near the noise floor after it falls below the low level)
     on_tail = (go_pend_end | (pe & c.tail_open)) & (z > onset)

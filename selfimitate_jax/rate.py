@@ -2,7 +2,7 @@
 
 The defaults were chosen on 30 fps episodes, and several of them are frame counts: the temporal
 difference of Inc-KSFA over ``lag`` = 2 frames (67 ms), and the rule's minimum duration (6 frames,
-0.2 s), join gap (12, 0.4 s), minimum gap and ζ smoothing. Read at another rate they mean other times, and
+0.2 s), join gap (12, 0.4 s), start lead (3, 0.1 s), minimum gap and ζ smoothing. Read at another rate they mean other times, and
 per-frame changes are another size against the sensor noise. Held out (results/frame_rates.md), the
 Table 3 episodes recorded at 60 fps and segmented frame by frame fragment (F1 0.705 against 0.838 at 30
 fps), and at 15 fps fluid actions merge. So before Inc-KSFA a frame input is matched:
@@ -11,7 +11,8 @@ fps), and at 15 fps fluid actions merge. So before Inc-KSFA a frame input is mat
   (area resampling in time, as :func:`selfimitate_jax.frames.preprocess` resamples in space; a trailing
   part group is the mean of the frames it has): 60 and 120 fps are seen at 30, 50 fps at 25;
 - the defaults' frame counts are scaled to the rate Inc-KSFA then sees, ``round(n · seen_fps / 30)``
-  (at least 1; a join gap of 0 stays 0): at 15 fps lag 1, minimum duration 3, join gap 6; at 30 fps
+  (at least 1; a join gap or a start lead of 0 stays 0): at 15 fps lag 1, minimum duration 3, minimum
+  gap 1, join gap 6, start lead 2; at 30 fps
   (and 60, 120) every count is unchanged, so 30 fps results are exactly those of the unmatched rule;
 - counts the user gives (``--min-duration`` …) are in the input's frames and are divided by ``k``.
 
@@ -38,7 +39,7 @@ from selfimitate_jax.errors import InputError
 REFERENCE_FPS = 30.0
 
 #: The decision rule's frame counts, with the least value each may take.
-RULE_COUNTS = {"min_duration": 1, "min_gap": 1, "smooth": 1, "join_gap": 0}
+RULE_COUNTS = {"min_duration": 1, "min_gap": 1, "smooth": 1, "join_gap": 0, "start_lead": 0}
 
 
 class RatePlan(NamedTuple):

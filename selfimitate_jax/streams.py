@@ -372,6 +372,7 @@ class StreamSegmentOptions:
     min_gap_s: float = 1.0
     smooth_s: float | None = None  # decide on the mean ζ over this long a window (None: per-frame ζ)
     join_gap_s: float = 0.0  # an action starting this soon after the last one's end shares its boundary
+    start_lead_s: float = 0.0  # a start after a pause reported this much before the traced-back one
     noise_init: float = 0.0  # ν before the first still frame with ζ > 0: 0 = no noise gate until measured
 
     def __post_init__(self):
@@ -381,8 +382,10 @@ class StreamSegmentOptions:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise InputError(f"{name} must be a positive number, got {v!r}")
-        if not (math.isfinite(self.join_gap_s) and self.join_gap_s >= 0):
-            raise InputError(f"join_gap_s must be a number of seconds >= 0, got {self.join_gap_s!r}")
+        for name in ("join_gap_s", "start_lead_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise InputError(f"{name} must be a number of seconds >= 0, got {v!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -411,12 +414,14 @@ def boundaries_params(stream: Stream, opts: StreamSegmentOptions):
     """The boundary rule's parameters for this stream (durations converted at its frame rate)."""
     from selfimitate_jax import boundaries
 
-    # smooth = 1 and join_gap = 0 are the plain rule (no ζ averaging, no joining of close actions)
+    # smooth = 1, join_gap = 0 and start_lead = 0 are the plain rule (no ζ averaging, no joining of close
+    # actions, a start where its trace-back ends)
     return boundaries.make_params(
         tau=opts.tau, hysteresis=opts.hysteresis, noise_gate=opts.noise_gate, onset_gate=opts.onset_gate,
         min_duration=stream.frames(opts.min_duration_s), min_gap=stream.frames(opts.min_gap_s),
         smooth=1 if opts.smooth_s is None else stream.frames(opts.smooth_s),
-        join_gap=0 if opts.join_gap_s == 0 else stream.frames(opts.join_gap_s), noise_init=opts.noise_init)
+        join_gap=0 if opts.join_gap_s == 0 else stream.frames(opts.join_gap_s), noise_init=opts.noise_init,
+        start_lead=0 if opts.start_lead_s == 0 else stream.frames(opts.start_lead_s))
 
 
 def segment_stream(stream: Stream, opts: StreamSegmentOptions | None = None) -> StreamSegmentation:
@@ -493,20 +498,25 @@ def is_stream_path(path) -> bool:
     return Path(path).suffix.lower() in SUFFIXES
 
 
-STREAM_RULE_FLAGS = ("tau", "sigma", "noise_gate", "hysteresis", "min_duration", "smooth", "join_gap")
-FRAME_FLAGS = ("min_duration", "smooth", "join_gap")  # given in frames; StreamSegmentOptions holds seconds
+STREAM_RULE_FLAGS = ("tau", "sigma", "noise_gate", "hysteresis", "min_duration", "min_gap", "smooth",
+                     "join_gap", "onset_gate", "start_lead")
+# given in frames; StreamSegmentOptions holds seconds
+FRAME_FLAGS = ("min_duration", "min_gap", "smooth", "join_gap", "start_lead")
 
 
 def segment_to_json(args) -> dict:
     """``selfimitate segment STREAM``: Inc-KSFA on a feature stream with :class:`StreamSegmentOptions`
-    (``--tau``, ``--sigma``, ``--noise-gate``, ``--hysteresis``, ``--min-duration``, ``--smooth`` and
-    ``--join-gap`` override the stream's own values when given). Returns the
+    (``--tau``, ``--sigma``, ``--noise-gate``, ``--hysteresis``, ``--min-duration``, ``--min-gap``,
+    ``--smooth``, ``--join-gap``, ``--onset-gate`` and ``--start-lead`` override the stream's own values
+    when given).
+    Returns the
     JSON-able result (segments in frames and seconds, ζ, the stream's metadata and every setting)."""
     from selfimitate_jax import boundaries
 
     stream = load_stream_from_args(args)
     # the flags default to None (not given): a stream keeps its own pinned values, not the video ones;
-    # the frame counts (--min-duration, --smooth, --join-gap) become seconds at the stream's rate
+    # the frame counts (--min-duration, --min-gap, --smooth, --join-gap, --start-lead) become seconds at
+    # the stream's rate
     given = {name: v for name in STREAM_RULE_FLAGS if (v := getattr(args, name, None)) is not None}
     opts = dataclasses.replace(StreamSegmentOptions(), **{
         (name + "_s" if name in FRAME_FLAGS else name): (v / stream.fps if name in FRAME_FLAGS else float(v))

@@ -25,8 +25,12 @@ A config file has up to four tables (every key optional except the grid's ``rho`
 
     [segmentation]          # the rest of the start/end rule, one value each (default: the package's)
     noise_gate = 4.0        # any of hysteresis, noise_gate, onset_gate (numbers) and min_duration,
-    smooth = 2              # min_gap, smooth, join_gap (frames); boundaries.make_params checks them
-    join_gap = 16           # (this is boundaries.NOISY_CAMERA with grid tau = [0.2], for a noisy camera)
+    smooth = 2              # min_gap, smooth, join_gap, start_lead (frames); boundaries.make_params checks
+    join_gap = 16           # them (these seven with grid tau = [0.2] are boundaries.NOISY_CAMERA,
+    hysteresis = 0.3        # for a noisy camera)
+    onset_gate = 1.0
+    min_gap = 1
+    start_lead = 0
 
 Unknown keys and out-of-range values raise :class:`InputError` naming the key and the value.
 """
@@ -95,7 +99,8 @@ _TABLES = {
     "episodes": {"actions", "speeds", "groups", "seeds", "noise", "shuffle", "pause", "pause_max", "speed_max"},
     "grid": {"rho", "gamma", "tau", "sigma"},
     "run": {"segments", "chunk_size"},
-    "segmentation": {"hysteresis", "noise_gate", "onset_gate", "min_duration", "min_gap", "smooth", "join_gap"},
+    "segmentation": {"hysteresis", "noise_gate", "onset_gate", "min_duration", "min_gap", "smooth", "join_gap",
+                     "start_lead"},
 }
 
 

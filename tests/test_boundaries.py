@@ -26,7 +26,7 @@ def series(num, actions, level=5.0, noise=NOISE, seed=0, dips=()):
 
 # The rule's behaviour is tested at fixed values (not the calibrated defaults, which may change).
 RULE = dict(tau=0.2, hysteresis=0.5, noise_gate=4.0, onset_gate=1.5, min_duration=4, min_gap=2,
-            smooth=1, join_gap=0, join_at_min=False)
+            smooth=1, join_gap=0, join_at_min=False, start_lead=0)
 
 
 def run(z, **kw):
@@ -94,6 +94,26 @@ def test_onset_traceback_and_tail():
     assert segs == [(57, 102)]
     (segs, _), _ = run(z, tau=0.2, onset_gate=10.0)  # onset level above 0.05: no trace-back
     assert segs == [(60, 100)]
+
+
+def test_start_lead_moves_starts_after_a_pause_not_shared_boundaries():
+    """start_lead reports a start after a pause that many frames before the traced-back one, never
+    closer than one still frame to the last end and never before frame 0; a joined boundary stays."""
+    z = series(300, [(3, 30), (60, 100), (103, 140), (200, 240)])
+    (plain, _), _ = run(z, min_gap=1, join_gap=0)
+    assert plain == [(3, 30), (60, 100), (103, 140), (200, 240)]
+    (segs, decided), _ = run(z, min_gap=1, join_gap=0, start_lead=2)
+    # frame 3 → 1; 60 → 58; 103 → 102 (one still frame, 101, is kept after the end at 100); 200 → 198
+    assert segs == [(1, 30), (58, 100), (102, 140), (198, 240)]
+    (_, plain_decided), _ = run(z, min_gap=1, join_gap=0)
+    assert decided == plain_decided  # decided at the same frames: only the reported start moves
+    (segs, _), _ = run(z, min_gap=1, join_gap=0, start_lead=5)
+    assert segs == [(0, 30), (55, 100), (102, 140), (195, 240)]
+    # a start within the join gap shares its boundary with the earlier end, which the lead leaves alone
+    (segs, _), _ = run(z, min_gap=1, join_gap=4, start_lead=2)
+    assert segs == [(1, 30), (58, 102), (103, 140), (198, 240)]
+    with pytest.raises(InputError, match="start_lead must be in"):
+        bd.make_params(start_lead=-1)
 
 
 def test_noise_reference_suppresses_opening_stillness_of_order_one():
@@ -214,7 +234,8 @@ def test_rule_matches_its_plain_python_reference():
         noise_rate=float(rng.choice([0.05, 0.5])), noise_init=float(rng.choice([1.0, 0.01])),
         min_duration=int(rng.choice([1, 4, 6])), min_gap=int(rng.choice([1, 2, 4])),
         smooth=int(rng.choice([1, 2, 5])), join_gap=int(rng.choice([0, 12, 30])),
-        join_at_min=bool(rng.choice([False, True]))) for _ in range(15)]
+        join_at_min=bool(rng.choice([False, True])), start_lead=int(rng.choice([0, 0, 2, 5])))
+        for _ in range(15)]
     num_segments = 0
     with jax.enable_x64(True):
         for _ in range(8):

@@ -55,8 +55,9 @@ def test_npz_with_ground_truth(tmp_path, capsys):
 
 
 def test_decision_rule_flags_reach_the_rule(tmp_path):
-    """--hysteresis / --min-duration / --smooth / --join-gap (with --tau, --noise-gate) set the whole
-    decision rule: the JSON's settings and segments are boundaries.detect's with those values."""
+    """--hysteresis / --min-duration / --smooth / --join-gap / --onset-gate / --start-lead (with --tau,
+    --noise-gate) set the whole decision rule: the JSON's settings and segments are boundaries.detect's
+    with those values."""
     import jax.numpy as jnp
 
     from selfimitate_jax import boundaries
@@ -64,14 +65,15 @@ def test_decision_rule_flags_reach_the_rule(tmp_path):
     path = tmp_path / "ep.npz"
     np.savez(path, frames=_frames(), starts=np.array([40, 110]), ends=np.array([69, 139]))
     out = tmp_path / "seg.json"
-    rule = dict(tau=0.2, noise_gate=4.0, hysteresis=0.5, min_duration=4, smooth=2, join_gap=16)
+    rule = dict(tau=0.2, noise_gate=4.0, hysteresis=0.5, min_duration=4, smooth=2, join_gap=16,
+                onset_gate=2.0, start_lead=3)
     flags = [x for k, v in rule.items() for x in (f"--{k.replace('_', '-')}", f"{v:g}")]
     assert main(["segment", str(path), *flags, "--out", str(out)]) == 0
     res = json.loads(out.read_text())
     got = res["settings"]["boundary_params"]
     assert {k: got[k] for k in rule} == pytest.approx(rule)
     assert res["settings"]["given"] == sorted(f"--{k.replace('_', '-')}" for k in rule)
-    assert isinstance(got["smooth"], int) and isinstance(got["join_gap"], int)
+    assert all(isinstance(got[k], int) for k in ("smooth", "join_gap", "start_lead"))
     zeta = jnp.asarray(np.asarray(res["zeta"], np.float32))
     info = boundaries.detect(zeta, jnp.ones(len(zeta), bool), boundaries.make_params(**rule))
     segs, _ = boundaries.segments_from_info(info)
@@ -166,7 +168,9 @@ def test_bad_inputs_exit_2(tmp_path, capsys):
                               ("--hysteresis", "1.5", "--hysteresis must be a number in (0, 1], got 1.5"),
                               ("--min-duration", "0", "--min-duration must be at least 1 frame, got 0"),
                               ("--smooth", "31", "--smooth must be 1 to 30 frames, got 31"),
-                              ("--join-gap", "-1", "--join-gap must be at least 0 frames, got -1")):
+                              ("--join-gap", "-1", "--join-gap must be at least 0 frames, got -1"),
+                              ("--onset-gate", "-0.5", "--onset-gate must be a finite number ≥ 0, got -0.5"),
+                              ("--start-lead", "31", "--start-lead must be 0 to 30 frames, got 31")):
         assert main(["segment", str(good), flag, value, "--out", str(out)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and says in err[0], err

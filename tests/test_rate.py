@@ -45,18 +45,19 @@ def test_the_scaled_rule_counts_are_the_rules_integer_fields():
 
 def test_counts_scale_with_the_seen_rate():
     cfg = ksfa.default_config()
-    bp = boundaries.make_params(min_duration=6, min_gap=1, smooth=2, join_gap=12)
+    bp = boundaries.make_params(min_duration=6, min_gap=1, smooth=2, join_gap=12, start_lead=3)
     at15 = rate.match_rule(bp, rate.plan(15))
     assert (rate.match_config(cfg, rate.plan(15)).lag, int(at15.min_duration), int(at15.min_gap),
-            int(at15.smooth), int(at15.join_gap)) == (1, 3, 1, 1, 6)
+            int(at15.smooth), int(at15.join_gap), int(at15.start_lead)) == (1, 3, 1, 1, 6, 2)
     at40 = rate.match_rule(bp, rate.plan(40))
     assert (rate.match_config(cfg, rate.plan(40)).lag, int(at40.min_duration), int(at40.smooth),
-            int(at40.join_gap)) == (3, 8, 3, 16)
+            int(at40.join_gap), int(at40.start_lead)) == (3, 8, 3, 16, 4)
     at50 = rate.match_rule(bp, rate.plan(50))  # seen at 25 fps
     assert (int(at50.min_duration), int(at50.join_gap)) == (5, 10)
     # a join gap of 0 stays 0, every other count stays ≥ 1; what is not a count is untouched
-    low = rate.match_rule(boundaries.make_params(join_gap=0, min_duration=1), rate.plan(5))
-    assert (int(low.join_gap), int(low.min_duration), int(low.min_gap)) == (0, 1, 1)
+    low = rate.match_rule(boundaries.make_params(join_gap=0, min_duration=1, min_gap=1, start_lead=0),
+                          rate.plan(5))
+    assert (int(low.join_gap), int(low.min_duration), int(low.min_gap), int(low.start_lead)) == (0, 1, 1, 0)
     assert float(at15.tau) == float(bp.tau) and float(at15.noise_rate) == float(bp.noise_rate)
 
 
@@ -98,12 +99,15 @@ def two_actions():
 @pytest.mark.lenient_promotion  # simulates the episode (MJX) when the cache is cold
 def test_a_60_fps_copy_of_30_fps_frames_segments_exactly_as_the_30_fps_frames(two_actions):
     """Each frame shown twice at 60 fps: the pairs average back to the 30 fps frames exactly, so ζ is
-    the same series and each segment is the 30 fps one in 60 fps frames (start 2a, end 2b + 1)."""
+    the same series and each segment is the 30 fps one in 60 fps frames (start 2a, end 2b + 1). With
+    min gap 1, so that the clip's one-frame dip between its two fast actions splits them (the defaults'
+    min gap 2 bridges it: results/start_calibration.md)."""
     from selfimitate_jax.commands.segment import segment_frames
 
     raw = two_actions.frames
-    at30 = segment_frames(raw, progress=False)
-    at60 = segment_frames(np.repeat(raw, 2, axis=0), fps=60, progress=False)
+    bp = boundaries.replace_params(boundaries.default_params(), min_gap=1)
+    at30 = segment_frames(raw, bparams=bp, progress=False)
+    at60 = segment_frames(np.repeat(raw, 2, axis=0), fps=60, bparams=bp, progress=False)
     assert at30["rate"]["group"] == 1 and at60["rate"]["group"] == 2
     np.testing.assert_array_equal(at60["zeta"], at30["zeta"])
     assert len(at30["segments"]) >= 2
@@ -141,20 +145,22 @@ def test_segment_cli_matches_the_rate_and_says_so(tmp_path, capsys, two_actions)
     d = json.loads(out.read_text())
     assert d["rate"] == {"input_fps": 60.0, "group": 1, "seen_fps": 60.0, "count_scale": 1.0,
                          "native": True, "num_seen": len(raw), "counts_stated": d["rate"]["counts"],
-                         "counts": {"lag": 2, "min_duration": 6, "min_gap": 1, "smooth": 1, "join_gap": 12}}
+                         "counts": {"lag": 2, "min_duration": 6, "min_gap": 2, "smooth": 1, "join_gap": 12,
+                                    "start_lead": 3}}
     assert "--native-rate" in d["settings"]["given"] and "averaged" not in capsys.readouterr().err
     assert main(["segment", str(ep), "--fps", "30", "--margin", "2", "--out", str(out)]) == 0
     d = json.loads(out.read_text())
     assert d["fps"] == 30 and d["rate"]["group"] == 1 and len(d["zeta"]) == len(raw)
     assert d["metrics"]["margin"] == 2 and "fps input" not in capsys.readouterr().err
     assert main(["segment", str(ep), "--fps", "15", "--out", str(out)]) == 0
-    assert ("15 fps input: seen at 15 fps; frame counts lag 2 → 1, min duration 6 → 3, join gap 12 → 6"
-            in capsys.readouterr().err)
+    assert ("15 fps input: seen at 15 fps; frame counts lag 2 → 1, min duration 6 → 3, min gap 2 → 1, "
+            "join gap 12 → 6, start lead 3 → 2" in capsys.readouterr().err)
     assert json.loads(out.read_text())["rate"]["counts"] == {"lag": 1, "min_duration": 3, "min_gap": 1,
-                                                             "smooth": 1, "join_gap": 6}
+                                                             "smooth": 1, "join_gap": 6, "start_lead": 2}
     # a count given at 15 fps is taken as given, so the line does not list it as changed
     assert main(["segment", str(ep), "--fps", "15", "--min-duration", "4", "--out", str(out)]) == 0
-    assert ("15 fps input: seen at 15 fps; frame counts lag 2 → 1, join gap 12 → 6 (" in capsys.readouterr().err)
+    assert ("15 fps input: seen at 15 fps; frame counts lag 2 → 1, min gap 2 → 1, join gap 12 → 6, start lead "
+            "3 → 2 (" in capsys.readouterr().err)
     d = json.loads(out.read_text())["rate"]
     assert d["counts"]["min_duration"] == d["counts_stated"]["min_duration"] == 4
     # 29.97 fps: every count rounds to the stated one and no frame is grouped, so nothing to say

@@ -11,9 +11,9 @@ RESULTS = Path(__file__).resolve().parents[1] / "results" / "segmentation_calibr
 
 
 def test_package_defaults_are_the_calibrated_choice():
-    """The committed calibration keeps the package defaults by its own rule (`choose`): their Inc-KSFA
-    setting is a row of the grid whose best decision point is their decision rule, and no row beats that
-    row's score by more than the re-run margin."""
+    """The committed calibration keeps the package's Inc-KSFA setting and its stage-1 decision point by
+    its own rule (`choose`): the setting is a row of the grid whose best decision point is
+    STAGE1_DECISION, and no row beats that row's score by more than the re-run margin."""
     from selfimitate_jax.reproductions import segmentation_calibration as cal
 
     rows = cal.read_rows(RESULTS)
@@ -21,10 +21,31 @@ def test_package_defaults_are_the_calibrated_choice():
     defaults = cal.package_defaults()
     mine = [r for r in rows if all(r[k] == pytest.approx(v, rel=1e-6) for k, v in defaults["ksfa"].items())]
     assert len(mine) == 1
-    for key, value in defaults["decision"].items():
-        assert mine[0][key] == pytest.approx(value, rel=1e-6), key
-    chosen, _, _ = cal.choose(rows, defaults, mine[0]["objective"])
-    assert cal.same_setting(chosen, defaults)
+    for key in cal.DECISION_GRID:
+        assert mine[0][key] == pytest.approx(cal.STAGE1_DECISION[key], rel=1e-6), key
+    stage1 = dict(ksfa=defaults["ksfa"], decision=cal.STAGE1_DECISION)
+    chosen, _, _ = cal.choose(rows, stage1, mine[0]["objective"])
+    assert cal.same_setting(chosen, stage1)
+
+
+def test_package_decision_rule_is_the_start_calibrations_choice():
+    """Stage 2 (results/start_calibration.csv) chose the package's decision rule, start lead included."""
+    from selfimitate_jax.reproductions import segmentation_calibration as cal
+    from selfimitate_jax.reproductions import start_calibration as stage2
+
+    chosen = stage2.read_chosen(RESULTS.with_name("start_calibration.csv"))
+    defaults = cal.package_defaults()["decision"]
+    assert set(chosen) == set(defaults)
+    for key, value in defaults.items():
+        assert chosen[key] == pytest.approx(value, rel=1e-6), key
+
+
+def test_signed_start_errors_leave_out_shared_boundaries():
+    from selfimitate_jax.reproductions.start_calibration import signed_start_errors
+
+    # true: [10, 20], [30, 40] after a pause, [41, 50] sharing its boundary; detected 2 late, 1 early, 0
+    got = signed_start_errors([[12, 20], [29, 40], [41, 50]], [10, 30, 41], [20, 40, 50])
+    assert got.tolist() == [2, -1]
 
 
 def test_choose_keeps_the_defaults_within_the_margin_and_reopens_beyond_it():
@@ -51,4 +72,21 @@ def test_quick_calibration_runs(tmp_path):
     with open(paths[0], newline="") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 1 and 0.0 <= float(rows[0]["f1"]) <= 1.0
+    assert "Chosen:" in paths[1].read_text()
+
+
+@pytest.mark.lenient_promotion  # simulates its two-action episode in MJX when it is not cached
+def test_quick_start_calibration_runs(tmp_path):
+    """Stage 2 end to end on the two-action episode and a 2-value grid: its CSV names one chosen point
+    that read_chosen gives back with every decision parameter."""
+    from types import SimpleNamespace
+
+    from selfimitate_jax.reproductions import start_calibration as stage2
+
+    paths = stage2.run(SimpleNamespace(out=str(tmp_path), quick=True))
+    assert [p.name for p in paths] == ["start_calibration.csv", "start_calibration.md"]
+    with open(paths[0], newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert sum(r["chosen"] == "1" for r in rows) == 1
+    assert set(stage2.read_chosen(paths[0])) == set(stage2.grid())
     assert "Chosen:" in paths[1].read_text()

@@ -14,7 +14,9 @@ from selfimitate_jax import boundaries, frames, ksfa, segmenter
 
 SMALL = ksfa.KSFAConfig(frame_size=(10, 8), capacity=16, rank=8, num_slow=3, lag=2)
 SMALL_PARAMS = ksfa.make_params(sigma=0.15, admit=0.7)
-RULE = boundaries.make_params(tau=0.3, min_duration=3, join_gap=12)
+# fixed values, not the calibrated defaults (which may change)
+RULE = boundaries.make_params(tau=0.3, hysteresis=0.3, noise_gate=1.5, onset_gate=1.0, min_duration=3, min_gap=1,
+                              join_gap=12, start_lead=0)
 
 
 def moving_blob(num=260, moves=((30, 70, 0.0, 5.0), (70, 110, 5.0, 1.0), (150, 200, 1.0, 6.0)),
@@ -86,7 +88,8 @@ def test_padding_and_vmap_over_tau_equal_separate_runs():
                                    noise_rate=np.full(3, 0.05), noise_init=np.ones(3),
                                    onset_gate=np.ones(3), min_duration=np.full(3, 3),
                                    min_gap=np.ones(3, np.int32), smooth=np.ones(3, np.int32),
-                                   join_gap=np.full(3, 12), join_at_min=np.ones(3, bool))
+                                   join_gap=np.full(3, 12), join_at_min=np.ones(3, bool),
+                                   start_lead=np.zeros(3, np.int32))
     batched = jax.vmap(segmenter.run, in_axes=(None, None, 0, None, None))
     st_b, info_b = batched(SMALL, SMALL_PARAMS, rules, jnp.asarray(xs), jnp.asarray(valid))
     for i, tau in enumerate(taus):
@@ -117,8 +120,9 @@ def test_finish_closes_an_action_open_at_the_end():
 ])
 def test_online_segments_match_the_cli_path_on_a_simulated_episode(which):
     """The package defaults on a noisy simulated episode: the same segments as ``selfimitate segment``
-    (``commands.segment.segment_frames``). Two fluid actions (one joined boundary), or all 30 at
-    1.0 rad/s in the fixed group (fragments and joins)."""
+    (``commands.segment.segment_frames``). Two fluid actions (one joined boundary; with min gap 1, as
+    the defaults' 2 bridge this clip's one-frame dip between them at 4.0 rad/s), or all 30 at 1.0 rad/s
+    in the fixed group (fragments and joins)."""
     from selfimitate_jax.commands.segment import segment_frames
     from selfimitate_jax.sim import ACTION_LABELS, EpisodeSpec, simulate
 
@@ -128,9 +132,11 @@ def test_online_segments_match_the_cli_path_on_a_simulated_episode(which):
         spec, least = EpisodeSpec(ACTION_LABELS, 1.0, "fixed", noise=0.01), 30
     raw = simulate(spec, progress=False).frames
     cfg, kp, bp = ksfa.default_config(), ksfa.default_params(), boundaries.default_params()
+    if which == "two fluid actions":
+        bp = boundaries.replace_params(bp, min_gap=1)
     xs = frames.preprocess(raw, cfg.frame_size)
     state, info = segmenter.run(cfg, kp, bp, jnp.asarray(xs), jnp.ones(len(xs), bool))
-    cli = segment_frames(raw, progress=False)
+    cli = segment_frames(raw, bparams=bp, progress=False)
     np.testing.assert_allclose(np.asarray(info.ksfa.zeta), cli["zeta"], rtol=1e-5, atol=1e-7)
     got = segmenter.segments(info.decision, segmenter.finish(state))
     assert got == [tuple(s) for s in cli["segments"]]

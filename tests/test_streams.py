@@ -218,7 +218,14 @@ def test_segment_cli_on_a_csv_stream(tmp_path, capsys):
     assert g["boundary_params"]["hysteresis"] == pytest.approx(0.4)
     assert g["stream_options"]["join_gap_s"] == pytest.approx(0.7)
     assert main(["segment", str(p), "--fps", "10", "--join-gap", "0", "--out", str(out)]) == 0
-    assert _json.loads(out.read_text())["settings"]["boundary_params"]["join_gap"] == 0
+    g = _json.loads(out.read_text())["settings"]
+    assert g["boundary_params"]["join_gap"] == 0
+    assert g["boundary_params"]["start_lead"] == 0  # a stream's own: not the video default
+    assert main(["segment", str(p), "--fps", "10", "--start-lead", "2", "--onset-gate", "3", "--out",
+                 str(out)]) == 0
+    g = _json.loads(out.read_text())["settings"]
+    assert g["boundary_params"]["start_lead"] == 2 and g["stream_options"]["start_lead_s"] == pytest.approx(0.2)
+    assert g["boundary_params"]["onset_gate"] == pytest.approx(3.0)
     # No rate known: one line, exit status 2.
     assert main(["segment", str(p), "--out", str(out)]) == 2
     assert "frame rate" in capsys.readouterr().err

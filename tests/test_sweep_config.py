@@ -31,8 +31,10 @@ def test_segmentation_table_sets_the_rule_and_enters_the_digest():
     assert plain.rule == () and plain.digest() == "e0c759d389f75be1"
     assert load_config(project_root() / "sweeps" / "fig10.toml").digest() == "58b633ad4fe038cb"
     noisy = parse_config({"grid": {"rho": [0.5, 0.9], "tau": [0.2]},
-                          "segmentation": {"smooth": 2, "noise_gate": 4, "join_gap": 16}})
-    assert noisy.rule == (("join_gap", 16), ("noise_gate", 4.0), ("smooth", 2))
+                          "segmentation": {"smooth": 2, "noise_gate": 4, "join_gap": 16, "hysteresis": 0.3,
+                                           "onset_gate": 1, "min_gap": 1, "start_lead": 0}})
+    assert noisy.rule == (("hysteresis", 0.3), ("join_gap", 16), ("min_gap", 1), ("noise_gate", 4.0),
+                          ("onset_gate", 1.0), ("smooth", 2), ("start_lead", 0))
     assert noisy.digest() != parse_config({"grid": {"rho": [0.5, 0.9], "tau": [0.2]}}).digest()
     from selfimitate_jax import boundaries
 

@@ -74,6 +74,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--min-duration", type=int, default=None, metavar="FRAMES",
                    help=f"a start is confirmed after ζ stays this many frames above the low level "
                         f"(default: {int(bp.min_duration)}; a feature stream's {so.min_duration_s:g} s)")
+    p.add_argument("--min-gap", type=int, default=None, metavar="FRAMES",
+                   help=f"an end is confirmed after ζ stays this many frames below the low level "
+                        f"(default: {int(bp.min_gap)}; a feature stream's {so.min_gap_s:g} s)")
     p.add_argument("--smooth", type=int, default=None, metavar="FRAMES",
                    help=f"decide on the mean ζ over this many frames (default: {int(bp.smooth)}, per-frame ζ)")
     p.add_argument("--join-gap", type=int, default=None, metavar="FRAMES",
@@ -81,6 +84,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         f"boundary (default: {int(bp.join_gap)}; a feature stream's {so.join_gap_s:g} s); a "
                         f"shorter pause is read as a fluid boundary: 0 for a demonstrator who always "
                         f"holds still between actions, even briefly (results/pauses.md)")
+    p.add_argument("--onset-gate", type=float, default=None,
+                   help=f"a start is traced back from the crossing while ζ stays above this many times "
+                        f"its running level in stillness (default: {float(bp.onset_gate):g}; a feature "
+                        f"stream's {so.onset_gate:g})")
+    p.add_argument("--start-lead", type=int, default=None, metavar="FRAMES",
+                   help=f"a start after a pause is reported this many frames before the traced-back one: "
+                        f"the first frames of a motion that starts on a velocity ramp change the picture "
+                        f"less than the noise (default: {int(bp.start_lead)}; a feature stream's 0)")
     p.add_argument("--native-rate", action="store_true",
                    help="segment every frame with the frame counts as stated, whatever the frame rate "
                         "(default: frames of a camera at 45 fps or more are averaged in groups of "
@@ -113,8 +124,11 @@ FLAG_RULES = {
     "noise_gate": ("a finite number ≥ 0", lambda v: v >= 0),
     "hysteresis": ("a number in (0, 1]", lambda v: 0 < v <= 1),
     "min_duration": ("at least 1 frame", lambda v: v >= 1),
+    "min_gap": ("at least 1 frame", lambda v: v >= 1),
     "smooth": ("1 to 30 frames", lambda v: 1 <= v <= 30),
     "join_gap": ("at least 0 frames", lambda v: v >= 0),
+    "onset_gate": ("a finite number ≥ 0", lambda v: v >= 0),
+    "start_lead": ("0 to 30 frames", lambda v: 0 <= v <= 30),
 }
 RULE_FLAGS = tuple(k for k in FLAG_RULES if k != "sigma")  # the decision rule's: boundaries.make_params'
 

@@ -16,8 +16,8 @@ import numpy as np
 STILL, PENDING_START, ACTION, PENDING_END = "still", "pending start", "action", "pending end"
 
 
-def detect(zeta, tau=0.1, hysteresis=0.3, noise_gate=1.5, noise_rate=0.05, noise_init=1.0, onset_gate=1.0,
-           min_duration=6, min_gap=1, smooth=1, join_gap=12, join_at_min=True, history=32):
+def detect(zeta, tau=0.1, hysteresis=0.7, noise_gate=1.5, noise_rate=0.05, noise_init=1.0, onset_gate=3.0,
+           min_duration=6, min_gap=2, smooth=1, join_gap=12, join_at_min=True, start_lead=3, history=32):
     """Segments ``[(start, end), ...]`` (inclusive) and, for each, the frames at which its start and its
     end were decided, of one ζ series.
 
@@ -84,6 +84,8 @@ def detect(zeta, tau=0.1, hysteresis=0.3, noise_gate=1.5, noise_rate=0.05, noise
                            if f > last_end and f > t - history and f >= 0]
                     start = min(gap, key=lambda f: z[f])
                 ends[-1] = [start - 1, t]
+            else:  # after a pause: start_lead frames earlier, keeping a still frame after the last end
+                start = min(start, max(start - start_lead, last_end + 2 if last_end >= 0 else 0))
             starts.append([start, t])
             run = 0
 

@@ -1,4 +1,4 @@
-"""How the one Inc-KSFA + boundary setting of Table 3 was chosen, and how it holds on unseen episodes.
+"""Stage 1: how the one Inc-KSFA setting of Table 3 was chosen, and how it holds on unseen episodes.
 
 Calibration: the 2.5 rad/s episodes of both groups, each with three draws of the sensor noise (σ =
 0.01, seeds ``CAL_SEEDS``: one draw alone was overfitted, see there). For each Inc-KSFA setting of a
@@ -7,9 +7,12 @@ of the temporal difference, J ≤ r), ζ is computed once per episode; then ever
 (τ, hysteresis, noise gate, onset gate, min duration, min gap, ζ smoothing, join gap) is one row of one
 vmapped ``boundaries.detect``. The score is
 mean (start + end accuracy) / 200 + F1@±3 (DESIGN.md's metrics), averaged over the six series; the
-best point over both grids became the defaults (``ksfa.default_config/default_params``,
-``boundaries.default_params``), chosen once: a re-run keeps them unless its best point beats them by more
-than ``REOPEN_MARGIN`` on the calibration series (:func:`choose`; the report then names both).
+best point over both grids became the Inc-KSFA defaults (``ksfa.default_config/default_params``) and
+stage 1's decision point (:data:`STAGE1_DECISION`), chosen once: a re-run keeps them unless its best
+point beats them by more than ``REOPEN_MARGIN`` on the calibration series (:func:`choose`; the report
+then names both). Every start of this grid is where its trace-back ends; stage 2 (``start_calibration``)
+chose the package's decision rule (``boundaries.default_params``) from stage 1's point with a start lead
+and a wider onset gate, on the same series and held-out sets.
 
 Held out (never used to choose): the 1.0 and 4.0 rad/s episodes (seed 0), all six with another noise
 seed (1), six shuffled episodes at speeds no issue names (1.5, 2.0, 3.0 rad/s, seed 1), and four
@@ -79,7 +82,12 @@ DECISION_GRID = dict(tau=(0.1, 0.2, 0.3), hysteresis=(0.3, 0.5, 0.7), noise_gate
                      smooth=(1, 2), join_gap=(4, 8, 12, 16), join_at_min=(True,))
 PREVIOUS = dict(ksfa=dict(sigma=0.025, admit=0.9, num_slow=16, rank=32, lag=2),
                 decision=dict(tau=0.1, hysteresis=0.3, noise_gate=1.5, onset_gate=1.0, min_duration=6,
-                              min_gap=1, smooth=1, join_gap=16, join_at_min=True))
+                              min_gap=1, smooth=1, join_gap=16, join_at_min=True, start_lead=0))
+#: This grid's choice of decision point, for the package's Inc-KSFA setting (its row in
+#: results/segmentation_calibration.csv). Every start sits where its trace-back ends (start lead 0);
+#: stage 2 (``start_calibration``) chose the package's decision rule from here, with the start lead.
+STAGE1_DECISION = dict(tau=0.1, hysteresis=0.3, noise_gate=1.5, onset_gate=1.0, min_duration=6, min_gap=1,
+                       smooth=1, join_gap=12, join_at_min=True, start_lead=0)
 CHUNK = 1024  # decision points per vmapped call
 # The defaults are chosen once: a re-run reopens the choice only if a setting beats the package defaults
 # on the calibration series by more than this. The same defaults scored 1.8362 there with mujoco 4.0.1 on
@@ -217,14 +225,16 @@ def package_defaults() -> dict:
     values = dict(sigma=float(kp.sigma), admit=float(kp.admit), num_slow=cfg.num_slow, rank=cfg.rank,
                   lag=cfg.lag)
     py = boundaries.to_python(bp)
-    return dict(ksfa={k: values[k] for k in KSFA_GRID}, decision={k: py[k] for k in DECISION_GRID})
+    return dict(ksfa={k: values[k] for k in KSFA_GRID},
+                decision={k: py[k] for k in (*DECISION_GRID, "start_lead")})
 
 
 def choose(rows, defaults: dict, defaults_score: float) -> tuple[dict, dict, bool]:
     """``(chosen, best, kept)``: the package defaults stay unless the grid's best row beats their score on
     the calibration series by more than :data:`REOPEN_MARGIN` (then the best row is the choice)."""
     best_row = max(rows, key=lambda r: r["objective"])
-    best = dict(ksfa={k: best_row[k] for k in KSFA_GRID}, decision={k: best_row[k] for k in DECISION_GRID})
+    best = dict(ksfa={k: best_row[k] for k in KSFA_GRID},  # this grid's starts are at their trace-back
+                decision={**{k: best_row[k] for k in DECISION_GRID}, "start_lead": best_row.get("start_lead", 0)})
     kept = float(best_row["objective"]) <= defaults_score + REOPEN_MARGIN
     return (defaults if kept else best), best, kept
 
@@ -282,7 +292,9 @@ def report(rows, out: Path, *, quick: bool, num_points: int) -> list[Path]:
     from selfimitate_jax.io import atomic_path
 
     cal = calibration_specs(quick)
-    defaults = package_defaults()
+    # this grid's own choice: the package's Inc-KSFA setting with STAGE1_DECISION (the package's decision
+    # rule is stage 2's, start_calibration, which starts from it)
+    defaults = dict(ksfa=package_defaults()["ksfa"], decision=dict(STAGE1_DECISION))
     defaults_cal = score_one(cal, defaults["ksfa"], defaults["decision"])
     d_score = float(objective(defaults_cal))
     chosen, best, kept = choose(rows, defaults, d_score)
@@ -335,17 +347,18 @@ def report(rows, out: Path, *, quick: bool, num_points: int) -> list[Path]:
                 + ", ".join(f"{k} {v:g}" for k, v in setting["decision"].items()))
 
     if kept and same_setting(best, defaults):
-        why = (f" (the package defaults, score {d_score:.4f}, are this grid's best; "
+        why = (f" (stage 1's choice, score {d_score:.4f}, is this grid's best; "
                "`tests/test_segmentation_calibration.py` checks they stay the choice).")
     elif kept:
-        why = (f" — the package defaults, kept: they score {d_score:.4f} on the calibration series, the "
+        why = (f" — stage 1's choice, kept: it scores {d_score:.4f} on the calibration series, the "
                f"grid's best ({describe(best)}) {best_score:.4f}, within the re-run margin "
                f"{REOPEN_MARGIN:g} (`REOPEN_MARGIN`: scores move by about that between simulator releases); "
                "`tests/test_segmentation_calibration.py` checks the rule on this file.")
     else:
-        why = (f" — the grid's best, {best_score - d_score:.4f} above the package defaults' "
-               f"{d_score:.4f} (more than the re-run margin {REOPEN_MARGIN:g}): the package defaults must "
-               "become this; `tests/test_segmentation_calibration.py` fails until they do.")
+        why = (f" — the grid's best, {best_score - d_score:.4f} above stage 1's choice's "
+               f"{d_score:.4f} (more than the re-run margin {REOPEN_MARGIN:g}): the package's Inc-KSFA "
+               "setting and STAGE1_DECISION must become this (then re-run start_calibration); "
+               "`tests/test_segmentation_calibration.py` fails until they do.")
     lines += ["", "Chosen: " + describe(chosen) + why]
     if held:
         lines += ["", "## The choice against the previous release; held out (never used to choose): all but "
