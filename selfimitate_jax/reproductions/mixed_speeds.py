@@ -95,17 +95,16 @@ NOTES = """
 - Mixed: every action's peak speed uniform in 1.0–4.0 rad/s, one draw per seed (`EpisodeSpec.speeds`,
   its own stream of the seed; the sensor noise uses the seed too). A move too short to reach its
   speed within its two 0.25 s velocity ramps peaks lower, as in every episode.
-- Mixed speeds hold: score 1.7459 against Table 3's 1.7586 on the same machine (fixed 1.7411 against
-  1.7705, fluid 1.7507 against 1.7466); starts are higher (93.6 against 91.0 %; Table 3's lowest are
-  its 1.0 rad/s episodes', 86.7 and 90.1 %), ends and F1 a little lower (92.0 / 0.818 against 92.8 /
-  0.839).
-- A slow action after fast ones is not penalised, although ζ divides by the running mean of δ: the
-  1–2 rad/s actions after one faster by more than 1 rad/s score 92.1 / 94.2 % against 93.5 / 93.3 %
-  after one within 1 rad/s; over all actions after the first, the correlation of the speed drop from the
-  action before with the start / end accuracy is −0.09 / +0.10. The two groups share the three draws,
-  so each of the 90 drawn speeds is in the bins twice, once per group.
-- Table 3's rows are its six episodes segmented in this run (made on the AVX-512 machine of README's
-  "Across machines", so they are Table 3's numbers on this machine, not the committed ones).
+- Mixed speeds hold: score 1.8234 against Table 3's 1.8136 (fixed 1.8467 against 1.8367, fluid 1.8001
+  against 1.7906); starts are higher (95.3 against 91.1 %; Table 3's lowest are its 1.0 rad/s
+  episodes', 89.0 and 89.4 %), ends and F1 a little lower (93.2 / 0.881 against 94.3 / 0.887).
+- A slow action after fast ones starts as well, although ζ divides by the running mean of δ: the 1–2
+  rad/s actions after one faster by more than 1 rad/s start at 97.2 % as those after one within 1 rad/s
+  do (97.2 %); their ends are lower (90.4 against 96.8 %, 24 and 38 actions). Over all actions after the
+  first, the correlation of the speed drop from the action before with the start / end accuracy is
+  +0.05 / +0.07. The two groups share the three draws, so each of the 90 drawn speeds is in the bins
+  twice, once per group.
+- Table 3's rows are its six episodes segmented in this run, on the machine Table 3 was made on.
 """
 
 

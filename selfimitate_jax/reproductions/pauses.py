@@ -103,26 +103,26 @@ NOTES = """
 
 - Pause: the still frames between one action's last commanded frame and the next one's first (columns
   `pause_min_s` / `pause_max_s` of the CSV; 0.25 s is 7–8 frames at 30 fps).
-- From 0.5 s to 3.0 s, and irregular pauses of 0.25–2.0 s, the defaults hold within 0.06 of the 1.0 s
+- From 0.5 s to 3.0 s, and irregular pauses of 0.25–2.0 s, the defaults hold within 0.07 of the 1.0 s
   they were chosen at. 0.25 s is the one that fails, and the cause is the join (`boundaries`): a start
   confirmed at most `join_gap` (12) frames after the last end shares one boundary with it, at the frame
   of least ζ in the gap, because between two fluid actions the velocity passes through zero and ζ dips
   below the low level for a few frames. A 0.25 s pause is such a gap too: the end of one action and the
   start of the next are put on one frame inside the pause, about half of it from each true boundary,
   outside F1's ±3 frames. No pair is merged into one segment; the boundaries are misplaced.
-- By the gap alone the two cannot be told apart. Between detected segments (decided without joins),
+- By the gap alone the two cannot be told apart (measured with stage 1's decision point,
+  results/start_calibration.md). Between detected segments (decided without joins),
   the gap below the low level is 1–5 frames (10th–90th percentile) at a fluid boundary and 7–11 frames
-  in a 0.25 s pause, and the join gap trades one for the other: on these series, join gap 0 / 3 / 5 /
+  in a 0.25 s pause, and the join gap trades one for the other: on these series join gap 0 / 3 / 5 /
   8 / 12 frames scores 1.737 / 1.745 / 1.742 / 1.646 / 1.398 on the 0.25 s pauses and 1.474 / 1.600 /
   1.679 / 1.726 / 1.747 on the fluid group. Nor does ζ inside the gap separate them: its longest run
   below the noise reference ν is 1–4 frames at a fluid boundary and 1–9 in a 0.25 s pause (medians 2
   and 3).
 - So the default stays as chosen (with the fluid group), and a demonstrator known to hold still between
-  actions, even briefly, is segmented with `segment --join-gap 0`: on the 0.25 s pauses ends 81.9 →
-  92.4 %, F1 0.565 → 0.836, starts 84.7 → 87.8 % (their error is the 1.0 rad/s episode's late starts,
-  as in Table 3); on pauses of 0.5 s and longer it moves the score by −0.018 to +0.027.
-- The 1.0 s and fluid rows are Table 3's episodes, segmented here on another machine than Table 3's
-  committed numbers (this report: a 2-core AMD EPYC with AVX-512; README, "Across machines").
+  actions, even briefly, is segmented with `segment --join-gap 0`: on the 0.25 s pauses ends 83.4 →
+  92.2 %, F1 0.627 → 0.882, starts 84.7 → 91.2 %; on pauses of 0.5 s and longer it moves the score by
+  −0.010 to +0.035.
+- The 1.0 s and fluid rows are Table 3's episodes and machine.
 """
 
 

@@ -76,16 +76,19 @@ NOTES = """
   sensor noise (the noise is drawn frame after frame from the same seed). Where Table 3's episode then
   stands still for its 1.0 s tail, here the second pass begins (after a 1.0 s pause in the fixed
   group, at once in the fluid group).
-- The second pass is segmented as well as the first or better (score 1.7565 → 1.7795; per episode
-  −0.001 to +0.058), so a known motion is not read as stillness. It fragments less at 1.0 rad/s (41 →
-  37 and 40 → 38 segments for 30); the cause was not measured. The first pass's means are Table 3's
-  on this machine (91.03 / 92.84; F1 0.837 against 0.839: in the fluid 4.0 rad/s episode, where the
-  second pass follows without a pause, one more segment starts before the split, 35 against 34).
+- The second pass scores below the first (1.8114 → 1.7746; per episode −0.113 to +0.027), most in the
+  fluid group (−0.02 to −0.11; fixed 1.0 and 4.0 rad/s gain +0.03 and +0.01). It fragments less at
+  1.0 rad/s (37 → 33 and 36 → 34 segments for 30). With stage 1's decision point
+  (results/start_calibration.md) the second pass had scored above the first, 1.7565 → 1.7795, so the
+  loss comes with stage 2's rule; the fluid second passes have fewer segments (31 and 31 against 32
+  and 34: boundaries merged), why was not measured. The first pass's means are
+  Table 3's (91.14 / 94.25; F1 0.884 against 0.887: in the fluid 4.0 rad/s episode, where the second
+  pass follows without a pause, one more segment, 34 against 33).
 - The dictionary nearly fills in the first pass (209–257 atoms admitted; in the fixed 1.0 rad/s
   episode the 257th already replaces one). The second admits only 22–111 more, its poses being mostly
   those of the first: they fill the dictionary, then replace (3–67 atoms by the stream's end,
   `replace_lru`: the atom least recently matched goes). A full dictionary costs nothing here.
-- The report was made on the AVX-512 machine of README's "Across machines".
+- The report was made on the AVX-512 machine of README's "Across machines", as Table 3 was.
 """
 
 
