@@ -4,7 +4,7 @@ The defaults were chosen on 30 fps episodes, and several of them are frame count
 difference of Inc-KSFA over ``lag`` = 2 frames (67 ms), and the rule's minimum duration (6 frames,
 0.2 s), join gap (12, 0.4 s), start lead (3, 0.1 s), minimum gap and ζ smoothing. Read at another rate they mean other times, and
 per-frame changes are another size against the sensor noise. Held out (results/frame_rates.md), the
-Table 3 episodes recorded at 60 fps and segmented frame by frame fragment (F1 0.705 against 0.838 at 30
+Table 3 episodes recorded at 60 fps and segmented frame by frame fragment (F1 0.713 against 0.887 at 30
 fps), and at 15 fps fluid actions merge. So before Inc-KSFA a frame input is matched:
 
 - a faster camera (``fps`` ≥ 45) has its frames averaged in consecutive groups of ``k = round(fps / 30)``
@@ -20,9 +20,9 @@ Segments, the frames at which they were decided, and metrics are in the input's 
 per group. :func:`plan` with ``native=True`` turns all of it off (every frame, the counts as stated).
 
 The sensor-noise rate of the rule's running level ν (``noise_rate``, per frame) is not a count and is
-left as it is. Matched against frame by frame, the calibration's score goes 1.363 → 1.739 at 100 fps,
-1.615 → 1.726 at 60, 1.677 → 1.717 at 50, 1.736 → 1.729 at 25, 1.688 → 1.695 at 20 and 1.466 → 1.629
-at 15 (1.754 at 30 fps; designed on 60 and 15, the others scored after).
+left as it is. Matched against frame by frame, the calibration's score goes 1.435 → 1.792 at 100 fps,
+1.626 → 1.794 at 60, 1.671 → 1.753 at 50, 1.771 → 1.769 at 25, 1.665 → 1.722 at 20 and 1.168 → 1.668
+at 15 (1.814 at 30 fps; designed on 60 and 15, the others scored after).
 """
 
 from __future__ import annotations

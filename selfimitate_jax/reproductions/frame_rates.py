@@ -59,32 +59,35 @@ NOTES = """
 ## Notes
 
 - Why match: the defaults were chosen on 30 fps episodes, and the lag of Inc-KSFA's temporal
-  difference (2 frames) and the rule's minimum duration (6), join gap (12), minimum gap and ζ smoothing
-  are frame counts. Frame by frame at 60 fps each difference spans half the motion against the same
-  sensor noise, so slow actions fragment (1.0 rad/s: 61 and 65 segments for 30); at 15 fps the lag-2
+  difference (2 frames) and the rule's minimum duration (6), join gap (12), start lead (3), minimum gap
+  and ζ smoothing are frame counts. Frame by frame at 60 fps each difference spans half the motion
+  against the same sensor noise, so slow actions fragment (1.0 rad/s: 57 and 60 segments for 30); at 15
+  fps the lag-2
   difference spans 133 ms and the brief reversals between fluid actions fall inside it, so they merge.
 - How (`selfimitate_jax.rate`; designed on 60 and 15 fps, then fixed before 20, 25, 50 and 100 fps
   were scored): frames of a camera at ≥ 45 fps are averaged in groups of round(fps / 30); the
-  defaults' frame counts are scaled to the rate then seen (round(n · seen / 30), at least 1). At 60 fps
-  picking every second frame instead of averaging scored the same (1.7306 against 1.7257 with noise
+  defaults' frame counts are scaled to the rate then seen (round(n · seen / 30), at least 1). With
+  stage 1's decision point (results/start_calibration.md), at 60 fps picking every second frame instead of averaging scored the same (1.7306 against 1.7257 with noise
   seed 0, 1.7544 against 1.7548 with seed 1); averaging was kept because it is the same area resampling
   the frames get in space and it uses every frame. Running at 60 fps with the counts doubled instead
   (lag 4, minimum duration 12, join gap 24) scored 1.7204, and costs twice the frames.
-- The same episodes at 30 fps from the C engine score 90.28 / 93.59 / 0.838 (Table 3, from MJX:
-  90.71 / 92.83 / 0.837): the engines' frames differ by 0.004–0.055 grey levels on average.
+- With stage 1's decision point the same episodes at 30 fps from the C engine scored 90.28 / 93.59 /
+  0.838 (Table 3 then, from MJX: 90.71 / 92.83 / 0.837): the engines' frames differ by 0.004–0.055 grey
+  levels on average.
 - Where matching loses: at 50 fps (seen at 25) the starts of the fluid 2.5 and 4.0 rad/s episodes
-  (94.3 → 87.9 %, 91.1 → 79.3 %) while F1 rises in five of six episodes; at 20 fps the fixed 2.5 rad/s
-  starts (92.2 → 83.9 %) while the fluid 4.0 rad/s episode stops merging (58.0 → 86.1 %). At 20 fps the
-  lag rounds from 1.33 to 1 frame, and matching gains least there (score +0.007); at 25 fps (minimum
-  duration 5, join gap 10 instead of 6 and 12) it loses 0.007, the one rate where it does not help.
+  (91.9 → 88.3 %, 92.3 → 70.3 %: at 25 fps fast fluid neighbours merge) while F1 rises; at 20 fps the
+  fixed 2.5 rad/s F1 (0.918 → 0.848) while the fluid 4.0 rad/s episode stops merging (starts 43.0 →
+  91.9 %). At 25 fps (minimum duration 5, join gap 10 instead of 6 and 12) matching loses 0.002, the
+  one rate where it does not help; every other rate gains 0.06–0.50.
 - Not scaled: the rule's noise-level rate (per frame) and the Inc-KSFA kernel.
 """
 
 
 def write(rows: list[dict], out: Path, command: str) -> list[Path]:
     from selfimitate_jax.io import atomic_path, write_rows_csv
-    from selfimitate_jax.reproductions._heldout import per_episode_lines
+    from selfimitate_jax.reproductions._heldout import per_episode_lines, rounded
 
+    rows = rounded(rows)  # as the CSV holds them: the report is the same made from a run or from its CSV
     out.mkdir(parents=True, exist_ok=True)
     csv_path, md_path = write_rows_csv(out / "frame_rates.csv", rows, FIELDS), out / "frame_rates.md"
     summ = summary(rows)
