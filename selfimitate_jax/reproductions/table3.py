@@ -45,6 +45,40 @@ PAPER = {
 NOTES = """
 ## How the one setting was chosen
 
+Two stages. Stage 1 (`selfimitate reproduce segmentation_calibration`, results/segmentation_calibration.md)
+chose Inc-KSFA's setting and a decision point with every start where its trace-back ends; stage 2
+(`selfimitate reproduce start_calibration`, results/start_calibration.md) chose the decision rule from
+there with a start lead. The bullets after the first two are stage 1's and quote stage 1's numbers,
+measured with its decision point (τ 0.1, hysteresis 0.3, onset gate 1, min gap 1, no lead) and, unless
+they say otherwise, on the host without AVX-512 of README's "Across machines"; the tables above are this
+release's, from the AVX-512 host, where stage 1's point scores Table 3 at 91.03 / 92.84 / 0.839 (1.7586).
+
+- Stage 2, where a start is reported (`BoundaryParams.start_lead`, `onset_gate`). With stage 1's point,
+  starts after a pause were late: in the fixed group the signed start error was +1 or +2 frames for 59
+  of the 90 actions and ≤ 0 for 10. The ground truth is the first frame of commanded motion on a
+  raised-cosine ramp, and the picture shows the motion only one to three frames later (the "first frames
+  of motion" table above; a noise-free frame-difference oracle lags by 1.3–1.7 frames), while the
+  trace-back stops where ζ sinks into the noise. The start lead reports a start after a pause that many
+  frames before the traced-back one (never within a frame of the last end; a shared fluid boundary
+  stays at its least ζ), the same latency. Stage 2 scored stage 1's decision grid with the onset gate
+  1–3 and the lead 0–5 (31,104 points) on stage 1's six calibration series, ζ from the chosen Inc-KSFA
+  setting: best τ 0.1, hysteresis 0.7, noise gate 1.5, onset gate 3, min duration 6, min gap 2, no
+  smoothing, join gap 12, start lead 3, score 1.8924 (start 94.6 %, end 94.2 %, F1 0.950) against stage
+  1's 1.8396 (95.3 / 92.4 / 0.901) on this host, beyond the re-run margin. Beyond the grid's edges
+  (onset gate 4 and 6, hysteresis 0.85, lead 4) it stayed the best. A lead alone, with stage 1's other
+  values, gained less (lead 2: 1.8636; 3: 1.8687): a trace-back that stops early (onset gate 3) and a
+  fixed lead place starts better than a trace-back through the noise. Held out, chosen against stage 1's
+  point: 1.0 and 4.0 rad/s (seed 0) 1.7707 against 1.7192, all six with noise seed 1 1.7895 / 1.7712,
+  shuffled 1.5 / 2.0 / 3.0 rad/s 1.7273 / 1.7053, shuffled 1.75 / 3.25 rad/s at σ 0.015 1.7873 /
+  1.7521; Table 3's six 1.8140 against 1.7586 (91.14 / 94.26 / 0.887 against 91.03 / 92.84 / 0.839).
+  The gain is in F1 and ends more than in start accuracy: the share of starts after a pause within ±1
+  frame rises from 0.27–0.45 to 0.56–0.74 on every set (median signed error +1 or +2 → −1 … 0), but
+  mean start accuracy falls on three held-out sets (by 1.2–2.2 points; up 0.9 on the fourth), because a
+  few actions are lost whole. The cost is min gap 2, which bridges a one-frame dip of ζ, and between
+  two fast fluid actions that dip is their boundary: held out, actions no segment is matched to go from
+  8 to 14 of 600 (most in the fluid 3.0–4.0 rad/s episodes: BAR180 + BAL180, SQD + SQU), each one 0 %
+  on both boundaries; RAR90 + RAL90 at 4.0 rad/s alone in a clip (true [46, 64] and [65, 83]) is one
+  segment, [46, 82]. Segments come closer to the actions (held out 726 → 668 for 600).
 - Frames 40×30 (INTER_AREA, which also averages the σ = 0.01 sensor noise down by 4×4): measured
   against 20×15, 80×60 and 160×120 with the noise-free frame-difference energy relative to the noise's
   (the fraction of each action's frames where the motion is > 3× the noise): 40×30 and 20×15 are best
@@ -155,16 +189,20 @@ NOTES = """
   oracle that does not fire in the pauses scores 92–98 % on starts (94 % at 2.5 rad/s), below the
   paper's 99 % before any noise is added. With noise the frame difference stays below 3× the noise's
   until a median 4–5 frames (2.5 and 4.0 rad/s) and 6–11 frames (1.0 rad/s) after the start; 99 % on
-  a 26-frame action needs |error| ≤ 0.26 frames. In the fixed group starts are 1–2 frames late for
-  most actions (traced back to the onset level, but noise bounds how far); in the fluid group the
-  joined boundary sits at the slowest frame and is within a frame.
+  a 26-frame action needs |error| ≤ 0.26 frames. With stage 1's decision point starts after a pause
+  were 1–2 frames late for most actions (traced back to the onset level, but noise bounds how far);
+  the start lead (3 frames, stage 2) puts them within a frame for most (fixed 2.5 rad/s: 1.1 frames'
+  mean start error, 96.5 %), a prior that is one to two frames early where the picture changes at once
+  (median signed error −1 on the calibration series). In the fluid group the joined boundary sits at
+  the slowest frame and is within a frame.
 - **Kicks (RKE, LKE): split.** A kick is a chain of six segments whose velocity passes through zero
   between them (weight shift, lift, extend, retract, lower, settle), and its leg moves toward the
   camera: in the lift-to-lower phases the noise-free frame-difference RMS is 2–9·10⁻³ against 15–23·10⁻³
   in the weight shift and the settle, beside the noise's 3.5·10⁻³ (40×30, 2.5 rad/s). Only the shift and
-  the settle are found, with 0–3 short pieces between them at 4.0 rad/s; the matched piece is the longer
-  of the two ends (with J 32, rank 48 mostly the shift, so starts score 48–50 % and ends 65 %; with J
-  16, rank 32 the settle: starts 19–26 %, ends 87–98 %), about 3 points of each mean. In ζ the middle
+  the settle are found, with 0–1 short pieces between them at 4.0 rad/s; the matched piece is the
+  longer of the two ends, now mostly the settle (starts 32–37 %, ends 83–84 %; with stage 1's point
+  the shift: starts 48–50 %, ends 65 %; with J 16, rank 32 the settle: 19–26 %, 87–98 %), 4 points of
+  the start mean and 1 of the end's. In ζ the middle
   phases are hardly louder than the pauses (at 2.5 rad/s their δ is 0.2–8× the still frames', ≈ 2.5× on
   average; at 1.0 rad/s their ζ stays below the pauses'), so no hysteresis or sustain rule on ζ bridges
   them, nor does a temporal difference over 2 or 3 frames. Why they are quiet in ζ: after the weight
@@ -181,10 +219,10 @@ NOTES = """
   whole.
 - **1.0 rad/s (both groups): fragmented.** Per-frame changes scale with speed²: at 1 rad/s the median
   action has only 29 % of its frames visibly above the noise (40×30, noise-free oracle), so ζ drops out
-  inside actions. The lag-2 difference (above) halves the splits, but in the fixed 1.0 rad/s episode
-  LAL180, LLAF90 and BOD still split in two, RAR180, SQD and SQU in three (fluid: RAR180, BOD and SQU in
-  three, LLAF90 and SQD in two); the matched
-  piece's inner boundary is 13–25 frames off (the 180° raises end 20–25 frames early: the arm passes
+  inside actions. The lag-2 difference (above) halves the splits, and stage 2's min gap 2 bridges
+  one-frame dips (37 and 36 segments for 30 against 41 and 40 with stage 1's point), but in the fixed
+  1.0 rad/s episode RAR180, RLAF90, LLAF90, BOD and SQD still split in two (fluid: the same five); the
+  matched piece's inner boundary is 13–25 frames off (the 180° raises end 20–25 frames early: the arm passes
   overhead toward the camera's line of sight, where little of it moves in the image). A lag-3
   difference, tried alone with an earlier release's rule, merged adjacent fluid actions (fluid 4.0:
   start/end 73/79 % → 42/48 %); calibrated with its own rule it ranks just below lag 2. A lag of 8
@@ -195,11 +233,14 @@ NOTES = """
   to 89.0 / 91.3 / 0.841 (score 1.742 against 1.754; the held-out sets by 0.005–0.039).
 - **Fluid 4.0 rad/s: a brief reversal merged.** BAR180 + BAL180 are one segment (above): BAL180 is
   missed (0 % on both boundaries). LAR180 + LAL180, merged with J 16, rank 32, split with J 32, rank 48.
+  Stage 2's min gap 2 merges more such pairs on held-out fast fluid episodes ("Stage 2" above).
 - **Fluid group: precision.** A dip of ζ longer than the join gap leaves the end and the next start
-  as two change points, one of them unmatched (fluid precision 0.60–0.83, recall 0.77–0.94).
-- **Bow and squat (BOD 84 / 84 %, SQD 84 / 92 %, SQU 81 / 95 %).** At 1.0 rad/s the bow and the squat
-  split into adjacent pieces and the first is matched (19–25 frames early); at 2.5 rad/s the bow's last
-  ≈ 9 frames stay below the low level (the trunk's end of travel is mostly toward the camera).
+  as two change points, one of them unmatched (fluid precision 0.67–0.89, recall 0.90–1.00).
+- **Bow and squat (BOD 84 / 97 %, SQD 90 / 91 %).** At 1.0 rad/s the bow and the squat-down split into
+  adjacent pieces and the later of the bow's is matched (its start 17 frames late), the first of the
+  squat's (its end 13 frames early). With stage 1's point the bow's last ≈ 9 frames at 2.5 rad/s stayed
+  below the low level (the trunk's end of travel is mostly toward the camera); with stage 2's rule its
+  end is exact at 2.5 rad/s and within a frame at 4.0 (BOD's end 84 → 97 %).
 - **Clean frames.** Without noise ζ is exactly 0 in true stillness, so ν is set by the few still frames
   with ζ > 0 — single-pixel flicker while the robot settles after a fast arm raise — and a short
   spurious segment can appear in a pause (`tests/test_ray_render.py` saw one at 4.0 rad/s under an
@@ -213,8 +254,11 @@ NOTES = """
   and, as σ², ≈ 6.4·10⁻⁷ at 0.02 and 1.4·10⁻⁶ at 0.03. From σ ≈ 0.02 the running estimate of that
   variance crosses the floor before anything moves, the pure-noise direction is whitened to unit
   variance (its whitened derivative variance h is 2.2–2.5; white noise's is 2) and ζ is O(1) while
-  the noise reference ν is still being learnt: every episode opens with a spurious segment 32 frames
-  before the first action, and the pauses gain 4–5 more per episode. Tried and dropped (Table 3's six
+  the noise reference ν is still being learnt: every episode opens with a spurious segment 35 frames
+  before the first action (13 and 14 spurious segments in all at σ 0.02 and 0.03; with stage 1's
+  point 27 and 27). The rest of this bullet was measured with stage 1's decision point (its scores at
+  σ 0 / 0.01 / 0.015 / 0.02 / 0.03: 1.765 / 1.754 / 1.713 / 1.606 / 1.188, on the host without AVX-512;
+  the defaults now score 1.793 / 1.814 / 1.761 / 1.632 / 1.426 here). Tried and dropped (Table 3's six
   episodes at each σ; score = (start + end)/200 + F1): (a) using only slow directions with h < 2, "no
   faster than white noise", a rule free of the noise's scale: at σ 0.02 spurious segments 27 → 4 and
   no opening segment, score 1.606 → 1.619, at 0.03 1.188 → 1.327, but lower where the defaults were
@@ -242,8 +286,9 @@ NOTES = """
   16) is +0.009 there, inside the margin; held out it is +0.016 on Table 3 at σ 0.01 (90.5 / 93.4 /
   0.851), σ 0.015 +0.016, σ 0.02 1.606 → 1.701, σ 0.03 1.188 → 1.635, 0.5 + 5.0 rad/s +0.026, but
   −0.003 without noise and −0.003, −0.029, −0.006 on the calibration report's other held-out sets.
-  The defaults stay; that point (`boundaries.noisy_camera_params()`, `segment --tau 0.2 --noise-gate 4
-  --smooth 2 --join-gap 16`; last column of the tables above) is the rule for a noisy camera. A
+  The defaults stayed; that point, stated whole (`boundaries.noisy_camera_params()`, `segment --tau 0.2
+  --hysteresis 0.3 --noise-gate 4 --onset-gate 1 --min-gap 1 --smooth 2 --join-gap 16 --start-lead 0`;
+  last column of the tables above), is the rule for a noisy camera. A
   calibration over several speeds, tried since ("How the one setting was chosen"), does not move the
   defaults either. Also tried: the wider gate only before the
   first confirmed action (when ν has seen still frames with ζ > 0, so streams whose opening pause has
@@ -257,21 +302,23 @@ NOTES = """
   (median ζ 1.5 within two frames of an admission, 0.6 elsewhere) and dips below the low level between
   them; the velocity ramps take the same 0.25 s at every speed, so the extra dips are inside the
   actions. Pieces that follow within the join gap share a boundary, so a slow action counts as two to
-  five segments (49 and 48 for 30): F1 falls to 0.65 / 0.57, while start and end accuracy, which score
-  the matched piece, stay 80–93 %. At 5.0 rad/s (17-frame actions) the scores are a few points below
-  4.0 rad/s's (fixed 87.8 / 96.0 / 0.899, fluid 89.2 / 89.1 / 0.853).
+  five segments (45 and 47 for 30): F1 falls to 0.70 / 0.58, while start and end accuracy, which score
+  the matched piece, stay 85–91 %. At 5.0 rad/s (17-frame actions) the fixed group scores as at 4.0
+  rad/s (90.3 / 93.9 / 0.928 against 90.9 / 95.3 / 0.944), the fluid group lower (80.2 / 88.6 / 0.848
+  against 88.8 / 90.1 / 0.896; 31 segments for 30, the cause not measured).
   The calibration (2.5 rad/s) sees none of this; the 1.0 rad/s bullet above is the same effect, milder.
 - **Other frame rates (held out, results/frame_rates.md).** A 60 fps camera segmented frame by frame
-  halves every per-frame change as 0.5 rad/s does here, and fragments the same way (61 and 65 segments
+  halves every per-frame change as 0.5 rad/s does here, and fragments the same way (57 and 60 segments
   for 30 at 1.0 rad/s); at 15 fps fluid actions merge. `selfimitate segment` therefore matches a frame
   input to 30 fps (`selfimitate_jax.rate`: frames averaged in groups of round(fps / 30), the frame
-  counts scaled to the rate seen): score 1.615 → 1.726 at 60 fps and 1.466 → 1.629 at 15, against
-  1.754 here. Every result in this file is at 30 fps, where matching changes nothing.
+  counts scaled to the rate seen): score 1.626 → 1.794 at 60 fps and 1.168 → 1.668 at 15, against
+  1.814 here. Every result in this file is at 30 fps, where matching changes nothing.
 - **Other camera placements (held out, results/camera_placement.md).** The same motion re-rendered
-  with the observer elsewhere: at 0.8 and 1.3 m, 30° round and 0.15 m to either side the score is
-  1.694–1.769 against 1.754 here; at 1.7 m, where the demonstrator stands 4×10 pixels of the 40×30,
-  1.485, and 1.695 with `segment --crop` round where it moves; from the side (90°), 1.433, the lateral
-  arm raises moving along the line of sight (RAR90, RAL90, LAR90 never found).
+  with the observer elsewhere (scores there): near the scene's view (0.8 and 1.3 m, 30° round, 0.15 m
+  to either side) the score holds; at 1.7 m, where the demonstrator stands 4×10 pixels of the 40×30, it
+  falls, and `segment --crop` round where it moves gives most of it back; from the side (90°) the
+  lateral arm raises move along the line of sight (with stage 1's rule RAR90, RAL90 and LAR90 were never
+  found).
 """
 
 
@@ -471,7 +518,8 @@ def write(episodes, out: Path, command: str, visible=None, noise=None, speeds=No
         f"{'s' if cfg.lag > 1 else ''}, RBF σ = {float(kp.sigma):g}, admit "
         f"{float(kp.admit):g}; τ = {float(bp.tau):g}, hysteresis {float(bp.hysteresis):g}, noise gate "
         f"{float(bp.noise_gate):g}, onset gate {float(bp.onset_gate):g}, min duration "
-        f"{int(bp.min_duration)}, min gap {int(bp.min_gap)}, join gap {int(bp.join_gap)} frames.",
+        f"{int(bp.min_duration)}, min gap {int(bp.min_gap)}, join gap {int(bp.join_gap)}, start lead "
+        f"{int(bp.start_lead)} frames.",
         "",
         "Accuracy (DESIGN.md): 100·max(0, 1 − |b̂ − b| / L) per boundary, 0 for an action no detected "
         "segment overlaps; averaged over the 6 episodes. err: mean |b̂ − b| in frames over the matched "
