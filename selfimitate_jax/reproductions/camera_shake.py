@@ -134,38 +134,39 @@ NOTES = """
   were scored.
 - **The defaults see shake as motion.** A shake moves every edge of the picture; in the pauses nothing
   else moves, and ζ is measured against the pauses' own level. On the fixed 2.5 rad/s episode in the
-  textured room (steady: 93.81 / 90.50 / 0.871, score 1.792) servo jitter of 0.01° (0.025 pixels of
-  160) already costs 3.6 points of starts (1.744), 0.02° costs 12 (1.682) and 0.05° (0.13 pixels)
-  splits the stream (50 segments for 30, 1.377); one servo step (0.088°) and the slow sway leave
-  little of Table 3 (scores 0.33–0.84 over the six episodes).
+  textured room (steady: 93.33 / 87.72 / 0.902, score 1.827) servo jitter of 0.01° (0.025 pixels of
+  160) already costs 3.8 points of starts (1.791), 0.02° costs 5 (1.749) and 0.05° (0.13 pixels)
+  breaks the stream (35 segments for 30, 1.351); one servo step (0.088°) and the slow sway leave
+  little of Table 3 (scores 0.42–0.65 over the six episodes).
 - **`--stabilize`** tracks corners of the first frame (pyramidal Lucas–Kanade), keeps the tracks that
   agree within 0.3 pixels of their median displacement (those on the demonstrator's moving parts do
   not) and warps each frame back by their mean. The reference stays the first frame, so its errors do
   not add up over the stream (registering each frame to the previous steadied one, tried first, was off
   by 2.5–3.5 pixels RMS over the fixed 2.5 rad/s episode, up to 9). It brings the shaken episodes back
-  to 1.62–1.70 (steady 1.744), and every jitter size on the fixed 2.5 rad/s episode to 1.70–1.80. What
-  it leaves is a median 0.04 pixels of the jitter, about the size the defaults begin to see: the fixed
-  1.0 rad/s episode, with the most frames of pause, still splits (46–48 segments for 30, against 33–38
-  steady).
+  to 1.63–1.73 (steady 1.751–1.766), and every jitter size on the fixed 2.5 rad/s episode to 1.74–1.80.
+  What it leaves is a median 0.04 pixels of the jitter, about the size the defaults begin to see:
+  under the sway the fixed 1.0 rad/s episode, with the most frames of pause, splits a little more (38
+  and 41 segments for 30, against 36 and 37 steady).
 - In the textured room the stabiliser works on the wall and the floor (about 170 corners): it never
   fails, and with the head still the shifts it finds are at most 0.03 pixels. The shift error under
   the sway (0.10 pixels) is measured at the demonstrator's torso, nearer than the wall: the camera
   travels a little round the neck's pivot (parallax), and a rotation moves the picture's edges about
-  30 % more than its centre (perspective), which a translation does not undo. A homography (tried,
-  textured room, fixed 2.5 rad/s: score 1.78 against 1.72 with a translation) would, but in the bare
+  30 % more than its centre (perspective), which a translation does not undo. A homography (tried
+  with stage 1's decision rule, textured room, fixed 2.5 rad/s: score 1.78 against 1.72 with a
+  translation) would, but in the bare
   room, with corners only on the demonstrator, it was worse (1.57 against 1.77), so the stabiliser fits
   a translation.
 - **In the bare room it is misled by the demonstrator.** The plain wall and floor have no corners;
   the ~30 it finds are on the demonstrator, and while it moves as a whole (squats, kicks that shift
-  the weight, the bow) the agreeing tracks follow its body: 13–15 % of the frames are not registered
-  and the shift it applies reaches 16 pixels (the 10 %-of-width limit) with the head still. On the
+  the weight, the bow) the agreeing tracks follow its body: 15–17 % of the frames are not registered
+  and the shift it applies reaches 15–16 pixels (the 10 %-of-width limit) with the head still. On the
   fixed 2.5 rad/s episode, steady head, every frame off by more than a pixel (373) lies in or just
   after SQD, SQU, RKE and LKE. Renewing the reference after 30 failures, there in the middle of such
   a motion, adds to it (without renewal: 253 frames, at most 6.7 pixels). The scores hold all the same
   (those frames are inside actions, which they do not split), but the shifts there are not the
   camera's; `segment` warns of the frames it could not steady.
-- With the head steady, `--stabilize` changes the scores by about 0.01 (bare 1.744 → 1.756, textured
-  1.744 → 1.737). It costs about 1 ms a 160×120 frame on one CPU core (the rest of the conversion:
+- With the head steady, `--stabilize` changes the scores by at most 0.001 (bare 1.7657 → 1.7657,
+  textured 1.7514 → 1.7504). It costs about 1 ms a 160×120 frame on one CPU core (the rest of the conversion:
   0.06 ms). It is off by default, so that the paper's setting (Table 3) is computed on the frames as
   they are.
 - The motion is the recorded one (no new physics); only the picture changes.
@@ -174,8 +175,9 @@ NOTES = """
 
 def write(rows: list[dict], out: Path, command: str) -> list[Path]:
     from selfimitate_jax.io import atomic_path, write_rows_csv
-    from selfimitate_jax.reproductions._heldout import per_episode_lines
+    from selfimitate_jax.reproductions._heldout import per_episode_lines, rounded
 
+    rows = rounded(rows)  # as the CSV holds them: the report is the same made from a run or from its CSV
     out.mkdir(parents=True, exist_ok=True)
     # the CSV's 4 decimals, so that the report made from the committed CSV is this one to the byte
     rows = [{k: round(v, 4) if isinstance(v, float) else v for k, v in r.items()} for r in rows]
