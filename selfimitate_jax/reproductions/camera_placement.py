@@ -113,29 +113,33 @@ NOTES = """
   front), and the crop rule (module docstring) was fixed before any cropped episode was scored.
 - Standing, the demonstrator's silhouette is 30×72 pixels of the 160×120 frame at 0.95 m, 7.5×18 of
   the 40×30 Inc-KSFA sees; 9×22 at 0.8 m, 5.5×13 at 1.3 m and 4×10 at 1.7 m. At 1.7 m the bow, the
-  lateral arm raises and the 180° raises lose most (per action, start / end %: BOU 33 / 55, BOD 74 /
-  30, LAL90 43 / 64, LAR90 82 / 44), and every RAR180 splits. Cropping to where it moves
-  (`--crop 41,21,78,59`) gives it back the pixels (score 1.485 → 1.695). Where it already fills the
-  frame, cropping does not help: at 1.3 m it is level (1.694 → 1.700) and at 0.95 m it costs 0.044,
-  with more pieces at 1.0 rad/s (49 and 54 segments for 30 against 41 and 40). That crop (144×108)
-  averages 3.6×3.6 camera pixels into each of the 40×30 instead of 4×4, so 11 % more sensor noise
-  stays, and makes the demonstrator 11 % larger; which of the two fragments the slow episodes was not
-  separated.
+  lateral arm raises and the 180° raises lose most (with stage 1's decision rule, per action, start /
+  end %: BOU 33 / 55, BOD 74 / 30, LAL90 43 / 64, LAR90 82 / 44; every RAR180 split). Cropping to where
+  it moves (`--crop 41,21,78,59`) gives it back the pixels (score 1.495 → 1.729). Where it already fills
+  the frame, cropping does not help: at 1.3 m it costs 0.016 (1.693 → 1.676) and at 0.95 m 0.086, with
+  more pieces at 1.0 rad/s (46 and 46 segments for 30 against 37 and 36). That crop (144×108) averages
+  3.6×3.6 camera pixels into each of the 40×30 instead of 4×4, so 11 % more sensor noise stays, and
+  makes the demonstrator 11 % larger; which of the two fragments the slow episodes was not separated.
 - Round the side the observer sees the demonstrator's left: at 90° the right arm moves behind the
-  torso, and the lateral raises move along the line of sight, so RAR90, RAL90 and LAR90 are never found
-  (0 % in all six episodes) and LAL90 scores 57 / 36 %; at 60° RAL90 and RAR90 score 14–32 %. At 30°
-  the score is Table 3's (1.750 against 1.754).
+  torso, and the lateral raises move along the line of sight (with stage 1's rule RAR90, RAL90 and
+  LAR90 were never found, LAL90 scored 57 / 36 %, and at 60° RAL90 and RAR90 14–32 %). At 30° the score
+  is 1.762 against Table 3's 1.814.
 - Stepped 0.15 m left or right (the demonstrator 24 pixels of 160 off centre, either way) the score
-  is 1.769 and 1.723, either side of Table 3's 1.754: the size of what moving the same motion across
-  the pixels does, with nothing else changed.
+  is 1.764 and 1.775, both below Table 3's 1.814: the size of what moving the same motion across the
+  pixels does, with nothing else changed.
+- The decision rule of stage 2 (the start lead, results/start_calibration.md) was chosen on the
+  scene's view only, and its gain there (+0.059 over stage 1's rule on these six episodes) does not
+  carry to the other views: against stage 1's rule (made on the host without AVX-512) the scores move
+  by −0.104 (90°) … +0.055 (0.8 m), about 0 on average over the eleven other rows.
 - The motion is the recorded one (no new physics); only the picture changes.
 """
 
 
 def write(rows: list[dict], out: Path, command: str) -> list[Path]:
     from selfimitate_jax.io import atomic_path, write_rows_csv
-    from selfimitate_jax.reproductions._heldout import per_episode_lines
+    from selfimitate_jax.reproductions._heldout import per_episode_lines, rounded
 
+    rows = rounded(rows)  # as the CSV holds them: the report is the same made from a run or from its CSV
     out.mkdir(parents=True, exist_ok=True)
     csv_path, md_path = write_rows_csv(out / "camera_placement.csv", rows, FIELDS), out / "camera_placement.md"
     lines = [
