@@ -78,7 +78,9 @@ release's, from the AVX-512 host, where stage 1's point scores Table 3 at 91.03 
   two fast fluid actions that dip is their boundary: held out, actions no segment is matched to go from
   8 to 14 of 600 (most in the fluid 3.0–4.0 rad/s episodes: BAR180 + BAL180, SQD + SQU), each one 0 %
   on both boundaries; RAR90 + RAL90 at 4.0 rad/s alone in a clip (true [46, 64] and [65, 83]) is one
-  segment, [46, 82]. Segments come closer to the actions (held out 726 → 668 for 600).
+  segment, [46, 82]. Segments come closer to the actions (held out 726 → 668 for 600). Chosen on the
+  scene's view only, the gain does not carry to other camera placements (results/camera_placement.md:
+  −0.10 … +0.06 against stage 1's rule, about 0 on average).
 - Frames 40×30 (INTER_AREA, which also averages the σ = 0.01 sensor noise down by 4×4): measured
   against 20×15, 80×60 and 160×120 with the noise-free frame-difference energy relative to the noise's
   (the fraction of each action's frames where the motion is > 3× the noise): 40×30 and 20×15 are best
@@ -315,7 +317,7 @@ release's, from the AVX-512 host, where stage 1's point scores Table 3 at 91.03 
   1.814 here. Every result in this file is at 30 fps, where matching changes nothing.
 - **Other camera placements (held out, results/camera_placement.md).** The same motion re-rendered
   with the observer elsewhere (scores there): near the scene's view (0.8 and 1.3 m, 30° round, 0.15 m
-  to either side) the score holds; at 1.7 m, where the demonstrator stands 4×10 pixels of the 40×30, it
+  to either side) the score holds within 0.05 (0.12 at 1.3 m); at 1.7 m, where the demonstrator stands 4×10 pixels of the 40×30, it
   falls, and `segment --crop` round where it moves gives most of it back; from the side (90°) the
   lateral arm raises move along the line of sight (with stage 1's rule RAR90, RAL90 and LAR90 were never
   found).
