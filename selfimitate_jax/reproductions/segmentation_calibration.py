@@ -156,18 +156,23 @@ def zeta_series(specs, sigma, admit, num_slow, rank=32, lag=1, progress=False):
     return out
 
 
-def decision_points(grid=DECISION_GRID):
-    """All points of the decision grid as one batched ``BoundaryParams`` (and the list of dicts)."""
+def batched_params(points: list[dict]):
+    """Decision points (dicts of ``boundaries.make_params`` values, all with the same keys) as one
+    ``BoundaryParams`` with a leading axis of ``len(points)``; values not given are the package's."""
     import jax
     import jax.numpy as jnp
 
     from selfimitate_jax import boundaries
 
+    params = boundaries.make_params(**{n: np.array([p[n] for p in points]) for n in points[0]})
+    return jax.tree.map(lambda a: jnp.broadcast_to(a, (len(points),)), params)
+
+
+def decision_points(grid=DECISION_GRID):
+    """All points of the decision grid as one batched ``BoundaryParams`` (and the list of dicts)."""
     names = list(grid)
     points = [dict(zip(names, p)) for p in itertools.product(*grid.values())]
-    params = boundaries.make_params(**{n: np.array([p[n] for p in points]) for n in names})
-    params = jax.tree.map(lambda a: jnp.broadcast_to(a, (len(points),)), params)
-    return points, params
+    return points, batched_params(points)
 
 
 @functools.cache
@@ -208,13 +213,7 @@ def objective(scores):
 
 
 def score_one(specs, ksfa_setting, decision):
-    import jax
-    import jax.numpy as jnp
-
-    from selfimitate_jax import boundaries
-
-    params = jax.tree.map(lambda a: jnp.reshape(a, (1,)), boundaries.make_params(**decision))
-    return score_grid(zeta_series(specs, **ksfa_setting), params, 1)[0]
+    return score_grid(zeta_series(specs, **ksfa_setting), batched_params([decision]), 1)[0]
 
 
 def package_defaults() -> dict:

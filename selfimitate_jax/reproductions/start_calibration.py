@@ -78,15 +78,16 @@ def _segments(series, point: dict) -> list:
 
 
 def _score(series, points: list[dict]) -> np.ndarray:
-    import jax
-    import jax.numpy as jnp
-
-    from selfimitate_jax import boundaries
     from selfimitate_jax.reproductions import segmentation_calibration as cal
 
-    params = boundaries.make_params(**{k: np.array([p[k] for p in points]) for k in points[0]})
-    params = jax.tree.map(lambda a: jnp.broadcast_to(a, (len(points),)), params)
-    return cal.score_grid(series, params, len(points))
+    return cal.score_grid(series, cal.batched_params(points), len(points))
+
+
+def _same(a: dict, b: dict) -> bool:
+    """Whether two decision points are one (``segmentation_calibration.same_setting`` on the rule)."""
+    from selfimitate_jax.reproductions import segmentation_calibration as cal
+
+    return cal.same_setting(dict(ksfa={}, decision=a), dict(ksfa={}, decision=b))
 
 
 def run(args) -> list[Path]:
@@ -126,7 +127,7 @@ def report(points, scores, series, out: Path, *, quick: bool) -> list[Path]:
             pairs[key] = i
     names = list(points[0])
     rows = [(points[i], scores[i], obj[i]) for _, i in sorted(pairs.items())]
-    if not any(cal.same_setting(dict(ksfa={}, decision=p), dict(ksfa={}, decision=chosen)) for p, _, _ in rows):
+    if not any(_same(p, chosen) for p, _, _ in rows):
         rows.append((chosen, d_scores, d_obj))
     csv_path, md_path = out / "start_calibration.csv", out / "start_calibration.md"
     with atomic_path(csv_path) as tmp:
@@ -134,7 +135,7 @@ def report(points, scores, series, out: Path, *, quick: bool) -> list[Path]:
             w = csv.writer(f)
             w.writerow([*names, "acc_start", "acc_end", "f1", "objective", "chosen"])
             for p, sc, ob in rows:
-                mine = cal.same_setting(dict(ksfa={}, decision=p), dict(ksfa={}, decision=chosen))
+                mine = _same(p, chosen)
                 w.writerow([int(p[c]) if isinstance(p[c], (bool, np.bool_)) else f"{p[c]:g}" for c in names]
                            + [f"{sc[0]:.4f}", f"{sc[1]:.4f}", f"{sc[2]:.4f}", f"{ob:.4f}", int(mine)])
 
@@ -159,7 +160,7 @@ def report(points, scores, series, out: Path, *, quick: bool) -> list[Path]:
                      f"{int(p['min_duration'])} | {int(p['min_gap'])} | {int(p['smooth'])} | "
                      f"{int(p['join_gap'])} | {scores[i, 0]:.2f} | {scores[i, 1]:.2f} | {scores[i, 2]:.3f} | "
                      f"{obj[i]:.4f} |")
-    if kept and cal.same_setting(dict(ksfa={}, decision=best), dict(ksfa={}, decision=defaults["decision"])):
+    if kept and _same(best, defaults["decision"]):
         why = f" (the package defaults, score {d_obj:.4f}, are this grid's best)."
     elif kept:
         why = (f" — the package defaults, kept: they score {d_obj:.4f}, the grid's best ({describe(best)}) "
