@@ -30,6 +30,13 @@ The rule (a four-state machine: still → pending start → action → pending e
   dip where the motion slows, e.g. the top of an arc, does not split an action); the end reported is the
   last frame before them (the falling crossing), carried forward over the following frames that stay
   above the onset level (a motion that stops on a velocity ramp).
+- **Reversal** (off by default, ``reversal`` = −1): a dip shorter than the minimum gap ends the action
+  after all when the picture's motion reverses across it: the motion cue (:func:`motion_turn`, the cosine
+  between the frames' lag-k difference x_t − x_{t−k} and the one before it, x_{t−k} − x_{t−2k}) falls below
+  ``reversal`` at a frame of the dip or at the frame that rises out of it. The end reported is the falling
+  crossing (carried over the tail as above); the rising frame, if above the level, begins a pending start.
+  Where a fast raise meets its lower with no pause (the fluid group), ζ dips for a single frame at the
+  top and the minimum gap bridges it; a noise dip inside a slow motion does not turn the picture back.
 - **Join**: a start confirmed at most ``join_gap`` frames after the last end makes the two actions
   share one boundary (adjacent actions with no pause, the fluid group). With ``join_at_min`` the shared
   boundary b is the frame of least ζ in the gap, the traced-back start included: two fluid actions meet
@@ -78,6 +85,8 @@ class BoundaryParams(NamedTuple):
     #   motion's slowest instant), not to the traced-back start
     start_lead: Array  # () int32 in [0, HISTORY−2]: a start after a pause is reported this many frames
     #   before the traced-back one (never within a frame of the last end); a shared boundary is not moved
+    reversal: Array  # () in [−1, 1]: a dip shorter than min_gap is an end where the motion cue falls below
+    #   this within it (−1: never, the rule without the cue)
 
 
 class BoundaryInfo(NamedTuple):
@@ -117,6 +126,12 @@ NOISY_CAMERA = {"tau": 0.2, "hysteresis": 0.3, "noise_gate": 4.0, "onset_gate": 
                 "join_gap": 16, "start_lead": 0}
 
 
+#: The reversal threshold ``selfimitate reproduce reversal_calibration`` chose (results/reversal_calibration.md):
+#: a measured option, not yet the default (``make_params(reversal=-1)``, off), because adopting it moves the
+#: segments of every report that segments frames, which are regenerated together when it is.
+REVERSAL_OPTION = -0.5
+
+
 def noisy_camera_flags() -> str:
     """:data:`NOISY_CAMERA` as ``selfimitate segment`` flags."""
     return " ".join(f"--{k.replace('_', '-')} {v:g}" for k, v in NOISY_CAMERA.items())
@@ -137,7 +152,7 @@ def to_python(params: BoundaryParams) -> dict:
 
 def make_params(tau=0.1, hysteresis=0.7, noise_gate=1.5, noise_rate=0.05, noise_init=1.0,
                 onset_gate=3.0, min_duration=6, min_gap=2, smooth=1, join_gap=12, join_at_min=True,
-                start_lead=3, dtype=jnp.float32) -> BoundaryParams:
+                start_lead=3, reversal=-1.0, dtype=jnp.float32) -> BoundaryParams:
     """Build :class:`BoundaryParams`, checking ranges (InputError names the bad value)."""
     if np.any(np.asarray(tau) < 0) or not np.all(np.isfinite(np.asarray(tau, np.float64))):
         raise InputError(f"tau must be a finite number ≥ 0, got {tau!r}")
@@ -161,11 +176,14 @@ def make_params(tau=0.1, hysteresis=0.7, noise_gate=1.5, noise_rate=0.05, noise_
         raise InputError(f"min_gap must be ≥ 1 frame, got {min_gap!r}")
     if np.any(np.asarray(start_lead) < 0) or np.any(np.asarray(start_lead) > HISTORY - 2):
         raise InputError(f"start_lead must be in [0, {HISTORY - 2}] frames, got {start_lead!r}")
+    r = np.asarray(reversal, np.float64)
+    if np.any(~np.isfinite(r)) or np.any(r < -1) or np.any(r > 1):
+        raise InputError(f"reversal must be a cosine in [-1, 1] (-1: off), got {reversal!r}")
     f = lambda v: jnp.asarray(v, dtype)  # noqa: E731
     i = lambda v: jnp.asarray(v, jnp.int32)  # noqa: E731
     return BoundaryParams(f(tau), f(hysteresis), f(noise_gate), f(noise_rate), f(noise_init),
                           f(onset_gate), i(min_duration), i(min_gap), i(smooth), i(join_gap),
-                          jnp.asarray(join_at_min, bool), i(start_lead))
+                          jnp.asarray(join_at_min, bool), i(start_lead), f(reversal))
 
 
 class DecisionState(NamedTuple):
@@ -183,6 +201,7 @@ class DecisionState(NamedTuple):
     hist: Array  # (HISTORY,) recent ζ (ring buffer, index t % HISTORY)
     tail: Array  # () int32 last frame of the run above the onset level that follows a falling crossing
     tail_open: Array  # () bool that run is still going on
+    turn_min: Array  # () least motion cue since the falling crossing (pending end)
 
 
 class Decision(NamedTuple):
@@ -215,19 +234,22 @@ def init_decision(params: BoundaryParams, dtype=jnp.float32) -> DecisionState:
                          noise=jnp.asarray(params.noise_init, dtype), noise_n=izero,
                          last_valid=jnp.asarray(-1, jnp.int32), last_end=jnp.asarray(-1, jnp.int32),
                          hist=jnp.zeros((HISTORY,), dtype), tail=jnp.asarray(-1, jnp.int32),
-                         tail_open=jnp.zeros((), bool))
+                         tail_open=jnp.zeros((), bool), turn_min=jnp.ones((), dtype))
 
 
-def decide(params: BoundaryParams, c: DecisionState, z: Array, ok: Array = True
+def decide(params: BoundaryParams, c: DecisionState, z: Array, ok: Array = True, turn: Array = 1.0
            ) -> tuple[DecisionState, Decision]:
     """One frame of the rule: ζ of frame ``c.t`` (``ok`` False: a padded frame, a no-op that still
-    advances the frame index). Pure and constant-size; :func:`detect` scans it over a series."""
+    advances the frame index) and its motion cue ``turn`` (:func:`motion_turn`; 1, the default, never
+    reverses). Pure and constant-size; :func:`detect` scans it over a series."""
     dt = c.hist.dtype
     p = _typed(params, dt)
     ok = jnp.asarray(ok, bool)
     t = c.t
     z = jnp.asarray(z, dt)
     z = jnp.where(jnp.isfinite(z), z, 0.0)
+    turn = jnp.asarray(turn, dt)
+    turn = jnp.where(jnp.isfinite(turn), turn, 1.0)
     hist = c.hist.at[t % HISTORY].set(z)
     level = jnp.maximum(p.tau, p.noise_gate * c.noise)
     onset = jnp.minimum(p.onset_gate * c.noise, level)
@@ -241,23 +263,26 @@ def decide(params: BoundaryParams, c: DecisionState, z: Array, ok: Array = True
 
     mode, run, cand, start = c.mode, c.run, c.cand, c.start
 
-    # still -> pending start
-    go_pending = (mode == STILL) & high_now
+    # a dip (pending end) the motion reverses across: the end is confirmed on the frame rising out of it
+    act = mode == ACTION
+    pe = mode == PENDING_END
+    go_pend_end = act & ~above_low
+    turn_min = jnp.where(go_pend_end, turn, jnp.where(pe, jnp.minimum(c.turn_min, turn), c.turn_min))
+    flip = pe & above_low & (turn_min < p.reversal)
+
+    # still -> pending start (also the frame that rises out of a reversed dip; confirmed later)
+    go_pending = ((mode == STILL) | flip) & high_now
     # pending start: confirm, continue, or drop
     ps = mode == PENDING_START
     ps_cont = ps & above_low
     ps_confirm = ps_cont & (run + 1 >= p.min_duration)
     ps_drop = ps & ~above_low
     # an action of min_duration 1 is confirmed on the rising frame itself
-    instant = go_pending & (p.min_duration <= 1)
-    # action -> pending end
-    act = mode == ACTION
-    go_pend_end = act & ~above_low
-    # pending end: confirm the end, continue, or resume the action
-    pe = mode == PENDING_END
+    instant = go_pending & (p.min_duration <= 1) & ~flip
+    # pending end: confirm the end, continue, or resume the action (or end it: flip)
     pe_cont = pe & ~above_low
     pe_confirm = pe_cont & (run + 1 >= p.min_gap)
-    pe_resume = pe & above_low
+    pe_resume = pe & above_low & ~flip
     instant_end = go_pend_end & (p.min_gap <= 1)
 
     rise = jnp.where(instant, t, cand)
@@ -284,8 +309,9 @@ def decide(params: BoundaryParams, c: DecisionState, z: Array, ok: Array = True
     on_tail = (go_pend_end | (pe & c.tail_open)) & (z > onset)
     tail = jnp.where(on_tail, t, jnp.where(go_pend_end, t - 1, c.tail))
     tail_open = on_tail
-    end_frame = jnp.where(instant_end, t - 1, jnp.maximum(cand - 1, tail))
-    new_end = instant_end | pe_confirm
+    end_frame = jnp.where(instant_end, t - 1,
+                          jnp.maximum(cand - 1, jnp.where(flip, c.tail, tail)))
+    new_end = instant_end | pe_confirm | flip
 
     new_mode = mode
     new_mode = jnp.where(go_pending, jnp.where(instant, ACTION, PENDING_START), new_mode)
@@ -294,6 +320,7 @@ def decide(params: BoundaryParams, c: DecisionState, z: Array, ok: Array = True
     new_mode = jnp.where(go_pend_end, jnp.where(instant_end, STILL, PENDING_END), new_mode)
     new_mode = jnp.where(pe_confirm, STILL, new_mode)
     new_mode = jnp.where(pe_resume, ACTION, new_mode)
+    new_mode = jnp.where(flip, jnp.where(high_now, PENDING_START, STILL), new_mode)
     new_run = jnp.where(go_pending | go_pend_end, 1, jnp.where(ps_cont | pe_cont, run + 1, 0))
     new_cand = jnp.where(go_pending | go_pend_end, t, cand)
     new_start_open = jnp.where(new_start, start_frame, start)
@@ -312,7 +339,7 @@ def decide(params: BoundaryParams, c: DecisionState, z: Array, ok: Array = True
     new = DecisionState(t + 1, new_mode.astype(jnp.int32), new_run.astype(jnp.int32),
                         new_cand.astype(jnp.int32), new_start_open.astype(jnp.int32), noise,
                         noise_n.astype(jnp.int32), t, last_end.astype(jnp.int32), hist,
-                        tail.astype(jnp.int32), tail_open)
+                        tail.astype(jnp.int32), tail_open, turn_min)
     new = jax.tree.map(lambda a, b: jnp.where(ok, a, b), new, c)._replace(t=t + 1)
     started, joined, ended = new_start & ok, join & ok, new_end & ok
     none = jnp.asarray(-1, jnp.int32)
@@ -338,14 +365,30 @@ def close(state: DecisionState) -> Decision:
                     level=jnp.zeros((), c.hist.dtype), noise=c.noise)
 
 
-@jax.jit
-def detect(zeta: Array, valid: Array, params: BoundaryParams) -> BoundaryInfo:
+def detect(zeta: Array, valid: Array, params: BoundaryParams, turn: Array | None = None) -> BoundaryInfo:
     """Segmentation of one ζ series ``(T,)`` (padded frames: ``valid`` False) into actions: :func:`decide`
-    scanned over it, its decisions written into per-frame flags.
+    scanned over it, its decisions written into per-frame flags. ``turn``: the motion cue of each frame
+    (:func:`motion_turn` of the frames ζ came from), needed where ``params.reversal`` > −1 (InputError
+    when it is concrete and ``turn`` is missing; None: no reversal anywhere).
 
     An action still open at the last valid frame ends there (decided there); a start still pending
     there is dropped (:func:`close`). Vmappable over episodes and over params.
     """
+    if turn is None:
+        try:
+            r = np.asarray(params.reversal)
+        except jax.errors.TracerArrayConversionError:  # traced (under vmap or jit): the caller's to pass the cue
+            r = np.asarray(-1.0)
+        if np.any(r > -1):
+            raise InputError(f"reversal {np.asarray(r).tolist()} needs the motion cue: pass turn="
+                             "boundaries.motion_turn(frames, lag) (or reversal=-1)")
+        turn = jnp.ones(jnp.shape(zeta), jnp.result_type(zeta) if jnp.issubdtype(
+            jnp.result_type(zeta), jnp.floating) else jnp.float32)
+    return _detect(zeta, valid, params, turn)
+
+
+@jax.jit
+def _detect(zeta: Array, valid: Array, params: BoundaryParams, turn: Array) -> BoundaryInfo:
     zeta = jnp.asarray(zeta)
     dt = zeta.dtype if jnp.issubdtype(zeta.dtype, jnp.floating) else jnp.float32
     zeta = zeta.astype(dt)
@@ -356,8 +399,8 @@ def detect(zeta: Array, valid: Array, params: BoundaryParams) -> BoundaryInfo:
 
     def step(carry, inp):
         state, (is_start, is_end, sdec, edec) = carry
-        t, z, ok = inp
-        state, d = decide(params, state, z, ok)
+        t, z, ok, u = inp
+        state, d = decide(params, state, z, ok, u)
         is_start = jnp.where(d.started, is_start.at[d.start].set(True), is_start)
         sdec = jnp.where(d.started, sdec.at[d.start].set(t), sdec)
         is_end = jnp.where(d.joined, is_end.at[d.moved_end].set(False).at[d.start - 1].set(True), is_end)
@@ -368,7 +411,7 @@ def detect(zeta: Array, valid: Array, params: BoundaryParams) -> BoundaryInfo:
 
     ts = jnp.arange(num, dtype=jnp.int32)
     (state, (is_start, is_end, sdec, edec)), (levels, noises) = jax.lax.scan(
-        step, (init_decision(params, dt), flags), (ts, zeta, valid))
+        step, (init_decision(params, dt), flags), (ts, zeta, valid, jnp.asarray(turn, dt)))
 
     # close an action still open at the last valid frame
     d = close(state)
@@ -382,6 +425,53 @@ def detect(zeta: Array, valid: Array, params: BoundaryParams) -> BoundaryInfo:
     return BoundaryInfo(in_action=in_action, is_start=is_start, is_end=is_end,
                         start_decided=sdec, end_decided=end_decided,
                         level=levels, noise=noises)
+
+
+class TurnState(NamedTuple):
+    """The motion cue's memory for one stream: the last ``2·lag`` frames (constant size)."""
+
+    frames: Array  # (2·lag, m) ring buffer, frame t at index t % (2·lag)
+    n: Array  # () int32 frames seen
+
+
+def _cosine(a: Array, b: Array) -> Array:
+    """cos(a, b) over the last axis; 1 (no reversal) where either is zero or not finite."""
+    num = jnp.sum(a * b, axis=-1)
+    den = jnp.sqrt(jnp.sum(a * a, axis=-1) * jnp.sum(b * b, axis=-1))
+    c = num / jnp.where(den > 0, den, 1.0)
+    return jnp.where((den > 0) & jnp.isfinite(c), c, 1.0)
+
+
+def motion_turn(xs: Array, lag: int = 2) -> Array:
+    """The motion cue of the reversal rule, ``(T,)`` for frames ``xs`` ``(T, m)`` (Inc-KSFA's input):
+    cos(x_t − x_{t−lag}, x_{t−lag} − x_{t−2·lag}), the direction of the picture's change now against
+    ``lag`` frames before; −1 where the motion turns straight back, 1 for the first ``2·lag`` frames and
+    where a difference is zero or not finite. ``lag``: Inc-KSFA's (``KSFAConfig.lag``)."""
+    xs = jnp.asarray(xs)
+    if xs.ndim != 2 or lag < 1:
+        raise InputError(f"motion_turn needs frames (T, m) and lag ≥ 1, got shape {xs.shape}, lag {lag}")
+    num = xs.shape[0]
+    out = jnp.ones((num,), xs.dtype if jnp.issubdtype(xs.dtype, jnp.floating) else jnp.float32)
+    if num <= 2 * lag:
+        return out
+    d = xs[lag:] - xs[:-lag]  # d[i] = x_{i+lag} − x_i
+    return out.at[2 * lag:].set(_cosine(d[lag:], d[:-lag]).astype(out.dtype))
+
+
+def init_turn(lag: int, dim: int, dtype=jnp.float32) -> TurnState:
+    """The motion cue's state before the first frame."""
+    return TurnState(jnp.zeros((2 * lag, dim), dtype), jnp.zeros((), jnp.int32))
+
+
+def turn_step(state: TurnState, x: Array, lag: int = 2) -> tuple[TurnState, Array]:
+    """One frame ``x`` ``(m,)`` of :func:`motion_turn`, online: the new state and the cue of this frame
+    (the same value as :func:`motion_turn` of the stream gives it)."""
+    k = 2 * lag
+    t = state.n
+    x = jnp.asarray(x, state.frames.dtype)
+    back1, back2 = state.frames[(t - lag) % k], state.frames[t % k]
+    cue = jnp.where(t >= k, _cosine(x - back1, back1 - back2), 1.0).astype(state.frames.dtype)
+    return TurnState(state.frames.at[t % k].set(x), t + 1), cue
 
 
 def mask_to_segments(in_action: np.ndarray) -> list[tuple[int, int]]:

@@ -46,10 +46,11 @@ from selfimitate_jax import boundaries, ksfa
 
 
 class SegmenterState(NamedTuple):
-    """Inc-KSFA's state and the decision rule's, both fixed in size."""
+    """Inc-KSFA's state, the decision rule's and its motion cue's, all fixed in size."""
 
     ksfa: ksfa.KSFAState
     decision: boundaries.DecisionState
+    turn: boundaries.TurnState
 
 
 class SegmenterInfo(NamedTuple):
@@ -63,20 +64,24 @@ class SegmenterInfo(NamedTuple):
 def init(cfg: ksfa.KSFAConfig, kparams: ksfa.KSFAParams, bparams: boundaries.BoundaryParams
          ) -> SegmenterState:
     """The state before the first frame."""
-    return SegmenterState(ksfa.init(cfg, kparams), boundaries.init_decision(bparams, ksfa._dtype(cfg)))
+    dt = ksfa._dtype(cfg)
+    return SegmenterState(ksfa.init(cfg, kparams), boundaries.init_decision(bparams, dt),
+                          boundaries.init_turn(cfg.lag, cfg.input_dim, dt))
 
 
 def update(cfg: ksfa.KSFAConfig, kparams: ksfa.KSFAParams, bparams: boundaries.BoundaryParams,
            state: SegmenterState, x: Array) -> tuple[SegmenterState, SegmenterInfo]:
     """One frame ``x`` (``(m,)``, preprocessed: :func:`selfimitate_jax.frames.preprocess`): Inc-KSFA's
-    update (Eqs. (11)–(18)), then the start/end decision on its ζ_t.
+    update (Eqs. (11)–(18)), then the start/end decision on its ζ_t (and the frame's motion cue,
+    :func:`selfimitate_jax.boundaries.turn_step`).
 
     A frame with NaN/inf pixels leaves Inc-KSFA's state unchanged (counted there) and reaches the rule
     as ζ = 0, as in ``selfimitate segment``.
     """
     kstate, kinfo = ksfa.update(cfg, kparams, state.ksfa, x)
-    dstate, dec = boundaries.decide(bparams, state.decision, kinfo.zeta)
-    return SegmenterState(kstate, dstate), SegmenterInfo(kinfo, dec)
+    tstate, turn = boundaries.turn_step(state.turn, x, cfg.lag)
+    dstate, dec = boundaries.decide(bparams, state.decision, kinfo.zeta, True, turn)
+    return SegmenterState(kstate, dstate, tstate), SegmenterInfo(kinfo, dec)
 
 
 def finish(state: SegmenterState) -> boundaries.Decision:
@@ -97,8 +102,10 @@ def run(cfg: ksfa.KSFAConfig, kparams: ksfa.KSFAParams, bparams: boundaries.Boun
     def step(st, inp):
         x, ok = inp
         kst, kinfo = ksfa.update_valid(cfg, kparams, st.ksfa, x, ok)
-        dst, dec = boundaries.decide(bparams, st.decision, kinfo.zeta, ok)
-        return SegmenterState(kst, dst), SegmenterInfo(kinfo, dec)
+        tst, turn = boundaries.turn_step(st.turn, x, cfg.lag)
+        tst = jax.tree.map(lambda a, b: jnp.where(ok, a, b), tst, st.turn)
+        dst, dec = boundaries.decide(bparams, st.decision, kinfo.zeta, ok, turn)
+        return SegmenterState(kst, dst, tst), SegmenterInfo(kinfo, dec)
 
     xs = jnp.asarray(xs, ksfa._dtype(cfg))
     return jax.lax.scan(step, state, (xs, jnp.asarray(valid, bool)))

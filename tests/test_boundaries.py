@@ -234,18 +234,90 @@ def test_rule_matches_its_plain_python_reference():
         noise_rate=float(rng.choice([0.05, 0.5])), noise_init=float(rng.choice([1.0, 0.01])),
         min_duration=int(rng.choice([1, 4, 6])), min_gap=int(rng.choice([1, 2, 4])),
         smooth=int(rng.choice([1, 2, 5])), join_gap=int(rng.choice([0, 12, 30])),
-        join_at_min=bool(rng.choice([False, True])), start_lead=int(rng.choice([0, 0, 2, 5])))
+        join_at_min=bool(rng.choice([False, True])), start_lead=int(rng.choice([0, 0, 2, 5])),
+        reversal=float(rng.choice([-1.0, -1.0, -0.5, 0.0])))
         for _ in range(15)]
-    num_segments = 0
+    num_segments = num_flipped = 0
     with jax.enable_x64(True):
         for _ in range(8):
             z = _bursty_zeta(rng)
+            turn = np.where(rng.random(len(z)) < 0.1, rng.uniform(-1, -0.3, len(z)), rng.uniform(-0.3, 1, len(z)))
             for kw in settings:
-                info = bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), bd.make_params(**kw, dtype=jnp.float64))
+                info = bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), bd.make_params(**kw, dtype=jnp.float64),
+                                 jnp.asarray(turn))
                 segs, decided = bd.segments_from_info(info)
-                assert (segs, decided) == ref.detect(z, **kw), kw
+                assert (segs, decided) == ref.detect(z, **kw, turn=turn), kw
                 num_segments += len(segs)
+                if kw.get("reversal", -1.0) > -1:
+                    num_flipped += len(segs) - len(ref.detect(z, **{**kw, "reversal": -1.0})[0])
     assert num_segments > 500  # the series exercise the rule, not an empty case
+    assert num_flipped > 20  # ... and the reversal cue splits some of them
+
+
+def test_reversal_ends_an_action_at_a_dip_the_motion_turns_back_across():
+    """A one-frame dip inside a block: bridged by min gap 2, unless the motion cue turns back (cosine
+    below ``reversal``) at the dip or at the frame rising out of it; then the end is the falling
+    crossing and the rising frame begins the next action (a pending start, confirmed after the minimum
+    duration). Off (reversal −1) or with the cue missing the dip is bridged as before."""
+    z = series(200, [(50, 120)], dips=(80,))
+    turn = np.ones(len(z), np.float32)
+    turn[81] = -0.9  # the picture's change at 81 points back against the one before it
+    (segs, decided), _ = run(z, min_gap=2)
+    assert segs == [(50, 120)]
+    for rev in (-1.0, -0.95):  # off, or a cue that does not go that low
+        p = bd.make_params(**{**RULE, "reversal": rev})
+        got = bd.segments_from_info(bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p, jnp.asarray(turn)))[0]
+        assert got == [(50, 120)]
+    p = bd.make_params(**{**RULE, "reversal": -0.5})
+    (segs, decided) = bd.segments_from_info(bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p, jnp.asarray(turn)))
+    assert segs == [(50, 79), (81, 120)]
+    assert decided[0][1] == 81 and decided[1][0] == 81 + RULE["min_duration"] - 1
+    # with a join gap the two share the boundary (at the least ζ of the gap: the dip frame)
+    p = bd.make_params(**{**RULE, "reversal": -0.5, "join_gap": 12, "join_at_min": True})
+    assert bd.segments_from_info(bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p, jnp.asarray(turn)))[0] == \
+        [(50, 79), (80, 120)]
+    # a turning cue outside any dip changes nothing
+    turn2 = np.ones(len(z), np.float32)
+    turn2[100] = -1.0
+    assert bd.segments_from_info(bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p, jnp.asarray(turn2)))[0] == \
+        [(50, 120)]
+    with pytest.raises(InputError, match="reversal -0.5 needs the motion cue"):
+        bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p)
+    for bad in (-1.5, 1.01, float("nan")):
+        with pytest.raises(InputError, match="reversal must be a cosine in"):
+            bd.make_params(reversal=bad)
+
+
+def test_motion_turn_matches_its_reference_online_and_sees_a_reversal():
+    """motion_turn (the reversal rule's cue) against the float64 frame-by-frame reference, turn_step
+    online against motion_turn, and on a bar that moves right then back left: −1 where it turns,
+    positive while it keeps its direction."""
+    from selfimitate_jax.reference import boundaries as ref
+
+    rng = np.random.default_rng(3)
+    xs = rng.normal(size=(60, 12)).astype(np.float32)
+    xs[20] = xs[18]  # a zero difference: no direction, cue 1
+    xs[40, 3] = np.nan  # a non-finite frame: cue 1 where it takes part
+    for lag in (1, 2, 3):
+        got = np.asarray(bd.motion_turn(jnp.asarray(xs), lag))
+        np.testing.assert_allclose(got, ref.motion_turn(xs, lag), atol=1e-5)
+        st = bd.init_turn(lag, xs.shape[1])
+        online = []
+        for x in xs:
+            st, c = bd.turn_step(st, jnp.asarray(x), lag)
+            online.append(float(c))
+        np.testing.assert_allclose(online, got, atol=1e-6)
+        assert got[:2 * lag].tolist() == [1.0] * (2 * lag) and got[40] == 1.0
+    assert float(bd.motion_turn(jnp.asarray(xs), 2)[22]) == 1.0  # x_22 − x_20 against x_20 − x_18 = 0
+    pos = np.concatenate([np.linspace(2, 14, 25), np.linspace(14, 2, 25)[1:]])  # right, then back
+    grid = np.arange(16)
+    bars = np.exp(-(grid[None] - pos[:, None]) ** 2 / 2).astype(np.float32)
+    cue = np.asarray(bd.motion_turn(jnp.asarray(bars), 2))
+    assert cue[24:27].min() < -0.9  # around the turn (frame 24)
+    assert (np.delete(cue[4:], np.arange(24 - 4, 27 - 4)) > 0).all()
+    with pytest.raises(InputError, match="motion_turn needs frames"):
+        bd.motion_turn(jnp.zeros(10), 2)
+
 
 
 def test_replace_params_checks_like_make_params():

@@ -54,6 +54,29 @@ def test_npz_with_ground_truth(tmp_path, capsys):
     assert gated["zeta"] == res["zeta"]
 
 
+def test_reversal_flag_reaches_the_rule_with_the_frames_motion_cue(tmp_path):
+    """--reversal: the segments are boundaries.detect's on the JSON's ζ with that value and the motion
+    cue of the frames Inc-KSFA read (boundaries.motion_turn); the settings record it."""
+    import jax.numpy as jnp
+
+    from selfimitate_jax import boundaries, ksfa
+    from selfimitate_jax.commands.segment import load_input
+
+    path = tmp_path / "ep.npz"
+    np.savez(path, frames=_frames(), starts=np.array([40, 110]), ends=np.array([69, 139]))
+    out = tmp_path / "seg.json"
+    assert main(["segment", str(path), "--reversal", "-0.5", "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert res["settings"]["boundary_params"]["reversal"] == pytest.approx(-0.5)
+    assert "--reversal" in res["settings"]["given"]
+    xs = load_input(path)[0]
+    turn = boundaries.motion_turn(jnp.asarray(xs), ksfa.default_config().lag)
+    zeta = jnp.asarray(np.asarray(res["zeta"], np.float32))
+    rule = boundaries.replace_params(boundaries.default_params(), reversal=-0.5)
+    segs, _ = boundaries.segments_from_info(boundaries.detect(zeta, jnp.ones(len(zeta), bool), rule, turn))
+    assert res["segments"] == [list(s) for s in segs]
+
+
 def test_decision_rule_flags_reach_the_rule(tmp_path):
     """--hysteresis / --min-duration / --smooth / --join-gap / --onset-gate / --start-lead (with --tau,
     --noise-gate) set the whole decision rule: the JSON's settings and segments are boundaries.detect's
@@ -170,7 +193,8 @@ def test_bad_inputs_exit_2(tmp_path, capsys):
                               ("--smooth", "31", "--smooth must be 1 to 30 frames, got 31"),
                               ("--join-gap", "-1", "--join-gap must be at least 0 frames, got -1"),
                               ("--onset-gate", "-0.5", "--onset-gate must be a finite number ≥ 0, got -0.5"),
-                              ("--start-lead", "31", "--start-lead must be 0 to 30 frames, got 31")):
+                              ("--start-lead", "31", "--start-lead must be 0 to 30 frames, got 31"),
+                              ("--reversal", "-1.5", "--reversal must be a cosine in [-1, 1], got -1.5")):
         assert main(["segment", str(good), flag, value, "--out", str(out)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and says in err[0], err
@@ -192,7 +216,8 @@ def test_rule_flags_match_the_rule_and_streams():
 
     from selfimitate_jax import streams
 
-    assert tuple(segment.FLAG_RULES) == streams.STREAM_RULE_FLAGS  # a stream takes every one of them
+    # a stream takes every one of them but the picture's own (refused for a stream: test_streams)
+    assert tuple(k for k in segment.FLAG_RULES if k not in segment.FRAME_RULE_FLAGS) == streams.STREAM_RULE_FLAGS
     rule, ok = segment.FLAG_RULES["smooth"]
     top = boundaries.HISTORY - 2
     assert ok(top) and not ok(top + 1) and f"1 to {top} frames" == rule

@@ -62,6 +62,20 @@ def test_online_run_equals_zeta_then_detect():
     assert np.all(d.start[d.started] <= np.nonzero(d.started)[0])  # a start is never in the future
 
 
+def test_online_run_with_the_reversal_cue_equals_zeta_then_detect():
+    """With the reversal rule on, the live path (the cue from each frame as it comes,
+    boundaries.turn_step) gives the segments of ζ then detect with boundaries.motion_turn of the frames;
+    the blob's first two moves turn back at frame 70."""
+    xs = moving_blob()
+    valid = np.ones(len(xs), bool)
+    rule = RULE._replace(reversal=jnp.asarray(-0.5, RULE.tau.dtype))
+    state, info = segmenter.run(SMALL, SMALL_PARAMS, rule, jnp.asarray(xs), jnp.asarray(valid))
+    _, info_z = ksfa.run(SMALL, SMALL_PARAMS, jnp.asarray(xs), jnp.asarray(valid))
+    binfo = boundaries.detect(info_z.zeta, jnp.asarray(valid), rule, boundaries.motion_turn(jnp.asarray(xs), SMALL.lag))
+    assert segmenter.segments(info.decision, segmenter.finish(state)) == boundaries.segments_from_info(binfo)[0]
+    assert float(boundaries.motion_turn(jnp.asarray(xs), SMALL.lag)[68:74].min()) < -0.5
+
+
 def test_frame_by_frame_update_equals_run_and_state_size_is_fixed():
     xs = moving_blob(num=180)
     step = jax.jit(functools.partial(segmenter.update, SMALL))
@@ -89,7 +103,7 @@ def test_padding_and_vmap_over_tau_equal_separate_runs():
                                    onset_gate=np.ones(3), min_duration=np.full(3, 3),
                                    min_gap=np.ones(3, np.int32), smooth=np.ones(3, np.int32),
                                    join_gap=np.full(3, 12), join_at_min=np.ones(3, bool),
-                                   start_lead=np.zeros(3, np.int32))
+                                   start_lead=np.zeros(3, np.int32), reversal=np.full(3, -1.0))
     batched = jax.vmap(segmenter.run, in_axes=(None, None, 0, None, None))
     st_b, info_b = batched(SMALL, SMALL_PARAMS, rules, jnp.asarray(xs), jnp.asarray(valid))
     for i, tau in enumerate(taus):

@@ -229,6 +229,10 @@ def test_segment_cli_on_a_csv_stream(tmp_path, capsys):
     # No rate known: one line, exit status 2.
     assert main(["segment", str(p), "--out", str(out)]) == 2
     assert "frame rate" in capsys.readouterr().err
+    # The reversal cue is a picture's: refused for a feature stream, one line.
+    assert main(["segment", str(p), "--fps", "10", "--reversal", "-0.5", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--reversal applies to frame inputs" in err[0], err
 
 
 def test_learn_cli_on_a_stream_records_units(tmp_path, capsys):

@@ -92,6 +92,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"a start after a pause is reported this many frames before the traced-back one: "
                         f"the first frames of a motion that starts on a velocity ramp change the picture "
                         f"less than the noise (default: {int(bp.start_lead)}; a feature stream's 0)")
+    p.add_argument("--reversal", type=float, default=None, metavar="COS",
+                   help=f"a dip of ζ shorter than the minimum gap is an end where the picture's motion "
+                        f"turns back across it (cosine of successive frame differences below COS; "
+                        f"default: {float(bp.reversal):g}, off; {boundaries.REVERSAL_OPTION:g} is the value "
+                        f"`selfimitate reproduce reversal_calibration` chose; not for feature streams)")
     p.add_argument("--native-rate", action="store_true",
                    help="segment every frame with the frame counts as stated, whatever the frame rate "
                         "(default: frames of a camera at 45 fps or more are averaged in groups of "
@@ -129,8 +134,10 @@ FLAG_RULES = {
     "join_gap": ("at least 0 frames", lambda v: v >= 0),
     "onset_gate": ("a finite number ≥ 0", lambda v: v >= 0),
     "start_lead": ("0 to 30 frames", lambda v: 0 <= v <= 30),
+    "reversal": ("a cosine in [-1, 1]", lambda v: -1 <= v <= 1),
 }
 RULE_FLAGS = tuple(k for k in FLAG_RULES if k != "sigma")  # the decision rule's: boundaries.make_params'
+FRAME_RULE_FLAGS = ("reversal",)  # rule flags for frame inputs only (the cue is the picture's motion)
 
 
 def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | None = None,
@@ -269,7 +276,8 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, cfg=None, kp
             zetas.append(np.asarray(info.zeta)[:n])
             bar.update(n)
     zeta = np.concatenate(zetas) if zetas else np.zeros(0, np.float32)
-    binfo = boundaries.detect(jnp.asarray(zeta), jnp.ones(num, bool), bparams)
+    turn = boundaries.motion_turn(jnp.asarray(xs), cfg.lag) if float(bparams.reversal) > -1 else None
+    binfo = boundaries.detect(jnp.asarray(zeta), jnp.ones(num, bool), bparams, turn)
     segs, decided = boundaries.segments_from_info(binfo)
     jax.block_until_ready(binfo)
     return {
@@ -312,7 +320,9 @@ def run(args: argparse.Namespace) -> int:
     streams.check_stream_flags(args, [args.input], frames_take=("fps",))
     if streams.is_stream_path(args.input):  # joint angles or any feature stream, not frames
         frame_only = [f for f, on in (("--native-rate", args.native_rate), ("--crop", crop),
-                                      ("--stabilize", args.stabilize), ("--deflicker", args.deflicker))
+                                      ("--stabilize", args.stabilize), ("--deflicker", args.deflicker),
+                                      *((f"--{k.replace('_', '-')}", getattr(args, k) is not None)
+                                        for k in FRAME_RULE_FLAGS))
                       if on]
         if frame_only:  # a stream's rule is stated in seconds already; it has no pixels
             raise InputError(f"{', '.join(frame_only)} appl{'ies' if len(frame_only) == 1 else 'y'} to "

@@ -17,14 +17,18 @@ STILL, PENDING_START, ACTION, PENDING_END = "still", "pending start", "action", 
 
 
 def detect(zeta, tau=0.1, hysteresis=0.7, noise_gate=1.5, noise_rate=0.05, noise_init=1.0, onset_gate=3.0,
-           min_duration=6, min_gap=2, smooth=1, join_gap=12, join_at_min=True, start_lead=3, history=32):
+           min_duration=6, min_gap=2, smooth=1, join_gap=12, join_at_min=True, start_lead=3, history=32,
+           reversal=-1.0, turn=None):
     """Segments ``[(start, end), ...]`` (inclusive) and, for each, the frames at which its start and its
     end were decided, of one ζ series.
 
     ``history``: how far back (frames) the rule may look — the onset trace-back and the join's search
     cover frames newer than ``t − history`` and at most ``history − 2`` frames back from the crossing.
+    ``turn``: the motion cue of each frame (:func:`motion_turn`; None: 1 everywhere, no reversal).
     """
     z = [0.0 if not math.isfinite(float(v)) else float(v) for v in np.asarray(zeta, np.float64)]
+    u = [1.0] * len(z) if turn is None else [
+        1.0 if not math.isfinite(float(v)) else float(v) for v in np.asarray(turn, np.float64)]
     mode, run, cand, tail, tail_open = STILL, 0, 0, -1, False
     noise, noise_n, last_end = float(noise_init), 0, -1
     starts, ends = [], []  # [frame, decided at]
@@ -56,7 +60,17 @@ def detect(zeta, tau=0.1, hysteresis=0.7, noise_gate=1.5, noise_rate=0.05, noise
                 last_end = t - 1
                 ends.append([last_end, t])
         elif mode == PENDING_END:
-            if zs > low:
+            if zs > low and min(u[cand:t + 1]) < reversal:
+                # the motion reversed across the dip: the end now, at the falling crossing (or its
+                # tail); the rising frame, if above the level, begins a pending start
+                last_end = max(cand - 1, tail)
+                ends.append([last_end, t])
+                tail_open = False
+                if zs > level:
+                    new_mode, run, cand = PENDING_START, 1, t
+                else:
+                    new_mode, run = STILL, 0
+            elif zs > low:
                 new_mode, run = ACTION, 0
                 tail_open = False
             else:
@@ -101,3 +115,17 @@ def detect(zeta, tau=0.1, hysteresis=0.7, noise_gate=1.5, noise_rate=0.05, noise
     if len(starts) != len(ends):
         raise RuntimeError(f"{len(starts)} starts, {len(ends)} ends")
     return ([(s[0], e[0]) for s, e in zip(starts, ends)], [(s[1], e[1]) for s, e in zip(starts, ends)])
+
+
+def motion_turn(xs, lag=2):
+    """The reversal rule's motion cue of frames ``xs`` (T, m), frame by frame in float64: the cosine of
+    x_t − x_{t−lag} and x_{t−lag} − x_{t−2·lag}; 1 for t < 2·lag and where a difference is zero or not
+    finite."""
+    xs = np.asarray(xs, np.float64)
+    out = np.ones(len(xs))
+    for t in range(2 * lag, len(xs)):
+        a, b = xs[t] - xs[t - lag], xs[t - lag] - xs[t - 2 * lag]
+        den = math.sqrt(float(a @ a) * float(b @ b))
+        c = float(a @ b) / den if den > 0 else 1.0
+        out[t] = c if math.isfinite(c) and den > 0 else 1.0
+    return out

@@ -136,11 +136,12 @@ def heldout_sets():
     }
 
 
-def zeta_series(specs, sigma, admit, num_slow, rank=32, lag=1, progress=False):
-    """ζ of each episode with one Inc-KSFA setting (the CLI's chunked path), with its ground truth."""
+def zeta_series(specs, sigma, admit, num_slow, rank=32, lag=1, progress=False, turn=False):
+    """ζ of each episode with one Inc-KSFA setting (the CLI's chunked path), with its ground truth:
+    ``(ζ, starts, ends)``, and with ``turn`` the frames' motion cue (``boundaries.motion_turn``) last."""
     import dataclasses
 
-    from selfimitate_jax import ksfa
+    from selfimitate_jax import boundaries, frames, ksfa
     from selfimitate_jax.commands.segment import segment_frames
     from selfimitate_jax.sim import simulate
 
@@ -152,7 +153,11 @@ def zeta_series(specs, sigma, admit, num_slow, rank=32, lag=1, progress=False):
     for spec in specs:
         ep = simulate(spec)
         r = segment_frames(ep.frames, cfg=cfg, kparams=kp, progress=progress)
-        out.append((np.asarray(r["zeta"]), np.asarray(ep.starts), np.asarray(ep.ends)))
+        row = (np.asarray(r["zeta"]), np.asarray(ep.starts), np.asarray(ep.ends))
+        if turn:
+            xs = frames.preprocess(ep.frames, cfg.frame_size)
+            row += (np.asarray(boundaries.motion_turn(xs, cfg.lag)),)
+        out.append(row)
     return out
 
 
@@ -182,11 +187,13 @@ def _detect_over_points():
 
     from selfimitate_jax import boundaries
 
-    return jax.jit(jax.vmap(boundaries.detect, in_axes=(None, None, 0)))
+    return jax.jit(jax.vmap(boundaries.detect, in_axes=(None, None, 0, None)))
 
 
 def score_grid(series, params, num):
-    """Mean (start %, end %, F1@±3) over the episodes for each of ``num`` batched decision points."""
+    """Mean (start %, end %, F1@±3) over the episodes for each of ``num`` batched decision points.
+    ``series``: ``(ζ, starts, ends)`` or, for points with a reversal threshold, ``(ζ, starts, ends,
+    turn)`` with the frames' motion cue (without it a point's reversal cannot act: refused)."""
     import jax
     import jax.numpy as jnp
 
@@ -195,10 +202,14 @@ def score_grid(series, params, num):
 
     run = _detect_over_points()
     total = np.zeros((num, 3))
-    for zeta, starts, ends in series:
+    for zeta, starts, ends, *cue in series:
         z, valid = jnp.asarray(zeta), jnp.ones(len(zeta), bool)
+        if not cue and np.any(np.asarray(params.reversal) > -1):
+            raise ValueError("decision points with a reversal threshold need series with the motion cue "
+                             "(zeta_series(..., turn=True))")
+        turn = jnp.asarray(cue[0], z.dtype) if cue else jnp.ones_like(z)
         for c in range(0, num, CHUNK):
-            info = run(z, valid, jax.tree.map(lambda a: a[c:c + CHUNK], params))
+            info = run(z, valid, jax.tree.map(lambda a: a[c:c + CHUNK], params), turn)
             is_start, is_end = np.asarray(info.is_start), np.asarray(info.is_end)
             for k in range(is_start.shape[0]):
                 segs = boundaries.flags_to_segments(is_start[k], is_end[k])

@@ -1,0 +1,242 @@
+"""The reversal cue: where a one-frame dip of ζ is a boundary (a measured option, not yet the default).
+
+Stage 2 (``start_calibration``) chose min gap 2: an end needs two frames below the low level, so a
+one-frame dip of ζ no longer splits an action. Inside a slow motion such dips are noise (the per-frame
+change is near the sensor's), and bridging them keeps the action whole; but where a fast raise meets
+its lower with no pause (the fluid group: BAR180 + BAL180, RRAF + LRAF, BOD + BOU, SQD + SQU at 2–4
+rad/s), ζ dips for a single frame at the top too, the two merge and the second is missed (held out, 14
+of 600 actions, against 8 with min gap 1). What tells the two dips apart is the picture: at a reversal
+the change of the frames turns straight back, inside a slow motion it keeps its direction. The motion
+cue ``boundaries.motion_turn`` is the cosine between the frames' lag-k difference x_t − x_{t−k} and the
+one before it, x_{t−k} − x_{t−2k} (k = Inc-KSFA's lag, 2): −1 where the motion turns back, ≈ −0.5 for
+sensor noise alone (the two differences share the frame x_{t−k}), positive while it keeps its direction.
+``BoundaryParams.reversal`` ends the action at such a dip when the cue falls below it within the dip or
+at the frame rising out of it.
+
+The same cue in Inc-KSFA's own slow-feature space does not work: with the narrow RBF kernel
+(σ 0.025) each feature is a bump around one atom, which rises and falls as a slow motion passes it, so
+the direction of the slow-feature change turns back at every atom the motion passes (cos < −0.9 inside
+slow arm raises), and a test there splits slow actions as often as it finds reversals.
+
+Calibration series: stage 1's six (2.5 rad/s, both groups, noise seeds 0, 3, 4), which have no merged
+pairs and guard what they score, and :data:`PACE_SPECS`, five shuffled episodes whose actions each
+take their own pace (fluid 2.0–4.0 rad/s, seeds 5 and 6; fixed 1.0–2.0 rad/s, seeds 5 and 6; fluid
+1.0–2.0 rad/s, seed 7), where a threshold can both gain (merged fast pairs) and lose (slow actions).
+Every value of :data:`REVERSALS` at the package's decision point is scored as stages 1 and 2 score,
+mean (start % + end %)/200 + F1@±3. Held out (never used to choose): stage 1's four sets and
+:data:`FRESH_SPECS`, four episodes no other report uses.
+
+Writes results/reversal_calibration.csv and results/reversal_calibration.md. About 5 minutes on 2 CPU
+cores once the episodes are cached (simulating the nine new ones takes about 6 more).
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+NAME = "reversal_calibration"
+HELP = "how the reversal cue's threshold was chosen (an option of the decision rule, off by default)"
+
+#: The thresholds scored (−1: the cue off, the package default).
+REVERSALS = (-1.0, -0.9, -0.8, -0.7, -0.6, -0.5, -0.4, -0.3, -0.2, 0.0)
+
+
+def _specs(rows):
+    from selfimitate_jax.sim import ACTION_LABELS, EpisodeSpec
+
+    return [EpisodeSpec(ACTION_LABELS, shuffle=True, **r) for r in rows]
+
+
+def pace_specs():
+    """The calibration's own five episodes: each action at its own pace, drawn from the range given."""
+    return _specs([dict(speed=2.0, speed_max=4.0, group="fluid", noise=0.01, seed=5),
+                   dict(speed=2.0, speed_max=4.0, group="fluid", noise=0.01, seed=6),
+                   dict(speed=1.0, speed_max=2.0, group="fixed", noise=0.01, seed=5),
+                   dict(speed=1.0, speed_max=2.0, group="fixed", noise=0.01, seed=6),
+                   dict(speed=1.0, speed_max=2.0, group="fluid", noise=0.01, seed=7)])
+
+
+def fresh_specs():
+    """Four held-out episodes no other report uses (paces, pauses and noise of their own)."""
+    return _specs([dict(speed=1.2, speed_max=3.8, group="fixed", noise=0.012, seed=11, pause=0.5, pause_max=2.0),
+                   dict(speed=1.2, speed_max=3.8, group="fluid", noise=0.012, seed=11),
+                   dict(speed=2.5, speed_max=4.5, group="fluid", noise=0.01, seed=12),
+                   dict(speed=0.8, speed_max=1.5, group="fixed", noise=0.01, seed=13)])
+
+
+def _points(reversals) -> list[dict]:
+    from selfimitate_jax.reproductions import segmentation_calibration as cal
+
+    return [{**cal.package_defaults()["decision"], "reversal": float(r)} for r in reversals]
+
+
+def _misses(series, point) -> tuple[int, int, int]:
+    """(actions no segment overlaps, segments, true actions) over the series at one decision point."""
+    import jax.numpy as jnp
+
+    from selfimitate_jax import boundaries
+    from selfimitate_jax.metrics import score_segments
+
+    p = boundaries.make_params(**point)
+    missed = segs_n = true_n = 0
+    for z, starts, ends, turn in series:
+        info = boundaries.detect(jnp.asarray(z), jnp.ones(len(z), bool), p, jnp.asarray(turn))
+        segs = boundaries.segments_from_info(info)[0]
+        sc = score_segments(segs, starts, ends, margin=3)
+        missed += int(np.sum(np.asarray(sc.matched) < 0))
+        segs_n += len(segs)
+        true_n += len(starts)
+    return missed, segs_n, true_n
+
+
+def _segments(series, point) -> list:
+    import jax.numpy as jnp
+
+    from selfimitate_jax import boundaries
+
+    p = boundaries.make_params(**point)
+    return [boundaries.segments_from_info(boundaries.detect(jnp.asarray(z), jnp.ones(len(z), bool), p,
+                                                           jnp.asarray(turn)))[0] for z, _, _, turn in series]
+
+
+def new_boundaries(series, labels, off: dict, on: dict, margin: int = 3) -> dict:
+    """Where the starts the cue adds (at ``on``, not at ``off``) fall: within ``margin`` frames of a true
+    boundary (an action's start or end + 1), inside a kick (whose extend-then-retract is a reversal inside
+    one label), or elsewhere; and how many of ``off``'s starts are gone."""
+    out = dict(true=0, kick=0, other=0, gone=0)
+    for (_, starts, ends, _), labs, a, b in zip(series, labels, _segments(series, off), _segments(series, on)):
+        was, now = {s for s, _ in a}, {s for s, _ in b}
+        truth = np.concatenate([starts, np.asarray(ends) + 1])
+        for x in sorted(now - was):
+            i = int(np.searchsorted(starts, x, side="right")) - 1
+            if np.min(np.abs(truth - x)) <= margin:
+                out["true"] += 1
+            elif 0 <= i < len(labs) and labs[i] in ("RKE", "LKE"):
+                out["kick"] += 1
+            else:
+                out["other"] += 1
+        out["gone"] += len(was - now)
+    return out
+
+
+def run(args) -> list[Path]:
+    from selfimitate_jax.reproductions import segmentation_calibration as cal
+
+    quick = bool(getattr(args, "quick", False))
+    ks = cal.package_defaults()["ksfa"]
+    specs = cal.calibration_specs(quick) + ([] if quick else pace_specs())
+    series = cal.zeta_series(specs, **ks, turn=True)
+    labels = {"calibration series": _labels(specs)}
+    reversals = REVERSALS[::3] if quick else REVERSALS
+    points = _points(reversals)
+    scores = cal.score_grid(series, cal.batched_params(points), len(points))
+    held = {}
+    if not quick:
+        sets = {**cal.heldout_sets(), "fresh: 4 episodes of their own paces (seeds 11–13)": fresh_specs()}
+        held = {name: cal.zeta_series(s, **ks, turn=True) for name, s in sets.items()}
+        labels.update({name: _labels(s) for name, s in sets.items()})
+    return report(points, scores, series, held, labels, Path(args.out), quick=quick)
+
+
+def _labels(specs) -> list:
+    from selfimitate_jax.sim import simulate
+
+    return [list(simulate(s, progress=False).labels) for s in specs]
+
+
+def report(points, scores, series, held: dict, labels: dict, out: Path, *, quick: bool) -> list[Path]:
+    from selfimitate_jax.io import atomic_path
+    from selfimitate_jax.reproductions import segmentation_calibration as cal
+
+    obj = cal.objective(scores)
+    off = next(i for i, p in enumerate(points) if p["reversal"] <= -1)
+    b = int(np.argmax(obj))
+    counts = [_misses(series, p) for p in points]
+    csv_path, md_path = out / f"{NAME}.csv", out / f"{NAME}.md"
+    with atomic_path(csv_path) as tmp:
+        with open(tmp, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["reversal", "acc_start", "acc_end", "f1", "objective", "missed", "segments", "best"])
+            for i, p in enumerate(points):
+                w.writerow([f"{p['reversal']:g}", f"{scores[i, 0]:.4f}", f"{scores[i, 1]:.4f}",
+                            f"{scores[i, 2]:.4f}", f"{obj[i]:.4f}", counts[i][0], counts[i][1], int(i == b)])
+    rule = ", ".join(f"{k} {v:g}" for k, v in points[0].items() if k not in ("join_at_min", "reversal"))
+    command = f"selfimitate reproduce {NAME}" + (" --quick" if quick else "")
+    lines = ["# Reversal calibration — where a one-frame dip of ζ is a boundary", "",
+             f"Command: `{command}`", "",
+             ("Calibration series: " + ("the quick run's one two-action episode" if quick else
+                                        f"stage 1's six (2.5 rad/s) and {len(series) - 6} episodes whose "
+                                        "actions each take their own pace (module docstring)")
+              + ", ζ with the package's "
+              f"Inc-KSFA setting; the package's decision rule ({rule}) with each reversal threshold "
+              "(−1: off, the package default). Score = (start % + end %)/200 + F1@±3, mean over the "
+              f"{len(series)} series; missed: actions no segment overlaps, of "
+              f"{counts[0][2]}."), "",
+             "| reversal | start % | end % | F1@±3 | score | missed | segments |", "|---|---|---|---|---|---|---|"]
+    for i, p in enumerate(points):
+        mark = " (best)" if i == b else " (off)" if i == off else ""
+        lines.append(f"| {p['reversal']:g}{mark} | {scores[i, 0]:.2f} | {scores[i, 1]:.2f} | "
+                     f"{scores[i, 2]:.3f} | {obj[i]:.4f} | {counts[i][0]} | {counts[i][1]} |")
+    gain = float(obj[b] - obj[off])
+    lines += ["", f"Best: reversal {points[b]['reversal']:g}, {gain:+.4f} over the cue off "
+              f"(re-run margin {cal.REOPEN_MARGIN:g})."]
+    where = {"calibration series": new_boundaries(series, labels["calibration series"], points[off], points[b])}
+    if held:
+        lines += ["", "## Held out: the cue off against the best threshold", "",
+                  "| episodes | reversal | start % | end % | F1@±3 | score | missed | segments (true) |",
+                  "|---|---|---|---|---|---|---|---|"]
+        two = [points[off], points[b]]
+        for name, ser in held.items():
+            sc = cal.score_grid(ser, cal.batched_params(two), 2)
+            for p, s in zip(two, sc):
+                m, n, t = _misses(ser, p)
+                lines.append(f"| {name} | {p['reversal']:g} | {s[0]:.2f} | {s[1]:.2f} | {s[2]:.3f} | "
+                             f"{float(cal.objective(s)):.4f} | {m} | {n} ({t}) |")
+            where[name] = new_boundaries(ser, labels[name], points[off], points[b])
+    lines += ["", f"## Where the starts the cue adds fall (reversal {points[b]['reversal']:g} against off)", "",
+              "Within ±3 frames of a true boundary; inside a kick (RKE, LKE: the leg extends, then retracts, "
+              "a reversal inside one label); elsewhere. Gone: starts of the rule without the cue that it "
+              "no longer has.", "",
+              "| episodes | at a true boundary | inside a kick | elsewhere | gone |", "|---|---|---|---|---|"]
+    for name, w in where.items():
+        lines.append(f"| {name} | {w['true']} | {w['kick']} | {w['other']} | {w['gone']} |")
+    lines += ["", NOTES.strip()]
+    with atomic_path(md_path) as tmp:
+        tmp.write_text("\n".join(lines) + "\n")
+    return [csv_path, md_path]
+
+
+def read_best(path) -> float:
+    """The best reversal threshold of a written ``reversal_calibration.csv``."""
+    with open(path, newline="") as f:
+        return float(next(r for r in csv.DictReader(f) if r["best"] == "1")["reversal"])
+
+
+NOTES = """
+## Notes
+
+- **Not the default in this release.** The package default stays −1 (off): the threshold changes the
+  segments of every report that segments frames (Table 3, Figs. 8–11, every held-out report, the
+  imitation runs), and they are regenerated together when it is adopted; until then `selfimitate
+  segment --reversal -0.5` (or `boundaries.make_params(reversal=-0.5)` with the frames'
+  `boundaries.motion_turn`) is the measured option. Feature streams have no picture: the flag is refused
+  for them.
+- What it costs is the kicks. A kick's leg extends and then retracts, a reversal inside one label, and
+  at 1.5–3.25 rad/s the cue splits the kick there too: on the shuffled held-out sets most of the starts
+  it adds are inside kicks (the table above), so their F1 falls with the extra segments while start and
+  end accuracy still rise (the kick is matched by one of its pieces either way: results/table3.md,
+  "Kicks"). Elsewhere the added starts are at true boundaries, the fast fluid pairs that min gap 2
+  merges.
+- The cue is computed from the frames Inc-KSFA reads (40×30, after any crop, steadying, deflicker and
+  frame-rate matching), frame by frame in `segmenter.update` (`boundaries.turn_step`, 2·lag frames of
+  memory) and in one pass in `selfimitate segment`; the decisions are made at the same frames as
+  without it except at a reversed dip, whose end is decided on the frame rising out of it (one frame
+  sooner than a real pause's end, after min gap 2).
+- Why the calibration has its own episodes: on stage 1's six (2.5 rad/s) no threshold of −0.4 or
+  below changes the score — no fluid pair merges there — so they cannot choose it; the paced episodes
+  hold both what the cue mends (fast fluid pairs) and what it can break (slow actions, whose dips
+  must stay bridged).
+"""
