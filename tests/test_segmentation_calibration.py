@@ -90,3 +90,29 @@ def test_quick_start_calibration_runs(tmp_path):
     assert sum(r["chosen"] == "1" for r in rows) == 1
     assert set(stage2.read_chosen(paths[0])) == set(stage2.grid())
     assert "Chosen:" in paths[1].read_text()
+
+
+def test_reversal_option_is_the_reversal_calibrations_best():
+    """boundaries.REVERSAL_OPTION (named by `segment --help`) is the threshold the committed
+    results/reversal_calibration.csv scored best."""
+    from selfimitate_jax import boundaries
+    from selfimitate_jax.reproductions import reversal_calibration as rc
+
+    assert rc.read_best(RESULTS.with_name("reversal_calibration.csv")) == pytest.approx(boundaries.REVERSAL_OPTION)
+
+
+@pytest.mark.lenient_promotion  # simulates its two-action episode in MJX when it is not cached
+def test_quick_reversal_calibration_runs(tmp_path):
+    """The reversal calibration end to end on the two-action episode and 4 thresholds: one best row,
+    read back by read_best, the cue off among the rows."""
+    from types import SimpleNamespace
+
+    from selfimitate_jax.reproductions import reversal_calibration as rc
+
+    paths = rc.run(SimpleNamespace(out=str(tmp_path), quick=True))
+    assert [p.name for p in paths] == ["reversal_calibration.csv", "reversal_calibration.md"]
+    with open(paths[0], newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert sum(r["best"] == "1" for r in rows) == 1 and any(float(r["reversal"]) == -1 for r in rows)
+    assert rc.read_best(paths[0]) in [float(r["reversal"]) for r in rows]
+    assert "Best: reversal" in paths[1].read_text()

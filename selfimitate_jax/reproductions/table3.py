@@ -235,7 +235,9 @@ release's, from the AVX-512 host, where stage 1's point scores Table 3 at 91.03 
   to 89.0 / 91.3 / 0.841 (score 1.742 against 1.754; the held-out sets by 0.005–0.039).
 - **Fluid 4.0 rad/s: a brief reversal merged.** BAR180 + BAL180 are one segment (above): BAL180 is
   missed (0 % on both boundaries). LAR180 + LAL180, merged with J 16, rank 32, split with J 32, rank 48.
-  Stage 2's min gap 2 merges more such pairs on held-out fast fluid episodes ("Stage 2" above).
+  Stage 2's min gap 2 merges more such pairs on held-out fast fluid episodes ("Stage 2" above). The
+  reversal cue (an option, the line under the headline; results/reversal_calibration.md) ends an action
+  at such a one-frame dip where the picture's motion turns back across it, and splits them.
 - **Fluid group: precision.** A dip of ζ longer than the join gap leaves the end and the next start
   as two change points, one of them unmatched (fluid precision 0.67–0.89, recall 0.90–1.00).
 - **Bow and squat (BOD 84 / 97 %, SQD 90 / 91 %).** At 1.0 rad/s the bow and the squat-down split into
@@ -337,13 +339,14 @@ def boundary_hits(pred, starts, ends, margin):
     return np.asarray(hits)
 
 
-def evaluate(speeds=SPEEDS, groups=GROUPS, noise=NOISE, seed=SEED, progress=True, alt=None):
+def evaluate(speeds=SPEEDS, groups=GROUPS, noise=NOISE, seed=SEED, progress=True, alt=None, reversal=None):
     """Segment each episode with the defaults; per-episode scores and per-action arrays. With ``alt``
     (``BoundaryParams``) each episode also holds ``alt``: the same ζ decided by that rule (its
-    ``result`` (segments) and ``scores``)."""
+    ``result`` (segments) and ``scores``); with ``reversal`` (a threshold) ``reversal``: the same ζ
+    decided by the defaults with that reversal threshold and the frames' motion cue, as ``alt``."""
     import jax.numpy as jnp
 
-    from selfimitate_jax import boundaries
+    from selfimitate_jax import boundaries, frames, ksfa
     from selfimitate_jax.commands.segment import segment_frames
     from selfimitate_jax.metrics import score_segments
     from selfimitate_jax.sim import ACTION_LABELS, EpisodeSpec, simulate
@@ -364,6 +367,15 @@ def evaluate(speeds=SPEEDS, groups=GROUPS, noise=NOISE, seed=SEED, progress=True
                 segs = boundaries.segments_from_info(boundaries.detect(zeta, jnp.ones(len(zeta), bool), alt))[0]
                 episodes[-1]["alt"] = dict(result={"segments": [list(x) for x in segs]},
                                            scores=score_segments(segs, ep.starts, ep.ends, margin=MARGIN))
+            if reversal is not None:
+                cfg = ksfa.default_config()
+                turn = boundaries.motion_turn(jnp.asarray(frames.preprocess(ep.frames, cfg.frame_size)), cfg.lag)
+                rule = boundaries.replace_params(boundaries.default_params(), reversal=reversal)
+                zeta = jnp.asarray(res["zeta"])
+                segs = boundaries.segments_from_info(boundaries.detect(zeta, jnp.ones(len(zeta), bool), rule, turn))[0]
+                episodes[-1]["reversal"] = dict(
+                    result={"segments": [list(x) for x in segs]}, hits=boundary_hits(segs, ep.starts, ep.ends, MARGIN),
+                    scores=score_segments(segs, ep.starts, ep.ends, margin=MARGIN))
     return episodes
 
 
@@ -479,6 +491,22 @@ def per_action(episodes):
 ALT_HEADER = " noisy-camera rule: start / end / F1 (segments, spurious) |"  # the alt column's header
 
 
+def _reversal_line(episodes) -> list[str]:
+    """The headline means with the reversal cue (an option, not the default), when evaluated."""
+    if not all("reversal" in e for e in episodes):
+        return []
+    from selfimitate_jax import boundaries
+
+    rev = per_action([{**e, **e["reversal"]} for e in episodes])
+    missed = sum(int(np.sum(np.asarray(e["reversal"]["scores"].matched) < 0)) for e in episodes)
+    return [f"With the reversal cue (`selfimitate segment --reversal {boundaries.REVERSAL_OPTION:g}`, an "
+            "option that is not the default yet: results/reversal_calibration.md), the same ζ score mean start "
+            f"{np.mean([r['acc_start'] for r in rev]):.2f}%, end {np.mean([r['acc_end'] for r in rev]):.2f}%, "
+            f"F1@±3 {np.mean([e['reversal']['scores'].f1 for e in episodes]):.3f}, with {missed} action"
+            f"{'' if missed == 1 else 's'} unmatched (without it "
+            f"{sum(int(np.sum(np.asarray(e['scores'].matched) < 0)) for e in episodes)}).", ""]
+
+
 def _alt_cell(r) -> str:
     return f"{r['acc_start']:.2f} / {r['acc_end']:.2f} / {r['f1']:.3f} ({r['segments']}, {r['spurious']})"
 
@@ -532,6 +560,7 @@ def write(episodes, out: Path, command: str, visible=None, noise=None, speeds=No
         f"**Mean start accuracy {mean_s:.2f}% (paper {paper_s:.2f}%), mean end accuracy {mean_e:.2f}% "
         f"(paper {paper_e:.2f}%), mean F1@±3 {np.mean(f1s):.3f}.**",
         "",
+        *_reversal_line(episodes),
         "| action | start % | end % | paper start % | paper end % | err start (fr) | err end (fr) "
         "| within ±3 | missed |",
         "|---|---|---|---|---|---|---|---|---|",
@@ -616,7 +645,10 @@ def run(args) -> list[Path]:
     quick = bool(getattr(args, "quick", False))
     speeds = (4.0,) if quick else SPEEDS
     groups = ("fixed",) if quick else GROUPS
-    episodes = evaluate(speeds, groups, alt=None if quick else _noisy_camera())
+    from selfimitate_jax import boundaries
+
+    episodes = evaluate(speeds, groups, alt=None if quick else _noisy_camera(),
+                        reversal=None if quick else boundaries.REVERSAL_OPTION)
     visible = visibility(speeds) if "fixed" in groups else None
     noise = None if quick else noise_rows(speeds=speeds, groups=groups)
     other = None if quick else speed_rows(groups=groups)
