@@ -282,8 +282,11 @@ def package_defaults() -> dict:
     def plain(nt):
         return {k: np.asarray(v).tolist() for k, v in nt._asdict().items()}
 
+    rule = plain(boundaries.default_params())
+    if rule["reversal"] == -1.0:  # off, the rule as before the cue existed: digests made then still match
+        del rule["reversal"]
     return {"ksfa_config": dataclasses.asdict(ksfa.default_config()), "ksfa_params": plain(ksfa.default_params()),
-            "boundary_params": plain(boundaries.default_params()),
+            "boundary_params": rule,
             "library_config": dataclasses.asdict(library.default_config()),
             "library_params": plain(library.default_params())}
 

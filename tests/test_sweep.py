@@ -172,3 +172,19 @@ def test_sharded_equals_unsharded(config, reference_run, tmp_path):
                 assert float(a[key]) == pytest.approx(float(b[key]), rel=1e-5, abs=1e-9), key
             else:
                 assert a[key] == b[key], key
+
+
+def test_committed_fig10_sweep_was_made_under_the_package_defaults():
+    """results/fig10_sweep/manifest.json's digest is run_digest of sweeps/fig10.toml with today's package
+    defaults: the committed sweep resumes rather than being refused, and a change of defaults that
+    would move it fails here until it is regenerated (the reversal cue, off, stays out of the digest)."""
+    import json
+    from pathlib import Path
+
+    from selfimitate_jax import sweep
+    from selfimitate_jax.sweep_config import load_config
+
+    root = Path(__file__).resolve().parents[1]
+    manifest = json.loads((root / "results" / "fig10_sweep" / "manifest.json").read_text())
+    assert "reversal" not in sweep.package_defaults()["boundary_params"]
+    assert manifest["digest"] == sweep.run_digest(load_config(root / "sweeps" / "fig10.toml"))
