@@ -444,6 +444,8 @@ def with_alt(noise, episodes) -> dict:
     row = summary(noise, episodes)
     if all("alt" in e for e in episodes):
         row["alt"] = summary(noise, [{**e, **e["alt"]} for e in episodes])
+    if all("reversal" in e for e in episodes):
+        row["rev"] = summary(noise, [{**e, **e["reversal"]} for e in episodes])
     return row
 
 
@@ -457,7 +459,7 @@ def noise_rows(levels=OTHER_NOISE, speeds=SPEEDS, groups=GROUPS, seed=SEED, prog
     """:func:`summary` of the same episodes at other sensor-noise levels, with the noisy-camera rule's
     (``boundaries.NOISY_CAMERA``) on the same ζ under ``alt``."""
     return [with_alt(noise, evaluate(speeds, groups, noise=noise, seed=seed, progress=progress,
-                                     alt=_noisy_camera()))
+                                     alt=_noisy_camera(), reversal=_reversal()))
             for noise in levels]
 
 
@@ -466,7 +468,14 @@ def speed_rows(speeds=OTHER_SPEEDS, groups=GROUPS, seed=SEED, progress=True) -> 
     (and the noisy-camera rule's under ``alt``)."""
     return [dict(with_alt(NOISE, [e]), group=e["group"], speed=e["speed"],
                  length=float(np.median(e["ends"] - e["starts"] + 1)))
-            for e in evaluate(speeds, groups, noise=NOISE, seed=seed, progress=progress, alt=_noisy_camera())]
+            for e in evaluate(speeds, groups, noise=NOISE, seed=seed, progress=progress, alt=_noisy_camera(),
+                              reversal=_reversal())]
+
+
+def _reversal():
+    from selfimitate_jax import boundaries
+
+    return boundaries.REVERSAL_OPTION
 
 
 def per_action(episodes):
@@ -489,6 +498,7 @@ def per_action(episodes):
 
 
 ALT_HEADER = " noisy-camera rule: start / end / F1 (segments, spurious) |"  # the alt column's header
+REV_HEADER = " reversal cue: start / end / F1 (segments, spurious) |"  # the reversal column's header
 
 
 def _reversal_line(episodes) -> list[str]:
@@ -602,6 +612,7 @@ def write(episodes, out: Path, command: str, visible=None, noise=None, speeds=No
         here = with_alt(NOISE, episodes)
         rows = sorted([*noise, here], key=lambda r: r["noise"])
         alt = all("alt" in r for r in rows)
+        rev = all("rev" in r for r in rows)
         lines += [
             "", "## Other sensor-noise levels (held out)", "",
             f"The same {len(episodes)} episodes and settings with Gaussian sensor noise of another σ "
@@ -609,32 +620,37 @@ def write(episodes, out: Path, command: str, visible=None, noise=None, speeds=No
             "Spurious: detected segments that overlap no action. First segment: where it starts, in "
             "frames after the first action's true start (one value per episode). Why the scores fall "
             "off above σ ≈ 0.015: notes, \"Sensor noise\"."
-            + (f" Last column: the same ζ decided by the noisy-camera rule (`segment "
+            + (f" Noisy-camera column: the same ζ decided by the noisy-camera rule (`segment "
                f"{boundaries.noisy_camera_flags()}`; "
-               "`boundaries.noisy_camera_params()`), with its segments and spurious ones." if alt else ""),
+               "`boundaries.noisy_camera_params()`), with its segments and spurious ones." if alt else "")
+            + (f" Last column: the same ζ decided by the defaults with the reversal cue (`--reversal "
+               f"{boundaries.REVERSAL_OPTION:g}`, an option: results/reversal_calibration.md)." if rev else ""),
             "",
             f"| sensor noise σ | start % | end % | F1@±3 | segments (true: {here['true']}) | spurious "
-            "| first segment vs first action (fr) |" + (ALT_HEADER if alt else ""),
-            "|---|---|---|---|---|---|---|" + ("---|" if alt else "")]
+            "| first segment vs first action (fr) |" + (ALT_HEADER if alt else "") + (REV_HEADER if rev else ""),
+            "|---|---|---|---|---|---|---|" + ("---|" if alt else "") + ("---|" if rev else "")]
         for r in rows:
             tag = " (table above)" if r is here else ""
             first = ", ".join(f"{o:+d}" for o in r["first"])
             lines.append(f"| {r['noise']:g}{tag} | {r['acc_start']:.2f} | {r['acc_end']:.2f} | {r['f1']:.3f} | "
-                         f"{r['segments']} | {r['spurious']} | {first} |" + (f" {_alt_cell(r['alt'])} |" if alt else ""))
+                         f"{r['segments']} | {r['spurious']} | {first} |" + (f" {_alt_cell(r['alt'])} |" if alt else "")
+                         + (f" {_alt_cell(r['rev'])} |" if rev else ""))
     if speeds:
         salt = all("alt" in r for r in speeds)
+        srev = all("rev" in r for r in speeds)
         lines += [
             "", "## Other speeds (held out)", "",
             f"The 30 actions at peak joint speeds outside 1.0–4.0 rad/s, sensor noise σ = {NOISE} (seed "
             f"{SEED}), the same settings. Why the slow episodes fragment: notes, \"Slow motion\".",
             "",
             "| group | speed (rad/s) | median action (frames) | start % | end % | F1@±3 | segments (true) "
-            "| spurious |" + (ALT_HEADER if salt else ""),
-            "|---|---|---|---|---|---|---|---|" + ("---|" if salt else "")]
+            "| spurious |" + (ALT_HEADER if salt else "") + (REV_HEADER if srev else ""),
+            "|---|---|---|---|---|---|---|---|" + ("---|" if salt else "") + ("---|" if srev else "")]
         for r in speeds:
             lines.append(f"| {r['group']} | {r['speed']:g} | {r['length']:.0f} | {r['acc_start']:.2f} | "
                          f"{r['acc_end']:.2f} | {r['f1']:.3f} | {r['segments']} ({r['true']}) | "
-                         f"{r['spurious']} |" + (f" {_alt_cell(r['alt'])} |" if salt else ""))
+                         f"{r['spurious']} |" + (f" {_alt_cell(r['alt'])} |" if salt else "")
+                         + (f" {_alt_cell(r['rev'])} |" if srev else ""))
     lines.append(NOTES)
     with atomic_path(md_path) as tmp:
         tmp.write_text("\n".join(lines))
