@@ -234,8 +234,8 @@ NOTES = """
   pauses where ζ already makes spurious pieces (σ ≥ 0.02) it splits some of them further: on Table 3's
   six episodes (results/table3.md, last column of "Other sensor-noise levels") spurious segments go
   13 → 15 at σ 0.02 and 14 → 23 at σ 0.03, though start and end accuracy still rise there. At σ ≤ 0.015
-  it scores above the rule without it; at 0.5 rad/s the same, at 5.0 rad/s +0.05 in the fluid group and
-  −0.009 in the fixed one (the "Other speeds" table).
+  it scores above the rule without it; at 0.5 rad/s it changes nothing; at 5.0 rad/s it scores +0.05 in
+  the fluid group and −0.009 in the fixed one (the "Other speeds" table).
 - The cue is computed from the frames Inc-KSFA reads (40×30, after any crop, steadying, deflicker and
   frame-rate matching), frame by frame in `segmenter.update` (`boundaries.turn_step`, 2·lag frames of
   memory) and in one pass in `selfimitate segment`; the decisions are made at the same frames as
