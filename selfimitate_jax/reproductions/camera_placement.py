@@ -42,6 +42,8 @@ PLACEMENTS = (
 MOTION_LEVEL, GROW = 8, 0.1   # grey levels; fraction of the box per side
 FIELDS = ("placement", "distance", "yaw_deg", "lateral", "crop", "group", "speed", "acc_start", "acc_end",
           "f1", "err_start", "err_end", "segments", "actions")
+#: the same ζ decided with the reversal cue (an option, not the default: results/reversal_calibration.md)
+CUE_FIELDS = ("cue_acc_start", "cue_acc_end", "cue_f1", "cue_segments")
 
 
 def motion_box(clean: list[np.ndarray], level: int = MOTION_LEVEL, grow: float = GROW,
@@ -69,6 +71,9 @@ def motion_box(clean: list[np.ndarray], level: int = MOTION_LEVEL, grow: float =
 
 def evaluate(placements=PLACEMENTS, speeds=(1.0, 2.5, 4.0), groups=("fixed", "fluid"),
              progress=True) -> list[dict]:
+    import jax.numpy as jnp
+
+    from selfimitate_jax import boundaries, frames as fr, ksfa
     from selfimitate_jax.commands.segment import segment_frames
     from selfimitate_jax.io import progress as pbar
     from selfimitate_jax.metrics import score_segments
@@ -78,6 +83,8 @@ def evaluate(placements=PLACEMENTS, speeds=(1.0, 2.5, 4.0), groups=("fixed", "fl
     eps = [simulate(EpisodeSpec(ACTION_LABELS, s, g, noise=0.0, seed=SEED), progress=progress)
            for g in groups for s in speeds]
     rows = []
+    cfg = ksfa.default_config()
+    cue = boundaries.replace_params(boundaries.default_params(), reversal=boundaries.REVERSAL_OPTION)
     poses = list(dict.fromkeys(p[1:4] for p in placements))
     bar = pbar(total=len(placements) * len(eps), enabled=progress, desc="camera placements", unit="episode")
     with bar:
@@ -87,23 +94,37 @@ def evaluate(placements=PLACEMENTS, speeds=(1.0, 2.5, 4.0), groups=("fixed", "fl
             box = motion_box(clean)
             for name, *_, crop in (p for p in placements if p[1:4] == pose):
                 for ep, frames in zip(eps, clean):
-                    res = segment_frames(add_sensor_noise(frames, NOISE, SEED), crop=box if crop else None,
-                                         progress=False)
+                    noisy = add_sensor_noise(frames, NOISE, SEED)
+                    res = segment_frames(noisy, crop=box if crop else None, progress=False)
                     sc = score_segments(res["segments"], ep.starts, ep.ends, margin=MARGIN)
+                    turn = boundaries.motion_turn(jnp.asarray(fr.preprocess(noisy, cfg.frame_size, box if crop else None)),
+                                                  cfg.lag)
+                    z = jnp.asarray(res["zeta"])
+                    cue_segs = boundaries.segments_from_info(boundaries.detect(z, jnp.ones(len(z), bool), cue, turn))[0]
+                    cs = score_segments(cue_segs, ep.starts, ep.ends, margin=MARGIN)
                     rows.append(dict(placement=name, distance=pose[0], yaw_deg=pose[1], lateral=pose[2],
                                      crop=" ".join(map(str, box)) if crop else "", group=ep.spec.group,
                                      speed=ep.spec.speed, acc_start=sc.acc_start, acc_end=sc.acc_end,
                                      f1=sc.f1, err_start=sc.err_start, err_end=sc.err_end,
-                                     segments=len(res["segments"]), actions=len(ep.starts)))
+                                     segments=len(res["segments"]), actions=len(ep.starts),
+                                     cue_acc_start=cs.acc_start, cue_acc_end=cs.acc_end, cue_f1=cs.f1,
+                                     cue_segments=len(cue_segs)))
                     bar.update(1)
     return rows
 
 
 def summary(rows: list[dict]) -> list[dict]:
-    """Means over the episodes of each (placement, crop)."""
+    """Means over the episodes of each (placement, crop); with ``cue``, those of the reversal cue's decisions
+    on the same ζ, where the rows have them."""
     from selfimitate_jax.reproductions._heldout import mean_by
 
-    return mean_by(rows, ("placement", "crop"))
+    out = mean_by(rows, ("placement", "crop"))
+    if rows and all(k in r for r in rows for k in CUE_FIELDS):
+        cue = mean_by([{**r, "acc_start": r["cue_acc_start"], "acc_end": r["cue_acc_end"], "f1": r["cue_f1"],
+                        "segments": r["cue_segments"]} for r in rows], ("placement", "crop"))
+        for o, c in zip(out, cue):
+            o["cue"] = c
+    return out
 
 
 NOTES = """
@@ -131,17 +152,24 @@ NOTES = """
   scene's view only, and its gain there (+0.059 over stage 1's rule on these six episodes) does not
   carry to the other views: against stage 1's rule (made on the host without AVX-512) the scores move
   by −0.104 (90°) … +0.055 (0.8 m), about 0 on average over the eleven other rows.
+- The reversal cue (last column; an option, not the default: results/reversal_calibration.md, chosen
+  on the scene's view and on episodes of mixed paces) scores above the rule without it on ten of the
+  twelve rows, most where stage 2's rule lost most: round the side (90°: 1.330 → 1.468; 60°: 1.591 →
+  1.664) and far away (1.7 m: 1.495 → 1.609); below it at 0.8 m and 1.3 m uncropped (−0.004, −0.005).
 - The motion is the recorded one (no new physics); only the picture changes.
 """
 
 
 def write(rows: list[dict], out: Path, command: str) -> list[Path]:
+    from selfimitate_jax import boundaries
     from selfimitate_jax.io import atomic_path, write_rows_csv
     from selfimitate_jax.reproductions._heldout import per_episode_lines, rounded
 
     rows = rounded(rows)  # as the CSV holds them: the report is the same made from a run or from its CSV
     out.mkdir(parents=True, exist_ok=True)
-    csv_path, md_path = write_rows_csv(out / "camera_placement.csv", rows, FIELDS), out / "camera_placement.md"
+    cue = bool(rows) and all(k in r for r in rows for k in CUE_FIELDS)
+    csv_path = write_rows_csv(out / "camera_placement.csv", rows, FIELDS + (CUE_FIELDS if cue else ()))
+    md_path = out / "camera_placement.md"
     lines = [
         "# Held-out camera placements — Inc-KSFA with the observer elsewhere",
         "",
@@ -151,15 +179,19 @@ def write(rows: list[dict], out: Path, command: str) -> list[Path]:
         "re-rendered from another observer pose (`sim.place_observer`), sensor noise "
         f"σ = {NOISE} (seed {SEED}) on the 160×120 frames, the package defaults, scored as Table 3 (F1 within "
         f"±{MARGIN} frames). **crop**: `segment --crop X,Y,W,H` with the box (x y width height, pixels of "
-        "160×120) round where the demonstrator moves at that pose (module docstring); none: the whole frame.",
+        "160×120) round where the demonstrator moves at that pose (module docstring); none: the whole frame."
+        + (" Last column: the same ζ decided with the reversal cue (`segment --reversal "
+           f"{boundaries.REVERSAL_OPTION:g}`, an option, not the default: results/reversal_calibration.md), its score and "
+           "segments." if cue else ""),
         "",
         "| observer | crop | start % | end % | F1@±3 | score | segments (true 30): fixed 1.0, 2.5, 4.0, "
-        "fluid 1.0, 2.5, 4.0 rad/s |",
-        "|---|---|---|---|---|---|---|",
+        "fluid 1.0, 2.5, 4.0 rad/s |" + (" reversal cue: score (segments) |" if cue else ""),
+        "|---|---|---|---|---|---|---|" + ("---|" if cue else ""),
     ]
     for s in summary(rows):
         lines.append(f"| {s['placement']} | {s['crop'] or '–'} | {s['acc_start']:.2f} | {s['acc_end']:.2f} | "
-                     f"{s['f1']:.3f} | {s['score']:.4f} | {', '.join(map(str, s['segments']))} |")
+                     f"{s['f1']:.3f} | {s['score']:.4f} | {', '.join(map(str, s['segments']))} |"
+                     + (f" {s['cue']['score']:.4f} ({', '.join(map(str, s['cue']['segments']))}) |" if cue else ""))
     lines += per_episode_lines(rows, ("observer", "crop"), lambda r: (r["placement"], r["crop"] or "–"))
     with atomic_path(md_path) as tmp:
         tmp.write_text("\n".join(lines) + "\n" + NOTES)
