@@ -19,12 +19,12 @@ the direction of the slow-feature change turns back at every atom the motion pas
 slow arm raises), and a test there splits slow actions as often as it finds reversals.
 
 Calibration series: stage 1's six (2.5 rad/s, both groups, noise seeds 0, 3, 4), which have no merged
-pairs and guard what they score, and :data:`PACE_SPECS`, five shuffled episodes whose actions each
+pairs and guard what they score, and :func:`pace_specs`, five shuffled episodes whose actions each
 take their own pace (fluid 2.0–4.0 rad/s, seeds 5 and 6; fixed 1.0–2.0 rad/s, seeds 5 and 6; fluid
 1.0–2.0 rad/s, seed 7), where a threshold can both gain (merged fast pairs) and lose (slow actions).
 Every value of :data:`REVERSALS` at the package's decision point is scored as stages 1 and 2 score,
 mean (start % + end %)/200 + F1@±3. Held out (never used to choose): stage 1's four sets and
-:data:`FRESH_SPECS`, four episodes no other report uses.
+:func:`fresh_specs`, four episodes no other report uses.
 
 Writes results/reversal_calibration.csv and results/reversal_calibration.md. About 5 minutes on 2 CPU
 cores once the episodes are cached (simulating the nine new ones takes about 6 more).
@@ -75,16 +75,10 @@ def _points(reversals) -> list[dict]:
 
 def _misses(series, point) -> tuple[int, int, int]:
     """(actions no segment overlaps, segments, true actions) over the series at one decision point."""
-    import jax.numpy as jnp
-
-    from selfimitate_jax import boundaries
     from selfimitate_jax.metrics import score_segments
 
-    p = boundaries.make_params(**point)
     missed = segs_n = true_n = 0
-    for z, starts, ends, turn in series:
-        info = boundaries.detect(jnp.asarray(z), jnp.ones(len(z), bool), p, jnp.asarray(turn))
-        segs = boundaries.segments_from_info(info)[0]
+    for (_, starts, ends, _), segs in zip(series, _segments(series, point)):
         sc = score_segments(segs, starts, ends, margin=3)
         missed += int(np.sum(np.asarray(sc.matched) < 0))
         segs_n += len(segs)
