@@ -438,7 +438,7 @@ def _cosine(a: Array, b: Array) -> Array:
     """cos(a, b) over the last axis; 1 (no reversal) where either is zero or not finite."""
     num = jnp.sum(a * b, axis=-1)
     den = jnp.sqrt(jnp.sum(a * a, axis=-1) * jnp.sum(b * b, axis=-1))
-    c = num / jnp.where(den > 0, den, 1.0)
+    c = jnp.clip(num / jnp.where(den > 0, den, 1.0), -1.0, 1.0)  # rounding past ±1: −1 must mean "never"
     return jnp.where((den > 0) & jnp.isfinite(c), c, 1.0)
 
 

@@ -264,6 +264,11 @@ def test_reversal_ends_an_action_at_a_dip_the_motion_turns_back_across():
     turn[81] = -0.9  # the picture's change at 81 points back against the one before it
     (segs, decided), _ = run(z, min_gap=2)
     assert segs == [(50, 120)]
+    off_turn = turn.copy()
+    off_turn[81] = -1.0  # a straight reversal: still bridged with the cue off (−1: never)
+    p = bd.make_params(**{**RULE, "reversal": -1.0})
+    assert bd.segments_from_info(bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p, jnp.asarray(off_turn)))[0] == \
+        [(50, 120)]
     for rev in (-1.0, -0.95):  # off, or a cue that does not go that low
         p = bd.make_params(**{**RULE, "reversal": rev})
         got = bd.segments_from_info(bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p, jnp.asarray(turn)))[0]
@@ -308,6 +313,7 @@ def test_motion_turn_matches_its_reference_online_and_sees_a_reversal():
             online.append(float(c))
         np.testing.assert_allclose(online, got, atol=1e-6)
         assert got[:2 * lag].tolist() == [1.0] * (2 * lag) and got[40] == 1.0
+        assert ((got >= -1) & (got <= 1)).all()  # clipped: rounding never takes it past −1
     assert float(bd.motion_turn(jnp.asarray(xs), 2)[22]) == 1.0  # x_22 − x_20 against x_20 − x_18 = 0
     pos = np.concatenate([np.linspace(2, 14, 25), np.linspace(14, 2, 25)[1:]])  # right, then back
     grid = np.arange(16)

@@ -126,6 +126,6 @@ def motion_turn(xs, lag=2):
     for t in range(2 * lag, len(xs)):
         a, b = xs[t] - xs[t - lag], xs[t - lag] - xs[t - 2 * lag]
         den = math.sqrt(float(a @ a) * float(b @ b))
-        c = float(a @ b) / den if den > 0 else 1.0
+        c = min(1.0, max(-1.0, float(a @ b) / den)) if den > 0 else 1.0
         out[t] = c if math.isfinite(c) and den > 0 else 1.0
     return out
