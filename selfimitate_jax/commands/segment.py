@@ -246,7 +246,8 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, cfg=None, kp
     boundaries with ``bparams`` (default: the package defaults), frame for frame: a rule given by name
     and a frame rate are :func:`segment_at_rate`'s.
 
-    Returns a dict with ``segments``, ``decided``, ``zeta``, the KSFA state counters and the settings.
+    Returns a dict with ``segments``, ``decided``, ``zeta``, ``turn`` (the frames' motion cue,
+    :func:`selfimitate_jax.boundaries.motion_turn`), the KSFA state counters and the settings.
     """
     import jax
     import jax.numpy as jnp
@@ -276,7 +277,7 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, cfg=None, kp
             zetas.append(np.asarray(info.zeta)[:n])
             bar.update(n)
     zeta = np.concatenate(zetas) if zetas else np.zeros(0, np.float32)
-    turn = boundaries.motion_turn(jnp.asarray(xs), cfg.lag) if float(bparams.reversal) > -1 else None
+    turn = boundaries.motion_turn(jnp.asarray(xs), cfg.lag)  # the reversal cue's; with it off, no effect
     binfo = boundaries.detect(jnp.asarray(zeta), jnp.ones(num, bool), bparams, turn)
     segs, decided = boundaries.segments_from_info(binfo)
     jax.block_until_ready(binfo)
@@ -284,6 +285,7 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, cfg=None, kp
         "segments": [list(s) for s in segs],
         "decided": [list(d) for d in decided],
         "zeta": zeta,
+        "turn": np.asarray(turn),
         "num_frames": num,
         "dictionary": {"num_active": int(state.num_active), "num_admitted": int(state.num_admitted),
                        "num_replaced": int(state.num_replaced), "num_refused": int(state.num_refused),

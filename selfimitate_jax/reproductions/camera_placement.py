@@ -73,7 +73,7 @@ def evaluate(placements=PLACEMENTS, speeds=(1.0, 2.5, 4.0), groups=("fixed", "fl
              progress=True) -> list[dict]:
     import jax.numpy as jnp
 
-    from selfimitate_jax import boundaries, frames as fr, ksfa
+    from selfimitate_jax import boundaries
     from selfimitate_jax.commands.segment import segment_frames
     from selfimitate_jax.io import progress as pbar
     from selfimitate_jax.metrics import score_segments
@@ -83,7 +83,6 @@ def evaluate(placements=PLACEMENTS, speeds=(1.0, 2.5, 4.0), groups=("fixed", "fl
     eps = [simulate(EpisodeSpec(ACTION_LABELS, s, g, noise=0.0, seed=SEED), progress=progress)
            for g in groups for s in speeds]
     rows = []
-    cfg = ksfa.default_config()
     cue = boundaries.replace_params(boundaries.default_params(), reversal=boundaries.REVERSAL_OPTION)
     poses = list(dict.fromkeys(p[1:4] for p in placements))
     bar = pbar(total=len(placements) * len(eps), enabled=progress, desc="camera placements", unit="episode")
@@ -97,10 +96,9 @@ def evaluate(placements=PLACEMENTS, speeds=(1.0, 2.5, 4.0), groups=("fixed", "fl
                     noisy = add_sensor_noise(frames, NOISE, SEED)
                     res = segment_frames(noisy, crop=box if crop else None, progress=False)
                     sc = score_segments(res["segments"], ep.starts, ep.ends, margin=MARGIN)
-                    turn = boundaries.motion_turn(jnp.asarray(fr.preprocess(noisy, cfg.frame_size, box if crop else None)),
-                                                  cfg.lag)
                     z = jnp.asarray(res["zeta"])
-                    cue_segs = boundaries.segments_from_info(boundaries.detect(z, jnp.ones(len(z), bool), cue, turn))[0]
+                    cue_segs = boundaries.segments_from_info(boundaries.detect(z, jnp.ones(len(z), bool), cue,
+                                                                               jnp.asarray(res["turn"])))[0]
                     cs = score_segments(cue_segs, ep.starts, ep.ends, margin=MARGIN)
                     rows.append(dict(placement=name, distance=pose[0], yaw_deg=pose[1], lateral=pose[2],
                                      crop=" ".join(map(str, box)) if crop else "", group=ep.spec.group,

@@ -141,7 +141,7 @@ def zeta_series(specs, sigma, admit, num_slow, rank=32, lag=1, progress=False, t
     ``(ζ, starts, ends)``, and with ``turn`` the frames' motion cue (``boundaries.motion_turn``) last."""
     import dataclasses
 
-    from selfimitate_jax import boundaries, frames, ksfa
+    from selfimitate_jax import ksfa
     from selfimitate_jax.commands.segment import segment_frames
     from selfimitate_jax.sim import simulate
 
@@ -155,8 +155,7 @@ def zeta_series(specs, sigma, admit, num_slow, rank=32, lag=1, progress=False, t
         r = segment_frames(ep.frames, cfg=cfg, kparams=kp, progress=progress)
         row = (np.asarray(r["zeta"]), np.asarray(ep.starts), np.asarray(ep.ends))
         if turn:
-            xs = frames.preprocess(ep.frames, cfg.frame_size)
-            row += (np.asarray(boundaries.motion_turn(xs, cfg.lag)),)
+            row += (np.asarray(r["turn"]),)
         out.append(row)
     return out
 

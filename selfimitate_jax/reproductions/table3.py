@@ -346,7 +346,7 @@ def evaluate(speeds=SPEEDS, groups=GROUPS, noise=NOISE, seed=SEED, progress=True
     decided by the defaults with that reversal threshold and the frames' motion cue, as ``alt``."""
     import jax.numpy as jnp
 
-    from selfimitate_jax import boundaries, frames, ksfa
+    from selfimitate_jax import boundaries
     from selfimitate_jax.commands.segment import segment_frames
     from selfimitate_jax.metrics import score_segments
     from selfimitate_jax.sim import ACTION_LABELS, EpisodeSpec, simulate
@@ -368,8 +368,7 @@ def evaluate(speeds=SPEEDS, groups=GROUPS, noise=NOISE, seed=SEED, progress=True
                 episodes[-1]["alt"] = dict(result={"segments": [list(x) for x in segs]},
                                            scores=score_segments(segs, ep.starts, ep.ends, margin=MARGIN))
             if reversal is not None:
-                cfg = ksfa.default_config()
-                turn = boundaries.motion_turn(jnp.asarray(frames.preprocess(ep.frames, cfg.frame_size)), cfg.lag)
+                turn = jnp.asarray(res["turn"])
                 rule = boundaries.replace_params(boundaries.default_params(), reversal=reversal)
                 zeta = jnp.asarray(res["zeta"])
                 segs = boundaries.segments_from_info(boundaries.detect(zeta, jnp.ones(len(zeta), bool), rule, turn))[0]
