@@ -47,6 +47,7 @@ def fingerprint(config: Path) -> dict:
     t1 = time.perf_counter()
     sigmas = tuple(cfg.sigma or (float(ksfa.default_params().sigma),))  # as run_sweep
     zetas = sweep.compute_zeta(episodes, sigmas, False)
+    turns = sweep.motion_turns(episodes)
     t2 = time.perf_counter()
     taus = tuple(cfg.tau or (float(boundaries.default_params().tau),))  # as run_sweep
     out = {"device": str(jax.devices()[0]), "xla_flags": os.environ.get("XLA_FLAGS", ""),
@@ -58,7 +59,7 @@ def fingerprint(config: Path) -> dict:
             row[f"zeta_sigma{s:g}"] = _digest(z[e])
         out["episodes"].append(row)
     for s, z in zip(sigmas, zetas):
-        for t, segs in zip(taus, sweep.detect_segments(z, taus, cfg.rule)):
+        for t, segs in zip(taus, sweep.detect_segments(z, turns, taus, cfg.rule)):
             key = f"sigma{s:g}_tau{t:g}"
             out[f"segments_{key}"] = _digest(np.asarray([x for ep in segs for x in ep], np.int64).ravel())
             out[f"num_segments_{key}"] = int(sum(len(ep) for ep in segs))

@@ -30,13 +30,15 @@ The rule (a four-state machine: still → pending start → action → pending e
   dip where the motion slows, e.g. the top of an arc, does not split an action); the end reported is the
   last frame before them (the falling crossing), carried forward over the following frames that stay
   above the onset level (a motion that stops on a velocity ramp).
-- **Reversal** (off by default, ``reversal`` = −1): a dip shorter than the minimum gap ends the action
+- **Reversal** (``reversal``, −0.5 by default, −1 = off): a dip shorter than the minimum gap ends the action
   after all when the picture's motion reverses across it: the motion cue (:func:`motion_turn`, the cosine
   between the frames' lag-k difference x_t − x_{t−k} and the one before it, x_{t−k} − x_{t−2k}) falls below
   ``reversal`` at a frame of the dip or at the frame that rises out of it. The end reported is the falling
   crossing (carried over the tail as above); the rising frame, if above the level, begins a pending start.
   Where a fast raise meets its lower with no pause (the fluid group), ζ dips for a single frame at the
   top and the minimum gap bridges it; a noise dip inside a slow motion does not turn the picture back.
+  The threshold is stage 3 of the calibration (results/reversal_calibration.md). A stream with no
+  picture (feature streams, :mod:`selfimitate_jax.streams`) has no cue and runs with it off.
 - **Join**: a start confirmed at most ``join_gap`` frames after the last end makes the two actions
   share one boundary (adjacent actions with no pause, the fluid group). With ``join_at_min`` the shared
   boundary b is the frame of least ζ in the gap, the traced-back start included: two fluid actions meet
@@ -106,7 +108,9 @@ def default_params(dtype=jnp.float32) -> BoundaryParams:
     """The decision parameters chosen once for all episodes: with Inc-KSFA's σ / admit / J / rank / lag by
     ``selfimitate reproduce segmentation_calibration`` (stage 1, results/segmentation_calibration.md),
     then with the start lead and the onset gate by ``selfimitate reproduce start_calibration`` (stage 2,
-    results/start_calibration.md)."""
+    results/start_calibration.md), then the reversal threshold by ``selfimitate reproduce
+    reversal_calibration`` (stage 3, results/reversal_calibration.md). :func:`detect` needs the frames'
+    motion cue with them (``turn``)."""
     return make_params(dtype=dtype)
 
 
@@ -121,15 +125,15 @@ def replace_params(params: BoundaryParams, **values) -> BoundaryParams:
 #: the best over 1.0 / 2.5 / 4.0 rad/s at σ 0.01 in a decision-only grid, within the calibration's
 #: margin of stage 1's point there, ahead of it from σ 0.015 on held-out episodes (results/table3.md,
 #: "Other sensor-noise levels", which scores it beside the defaults). :func:`noisy_camera_flags` gives
-#: the same rule to ``selfimitate segment``.
+#: the same rule to ``selfimitate segment``. Its reversal cue is off: with min gap 1 every dip already ends
+#: an action, and the cue acts only on dips shorter than the min gap (so it needs no ``turn``).
 NOISY_CAMERA = {"tau": 0.2, "hysteresis": 0.3, "noise_gate": 4.0, "onset_gate": 1.0, "min_gap": 1, "smooth": 2,
-                "join_gap": 16, "start_lead": 0}
+                "join_gap": 16, "start_lead": 0, "reversal": -1.0}
 
 
-#: The reversal threshold ``selfimitate reproduce reversal_calibration`` chose (results/reversal_calibration.md):
-#: a measured option, not yet the default (``make_params(reversal=-1)``, off), because adopting it moves the
-#: segments of every report that segments frames, which are regenerated together when it is.
-REVERSAL_OPTION = -0.5
+#: The reversal threshold ``selfimitate reproduce reversal_calibration`` chose (stage 3,
+#: results/reversal_calibration.md), the package default (``make_params(reversal=-1)``: off).
+REVERSAL_THRESHOLD = -0.5
 
 
 def noisy_camera_flags() -> str:
@@ -152,7 +156,7 @@ def to_python(params: BoundaryParams) -> dict:
 
 def make_params(tau=0.1, hysteresis=0.7, noise_gate=1.5, noise_rate=0.05, noise_init=1.0,
                 onset_gate=3.0, min_duration=6, min_gap=2, smooth=1, join_gap=12, join_at_min=True,
-                start_lead=3, reversal=-1.0, dtype=jnp.float32) -> BoundaryParams:
+                start_lead=3, reversal=REVERSAL_THRESHOLD, dtype=jnp.float32) -> BoundaryParams:
     """Build :class:`BoundaryParams`, checking ranges (InputError names the bad value)."""
     if np.any(np.asarray(tau) < 0) or not np.all(np.isfinite(np.asarray(tau, np.float64))):
         raise InputError(f"tau must be a finite number ≥ 0, got {tau!r}")
@@ -368,8 +372,9 @@ def close(state: DecisionState) -> Decision:
 def detect(zeta: Array, valid: Array, params: BoundaryParams, turn: Array | None = None) -> BoundaryInfo:
     """Segmentation of one ζ series ``(T,)`` (padded frames: ``valid`` False) into actions: :func:`decide`
     scanned over it, its decisions written into per-frame flags. ``turn``: the motion cue of each frame
-    (:func:`motion_turn` of the frames ζ came from), needed where ``params.reversal`` > −1 (InputError
-    when it is concrete and ``turn`` is missing; None: no reversal anywhere).
+    (:func:`motion_turn` of the frames ζ came from), needed where ``params.reversal`` > −1. None: no
+    reversal anywhere, allowed only for concrete params with ``reversal`` −1 (InputError otherwise, and
+    for traced params, whose threshold cannot be checked: pass ``turn``, all ones for no reversal).
 
     An action still open at the last valid frame ends there (decided there); a start still pending
     there is dropped (:func:`close`). Vmappable over episodes and over params.
@@ -377,8 +382,9 @@ def detect(zeta: Array, valid: Array, params: BoundaryParams, turn: Array | None
     if turn is None:
         try:
             r = np.asarray(params.reversal)
-        except jax.errors.TracerArrayConversionError:  # traced (under vmap or jit): the caller's to pass the cue
-            r = np.asarray(-1.0)
+        except jax.errors.TracerArrayConversionError:  # traced (under vmap or jit): cannot be checked
+            raise InputError("detect with traced params needs the motion cue: pass turn=boundaries.motion_turn("
+                             "frames, lag) (or jnp.ones(T) for no reversal)") from None
         if np.any(r > -1):
             raise InputError(f"reversal {np.asarray(r).tolist()} needs the motion cue: pass turn="
                              "boundaries.motion_turn(frames, lag) (or reversal=-1)")

@@ -118,10 +118,26 @@ def compute_zeta(episodes, sigmas, show_progress: bool = True) -> list[list[np.n
     return [[zeta[k, e, :len(ep.frames)] for e, ep in enumerate(episodes)] for k in range(len(sigmas))]
 
 
-def detect_segments(zetas: list[np.ndarray], taus, rule=()) -> list[list[list[tuple[int, int]]]]:
-    """Segments per (τ, episode) from the ζ of each episode: the online boundary decision, one
-    compiled call vmapped over τ and over the (padded) episodes. ``rule``: (name, value) pairs that
-    replace the package's other decision values (a config's ``[segmentation]`` table).
+def motion_turns(episodes) -> list[np.ndarray]:
+    """The motion cue of each episode's frames (:func:`selfimitate_jax.boundaries.motion_turn` of the
+    frames Inc-KSFA reads, at its lag): the reversal rule's input, the same for every σ and τ."""
+    import jax.numpy as jnp
+
+    from selfimitate_jax import boundaries
+    from selfimitate_jax import frames as frames_mod
+    from selfimitate_jax import ksfa
+
+    kcfg = ksfa.default_config()
+    return [np.asarray(boundaries.motion_turn(jnp.asarray(frames_mod.preprocess(ep.frames, size=kcfg.frame_size)),
+                                              kcfg.lag)) for ep in episodes]
+
+
+def detect_segments(zetas: list[np.ndarray], turns: list[np.ndarray], taus,
+                    rule=()) -> list[list[list[tuple[int, int]]]]:
+    """Segments per (τ, episode) from the ζ of each episode and its motion cue ``turns``
+    (:func:`motion_turns`): the online boundary decision, one compiled call vmapped over τ and over the
+    (padded) episodes. ``rule``: (name, value) pairs that replace the package's other decision values (a
+    config's ``[segmentation]`` table).
 
     Segments are read from the decision's start/end flags, not from its ``in_action`` mask: adjacent
     actions that share a boundary (the join rule) are contiguous in the mask and would merge.
@@ -135,14 +151,19 @@ def detect_segments(zetas: list[np.ndarray], taus, rule=()) -> list[list[list[tu
     if rule:
         base = boundaries.replace_params(base, **dict(rule))
 
-    def one(tau, zeta, valid):
-        info = boundaries.detect(zeta, valid, base._replace(tau=jnp.asarray(tau, base.tau.dtype)))
+    if len(turns) != len(zetas) or any(len(c) != len(z) for c, z in zip(turns, zetas)):
+        raise ValueError("detect_segments needs one motion cue per episode, as long as its ζ")
+
+    def one(tau, zeta, valid, turn):
+        info = boundaries.detect(zeta, valid, base._replace(tau=jnp.asarray(tau, base.tau.dtype)), turn)
         return info.is_start & valid, info.is_end & valid
 
-    program = jax.jit(jax.vmap(jax.vmap(one, in_axes=(None, 0, 0)), in_axes=(0, None, None)))
+    program = jax.jit(jax.vmap(jax.vmap(one, in_axes=(None, 0, 0, 0)), in_axes=(0, None, None, None)))
     z, valid = _pad_stack([np.asarray(z, np.float32) for z in zetas])
+    cue, _ = _pad_stack([np.asarray(c, np.float32) for c in turns])
     is_start, is_end = (np.asarray(a) for a in program(
-        jnp.asarray(np.asarray(taus), dtype=base.tau.dtype), jnp.asarray(z), jnp.asarray(valid)))  # (τ, E, T)
+        jnp.asarray(np.asarray(taus), dtype=base.tau.dtype), jnp.asarray(z), jnp.asarray(valid),
+        jnp.asarray(cue)))  # (τ, E, T)
 
     return [[boundaries.flags_to_segments(is_start[k, e, :len(zetas[e])], is_end[k, e, :len(zetas[e])])
              for e in range(len(zetas))] for k in range(len(taus))]
@@ -283,8 +304,6 @@ def package_defaults() -> dict:
         return {k: np.asarray(v).tolist() for k, v in nt._asdict().items()}
 
     rule = plain(boundaries.default_params())
-    if rule["reversal"] == -1.0:  # off, the rule as before the cue existed: digests made then still match
-        del rule["reversal"]
     return {"ksfa_config": dataclasses.asdict(ksfa.default_config()), "ksfa_params": plain(ksfa.default_params()),
             "boundary_params": rule,
             "library_config": dataclasses.asdict(library.default_config()),
@@ -355,8 +374,9 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, restart: bool = False, show_
         taus = cfg.tau or (float(boundaries.default_params().tau),)
         t = time.perf_counter()
         zetas = compute_zeta(episodes, sigmas, show_progress)
+        turns = motion_turns(episodes)
         timings["zeta_s"] = time.perf_counter() - t
-        per_key = [seg for z in zetas for seg in detect_segments(z, taus, cfg.rule)]
+        per_key = [seg for z in zetas for seg in detect_segments(z, turns, taus, cfg.rule)]
     tables = build_tables(episodes, per_key)  # key index = i_sigma * len(taus) + i_tau
 
     grid = grid_points(cfg.rho, cfg.gamma, taus, sigmas)

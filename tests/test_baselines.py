@@ -240,7 +240,7 @@ def test_inc_ksfa_adapter_is_the_pipeline_unchanged(noisy_square):
     valid = jnp.ones(xs.shape[0], dtype=bool)
     _, info = ksfa.run(cfg, ksfa.default_params(), xs, valid)
     segs, decided = boundaries.segments_from_info(
-        boundaries.detect(info.zeta, valid, boundaries.default_params()))
+        boundaries.detect(info.zeta, valid, boundaries.default_params(), boundaries.motion_turn(xs, cfg.lag)))
     assert res.segments == segs
     assert res.decided_at == [d[0] for d in decided]
     assert all(s <= d for (s, _), d in zip(res.segments, res.decided_at))

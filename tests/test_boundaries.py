@@ -24,9 +24,10 @@ def series(num, actions, level=5.0, noise=NOISE, seed=0, dips=()):
     return z.astype(np.float32)
 
 
-# The rule's behaviour is tested at fixed values (not the calibrated defaults, which may change).
+# The rule's behaviour is tested at fixed values (not the calibrated defaults, which may change); the
+# reversal cue off unless a test names it (its tests give the cue).
 RULE = dict(tau=0.2, hysteresis=0.5, noise_gate=4.0, onset_gate=1.5, min_duration=4, min_gap=2,
-            smooth=1, join_gap=0, join_at_min=False, start_lead=0)
+            smooth=1, join_gap=0, join_at_min=False, start_lead=0, reversal=-1.0)
 
 
 def run(z, **kw):
@@ -139,11 +140,13 @@ def test_online_decisions_use_only_the_past():
 
 def test_padding_is_ignored():
     z = series(200, [(50, 80)])
+    turn = np.ones(200, np.float32)
     p = bd.make_params(smooth=1, join_gap=0)
     padded = np.concatenate([z, np.full(50, 100.0, np.float32)])
+    padded_turn = np.concatenate([turn, np.full(50, -1.0, np.float32)])  # reversals in the padding too
     valid = np.arange(250) < 200
-    a = bd.detect(jnp.asarray(z), jnp.ones(200, bool), p)
-    b = bd.detect(jnp.asarray(padded), jnp.asarray(valid), p)
+    a = bd.detect(jnp.asarray(z), jnp.ones(200, bool), p, turn)
+    b = bd.detect(jnp.asarray(padded), jnp.asarray(valid), p, padded_turn)
     assert bd.segments_from_info(a) == bd.segments_from_info(b)
     assert not np.asarray(b.in_action)[200:].any()
 
@@ -152,13 +155,17 @@ def test_vmap_over_tau_equals_loop():
     z = series(300, [(50, 80), (120, 150), (200, 260)], level=1.0)
     z[160:170] = 0.3
     taus = np.asarray([0.05, 0.2, 0.5, 2.0], np.float32)
+    turn = np.where(np.arange(300) % 37 == 0, -0.9, 0.5).astype(np.float32)  # some reversals
     base = bd.make_params()
     params = jax.tree.map(lambda v: jnp.broadcast_to(v, (4,)), base)._replace(tau=jnp.asarray(taus))
-    batched = jax.vmap(bd.detect, in_axes=(None, None, 0))(jnp.asarray(z), jnp.ones(300, bool), params)
+    batched = jax.vmap(bd.detect, in_axes=(None, None, 0, None))(jnp.asarray(z), jnp.ones(300, bool), params, turn)
     for i, tau in enumerate(taus):
-        one = bd.detect(jnp.asarray(z), jnp.ones(300, bool), base._replace(tau=jnp.asarray(tau)))
+        one = bd.detect(jnp.asarray(z), jnp.ones(300, bool), base._replace(tau=jnp.asarray(tau)), turn)
         np.testing.assert_array_equal(np.asarray(batched.in_action[i]), np.asarray(one.in_action))
         np.testing.assert_array_equal(np.asarray(batched.end_decided[i]), np.asarray(one.end_decided))
+    # traced params cannot be checked for the cue they need: without a cue, refused rather than run without it
+    with pytest.raises(InputError, match="traced"):
+        jax.vmap(bd.detect, in_axes=(None, None, 0))(jnp.asarray(z), jnp.ones(300, bool), params)
 
 
 def test_mask_to_segments():
@@ -184,17 +191,37 @@ def test_sweep_segments_keep_a_shared_boundary():
     from selfimitate_jax.sweep import detect_segments
 
     z = series(200, [(50, 80), (83, 120)])
+    still = np.ones(len(z), np.float32)  # a motion cue that never turns back
     p = bd.default_params()
-    info = bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p)
+    info = bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p, still)
     segs, _ = bd.segments_from_info(info)
     assert len(segs) == 2 and segs[0][1] + 1 == segs[1][0]  # joined: one shared boundary
     assert len(bd.mask_to_segments(np.asarray(info.in_action))) == 1  # the mask cannot tell them apart
-    assert detect_segments([z], [float(p.tau)]) == [[segs]]
+    assert detect_segments([z], [still], [float(p.tau)]) == [[segs]]
     # a config's [segmentation] values replace the package's: the same as detect with make_params
     rule = (("join_gap", 0), ("min_gap", 2))
-    info = bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), bd.make_params(**dict(rule)))
+    info = bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), bd.make_params(**dict(rule)), still)
     apart = bd.segments_from_info(info)[0]
-    assert detect_segments([z], [float(p.tau)], rule) == [[apart]] and apart != segs
+    assert detect_segments([z], [still], [float(p.tau)], rule) == [[apart]] and apart != segs
+
+
+def test_sweep_segments_use_each_episodes_motion_cue():
+    """The sweep's boundary stage passes each episode's own motion cue to the reversal rule: a one-frame
+    dip bridged under a steady cue ends the action where that episode's cue turns back, as detect does."""
+    from selfimitate_jax.sweep import detect_segments
+
+    z = series(200, [(50, 120)], dips=(80,))  # a one-frame dip, shorter than the min gap (2)
+    still = np.ones(len(z), np.float32)
+    turned = still.copy()
+    turned[80] = -1.0
+    p = bd.default_params()
+    assert float(p.reversal) > -1 and int(p.min_gap) >= 2
+    whole = bd.segments_from_info(bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p, still))[0]
+    split = bd.segments_from_info(bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p, turned))[0]
+    assert len(whole) == 1 and len(split) == 2
+    assert detect_segments([z, z], [still, turned], [float(p.tau)]) == [[whole, split]]
+    with pytest.raises(ValueError, match="one motion cue per episode"):
+        detect_segments([z], [still[:-1]], [float(p.tau)])
 
 
 def test_noise_reference_ignores_undefined_zeta_and_starts_as_a_mean():
@@ -248,7 +275,7 @@ def test_rule_matches_its_plain_python_reference():
                 segs, decided = bd.segments_from_info(info)
                 assert (segs, decided) == ref.detect(z, **kw, turn=turn), kw
                 num_segments += len(segs)
-                if kw.get("reversal", -1.0) > -1:
+                if kw.get("reversal", bd.REVERSAL_THRESHOLD) > -1:
                     num_flipped += len(segs) - len(ref.detect(z, **{**kw, "reversal": -1.0})[0])
     assert num_segments > 500  # the series exercise the rule, not an empty case
     assert num_flipped > 20  # ... and the reversal cue splits some of them

@@ -65,15 +65,22 @@ def test_reversal_flag_reaches_the_rule_with_the_frames_motion_cue(tmp_path):
     path = tmp_path / "ep.npz"
     np.savez(path, frames=_frames(), starts=np.array([40, 110]), ends=np.array([69, 139]))
     out = tmp_path / "seg.json"
-    assert main(["segment", str(path), "--reversal", "-0.5", "--out", str(out)]) == 0
+    assert main(["segment", str(path), "--reversal", "-0.8", "--out", str(out)]) == 0
     res = json.loads(out.read_text())
-    assert res["settings"]["boundary_params"]["reversal"] == pytest.approx(-0.5)
+    assert res["settings"]["boundary_params"]["reversal"] == pytest.approx(-0.8)
     assert "--reversal" in res["settings"]["given"]
     xs = load_input(path)[0]
     turn = boundaries.motion_turn(jnp.asarray(xs), ksfa.default_config().lag)
     zeta = jnp.asarray(np.asarray(res["zeta"], np.float32))
-    rule = boundaries.replace_params(boundaries.default_params(), reversal=-0.5)
+    rule = boundaries.replace_params(boundaries.default_params(), reversal=-0.8)
     segs, _ = boundaries.segments_from_info(boundaries.detect(zeta, jnp.ones(len(zeta), bool), rule, turn))
+    assert res["segments"] == [list(s) for s in segs]
+    # without the flag: the package's threshold, with the same cue
+    assert main(["segment", str(path), "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert res["settings"]["boundary_params"]["reversal"] == pytest.approx(boundaries.REVERSAL_THRESHOLD)
+    segs, _ = boundaries.segments_from_info(boundaries.detect(zeta, jnp.ones(len(zeta), bool),
+                                                              boundaries.default_params(), turn))
     assert res["segments"] == [list(s) for s in segs]
 
 
@@ -83,7 +90,8 @@ def test_decision_rule_flags_reach_the_rule(tmp_path):
     with those values."""
     import jax.numpy as jnp
 
-    from selfimitate_jax import boundaries
+    from selfimitate_jax import boundaries, ksfa
+    from selfimitate_jax.commands.segment import load_input
 
     path = tmp_path / "ep.npz"
     np.savez(path, frames=_frames(), starts=np.array([40, 110]), ends=np.array([69, 139]))
@@ -98,7 +106,8 @@ def test_decision_rule_flags_reach_the_rule(tmp_path):
     assert res["settings"]["given"] == sorted(f"--{k.replace('_', '-')}" for k in rule)
     assert all(isinstance(got[k], int) for k in ("smooth", "join_gap", "start_lead"))
     zeta = jnp.asarray(np.asarray(res["zeta"], np.float32))
-    info = boundaries.detect(zeta, jnp.ones(len(zeta), bool), boundaries.make_params(**rule))
+    turn = boundaries.motion_turn(jnp.asarray(load_input(path)[0]), ksfa.default_config().lag)
+    info = boundaries.detect(zeta, jnp.ones(len(zeta), bool), boundaries.make_params(**rule), turn)
     segs, _ = boundaries.segments_from_info(info)
     assert res["segments"] == [list(s) for s in segs]
     # the noisy-camera rule's flags, as the help and results/table3.md give them, are that rule

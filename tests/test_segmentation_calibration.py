@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 RESULTS = Path(__file__).resolve().parents[1] / "results" / "segmentation_calibration.csv"
@@ -92,13 +93,17 @@ def test_quick_start_calibration_runs(tmp_path):
     assert "Chosen:" in paths[1].read_text()
 
 
-def test_reversal_option_is_the_reversal_calibrations_best():
-    """boundaries.REVERSAL_OPTION (named by `segment --help`) is the threshold the committed
-    results/reversal_calibration.csv scored best."""
+def test_reversal_default_is_the_reversal_calibrations_best():
+    """The package's reversal threshold (boundaries.REVERSAL_THRESHOLD, make_params' default) is the one the
+    committed results/reversal_calibration.csv scored best; stages 1 and 2 keep scoring with it off."""
     from selfimitate_jax import boundaries
+    from selfimitate_jax.reproductions import segmentation_calibration as cal
     from selfimitate_jax.reproductions import reversal_calibration as rc
 
-    assert rc.read_best(RESULTS.with_name("reversal_calibration.csv")) == pytest.approx(boundaries.REVERSAL_OPTION)
+    assert rc.read_best(RESULTS.with_name("reversal_calibration.csv")) == pytest.approx(boundaries.REVERSAL_THRESHOLD)
+    assert float(boundaries.default_params().reversal) == pytest.approx(boundaries.REVERSAL_THRESHOLD)
+    assert "reversal" not in cal.package_defaults()["decision"]
+    assert np.all(np.asarray(cal.batched_params([cal.STAGE1_DECISION]).reversal) == -1.0)
 
 
 @pytest.mark.lenient_promotion  # simulates its two-action episode in MJX when it is not cached

@@ -16,7 +16,7 @@ SMALL = ksfa.KSFAConfig(frame_size=(10, 8), capacity=16, rank=8, num_slow=3, lag
 SMALL_PARAMS = ksfa.make_params(sigma=0.15, admit=0.7)
 # fixed values, not the calibrated defaults (which may change)
 RULE = boundaries.make_params(tau=0.3, hysteresis=0.3, noise_gate=1.5, onset_gate=1.0, min_duration=3, min_gap=1,
-                              join_gap=12, start_lead=0)
+                              join_gap=12, start_lead=0, reversal=-1.0)
 
 
 def moving_blob(num=260, moves=((30, 70, 0.0, 5.0), (70, 110, 5.0, 1.0), (150, 200, 1.0, 6.0)),

@@ -177,7 +177,7 @@ def test_sharded_equals_unsharded(config, reference_run, tmp_path):
 def test_committed_fig10_sweep_was_made_under_the_package_defaults():
     """results/fig10_sweep/manifest.json's digest is run_digest of sweeps/fig10.toml with today's package
     defaults: the committed sweep resumes rather than being refused, and a change of defaults that
-    would move it fails here until it is regenerated (the reversal cue, off, stays out of the digest)."""
+    would move it fails here until it is regenerated (the reversal threshold among them)."""
     import json
     from pathlib import Path
 
@@ -186,5 +186,7 @@ def test_committed_fig10_sweep_was_made_under_the_package_defaults():
 
     root = Path(__file__).resolve().parents[1]
     manifest = json.loads((root / "results" / "fig10_sweep" / "manifest.json").read_text())
-    assert "reversal" not in sweep.package_defaults()["boundary_params"]
+    from selfimitate_jax import boundaries
+
+    assert sweep.package_defaults()["boundary_params"]["reversal"] == pytest.approx(boundaries.REVERSAL_THRESHOLD)
     assert manifest["digest"] == sweep.run_digest(load_config(root / "sweeps" / "fig10.toml"))

@@ -2,7 +2,8 @@
 
 frames → :func:`selfimitate_jax.frames.preprocess` (at ``ksfa.default_config().frame_size``) →
 :func:`selfimitate_jax.ksfa.run` (ζ, Eqs. (8)–(18)) → :func:`selfimitate_jax.boundaries.detect` (online
-start/end decisions) → segments, each with the frame at which its start was confirmed.
+start/end decisions, with the frames' motion cue :func:`selfimitate_jax.boundaries.motion_turn` for the
+reversal rule) → segments, each with the frame at which its start was confirmed.
 Nothing here re-tunes the method: ``ksfa.default_config()``, ``ksfa.default_params()`` and
 ``boundaries.default_params()`` are used as they are.
 """
@@ -12,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from selfimitate_jax.baselines import SegmentResult, check_fps, check_frames
+from selfimitate_jax.errors import InputError
 
 
 class IncKSFASegmenter:
@@ -44,14 +46,16 @@ class IncKSFASegmenter:
         check_fps(fps)
         frames = check_frames(frames, self.name)
         cfg = ksfa.default_config()
+        xs = jnp.asarray(preprocess(frames, size=cfg.frame_size))
         if zeta is None:
-            xs = jnp.asarray(preprocess(frames, size=cfg.frame_size))
             valid = jnp.ones(xs.shape[0], dtype=bool)
             _, info = ksfa.run(cfg, ksfa.default_params(), xs, valid)
             zeta = np.asarray(info.zeta)
         zeta = np.asarray(zeta)
+        if len(zeta) != xs.shape[0]:
+            raise InputError(f"zeta has {len(zeta)} values for {xs.shape[0]} frames")
         binfo = boundaries.detect(jnp.asarray(zeta), jnp.ones(len(zeta), dtype=bool),
-                                  boundaries.default_params())
+                                  boundaries.default_params(), boundaries.motion_turn(xs, cfg.lag))
         segs, decided = boundaries.segments_from_info(binfo)
         return SegmentResult(segs, [d[0] for d in decided], extra=dict(
             zeta=zeta, end_decided_at=[d[1] for d in decided]))

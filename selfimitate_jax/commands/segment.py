@@ -95,8 +95,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reversal", type=float, default=None, metavar="COS",
                    help=f"a dip of ζ shorter than the minimum gap is an end where the picture's motion "
                         f"turns back across it (cosine of successive frame differences below COS; "
-                        f"default: {float(bp.reversal):g}, off; {boundaries.REVERSAL_OPTION:g} is the value "
-                        f"`selfimitate reproduce reversal_calibration` chose; not for feature streams)")
+                        f"default: {float(bp.reversal):g}, chosen by `selfimitate reproduce reversal_calibration`; "
+                        f"-1: off; not for feature streams, which have no picture and run with it off)")
     p.add_argument("--native-rate", action="store_true",
                    help="segment every frame with the frame counts as stated, whatever the frame rate "
                         "(default: frames of a camera at 45 fps or more are averaged in groups of "
@@ -277,7 +277,7 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, cfg=None, kp
             zetas.append(np.asarray(info.zeta)[:n])
             bar.update(n)
     zeta = np.concatenate(zetas) if zetas else np.zeros(0, np.float32)
-    turn = boundaries.motion_turn(jnp.asarray(xs), cfg.lag)  # the reversal cue's; with it off, no effect
+    turn = boundaries.motion_turn(jnp.asarray(xs), cfg.lag)  # the reversal cue (bparams.reversal)
     binfo = boundaries.detect(jnp.asarray(zeta), jnp.ones(num, bool), bparams, turn)
     segs, decided = boundaries.segments_from_info(binfo)
     jax.block_until_ready(binfo)

@@ -18,7 +18,7 @@ STILL, PENDING_START, ACTION, PENDING_END = "still", "pending start", "action", 
 
 def detect(zeta, tau=0.1, hysteresis=0.7, noise_gate=1.5, noise_rate=0.05, noise_init=1.0, onset_gate=3.0,
            min_duration=6, min_gap=2, smooth=1, join_gap=12, join_at_min=True, start_lead=3, history=32,
-           reversal=-1.0, turn=None):
+           reversal=-0.5, turn=None):
     """Segments ``[(start, end), ...]`` (inclusive) and, for each, the frames at which its start and its
     end were decided, of one ζ series.
 

@@ -42,8 +42,9 @@ PLACEMENTS = (
 MOTION_LEVEL, GROW = 8, 0.1   # grey levels; fraction of the box per side
 FIELDS = ("placement", "distance", "yaw_deg", "lateral", "crop", "group", "speed", "acc_start", "acc_end",
           "f1", "err_start", "err_end", "segments", "actions")
-#: the same ζ decided with the reversal cue (an option, not the default: results/reversal_calibration.md)
-CUE_FIELDS = ("cue_acc_start", "cue_acc_end", "cue_f1", "cue_segments")
+#: the same ζ decided without the reversal cue (``reversal`` −1, the rule before stage 3 added it:
+#: results/reversal_calibration.md)
+OFF_FIELDS = ("off_acc_start", "off_acc_end", "off_f1", "off_segments")
 
 
 def motion_box(clean: list[np.ndarray], level: int = MOTION_LEVEL, grow: float = GROW,
@@ -83,7 +84,7 @@ def evaluate(placements=PLACEMENTS, speeds=(1.0, 2.5, 4.0), groups=("fixed", "fl
     eps = [simulate(EpisodeSpec(ACTION_LABELS, s, g, noise=0.0, seed=SEED), progress=progress)
            for g in groups for s in speeds]
     rows = []
-    cue = boundaries.replace_params(boundaries.default_params(), reversal=boundaries.REVERSAL_OPTION)
+    off = boundaries.replace_params(boundaries.default_params(), reversal=-1.0)
     poses = list(dict.fromkeys(p[1:4] for p in placements))
     bar = pbar(total=len(placements) * len(eps), enabled=progress, desc="camera placements", unit="episode")
     with bar:
@@ -97,31 +98,30 @@ def evaluate(placements=PLACEMENTS, speeds=(1.0, 2.5, 4.0), groups=("fixed", "fl
                     res = segment_frames(noisy, crop=box if crop else None, progress=False)
                     sc = score_segments(res["segments"], ep.starts, ep.ends, margin=MARGIN)
                     z = jnp.asarray(res["zeta"])
-                    cue_segs = boundaries.segments_from_info(boundaries.detect(z, jnp.ones(len(z), bool), cue,
-                                                                               jnp.asarray(res["turn"])))[0]
-                    cs = score_segments(cue_segs, ep.starts, ep.ends, margin=MARGIN)
+                    off_segs = boundaries.segments_from_info(boundaries.detect(z, jnp.ones(len(z), bool), off))[0]
+                    cs = score_segments(off_segs, ep.starts, ep.ends, margin=MARGIN)
                     rows.append(dict(placement=name, distance=pose[0], yaw_deg=pose[1], lateral=pose[2],
                                      crop=" ".join(map(str, box)) if crop else "", group=ep.spec.group,
                                      speed=ep.spec.speed, acc_start=sc.acc_start, acc_end=sc.acc_end,
                                      f1=sc.f1, err_start=sc.err_start, err_end=sc.err_end,
                                      segments=len(res["segments"]), actions=len(ep.starts),
-                                     cue_acc_start=cs.acc_start, cue_acc_end=cs.acc_end, cue_f1=cs.f1,
-                                     cue_segments=len(cue_segs)))
+                                     off_acc_start=cs.acc_start, off_acc_end=cs.acc_end, off_f1=cs.f1,
+                                     off_segments=len(off_segs)))
                     bar.update(1)
     return rows
 
 
 def summary(rows: list[dict]) -> list[dict]:
-    """Means over the episodes of each (placement, crop); with ``cue``, those of the reversal cue's decisions
-    on the same ζ, where the rows have them."""
+    """Means over the episodes of each (placement, crop); with ``off``, those of the decisions without the
+    reversal cue on the same ζ, where the rows have them."""
     from selfimitate_jax.reproductions._heldout import mean_by
 
     out = mean_by(rows, ("placement", "crop"))
-    if rows and all(k in r for r in rows for k in CUE_FIELDS):
-        cue = mean_by([{**r, "acc_start": r["cue_acc_start"], "acc_end": r["cue_acc_end"], "f1": r["cue_f1"],
-                        "segments": r["cue_segments"]} for r in rows], ("placement", "crop"))
-        for o, c in zip(out, cue):
-            o["cue"] = c
+    if rows and all(k in r for r in rows for k in OFF_FIELDS):
+        off = mean_by([{**r, "acc_start": r["off_acc_start"], "acc_end": r["off_acc_end"], "f1": r["off_f1"],
+                        "segments": r["off_segments"]} for r in rows], ("placement", "crop"))
+        for o, c in zip(out, off):
+            o["off"] = c
     return out
 
 
@@ -159,14 +159,13 @@ NOTES = """
 
 
 def write(rows: list[dict], out: Path, command: str) -> list[Path]:
-    from selfimitate_jax import boundaries
     from selfimitate_jax.io import atomic_path, write_rows_csv
     from selfimitate_jax.reproductions._heldout import per_episode_lines, rounded
 
     rows = rounded(rows)  # as the CSV holds them: the report is the same made from a run or from its CSV
     out.mkdir(parents=True, exist_ok=True)
-    cue = bool(rows) and all(k in r for r in rows for k in CUE_FIELDS)
-    csv_path = write_rows_csv(out / "camera_placement.csv", rows, FIELDS + (CUE_FIELDS if cue else ()))
+    off = bool(rows) and all(k in r for r in rows for k in OFF_FIELDS)
+    csv_path = write_rows_csv(out / "camera_placement.csv", rows, FIELDS + (OFF_FIELDS if off else ()))
     md_path = out / "camera_placement.md"
     lines = [
         "# Held-out camera placements — Inc-KSFA with the observer elsewhere",
@@ -178,18 +177,17 @@ def write(rows: list[dict], out: Path, command: str) -> list[Path]:
         f"σ = {NOISE} (seed {SEED}) on the 160×120 frames, the package defaults, scored as Table 3 (F1 within "
         f"±{MARGIN} frames). **crop**: `segment --crop X,Y,W,H` with the box (x y width height, pixels of "
         "160×120) round where the demonstrator moves at that pose (module docstring); none: the whole frame."
-        + (" Last column: the same ζ decided with the reversal cue (`segment --reversal "
-           f"{boundaries.REVERSAL_OPTION:g}`, an option, not the default: results/reversal_calibration.md), its score and "
-           "segments." if cue else ""),
+        + (" Last column: the same ζ decided without the reversal cue (`segment --reversal -1`, the rule "
+           "before stage 3 added it: results/reversal_calibration.md), its score and segments." if off else ""),
         "",
         "| observer | crop | start % | end % | F1@±3 | score | segments (true 30): fixed 1.0, 2.5, 4.0, "
-        "fluid 1.0, 2.5, 4.0 rad/s |" + (" reversal cue: score (segments) |" if cue else ""),
-        "|---|---|---|---|---|---|---|" + ("---|" if cue else ""),
+        "fluid 1.0, 2.5, 4.0 rad/s |" + (" without the reversal cue: score (segments) |" if off else ""),
+        "|---|---|---|---|---|---|---|" + ("---|" if off else ""),
     ]
     for s in summary(rows):
         lines.append(f"| {s['placement']} | {s['crop'] or '–'} | {s['acc_start']:.2f} | {s['acc_end']:.2f} | "
                      f"{s['f1']:.3f} | {s['score']:.4f} | {', '.join(map(str, s['segments']))} |"
-                     + (f" {s['cue']['score']:.4f} ({', '.join(map(str, s['cue']['segments']))}) |" if cue else ""))
+                     + (f" {s['off']['score']:.4f} ({', '.join(map(str, s['off']['segments']))}) |" if off else ""))
     lines += per_episode_lines(rows, ("observer", "crop"), lambda r: (r["placement"], r["crop"] or "–"))
     with atomic_path(md_path) as tmp:
         tmp.write_text("\n".join(lines) + "\n" + NOTES)

@@ -1,4 +1,4 @@
-"""The reversal cue: where a one-frame dip of ζ is a boundary (a measured option, not yet the default).
+"""Stage 3 of the segmentation calibration: where a one-frame dip of ζ is a boundary (the reversal cue).
 
 Stage 2 (``start_calibration``) chose min gap 2: an end needs two frames below the low level, so a
 one-frame dip of ζ no longer splits an action. Inside a slow motion such dips are noise (the per-frame
@@ -22,8 +22,8 @@ Calibration series: stage 1's six (2.5 rad/s, both groups, noise seeds 0, 3, 4),
 pairs and guard what they score, and :func:`pace_specs`, five shuffled episodes whose actions each
 take their own pace (fluid 2.0–4.0 rad/s, seeds 5 and 6; fixed 1.0–2.0 rad/s, seeds 5 and 6; fluid
 1.0–2.0 rad/s, seed 7), where a threshold can both gain (merged fast pairs) and lose (slow actions).
-Every value of :data:`REVERSALS` at the package's decision point is scored as stages 1 and 2 score,
-mean (start % + end %)/200 + F1@±3. Held out (never used to choose): stage 1's four sets and
+Every value of :data:`REVERSALS` at stage 2's decision point (the package's other values) is scored as
+stages 1 and 2 score, mean (start % + end %)/200 + F1@±3. Held out (never used to choose): stage 1's four sets and
 :func:`fresh_specs`, four episodes no other report uses.
 
 Writes results/reversal_calibration.csv and results/reversal_calibration.md. About 5 minutes on 2 CPU
@@ -38,9 +38,9 @@ from pathlib import Path
 import numpy as np
 
 NAME = "reversal_calibration"
-HELP = "how the reversal cue's threshold was chosen (an option of the decision rule, off by default)"
+HELP = "how the reversal cue's threshold was chosen (stage 3 of the decision rule)"
 
-#: The thresholds scored (−1: the cue off, the package default).
+#: The thresholds scored (−1: the cue off, the rule of stages 1 and 2).
 REVERSALS = (-1.0, -0.9, -0.8, -0.7, -0.6, -0.5, -0.4, -0.3, -0.2, 0.0)
 
 
@@ -165,8 +165,8 @@ def report(points, scores, series, held: dict, labels: dict, out: Path, *, quick
                                         f"stage 1's six (2.5 rad/s) and {len(series) - 6} episodes whose "
                                         "actions each take their own pace (module docstring)")
               + ", ζ with the package's "
-              f"Inc-KSFA setting; the package's decision rule ({rule}) with each reversal threshold "
-              "(−1: off, the package default). Score = (start % + end %)/200 + F1@±3, mean over the "
+              f"Inc-KSFA setting; stage 2's decision rule ({rule}) with each reversal threshold "
+              "(−1: off, stage 2's rule as it chose it). Score = (start % + end %)/200 + F1@±3, mean over the "
               f"{len(series)} series; missed: actions no segment overlaps, of "
               f"{counts[0][2]}."), "",
              "| reversal | start % | end % | F1@±3 | score | missed | segments |", "|---|---|---|---|---|---|---|"]
@@ -212,12 +212,14 @@ def read_best(path) -> float:
 NOTES = """
 ## Notes
 
-- **Not the default in this release.** The package default stays −1 (off): the threshold changes the
-  segments of every report that segments frames (Table 3, Figs. 8–11, every held-out report, the
-  imitation runs), and they are regenerated together when it is adopted; until then `selfimitate
-  segment --reversal -0.5` (or `boundaries.make_params(reversal=-0.5)` with the frames'
-  `boundaries.motion_turn`) is the measured option. Feature streams have no picture: the flag is refused
-  for them.
+- **The package default.** `boundaries.REVERSAL_THRESHOLD`, this table's best, is `make_params`'s
+  default reversal (`tests/test_segmentation_calibration.py` checks that it is the CSV's best row), and
+  every report that segments frames (Table 3, Figs. 8–11, the held-out reports, the imitation runs) was
+  regenerated with it; each keeps the rule without it as a computed column where it compares rules.
+  `selfimitate segment --reversal -1` turns it off. `boundaries.detect` needs the frames' cue
+  (`boundaries.motion_turn`) with it. Feature streams have no picture: they run with it off and the flag
+  is refused for them. Stages 1 and 2 (`segmentation_calibration`, `start_calibration`) chose their
+  values before it and still score with it off (`segmentation_calibration.BEFORE_CUE`).
 - What it costs is the kicks. A kick's leg extends and then retracts, a reversal inside one label, and
   at 1.5–3.25 rad/s the cue splits the kick there too: on the shuffled held-out sets most of the starts
   it adds are inside kicks (the table above), so their F1 falls with the extra segments while start and

@@ -12,7 +12,9 @@ stage 1's decision point (:data:`STAGE1_DECISION`), chosen once: a re-run keeps 
 point beats them by more than ``REOPEN_MARGIN`` on the calibration series (:func:`choose`; the report
 then names both). Every start of this grid is where its trace-back ends; stage 2 (``start_calibration``)
 chose the package's decision rule (``boundaries.default_params``) from stage 1's point with a start lead
-and a wider onset gate, on the same series and held-out sets.
+and a wider onset gate, on the same series and held-out sets; stage 3 (``reversal_calibration``) then
+chose the reversal cue's threshold on top. Stages 1 and 2 came before the cue: their decision points
+leave it off (reversal −1) unless they name it (:data:`BEFORE_CUE`, :func:`stage_point`).
 
 Held out (never used to choose): the 1.0 and 4.0 rad/s episodes (seed 0), all six with another noise
 seed (1), six shuffled episodes at speeds no issue names (1.5, 2.0, 3.0 rad/s, seed 1), and four
@@ -88,6 +90,10 @@ PREVIOUS = dict(ksfa=dict(sigma=0.025, admit=0.9, num_slow=16, rank=32, lag=2),
 #: stage 2 (``start_calibration``) chose the package's decision rule from here, with the start lead.
 STAGE1_DECISION = dict(tau=0.1, hysteresis=0.3, noise_gate=1.5, onset_gate=1.0, min_duration=6, min_gap=1,
                        smooth=1, join_gap=12, join_at_min=True, start_lead=0)
+#: What stages 1 and 2 (this grid and ``start_calibration``) decide with beyond their points' values: the
+#: rule as it was before stage 3 (``reversal_calibration``) added the reversal cue, off. So their grids,
+#: CSVs and held-out scores stay what they were when they chose, and need no motion cue.
+BEFORE_CUE = dict(reversal=-1.0)
 CHUNK = 1024  # decision points per vmapped call
 # The defaults are chosen once: a re-run reopens the choice only if a setting beats the package defaults
 # on the calibration series by more than this. The same defaults scored 1.8362 there with mujoco 4.0.1 on
@@ -160,14 +166,21 @@ def zeta_series(specs, sigma, admit, num_slow, rank=32, lag=1, progress=False, t
     return out
 
 
+def stage_point(point: dict) -> dict:
+    """A decision point as stages 1 and 2 decide with it: :data:`BEFORE_CUE` unless it names the value."""
+    return {**BEFORE_CUE, **point}
+
+
 def batched_params(points: list[dict]):
     """Decision points (dicts of ``boundaries.make_params`` values, all with the same keys) as one
-    ``BoundaryParams`` with a leading axis of ``len(points)``; values not given are the package's."""
+    ``BoundaryParams`` with a leading axis of ``len(points)``; values not given are the package's, but for
+    the reversal cue, off unless a point names it (:func:`stage_point`)."""
     import jax
     import jax.numpy as jnp
 
     from selfimitate_jax import boundaries
 
+    points = [stage_point(p) for p in points]
     params = boundaries.make_params(**{n: np.array([p[n] for p in points]) for n in points[0]})
     return jax.tree.map(lambda a: jnp.broadcast_to(a, (len(points),)), params)
 
@@ -227,7 +240,8 @@ def score_one(specs, ksfa_setting, decision):
 
 
 def package_defaults() -> dict:
-    """The package's Inc-KSFA and decision defaults, as grid settings (``ksfa`` / ``decision`` dicts)."""
+    """The package's Inc-KSFA and decision defaults, as grid settings (``ksfa`` / ``decision`` dicts); the
+    decision's values are those of stages 1 and 2's grids (the reversal threshold, stage 3's, is not one)."""
     from selfimitate_jax import boundaries, ksfa
 
     cfg, kp, bp = ksfa.default_config(), ksfa.default_params(), boundaries.default_params()

@@ -16,7 +16,9 @@ For stage 1's Inc-KSFA setting (the package's), ζ of the calibration series (st
 both groups, noise seeds 0, 3, 4) once; every point of :data:`GRID` (stage 1's decision grid with the
 onset gate widened to 1–3 and the start lead 0–5) scored as stage 1 scores, (start % + end %)/200 +
 F1@±3. The choice follows stage 1's rule: the package defaults stay unless a point beats them on the
-calibration series by more than ``segmentation_calibration.REOPEN_MARGIN``. Held out (never used to
+calibration series by more than ``segmentation_calibration.REOPEN_MARGIN``. Like stage 1, this stage
+decides with the reversal cue off (``segmentation_calibration.BEFORE_CUE``): stage 3
+(``reversal_calibration``) chose its threshold on this stage's choice. Held out (never used to
 choose): stage 1's four sets, the choice against stage 1's decision point.
 
 What the choice gains is mostly F1 and ends: more starts fall within a frame of the truth, but its min
@@ -72,7 +74,9 @@ def _segments(series, point: dict) -> list:
 
     from selfimitate_jax import boundaries
 
-    p = boundaries.make_params(**point)
+    from selfimitate_jax.reproductions import segmentation_calibration as cal
+
+    p = boundaries.make_params(**cal.stage_point(point))
     return [boundaries.segments_from_info(boundaries.detect(jnp.asarray(z), jnp.ones(len(z), bool), p))[0]
             for z, _, _ in series]
 
@@ -161,9 +165,9 @@ def report(points, scores, series, out: Path, *, quick: bool) -> list[Path]:
                      f"{int(p['join_gap'])} | {scores[i, 0]:.2f} | {scores[i, 1]:.2f} | {scores[i, 2]:.3f} | "
                      f"{obj[i]:.4f} |")
     if kept and _same(best, defaults["decision"]):
-        why = f" (the package defaults, score {d_obj:.4f}, are this grid's best)."
+        why = f" (the package defaults, score {d_obj:.4f} without the reversal cue, are this grid's best)."
     elif kept:
-        why = (f" — the package defaults, kept: they score {d_obj:.4f}, the grid's best ({describe(best)}) "
+        why = (f" — the package defaults, kept: they score {d_obj:.4f} without the reversal cue, the grid's best ({describe(best)}) "
                f"{float(obj[b]):.4f}, within the re-run margin {cal.REOPEN_MARGIN:g}.")
     else:
         why = (f" — the grid's best, {float(obj[b]) - d_obj:.4f} above the package defaults' {d_obj:.4f} "
@@ -217,4 +221,7 @@ NOTES = """
   stage 1 chose. Decisions are made at the same frames as without it: the latency is unchanged.
 - A lead is a frame count: `selfimitate segment` scales it with the other counts to a camera's rate
   (`selfimitate_jax.rate`). Feature streams (joint angles, mocap) keep their own pinned rule, lead 0.
+- Every score here is with the reversal cue off: this stage came before it. Stage 3
+  (`reversal_calibration.md`) chose its threshold, −0.5, on this stage's choice, and the package's rule
+  is this choice with it (Table 3 with it: `table3.md`).
 """

@@ -343,7 +343,8 @@ def evaluate(speeds=SPEEDS, groups=GROUPS, noise=NOISE, seed=SEED, progress=True
     """Segment each episode with the defaults; per-episode scores and per-action arrays. With ``alt``
     (``BoundaryParams``) each episode also holds ``alt``: the same ζ decided by that rule (its
     ``result`` (segments) and ``scores``); with ``reversal`` (a threshold) ``reversal``: the same ζ
-    decided by the defaults with that reversal threshold and the frames' motion cue, as ``alt``."""
+    decided by the defaults with that reversal threshold (−1: without the cue) and the frames' motion
+    cue, as ``alt``."""
     import jax.numpy as jnp
 
     from selfimitate_jax import boundaries
@@ -472,9 +473,8 @@ def speed_rows(speeds=OTHER_SPEEDS, groups=GROUPS, seed=SEED, progress=True) -> 
 
 
 def _reversal():
-    from selfimitate_jax import boundaries
-
-    return boundaries.REVERSAL_OPTION
+    """The comparison's reversal threshold: −1, the package's rule without the cue (stages 1–2's)."""
+    return -1.0
 
 
 def per_action(episodes):
@@ -497,22 +497,20 @@ def per_action(episodes):
 
 
 ALT_HEADER = " noisy-camera rule: start / end / F1 (segments, spurious) |"  # the alt column's header
-REV_HEADER = " reversal cue: start / end / F1 (segments, spurious) |"  # the reversal column's header
+REV_HEADER = " without the reversal cue: start / end / F1 (segments, spurious) |"  # the comparison's header
 
 
 def _reversal_line(episodes) -> list[str]:
-    """The headline means with the reversal cue (an option, not the default), when evaluated."""
+    """The headline means without the reversal cue (the rule before stage 3), when evaluated."""
     if not all("reversal" in e for e in episodes):
         return []
-    from selfimitate_jax import boundaries
-
     rev = per_action([{**e, **e["reversal"]} for e in episodes])
     missed = sum(int(np.sum(np.asarray(e["reversal"]["scores"].matched) < 0)) for e in episodes)
-    return [f"With the reversal cue (`selfimitate segment --reversal {boundaries.REVERSAL_OPTION:g}`, an "
-            "option that is not the default yet: results/reversal_calibration.md), the same ζ score mean start "
+    return ["Without the reversal cue (`selfimitate segment --reversal -1`, the rule as stages 1–2 chose it, "
+            "before stage 3 added the cue: results/reversal_calibration.md), the same ζ score mean start "
             f"{np.mean([r['acc_start'] for r in rev]):.2f}%, end {np.mean([r['acc_end'] for r in rev]):.2f}%, "
             f"F1@±3 {np.mean([e['reversal']['scores'].f1 for e in episodes]):.3f}, with {missed} action"
-            f"{'' if missed == 1 else 's'} unmatched (without it "
+            f"{'' if missed == 1 else 's'} unmatched (with it "
             f"{sum(int(np.sum(np.asarray(e['scores'].matched) < 0)) for e in episodes)}).", ""]
 
 
@@ -558,7 +556,7 @@ def write(episodes, out: Path, command: str, visible=None, noise=None, speeds=No
         f"{float(kp.admit):g}; τ = {float(bp.tau):g}, hysteresis {float(bp.hysteresis):g}, noise gate "
         f"{float(bp.noise_gate):g}, onset gate {float(bp.onset_gate):g}, min duration "
         f"{int(bp.min_duration)}, min gap {int(bp.min_gap)}, join gap {int(bp.join_gap)}, start lead "
-        f"{int(bp.start_lead)} frames.",
+        f"{int(bp.start_lead)} frames, reversal cue {float(bp.reversal):g}.",
         "",
         "Accuracy (DESIGN.md): 100·max(0, 1 − |b̂ − b| / L) per boundary, 0 for an action no detected "
         "segment overlaps; averaged over the 6 episodes. err: mean |b̂ − b| in frames over the matched "
@@ -622,8 +620,8 @@ def write(episodes, out: Path, command: str, visible=None, noise=None, speeds=No
             + (f" Noisy-camera column: the same ζ decided by the noisy-camera rule (`segment "
                f"{boundaries.noisy_camera_flags()}`; "
                "`boundaries.noisy_camera_params()`), with its segments and spurious ones." if alt else "")
-            + (f" Last column: the same ζ decided by the defaults with the reversal cue (`--reversal "
-               f"{boundaries.REVERSAL_OPTION:g}`, an option: results/reversal_calibration.md)." if rev else ""),
+            + (" Last column: the same ζ decided by the defaults without the reversal cue (`--reversal -1`; "
+               "the cue: results/reversal_calibration.md)." if rev else ""),
             "",
             f"| sensor noise σ | start % | end % | F1@±3 | segments (true: {here['true']}) | spurious "
             "| first segment vs first action (fr) |" + (ALT_HEADER if alt else "") + (REV_HEADER if rev else ""),
@@ -660,10 +658,8 @@ def run(args) -> list[Path]:
     quick = bool(getattr(args, "quick", False))
     speeds = (4.0,) if quick else SPEEDS
     groups = ("fixed",) if quick else GROUPS
-    from selfimitate_jax import boundaries
-
     episodes = evaluate(speeds, groups, alt=None if quick else _noisy_camera(),
-                        reversal=None if quick else boundaries.REVERSAL_OPTION)
+                        reversal=None if quick else _reversal())
     visible = visibility(speeds) if "fixed" in groups else None
     noise = None if quick else noise_rows(speeds=speeds, groups=groups)
     other = None if quick else speed_rows(groups=groups)
