@@ -95,9 +95,14 @@ NOTES = """
 - Mixed: every action's peak speed uniform in 1.0–4.0 rad/s, one draw per seed (`EpisodeSpec.speeds`,
   its own stream of the seed; the sensor noise uses the seed too). A move too short to reach its
   speed within its two 0.25 s velocity ramps peaks lower, as in every episode.
-- Mixed speeds hold: score 1.8234 against Table 3's 1.8136 (fixed 1.8467 against 1.8367, fluid 1.8001
-  against 1.7906); starts are higher (95.3 against 91.1 %; Table 3's lowest are its 1.0 rad/s
-  episodes', 89.0 and 89.4 %), ends and F1 a little lower (93.2 / 0.881 against 94.3 / 0.887).
+- Mixed speeds hold: score 1.8291 against Table 3's 1.8246 (fixed 1.8467 against 1.8416, fluid 1.8115
+  against 1.8076); starts are higher (95.3 against 91.8 %; Table 3's lowest are its 1.0 rad/s
+  episodes', 89.0 and 89.4 %), ends and F1 lower (93.2 / 0.887 against 95.4 / 0.889). The reversal
+  cue (the default since stage 3, results/reversal_calibration.md) narrowed the lead (1.8234 against
+  1.8136 without it): it adds a segment to the fluid draws 0 and 1 (32 → 33, F1 0.794 → 0.812 and
+  0.853 → 0.870, starts and ends unchanged) and leaves the fixed draws as they were, while Table 3's
+  4.0 rad/s episodes gain more (its fluid group 1.7906 → 1.8076: BAL180, merged with BAR180 without
+  the cue, is matched).
 - A slow action after fast ones starts as well, although ζ divides by the running mean of δ: the 1–2
   rad/s actions after one faster by more than 1 rad/s start at 97.2 % as those after one within 1 rad/s
   do (97.2 %); their ends are lower (90.4 against 96.8 %, 24 and 38 actions). Over all actions after the

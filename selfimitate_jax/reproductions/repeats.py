@@ -76,14 +76,17 @@ NOTES = """
   sensor noise (the noise is drawn frame after frame from the same seed). Where Table 3's episode then
   stands still for its 1.0 s tail, here the second pass begins (after a 1.0 s pause in the fixed
   group, at once in the fluid group).
-- The second pass scores below the first (1.8114 → 1.7746; per episode −0.113 to +0.027), most in the
-  fluid group (−0.02 to −0.11; fixed 1.0 and 4.0 rad/s gain +0.03 and +0.01). It fragments less at
-  1.0 rad/s (37 → 33 and 36 → 34 segments for 30). With stage 1's decision point
-  (results/start_calibration.md) the second pass had scored above the first, 1.7565 → 1.7795, so the
-  loss comes with stage 2's rule; the fluid second passes have fewer segments (31 and 31 against 32
-  and 34: boundaries merged), why was not measured. The first pass's means are
-  Table 3's (91.14 / 94.25; F1 0.884 against 0.887: in the fluid 4.0 rad/s episode, where the second
-  pass follows without a pause, one more segment, 34 against 33).
+- The second pass scores below the first (1.8224 → 1.8058; per episode −0.048 to +0.042), most in the
+  fluid group (−0.02 to −0.05; fixed 1.0 rad/s gains +0.04, fixed 2.5 and 4.0 rad/s lose 0.03 and
+  0.01). It fragments less in the fixed 1.0 rad/s episode (37 → 33 segments for 30; fluid 36 → 36).
+  With stage 1's decision point (results/start_calibration.md) the second pass had scored above the
+  first, 1.7565 → 1.7795, so the loss comes with stage 2's rule; the fluid 4.0 rad/s second pass has
+  fewer segments (33 against 36, one action unmatched: boundaries merged), why was not measured. The
+  reversal cue (stage 3, results/reversal_calibration.md) narrowed the loss: without it the passes
+  scored 1.8114 → 1.7746, and both fluid second passes merged (31 and 31 segments against 32 and 34).
+  The first pass's start mean is Table 3's (91.81); ends 95.39 against 95.40 (fluid 2.5 rad/s 97.98
+  against 98.04 %) and F1 0.886 against 0.889 (in the fluid 4.0 rad/s episode one more segment, 36
+  against 35): in the fluid group the second pass follows without a pause.
 - The dictionary nearly fills in the first pass (209–257 atoms admitted; in the fixed 1.0 rad/s
   episode the 257th already replaces one). The second admits only 22–111 more, its poses being mostly
   those of the first: they fill the dictionary, then replace (3–67 atoms by the stream's end,
