@@ -320,6 +320,22 @@ def test_reversal_ends_an_action_at_a_dip_the_motion_turns_back_across():
             bd.make_params(reversal=bad)
 
 
+def test_reversal_has_no_dip_to_act_on_with_min_gap_1():
+    """With min gap 1 every dip already ends an action, so the reversal threshold changes nothing: the
+    noisy-camera rule (reversal −1, min gap 1) decides as it does with the package's threshold and any cue."""
+    rng = np.random.default_rng(3)
+    p = bd.noisy_camera_params()
+    assert int(p.min_gap) == 1 and float(p.reversal) == -1.0
+    with_cue = bd.replace_params(p, reversal=bd.REVERSAL_THRESHOLD)
+    for _ in range(10):
+        z = _bursty_zeta(rng)
+        turn = rng.uniform(-1, 1, len(z)).astype(np.float32)
+        a = bd.segments_from_info(bd.detect(jnp.asarray(z, jnp.float32), jnp.ones(len(z), bool), p))
+        b = bd.segments_from_info(bd.detect(jnp.asarray(z, jnp.float32), jnp.ones(len(z), bool), with_cue,
+                                            jnp.asarray(turn)))
+        assert a == b and len(a[0]) > 5
+
+
 def test_motion_turn_matches_its_reference_online_and_sees_a_reversal():
     """motion_turn (the reversal rule's cue) against the float64 frame-by-frame reference, turn_step
     online against motion_turn, and on a bar that moves right then back left: −1 where it turns,

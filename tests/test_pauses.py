@@ -44,10 +44,20 @@ def test_brief_pauses_are_joined_by_default_and_kept_with_join_gap_0(tmp_path, c
     assert m0["acc_end"] > 95 > m12["acc_end"] and m0["f1"] > m12["f1"] + 0.2
 
 
-def test_merged_actions_counts_actions_sharing_a_detected_segment():
-    assert pauses.merged_actions(np.array([0, 1, 2, 3])) == 0
-    assert pauses.merged_actions(np.array([0, 0, 1, -1, -1, 2, 2, 2])) == 5  # unmatched ones are not
-    assert pauses.merged_actions(np.array([], int)) == 0
+def test_merged_actions_counts_actions_swallowed_by_a_neighbours_segment():
+    """An action no segment is matched to counts as merged when a segment matched to another action
+    overlaps it (the one-to-one matching gives the shared segment to one of them); a missed action that
+    no segment overlaps does not."""
+    from selfimitate_jax.metrics import score_segments
+
+    starts, ends = np.array([10, 40, 70, 100]), np.array([29, 59, 89, 119])
+    apart = [(10, 29), (40, 59), (70, 89), (100, 119)]
+    assert pauses.merged_actions(apart, starts, ends, score_segments(apart, starts, ends).matched) == 0
+    swallowed = [(10, 59), (70, 89)]  # the first two merged; the last missed (nothing overlaps it)
+    sc = score_segments(swallowed, starts, ends)
+    assert list(np.asarray(sc.matched) < 0).count(True) == 2
+    assert pauses.merged_actions(swallowed, starts, ends, sc.matched) == 1
+    assert pauses.merged_actions([], starts, ends, np.full(4, -1)) == 0
 
 
 def _row(condition, rule, speed, acc_start, f1, segments, **kw):

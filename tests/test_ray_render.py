@@ -166,7 +166,8 @@ def _in_action(frames_u8: np.ndarray, noise: float, seed: int) -> np.ndarray:
     xs = preprocess(add_sensor_noise(frames_u8, noise, seed=seed), size=cfg.frame_size)
     valid = jnp.ones(len(xs), dtype=bool)
     _, info = ksfa.run(cfg, ksfa.default_params(), jnp.asarray(xs), valid)
-    return np.asarray(boundaries.detect(info.zeta, valid, boundaries.default_params()).in_action)
+    turn = boundaries.motion_turn(jnp.asarray(xs), cfg.lag)
+    return np.asarray(boundaries.detect(info.zeta, valid, boundaries.default_params(), turn).in_action)
 
 
 @pytest.mark.lenient_promotion

@@ -9,8 +9,9 @@ as the dataset, sensor noise σ = 0.01 (seed 0). 1.0 s is Table 3's own fixed gr
 is 7.5 frames: less than the rule's join gap (12), so two actions separated by it are one stretch of ζ
 above the low level that the rule must split at its dip.
 
-Scores as Table 3's (±3 frames). ``merged``: true actions sharing their matched detected segment with
-another (the pause between them was not seen); ``spurious``: detected segments overlapping no action.
+Scores as Table 3's (±3 frames). ``merged``: true actions no detected segment is matched to although
+one overlaps them, a segment matched to a neighbour (the pause between them was not seen: the one-to-one
+matching gives a segment to one action only); ``spurious``: detected segments overlapping no action.
 
 Writes results/pauses.csv (one row per pause and episode) and results/pauses.md.
 """
@@ -43,12 +44,16 @@ def spec_of(group: str, pause, pause_max, speed: float):
     return EpisodeSpec(ACTION_LABELS, speed, group, seed=SEED, noise=NOISE, pause=pause, pause_max=pause_max)
 
 
-def merged_actions(matched: np.ndarray) -> int:
-    """How many true actions share their matched detected segment with another."""
+def merged_actions(segments, starts, ends, matched) -> int:
+    """How many true actions were swallowed by a neighbour's segment: no detected segment is matched to
+    them (``matched``, one-to-one: ``metrics.score_segments``) although one that is matched to another
+    action overlaps them."""
+    pred = np.asarray(segments, np.int64).reshape(-1, 2)
     m = np.asarray(matched)
-    m = m[m >= 0]
-    _, counts = np.unique(m, return_counts=True)
-    return int(counts[counts > 1].sum())
+    used = np.zeros(len(pred), bool)
+    used[m[m >= 0]] = True
+    return int(sum(1 for i, (s, e) in enumerate(zip(starts, ends))
+                   if m[i] < 0 and np.any(used & (pred[:, 0] <= e) & (pred[:, 1] >= s))))
 
 
 def evaluate(conditions=CONDITIONS, speeds=SPEEDS, rules=RULES, progress=True) -> list[dict]:
@@ -79,7 +84,7 @@ def evaluate(conditions=CONDITIONS, speeds=SPEEDS, rules=RULES, progress=True) -
             rows.append(dict(condition=name, rule=rule, group=group, speed=speed, acc_start=sc.acc_start,
                              acc_end=sc.acc_end, f1=sc.f1, err_start=sc.err_start, err_end=sc.err_end,
                              latency=sc.latency, segments=len(segs), actions=len(ep.starts),
-                             merged=merged_actions(sc.matched),
+                             merged=merged_actions(segs, ep.starts, ep.ends, sc.matched),
                              spurious=label_segments(segs, ep.starts, ep.ends, ep.labels).count("none"),
                              frames=ep.num_frames, pause_min_s=float(gaps.min()),
                              pause_max_s=float(gaps.max())))
@@ -119,9 +124,14 @@ NOTES = """
   below the noise reference ν is 1–4 frames at a fluid boundary and 1–9 in a 0.25 s pause (medians 2
   and 3).
 - So the default stays as chosen (with the fluid group), and a demonstrator known to hold still between
-  actions, even briefly, is segmented with `segment --join-gap 0`: on the 0.25 s pauses ends 83.4 →
-  92.2 %, F1 0.627 → 0.882, starts 84.7 → 91.2 %; on pauses of 0.5 s and longer it moves the score by
-  −0.010 to +0.035.
+  actions, even briefly, is segmented with `segment --join-gap 0`: on the 0.25 s pauses ends 85.5 →
+  94.4 %, F1 0.631 → 0.885, starts 85.6 → 92.1 %; on pauses of 0.5 s and longer it moves the score by
+  −0.010 to +0.038.
+- The reversal cue (the default since stage 3, results/reversal_calibration.md) moved the 4.0 rad/s
+  episodes. With pauses of 0.5–3.0 s each has one segment more, overlapping no action (the spurious
+  column), and ends 1.1–1.3 points higher. At 0.25 s and in the fluid episode one action was unmatched
+  without it (in the fluid episode BAL180, merged with BAR180: results/table3.md); now every action is
+  matched (start / end 79.7 / 76.5 → 82.4 / 82.7 % at 0.25 s, 88.8 / 90.1 → 92.8 / 95.7 % fluid).
 - The 1.0 s and fluid rows are Table 3's episodes and machine.
 """
 
