@@ -45,10 +45,12 @@ PAPER = {
 NOTES = """
 ## How the one setting was chosen
 
-Two stages. Stage 1 (`selfimitate reproduce segmentation_calibration`, results/segmentation_calibration.md)
+Three stages. Stage 1 (`selfimitate reproduce segmentation_calibration`, results/segmentation_calibration.md)
 chose Inc-KSFA's setting and a decision point with every start where its trace-back ends; stage 2
 (`selfimitate reproduce start_calibration`, results/start_calibration.md) chose the decision rule from
-there with a start lead. The bullets after the first two are stage 1's and quote stage 1's numbers,
+there with a start lead; stage 3 (`selfimitate reproduce reversal_calibration`,
+results/reversal_calibration.md) added the reversal cue to stage 2's rule. The bullets after the first
+three are stage 1's and quote stage 1's numbers,
 measured with its decision point (τ 0.1, hysteresis 0.3, onset gate 1, min gap 1, no lead) and, unless
 they say otherwise, on the host without AVX-512 of README's "Across machines"; the tables above are this
 release's, from the AVX-512 host, where stage 1's point scores Table 3 at 91.03 / 92.84 / 0.839 (1.7586).
@@ -81,6 +83,17 @@ release's, from the AVX-512 host, where stage 1's point scores Table 3 at 91.03 
   segment, [46, 82]. Segments come closer to the actions (held out 726 → 668 for 600). Chosen on the
   scene's view only, the gain does not carry to other camera placements (results/camera_placement.md:
   −0.10 … +0.06 against stage 1's rule, about 0 on average).
+- Stage 3, the reversal cue (`BoundaryParams.reversal`, `boundaries.motion_turn`). Stage 2's min gap 2
+  cannot tell the one-frame dip of ζ at the top of a fast fluid pair from a dip inside a slow motion;
+  the picture can: at a reversal the frames' lag-2 difference turns straight back (cosine with the one
+  before it near −1), inside a slow motion it keeps its direction. A dip shorter than the min gap ends
+  the action where that cosine falls below the threshold. Scored on stage 1's six series (where no pair
+  merges) and five episodes of mixed paces, the threshold −0.5 scored 1.8426 against 1.8184 with the
+  cue off (5 → 0 actions unmatched of 330); held out +0.016 / +0.024 / −0.002 / +0.016 / +0.056 on five
+  sets (18 → 8 of 720 unmatched). On Table 3's six it takes 91.14 / 94.26 / 0.887 to 91.81 / 95.40 /
+  0.889 (the line under the headline): the fluid 4.0 rad/s BAR180 + BAL180 split (below), and the
+  fixed 4.0 rad/s episode's ends move closer (95.3 → 96.6 %). What it costs is the kick: its leg
+  extends and retracts, a reversal inside one label, and LKE's end falls 84.4 → 79.5 %.
 - Frames 40×30 (INTER_AREA, which also averages the σ = 0.01 sensor noise down by 4×4): measured
   against 20×15, 80×60 and 160×120 with the noise-free frame-difference energy relative to the noise's
   (the fraction of each action's frames where the motion is > 3× the noise): 40×30 and 20×15 are best
@@ -202,7 +215,7 @@ release's, from the AVX-512 host, where stage 1's point scores Table 3 at 91.03 
   camera: in the lift-to-lower phases the noise-free frame-difference RMS is 2–9·10⁻³ against 15–23·10⁻³
   in the weight shift and the settle, beside the noise's 3.5·10⁻³ (40×30, 2.5 rad/s). Only the shift and
   the settle are found, with 0–1 short pieces between them at 4.0 rad/s; the matched piece is the
-  longer of the two ends, now mostly the settle (starts 32–37 %, ends 83–84 %; with stage 1's point
+  longer of the two ends, now mostly the settle (starts 36–37 %, ends 80–84 %; with stage 1's point
   the shift: starts 48–50 %, ends 65 %; with J 16, rank 32 the settle: 19–26 %, 87–98 %), 4 points of
   the start mean and 1 of the end's. In ζ the middle
   phases are hardly louder than the pauses (at 2.5 rad/s their δ is 0.2–8× the still frames', ≈ 2.5× on
@@ -233,11 +246,12 @@ release's, from the AVX-512 host, where stage 1's point scores Table 3 at 91.03 
   65.5 / 0.367 with the default rule); used only to join the lag-2 pieces whose dip its ζ does not
   share (ζ₈ above 0.03–1.0 within 0–7 frames of the dip), it lowered every set, Table 3's six at best
   to 89.0 / 91.3 / 0.841 (score 1.742 against 1.754; the held-out sets by 0.005–0.039).
-- **Fluid 4.0 rad/s: a brief reversal merged.** BAR180 + BAL180 are one segment (above): BAL180 is
-  missed (0 % on both boundaries). LAR180 + LAL180, merged with J 16, rank 32, split with J 32, rank 48.
-  Stage 2's min gap 2 merges more such pairs on held-out fast fluid episodes ("Stage 2" above). The
-  reversal cue (an option, the line under the headline; results/reversal_calibration.md) ends an action
-  at such a one-frame dip where the picture's motion turns back across it, and splits them.
+- **Fluid 4.0 rad/s: brief reversals.** Where a fast raise meets its lower with no pause, ζ dips for a
+  single frame at the top and stage 2's min gap 2 bridges it: without the reversal cue BAR180 + BAL180
+  are one segment and BAL180 is missed (0 % on both boundaries; the line under the headline: 1 action
+  unmatched). The cue (stage 3) ends the action there, where the picture's motion turns back: BAR180
+  97.9 / 97.5 %, BAL180 98.0 / 98.8 %, and the episode 92.8 / 95.7 / 0.899 against 88.8 / 90.1 / 0.896.
+  LAR180 + LAL180, merged with J 16, rank 32, split with J 32, rank 48.
 - **Fluid group: precision.** A dip of ζ longer than the join gap leaves the end and the next start
   as two change points, one of them unmatched (fluid precision 0.67–0.89, recall 0.90–1.00).
 - **Bow and squat (BOD 84 / 97 %, SQD 90 / 91 %).** At 1.0 rad/s the bow and the squat-down split into
@@ -259,10 +273,12 @@ release's, from the AVX-512 host, where stage 1's point scores Table 3 at 91.03 
   variance crosses the floor before anything moves, the pure-noise direction is whitened to unit
   variance (its whitened derivative variance h is 2.2–2.5; white noise's is 2) and ζ is O(1) while
   the noise reference ν is still being learnt: every episode opens with a spurious segment 35 frames
-  before the first action (13 and 14 spurious segments in all at σ 0.02 and 0.03; with stage 1's
-  point 27 and 27). The rest of this bullet was measured with stage 1's decision point (its scores at
-  σ 0 / 0.01 / 0.015 / 0.02 / 0.03: 1.765 / 1.754 / 1.713 / 1.606 / 1.188, on the host without AVX-512;
-  the defaults now score 1.793 / 1.814 / 1.761 / 1.632 / 1.426 here). Tried and dropped (Table 3's six
+  before the first action (15 and 23 spurious segments in all at σ 0.02 and 0.03; 13 and 14 without the
+  reversal cue, which splits some noise pieces further: for noise alone its cosine sits near −0.5, its
+  threshold; with stage 1's point 27 and 27). The rest of this bullet was measured with stage 1's
+  decision point (its scores at σ 0 / 0.01 / 0.015 / 0.02 / 0.03: 1.765 / 1.754 / 1.713 / 1.606 / 1.188,
+  on the host without AVX-512; the defaults now score 1.806 / 1.825 / 1.785 / 1.666 / 1.522 here, and
+  without the reversal cue 1.793 / 1.814 / 1.761 / 1.632 / 1.426). Tried and dropped (Table 3's six
   episodes at each σ; score = (start + end)/200 + F1): (a) using only slow directions with h < 2, "no
   faster than white noise", a rule free of the noise's scale: at σ 0.02 spurious segments 27 → 4 and
   no opening segment, score 1.606 → 1.619, at 0.03 1.188 → 1.327, but lower where the defaults were
@@ -307,19 +323,20 @@ release's, from the AVX-512 host, where stage 1's point scores Table 3 at 91.03 
   them; the velocity ramps take the same 0.25 s at every speed, so the extra dips are inside the
   actions. Pieces that follow within the join gap share a boundary, so a slow action counts as two to
   five segments (45 and 47 for 30): F1 falls to 0.70 / 0.58, while start and end accuracy, which score
-  the matched piece, stay 85–91 %. At 5.0 rad/s (17-frame actions) the fixed group scores as at 4.0
-  rad/s (90.3 / 93.9 / 0.928 against 90.9 / 95.3 / 0.944), the fluid group lower (80.2 / 88.6 / 0.848
-  against 88.8 / 90.1 / 0.896; 31 segments for 30, the cause not measured).
+  the matched piece, stay 85–91 %. At 5.0 rad/s (17-frame actions) both groups score below 4.0 rad/s:
+  fixed 92.6 / 91.2 / 0.921 against 90.9 / 96.6 / 0.952, fluid 85.9 / 91.9 / 0.853 against 92.8 / 95.7 /
+  0.899 (33 segments for 30; the cause not measured). Without the reversal cue the fluid 5.0 rad/s
+  episode scores 80.2 / 88.6 / 0.848 (31 segments), the fixed one 90.3 / 93.9 / 0.928.
   The calibration (2.5 rad/s) sees none of this; the 1.0 rad/s bullet above is the same effect, milder.
 - **Other frame rates (held out, results/frame_rates.md).** A 60 fps camera segmented frame by frame
-  halves every per-frame change as 0.5 rad/s does here, and fragments the same way (57 and 60 segments
+  halves every per-frame change as 0.5 rad/s does here, and fragments the same way (58 and 61 segments
   for 30 at 1.0 rad/s); at 15 fps fluid actions merge. `selfimitate segment` therefore matches a frame
   input to 30 fps (`selfimitate_jax.rate`: frames averaged in groups of round(fps / 30), the frame
-  counts scaled to the rate seen): score 1.626 → 1.794 at 60 fps and 1.168 → 1.668 at 15, against
-  1.814 here. Every result in this file is at 30 fps, where matching changes nothing.
+  counts scaled to the rate seen): score 1.628 → 1.809 at 60 fps and 1.362 → 1.668 at 15, against
+  1.825 here. Every result in this file is at 30 fps, where matching changes nothing.
 - **Other camera placements (held out, results/camera_placement.md).** The same motion re-rendered
   with the observer elsewhere (scores there): near the scene's view (0.8 and 1.3 m, 30° round, 0.15 m
-  to either side) the score holds within 0.05 (0.12 at 1.3 m); at 1.7 m, where the demonstrator stands 4×10 pixels of the 40×30, it
+  to either side) the score holds within 0.05 (0.14 at 1.3 m); at 1.7 m, where the demonstrator stands 4×10 pixels of the 40×30, it
   falls, and `segment --crop` round where it moves gives most of it back; from the side (90°) the
   lateral arm raises move along the line of sight (with stage 1's rule RAR90, RAL90 and LAR90 were never
   found).
