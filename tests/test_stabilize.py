@@ -48,8 +48,8 @@ def test_stabilize_finds_the_shake_and_not_the_demonstrator():
     steady, shifts, failed, state = fr.stabilize_frames(frames)
     assert not failed.any() and state.num_failed == 0 and state.num_frames == len(frames)
     err = np.hypot(*(shifts - truth).T)
-    # below the shake Inc-KSFA's defaults already see: jitter of 0.01° (0.025 pixels) costs them a few
-    # points of starts, 0.02° a tenth (results/camera_shake.md)
+    # below the shake Inc-KSFA's defaults already see: jitter of 0.01° (0.025 pixels) adds segments and
+    # costs them a few points of starts, 0.05° many (results/camera_shake.md)
     assert np.median(err) < 0.02 and err.max() < 0.05, (np.median(err), err.max())
     # steadied, the room stands still where the block is not (away from the borders the warp fills)
     room = np.ones((120, 160), bool)

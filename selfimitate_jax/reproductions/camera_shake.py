@@ -134,19 +134,25 @@ NOTES = """
   were scored.
 - **The defaults see shake as motion.** A shake moves every edge of the picture; in the pauses nothing
   else moves, and ζ is measured against the pauses' own level. On the fixed 2.5 rad/s episode in the
-  textured room (steady: 93.33 / 87.72 / 0.902, score 1.827) servo jitter of 0.01° (0.025 pixels of
-  160) already costs 3.8 points of starts (1.791), 0.02° costs 5 (1.749) and 0.05° (0.13 pixels)
-  breaks the stream (35 segments for 30, 1.351); one servo step (0.088°) and the slow sway leave
-  little of Table 3 (scores 0.42–0.65 over the six episodes).
+  textured room (steady: 93.33 / 87.72 / 0.902, score 1.807, 31 segments) servo jitter of 0.01° (0.025
+  pixels of 160) already adds segments (33) and costs 2.3 points of starts (score 1.827), 0.02° splits
+  it more (37, 1.794) and 0.05° (0.13 pixels) breaks the stream (44 segments for 30, 1.626); one servo
+  step (0.088°) and the slow sway leave little of Table 3 (scores 0.44–1.22 over the six episodes).
+  The jitter, independent each frame, turns the picture's motion back from frame to frame, and the
+  reversal cue splits it: at one servo step 292 and 266 segments for 180 (bare, textured room; 158
+  and 124 with the cue off, when the fluid episodes merged), so more actions are matched by some piece
+  (starts 35.8 → 68.8 %, 29.0 → 57.1 %) while F1 stays at 0.53 and 0.44. The slow sway it hardly
+  changes (144 and 110 segments, 142 and 107 with the cue off).
 - **`--stabilize`** tracks corners of the first frame (pyramidal Lucas–Kanade), keeps the tracks that
   agree within 0.3 pixels of their median displacement (those on the demonstrator's moving parts do
   not) and warps each frame back by their mean. The reference stays the first frame, so its errors do
   not add up over the stream (registering each frame to the previous steadied one, tried first, was off
   by 2.5–3.5 pixels RMS over the fixed 2.5 rad/s episode, up to 9). It brings the shaken episodes back
-  to 1.63–1.73 (steady 1.751–1.766), and every jitter size on the fixed 2.5 rad/s episode to 1.74–1.80.
-  What it leaves is a median 0.04 pixels of the jitter, about the size the defaults begin to see:
-  under the sway the fixed 1.0 rad/s episode, with the most frames of pause, splits a little more (38
-  and 41 segments for 30, against 36 and 37 steady).
+  to 1.70–1.76 (steady 1.773–1.785), and every jitter size on the fixed 2.5 rad/s episode to 1.79–1.81
+  (at 0.01° below the 1.827 it scores without). What it leaves is a median 0.04 pixels of the jitter,
+  about the size the defaults begin to see: the fixed 1.0 rad/s episode, with the most frames of pause,
+  splits a little more (under the sway 39 and 44 segments for 30, the jitter 39 and 41, against 36 and
+  37 steady).
 - In the textured room the stabiliser works on the wall and the floor (about 170 corners): it never
   fails, and with the head still the shifts it finds are at most 0.03 pixels. The shift error under
   the sway (0.10 pixels) is measured at the demonstrator's torso, nearer than the wall: the camera
@@ -165,8 +171,8 @@ NOTES = """
   a motion, adds to it (without renewal: 253 frames, at most 6.7 pixels). The scores hold all the same
   (those frames are inside actions, which they do not split), but the shifts there are not the
   camera's; `segment` warns of the frames it could not steady.
-- With the head steady, `--stabilize` changes the scores by at most 0.001 (bare 1.7657 → 1.7657,
-  textured 1.7514 → 1.7504). It costs about 1 ms a 160×120 frame on one CPU core (the rest of the conversion:
+- With the head steady, `--stabilize` changes the scores by at most 0.013 (bare 1.7846 → 1.7721,
+  textured 1.7726 → 1.7718). It costs about 1 ms a 160×120 frame on one CPU core (the rest of the conversion:
   0.06 ms). It is off by default, so that the paper's setting (Table 3) is computed on the frames as
   they are.
 - The motion is the recorded one (no new physics); only the picture changes.

@@ -61,9 +61,10 @@ NOTES = """
 - Why match: the defaults were chosen on 30 fps episodes, and the lag of Inc-KSFA's temporal
   difference (2 frames) and the rule's minimum duration (6), join gap (12), start lead (3), minimum gap
   and ζ smoothing are frame counts. Frame by frame at 60 fps each difference spans half the motion
-  against the same sensor noise, so slow actions fragment (1.0 rad/s: 57 and 60 segments for 30); at 15
+  against the same sensor noise, so slow actions fragment (1.0 rad/s: 58 and 61 segments for 30); at 15
   fps the lag-2
-  difference spans 133 ms and the brief reversals between fluid actions fall inside it, so they merge.
+  difference spans 133 ms and the brief reversals between fluid actions fall inside it, so they merge
+  (fluid 2.5 and 4.0 rad/s: 25 and 19 segments; the reversal cue parts some, 19 and 12 without it).
 - How (`selfimitate_jax.rate`; designed on 60 and 15 fps, then fixed before 20, 25, 50 and 100 fps
   were scored): frames of a camera at ≥ 45 fps are averaged in groups of round(fps / 30); the
   defaults' frame counts are scaled to the rate then seen (round(n · seen / 30), at least 1). With
@@ -74,11 +75,13 @@ NOTES = """
 - With stage 1's decision point the same episodes at 30 fps from the C engine scored 90.28 / 93.59 /
   0.838 (Table 3 then, from MJX: 90.71 / 92.83 / 0.837): the engines' frames differ by 0.004–0.055 grey
   levels on average.
-- Where matching loses: at 50 fps (seen at 25) the starts of the fluid 2.5 and 4.0 rad/s episodes
-  (91.9 → 88.3 %, 92.3 → 70.3 %: at 25 fps fast fluid neighbours merge) while F1 rises; at 20 fps the
-  fixed 2.5 rad/s F1 (0.918 → 0.848) while the fluid 4.0 rad/s episode stops merging (starts 43.0 →
-  91.9 %). At 25 fps (minimum duration 5, join gap 10 instead of 6 and 12) matching loses 0.002, the
-  one rate where it does not help; every other rate gains 0.06–0.50.
+- Where matching loses: at 20 fps, as a whole (1.7569 → 1.7221): frame by frame the reversal cue
+  now keeps most fast fluid neighbours apart (fluid 4.0 rad/s: 28 segments, 19 without the cue), while
+  matched (unchanged by the cue) the slow actions split (1.0 rad/s: 42 and 44 segments, against 30 and
+  32) and the fixed 2.5 rad/s F1 falls (0.918 → 0.848); matched, the fluid 4.0 rad/s episode still
+  merges less (starts 67.9 → 91.9 %). At 50 fps (seen at 25) the starts of the fluid 4.0 rad/s episode
+  (92.3 → 85.7 %: at 25 fps fast fluid neighbours merge) while F1 rises. At 25 fps (minimum duration
+  5, join gap 10 instead of 6 and 12) matching loses 0.002; every other rate gains 0.11–0.39.
 - Not scaled: the rule's noise-level rate (per frame) and the Inc-KSFA kernel.
 """
 
@@ -103,7 +106,7 @@ def write(rows: list[dict], out: Path, command: str) -> list[Path]:
         "default (`selfimitate_jax.rate`): frames of a camera at ≥ 45 fps averaged in groups of round(fps / 30), "
         "the defaults' frame counts scaled to the rate seen. Scored as Table 3 (accuracy per boundary "
         "relative to the action's length, in the input's frames); F1 within ±0.1 s. At 30 fps the two are "
-        "the same thing (Table 3: 90.71 / 92.83 / 0.837).",
+        "the same thing (Table 3: 91.81 / 95.40 / 0.889).",
         "",
         "| fps | mode | seen at (fps) | start % | end % | F1@±0.1 s | score | latency (s) | segments (true 30): "
         "fixed 1.0, 2.5, 4.0, fluid 1.0, 2.5, 4.0 rad/s |",
