@@ -215,7 +215,7 @@ NOTES = """
 - **The package default.** `boundaries.REVERSAL_THRESHOLD`, this table's best, is `make_params`'s
   default reversal (`tests/test_segmentation_calibration.py` checks that it is the CSV's best row), and
   every report that segments frames (Table 3, Figs. 8–11, the held-out reports, the imitation runs) was
-  regenerated with it; each keeps the rule without it as a computed column where it compares rules.
+  regenerated with it; table3 and camera_placement keep the rule without it as a computed column.
   `selfimitate segment --reversal -1` turns it off. `boundaries.detect` needs the frames' cue
   (`boundaries.motion_turn`) with it. Feature streams have no picture: they run with it off and the flag
   is refused for them. Stages 1 and 2 (`segmentation_calibration`, `start_calibration`) chose their
