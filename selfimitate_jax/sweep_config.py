@@ -27,8 +27,8 @@ A config file has up to four tables (every key optional except the grid's ``rho`
     noise_gate = 4.0        # any of hysteresis, noise_gate, onset_gate (numbers) and min_duration,
     smooth = 2              # min_gap, smooth, join_gap, start_lead (frames); boundaries.make_params checks
     join_gap = 16           # them (these seven with grid tau = [0.2] are boundaries.NOISY_CAMERA,
-    hysteresis = 0.3        # for a noisy camera)
-    onset_gate = 1.0
+    hysteresis = 0.3        # for a noisy camera); reversal, the reversal cue's threshold (a cosine in
+    onset_gate = 1.0        # [-1, 1]; -1: off; the sweep computes each episode's motion cue)
     min_gap = 1
     start_lead = 0
 
@@ -100,7 +100,7 @@ _TABLES = {
     "grid": {"rho", "gamma", "tau", "sigma"},
     "run": {"segments", "chunk_size"},
     "segmentation": {"hysteresis", "noise_gate", "onset_gate", "min_duration", "min_gap", "smooth", "join_gap",
-                     "start_lead"},
+                     "start_lead", "reversal"},
 }
 
 

@@ -38,11 +38,15 @@ def test_segmentation_table_sets_the_rule_and_enters_the_digest():
     assert noisy.digest() != parse_config({"grid": {"rho": [0.5, 0.9], "tau": [0.2]}}).digest()
     from selfimitate_jax import boundaries
 
-    # τ is the sweep's grid axis; the reversal threshold is not a [segmentation] key (a sweep has the cue
-    # of its episodes' frames), and with the noisy-camera rule's min gap 1 it has no dip to act on
-    # (tests/test_boundaries.py checks that)
+    # τ is the sweep's grid axis; the reversal threshold is left at the package's: with the noisy-camera
+    # rule's min gap 1 it has no dip to act on (tests/test_boundaries.py checks that)
     assert {k: v for k, v in noisy.rule} == {k: v for k, v in boundaries.NOISY_CAMERA.items()
                                             if k not in ("tau", "reversal")}
+    # the reversal cue can be set (or turned off) for a sweep, checked as make_params checks it
+    off = parse_config({"grid": {"rho": [0.5, 0.9]}, "segmentation": {"reversal": -1}})
+    assert off.rule == (("reversal", -1.0),) and off.digest() != plain.digest()
+    with pytest.raises(InputError, match="reversal must be a cosine"):
+        parse_config({"grid": {"rho": [0.5, 0.9]}, "segmentation": {"reversal": 1.5}}, source="bad.toml")
 
 
 def test_episode_schedule_keys_reach_the_specs_and_the_digest():
