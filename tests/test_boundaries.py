@@ -220,6 +220,8 @@ def test_sweep_segments_use_each_episodes_motion_cue():
     split = bd.segments_from_info(bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p, turned))[0]
     assert len(whole) == 1 and len(split) == 2
     assert detect_segments([z, z], [still, turned], [float(p.tau)]) == [[whole, split]]
+    # a sweep's [segmentation] reversal = -1 turns the cue off: the dip is bridged whatever the cue
+    assert detect_segments([z, z], [still, turned], [float(p.tau)], (("reversal", -1.0),)) == [[whole, whole]]
     with pytest.raises(ValueError, match="one motion cue per episode"):
         detect_segments([z], [still[:-1]], [float(p.tau)])
 
