@@ -330,8 +330,6 @@ def _bounds(demos):
 def test_observer_executes_a_raise_and_its_mirror_in_mjx(scene):
     """The observer performs the commanded RAR90 motion and its mirror (one batched MJX rollout): it
     tracks the targets, stays upright, and raises the right (resp. left) hand out to the side."""
-    from selfimitate_jax.sim import JOINT_NAMES
-
     demo = _demo_segments(("RAR90",), speed=2.5)[0]
     n = len(demo)
     cfg = im.ImitateConfig(max_frames=n)

@@ -115,7 +115,7 @@ def _cause(runs, label, which: int) -> str:
     if err is None:
         return f"missed at {speed:g} rad/s"
     if abs(err) <= 3:
-        return f"within ±3 frames at every speed (OF closer by a frame or two)"
+        return "within ±3 frames at every speed (OF closer by a frame or two)"
     if pieces > 1:
         side = ("starts late" if err > 0 else "starts early") if which == 0 else \
             ("ends late" if err > 0 else "ends early")

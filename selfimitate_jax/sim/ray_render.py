@@ -341,7 +341,6 @@ def render_frames_ray(model, qpos_seq, *, camera: str = CAMERA, width: int = 160
     Same signature and output — ``(T, height, width)`` uint8 of positions ``(T, nq)`` — but the frames
     come from the ray caster (MJX kinematics + ``mjx.ray``), :attr:`chunk` frames per compiled call.
     """
-    import jax
     import jax.numpy as jnp
     from mujoco import mjx
 
