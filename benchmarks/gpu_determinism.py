@@ -46,8 +46,7 @@ def fingerprint(config: Path) -> dict:
     episodes = sweep.load_episodes(cfg, False)
     t1 = time.perf_counter()
     sigmas = tuple(cfg.sigma or (float(ksfa.default_params().sigma),))  # as run_sweep
-    zetas = sweep.compute_zeta(episodes, sigmas, False)
-    turns = sweep.motion_turns(episodes)
+    zetas, turns = sweep.compute_zeta(episodes, sigmas, False)
     t2 = time.perf_counter()
     taus = tuple(cfg.tau or (float(boundaries.default_params().tau),))  # as run_sweep
     out = {"device": str(jax.devices()[0]), "xla_flags": os.environ.get("XLA_FLAGS", ""),

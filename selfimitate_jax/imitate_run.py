@@ -84,12 +84,12 @@ def _pad(arrays) -> tuple[np.ndarray, np.ndarray]:
 def segment_episodes(episodes, *, show_progress: bool = True) -> list[list[tuple[int, int]]]:
     """Inc-KSFA segments of each episode at its default σ and τ (the sweep's ζ and boundary stages)."""
     from selfimitate_jax import boundaries, ksfa
-    from selfimitate_jax.sweep import compute_zeta, detect_segments, motion_turns
+    from selfimitate_jax.sweep import compute_zeta, detect_segments
 
     sigma = float(ksfa.default_params().sigma)
     tau = float(boundaries.default_params().tau)
-    zetas = compute_zeta(episodes, (sigma,), show_progress)[0]
-    return detect_segments(zetas, motion_turns(episodes), (tau,))[0]
+    zetas, turns = compute_zeta(episodes, (sigma,), show_progress)
+    return detect_segments(zetas[0], turns, (tau,))[0]
 
 
 def learn_libraries(episodes, segments, rhos, gammas, *, lib_cfg=None) -> Learned:

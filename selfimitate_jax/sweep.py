@@ -90,12 +90,15 @@ def _pad_stack(arrays: list[np.ndarray], multiple: int = 256) -> tuple[np.ndarra
     return out, valid
 
 
-def compute_zeta(episodes, sigmas, show_progress: bool = True) -> list[list[np.ndarray]]:
+def compute_zeta(episodes, sigmas, show_progress: bool = True) -> tuple[list[list[np.ndarray]], list[np.ndarray]]:
     """ζ per (σ, episode): one jit-compiled Inc-KSFA scan, vmapped over σ and over the episodes
-    (padded to a common length with a ``valid`` mask)."""
+    (padded to a common length with a ``valid`` mask); and each episode's motion cue
+    (:func:`selfimitate_jax.boundaries.motion_turn` of the same preprocessed frames, at Inc-KSFA's lag),
+    the reversal rule's input, the same for every σ and τ. Returns ``(zetas, turns)``."""
     import jax
     import jax.numpy as jnp
 
+    from selfimitate_jax import boundaries
     from selfimitate_jax import frames as frames_mod
     from selfimitate_jax import ksfa
 
@@ -115,27 +118,16 @@ def compute_zeta(episodes, sigmas, show_progress: bool = True) -> list[list[np.n
                   enabled=show_progress) as bar:
         zeta = np.asarray(program(sig, jnp.asarray(xs), jnp.asarray(valid)))  # (σ, E, T)
         bar.update(1)
-    return [[zeta[k, e, :len(ep.frames)] for e, ep in enumerate(episodes)] for k in range(len(sigmas))]
-
-
-def motion_turns(episodes) -> list[np.ndarray]:
-    """The motion cue of each episode's frames (:func:`selfimitate_jax.boundaries.motion_turn` of the
-    frames Inc-KSFA reads, at its lag): the reversal rule's input, the same for every σ and τ."""
-    import jax.numpy as jnp
-
-    from selfimitate_jax import boundaries
-    from selfimitate_jax import frames as frames_mod
-    from selfimitate_jax import ksfa
-
-    kcfg = ksfa.default_config()
-    return [np.asarray(boundaries.motion_turn(jnp.asarray(frames_mod.preprocess(ep.frames, size=kcfg.frame_size)),
-                                              kcfg.lag)) for ep in episodes]
+    # the cue is causal (frames t, t − lag, t − 2·lag), so the padding after an episode does not reach it
+    turn = np.asarray(jax.jit(jax.vmap(lambda x: boundaries.motion_turn(x, kcfg.lag)))(jnp.asarray(xs)))
+    return ([[zeta[k, e, :len(ep.frames)] for e, ep in enumerate(episodes)] for k in range(len(sigmas))],
+            [turn[e, :len(ep.frames)] for e, ep in enumerate(episodes)])
 
 
 def detect_segments(zetas: list[np.ndarray], turns: list[np.ndarray], taus,
                     rule=()) -> list[list[list[tuple[int, int]]]]:
-    """Segments per (τ, episode) from the ζ of each episode and its motion cue ``turns``
-    (:func:`motion_turns`): the online boundary decision, one compiled call vmapped over τ and over the
+    """Segments per (τ, episode) from the ζ of each episode and its motion cue ``turns`` (both from
+    :func:`compute_zeta`): the online boundary decision, one compiled call vmapped over τ and over the
     (padded) episodes. ``rule``: (name, value) pairs that replace the package's other decision values (a
     config's ``[segmentation]`` table).
 
@@ -303,9 +295,8 @@ def package_defaults() -> dict:
     def plain(nt):
         return {k: np.asarray(v).tolist() for k, v in nt._asdict().items()}
 
-    rule = plain(boundaries.default_params())
     return {"ksfa_config": dataclasses.asdict(ksfa.default_config()), "ksfa_params": plain(ksfa.default_params()),
-            "boundary_params": rule,
+            "boundary_params": plain(boundaries.default_params()),
             "library_config": dataclasses.asdict(library.default_config()),
             "library_params": plain(library.default_params())}
 
@@ -373,8 +364,7 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, restart: bool = False, show_
         sigmas = cfg.sigma or (float(ksfa.default_params().sigma),)
         taus = cfg.tau or (float(boundaries.default_params().tau),)
         t = time.perf_counter()
-        zetas = compute_zeta(episodes, sigmas, show_progress)
-        turns = motion_turns(episodes)
+        zetas, turns = compute_zeta(episodes, sigmas, show_progress)
         timings["zeta_s"] = time.perf_counter() - t
         per_key = [seg for z in zetas for seg in detect_segments(z, turns, taus, cfg.rule)]
     tables = build_tables(episodes, per_key)  # key index = i_sigma * len(taus) + i_tau
