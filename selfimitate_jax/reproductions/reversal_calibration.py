@@ -76,9 +76,10 @@ def _points(reversals) -> list[dict]:
 def _misses(series, point) -> tuple[int, int, int]:
     """(actions no segment overlaps, segments, true actions) over the series at one decision point."""
     from selfimitate_jax.metrics import score_segments
+    from selfimitate_jax.reproductions import segmentation_calibration as cal
 
     missed = segs_n = true_n = 0
-    for (_, starts, ends, _), segs in zip(series, _segments(series, point)):
+    for (_, starts, ends, _), segs in zip(series, cal.segments(series, point)):
         sc = score_segments(segs, starts, ends, margin=3)
         missed += int(np.sum(np.asarray(sc.matched) < 0))
         segs_n += len(segs)
@@ -86,22 +87,14 @@ def _misses(series, point) -> tuple[int, int, int]:
     return missed, segs_n, true_n
 
 
-def _segments(series, point) -> list:
-    import jax.numpy as jnp
-
-    from selfimitate_jax import boundaries
-
-    p = boundaries.make_params(**point)
-    return [boundaries.segments_from_info(boundaries.detect(jnp.asarray(z), jnp.ones(len(z), bool), p,
-                                                           jnp.asarray(turn)))[0] for z, _, _, turn in series]
-
-
 def new_boundaries(series, labels, off: dict, on: dict, margin: int = 3) -> dict:
     """Where the starts the cue adds (at ``on``, not at ``off``) fall: within ``margin`` frames of a true
     boundary (an action's start or end + 1), inside a kick (whose extend-then-retract is a reversal inside
     one label), or elsewhere; and how many of ``off``'s starts are gone."""
+    from selfimitate_jax.reproductions import segmentation_calibration as cal
+
     out = dict(true=0, kick=0, other=0, gone=0)
-    for (_, starts, ends, _), labs, a, b in zip(series, labels, _segments(series, off), _segments(series, on)):
+    for (_, starts, ends, _), labs, a, b in zip(series, labels, cal.segments(series, off), cal.segments(series, on)):
         was, now = {s for s, _ in a}, {s for s, _ in b}
         truth = np.concatenate([starts, np.asarray(ends) + 1])
         for x in sorted(now - was):

@@ -68,19 +68,6 @@ def signed_start_errors(segments, starts, ends) -> np.ndarray:
     return pred[m[ok], 0] - true[ok, 0]
 
 
-def _segments(series, point: dict) -> list:
-    """Segments of each ζ series under one decision point."""
-    import jax.numpy as jnp
-
-    from selfimitate_jax import boundaries
-
-    from selfimitate_jax.reproductions import segmentation_calibration as cal
-
-    p = boundaries.make_params(**cal.stage_point(point))
-    return [boundaries.segments_from_info(boundaries.detect(jnp.asarray(z), jnp.ones(len(z), bool), p))[0]
-            for z, _, _ in series]
-
-
 def _score(series, points: list[dict]) -> np.ndarray:
     from selfimitate_jax.reproductions import segmentation_calibration as cal
 
@@ -188,7 +175,7 @@ def report(points, scores, series, out: Path, *, quick: bool) -> list[Path]:
         both = _score(ser, [chosen, stage1])
         for label, point, s in (("chosen", chosen, both[0]), ("stage 1", stage1, both[1])):
             err = np.concatenate([signed_start_errors(segs, st, en)
-                                  for segs, (_, st, en) in zip(_segments(ser, point), ser)])
+                                  for segs, (_, st, en) in zip(cal.segments(ser, point), ser)])
             lines.append(f"| {name} | {label} | {s[0]:.2f} | {s[1]:.2f} | {s[2]:.3f} | "
                          f"{float(cal.objective(s)):.4f} | {np.median(err):+g}, "
                          f"{np.mean(np.abs(err) <= 1):.2f} |")

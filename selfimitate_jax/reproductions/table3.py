@@ -380,16 +380,17 @@ def evaluate(speeds=SPEEDS, groups=GROUPS, noise=NOISE, seed=SEED, progress=True
                                  scores=sc, result=res, starts=np.asarray(ep.starts),
                                  ends=np.asarray(ep.ends),
                                  hits=boundary_hits(res["segments"], ep.starts, ep.ends, MARGIN)))
+            zeta, turn = jnp.asarray(res["zeta"]), jnp.asarray(res["turn"])
+
+            def again(rule):  # the same ζ and motion cue decided by another rule
+                return boundaries.segments_from_info(boundaries.detect(zeta, jnp.ones(len(zeta), bool), rule, turn))[0]
+
             if alt is not None:
-                zeta = jnp.asarray(res["zeta"])
-                segs = boundaries.segments_from_info(boundaries.detect(zeta, jnp.ones(len(zeta), bool), alt))[0]
+                segs = again(alt)
                 episodes[-1]["alt"] = dict(result={"segments": [list(x) for x in segs]},
                                            scores=score_segments(segs, ep.starts, ep.ends, margin=MARGIN))
             if reversal is not None:
-                turn = jnp.asarray(res["turn"])
-                rule = boundaries.replace_params(boundaries.default_params(), reversal=reversal)
-                zeta = jnp.asarray(res["zeta"])
-                segs = boundaries.segments_from_info(boundaries.detect(zeta, jnp.ones(len(zeta), bool), rule, turn))[0]
+                segs = again(boundaries.replace_params(boundaries.default_params(), reversal=reversal))
                 episodes[-1]["reversal"] = dict(
                     result={"segments": [list(x) for x in segs]}, hits=boundary_hits(segs, ep.starts, ep.ends, MARGIN),
                     scores=score_segments(segs, ep.starts, ep.ends, margin=MARGIN))
@@ -476,7 +477,7 @@ def noise_rows(levels=OTHER_NOISE, speeds=SPEEDS, groups=GROUPS, seed=SEED, prog
     """:func:`summary` of the same episodes at other sensor-noise levels, with the noisy-camera rule's
     (``boundaries.NOISY_CAMERA``) on the same ζ under ``alt``."""
     return [with_alt(noise, evaluate(speeds, groups, noise=noise, seed=seed, progress=progress,
-                                     alt=_noisy_camera(), reversal=_reversal()))
+                                     alt=_noisy_camera(), reversal=WITHOUT_CUE))
             for noise in levels]
 
 
@@ -486,12 +487,9 @@ def speed_rows(speeds=OTHER_SPEEDS, groups=GROUPS, seed=SEED, progress=True) -> 
     return [dict(with_alt(NOISE, [e]), group=e["group"], speed=e["speed"],
                  length=float(np.median(e["ends"] - e["starts"] + 1)))
             for e in evaluate(speeds, groups, noise=NOISE, seed=seed, progress=progress, alt=_noisy_camera(),
-                              reversal=_reversal())]
+                              reversal=WITHOUT_CUE)]
 
 
-def _reversal():
-    """The comparison's reversal threshold: −1, the package's rule without the cue (stages 1–2's)."""
-    return -1.0
 
 
 def per_action(episodes):
@@ -513,6 +511,8 @@ def per_action(episodes):
     return rows
 
 
+#: The comparison's reversal threshold: −1, the package's rule without the cue (stages 1–2's).
+WITHOUT_CUE = -1.0
 ALT_HEADER = " noisy-camera rule: start / end / F1 (segments, spurious) |"  # the alt column's header
 REV_HEADER = " without the reversal cue: start / end / F1 (segments, spurious) |"  # the comparison's header
 
@@ -676,7 +676,7 @@ def run(args) -> list[Path]:
     speeds = (4.0,) if quick else SPEEDS
     groups = ("fixed",) if quick else GROUPS
     episodes = evaluate(speeds, groups, alt=None if quick else _noisy_camera(),
-                        reversal=None if quick else _reversal())
+                        reversal=None if quick else WITHOUT_CUE)
     visible = visibility(speeds) if "fixed" in groups else None
     noise = None if quick else noise_rows(speeds=speeds, groups=groups)
     other = None if quick else speed_rows(groups=groups)
