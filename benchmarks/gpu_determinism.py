@@ -4,7 +4,9 @@
 Loads the episodes of a sweep config as ``sweep.run_sweep`` does (``sweep.load_episodes``: simulation
 and rendering, or the episode cache) and runs its Inc-KSFA stage (``sweep.compute_zeta``) and boundary
 stage (``sweep.detect_segments``), then writes one JSON of SHA-256 digests — per episode of the
-joints, of the frames, of ζ, and of the segments per τ — plus the segment counts. Two runs with empty,
+joints, of the frames, of ζ, of the motion cue, and of the segments per τ — plus the segment counts,
+and whether the cue of the jitted, vmapped sweep path equals the eager one-episode-at-a-time
+``boundaries.motion_turn`` bit for bit (``turn_jit_equals_eager``). Two runs with empty,
 separate caches (``SELFIMITATE_CACHE``) on one machine say whether simulation, rendering or ζ vary
 between processes; ``XLA_FLAGS=--xla_gpu_autotune_level=0`` in one of them says whether XLA's
 autotuning is the cause.
@@ -38,7 +40,10 @@ def _digest(a) -> str:
 def fingerprint(config: Path) -> dict:
     import jax
 
+    import jax.numpy as jnp
+
     from selfimitate_jax import boundaries, ksfa, sweep
+    from selfimitate_jax import frames as frames_mod
     from selfimitate_jax.sweep_config import load_config
 
     cfg = load_config(config)
@@ -48,12 +53,19 @@ def fingerprint(config: Path) -> dict:
     sigmas = tuple(cfg.sigma or (float(ksfa.default_params().sigma),))  # as run_sweep
     zetas, turns = sweep.compute_zeta(episodes, sigmas, False)
     t2 = time.perf_counter()
+    kcfg = ksfa.default_config()
+    eager = [np.asarray(boundaries.motion_turn(jnp.asarray(frames_mod.preprocess(ep.frames, size=kcfg.frame_size)),
+                                               kcfg.lag)) for ep in episodes]
+    t3 = time.perf_counter()
     taus = tuple(cfg.tau or (float(boundaries.default_params().tau),))  # as run_sweep
     out = {"device": str(jax.devices()[0]), "xla_flags": os.environ.get("XLA_FLAGS", ""),
-           "episodes_s": t1 - t0, "zeta_s": t2 - t1, "episodes": []}
+           "episodes_s": t1 - t0, "zeta_s": t2 - t1, "eager_turn_s": t3 - t2,
+           "turn_jit_equals_eager": all(np.array_equal(a, b) for a, b in zip(turns, eager)),
+           "turn_max_abs_diff": float(max(np.max(np.abs(a - b)) for a, b in zip(turns, eager))),
+           "episodes": []}
     for e, ep in enumerate(episodes):
         row = {"spec": f"{ep.spec.group} {ep.spec.speed} rad/s seed {ep.spec.seed}",
-               "joints": _digest(ep.joints), "frames": _digest(ep.frames)}
+               "joints": _digest(ep.joints), "frames": _digest(ep.frames), "turn": _digest(turns[e])}
         for s, z in zip(sigmas, zetas):
             row[f"zeta_sigma{s:g}"] = _digest(z[e])
         out["episodes"].append(row)
@@ -70,7 +82,7 @@ def compare(a: dict, b: dict) -> list[str]:
     for i, (x, y) in enumerate(zip(a["episodes"], b["episodes"])):
         diff = [k for k in x if k != "spec" and x[k] != y.get(k)]
         lines.append(f"episode {i} ({x['spec']}): " + ("same" if not diff else "differs in " + ", ".join(diff)))
-    for k in sorted(k for k in a if k.startswith(("segments_", "num_segments_"))):
+    for k in sorted(k for k in a if k.startswith(("segments_", "num_segments_", "turn_jit"))):
         lines.append(f"{k}: {a[k]} / {b.get(k)}" + ("" if a[k] == b.get(k) else "  DIFFERS"))
     return lines
 

@@ -241,10 +241,6 @@ def _episode_controls(model, num: int, frames: int, offset: int):
 
 def stage_mjx(tiny: bool, ceil: dict, state: dict, deadline: float) -> dict:
     import jax
-    import jax.numpy as jnp
-    import mujoco
-    from mujoco import mjx
-    from mujoco import rollout as mj_rollout
 
     from selfimitate_jax.sim import LEAD_IN, STEPS_PER_FRAME, FPS, load_model, settled_state, standing_pose
     from selfimitate_jax.sim.rollout import mjx_pieces, rollout_chunk
@@ -252,7 +248,6 @@ def stage_mjx(tiny: bool, ceil: dict, state: dict, deadline: float) -> dict:
     model = load_model()
     qpos0, qvel0 = settled_state(model, standing_pose())
     frames = 2 if tiny else 32
-    batches = (8,) if tiny else (8192, 4096)  # the second only if time allows (a second compile)
     base = _episode_controls(model, 4 if tiny else 16, frames, offset=int(LEAD_IN * FPS))
     rng = np.random.default_rng(0)
     mjx_model, data0 = mjx_pieces(model, qpos0, qvel0)
@@ -390,11 +385,9 @@ def _egl_frames(model, cam: int, qpos: np.ndarray, width: int, height: int,
 
 def stage_render(tiny: bool, ceil: dict, state: dict, deadline: float) -> dict:
     import jax
-    import jax.numpy as jnp
     from mujoco import mjx
 
     from selfimitate_jax.sim import load_model, settled_state, standing_pose
-    from selfimitate_jax.sim import ray_render as rr
 
     model = load_model()
     num = 16 if tiny else 8192
