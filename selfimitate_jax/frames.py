@@ -422,6 +422,19 @@ def _preprocess(frames, width: int, height: int, crop, state: StabilizeState | N
 CHUNK_BYTES = 64 << 20  # native-size float32 frames converted at once by preprocess_video
 
 
+def _capture(path: Path):
+    """``cv2.VideoCapture`` of ``path``, with FFmpeg's own console messages off (``OPENCV_FFMPEG_LOGLEVEL``
+    −8, quiet, unless the environment sets it): a damaged file is reported once, by our error or by the
+    frame counts of :func:`iter_video`'s ``stats``, not by lines of FFmpeg's on stderr. OpenCV reads the
+    variable when its FFmpeg backend first opens a file in the process."""
+    import os
+
+    import cv2
+
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+    return cv2.VideoCapture(str(path))
+
+
 def iter_video(path: str | Path, max_frames: int | None = None, chunk_bytes: int = CHUNK_BYTES,
                stats: dict | None = None):
     """Read a video file with OpenCV as grayscale uint8 chunks ``(n, H, W)``, in order.
@@ -439,7 +452,7 @@ def iter_video(path: str | Path, max_frames: int | None = None, chunk_bytes: int
     path = Path(path)
     if not path.is_file():
         raise InputError(f"video {path} does not exist")
-    cap = cv2.VideoCapture(str(path))
+    cap = _capture(path)
     try:
         if not cap.isOpened():
             raise InputError(f"cannot read {path} as a video (OpenCV could not open it)")
@@ -523,7 +536,7 @@ def video_fps(path: str | Path, default: float = 30.0) -> float:
     """The frame rate OpenCV reports for a video file (``default`` where it reports none)."""
     import cv2
 
-    cap = cv2.VideoCapture(str(path))
+    cap = _capture(Path(path))
     try:
         fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0) if cap.isOpened() else 0.0
     finally:

@@ -177,6 +177,24 @@ def test_truncated_video_is_segmented_and_reported(tmp_path, capsys, write_video
     assert f"read {read} of the 90 frames" in err and "decoding stopped early" in err
 
 
+def test_unreadable_video_is_one_line_on_the_real_stderr(tmp_path):
+    """In a process of its own (OpenCV reads FFmpeg's log level once, when its FFmpeg backend first opens
+    a file), a file that is no video gives exit 2 and one line on file descriptor 2: FFmpeg's own
+    messages ("moov atom not found") are off unless the environment sets ``OPENCV_FFMPEG_LOGLEVEL``."""
+    import os
+    import subprocess
+    import sys
+
+    bad_video = tmp_path / "bad.mp4"
+    bad_video.write_text("not a video")
+    env = {k: v for k, v in os.environ.items() if k != "OPENCV_FFMPEG_LOGLEVEL"}
+    code = "import sys; from selfimitate_jax.cli import main; sys.exit(main(sys.argv[1:]))"
+    proc = subprocess.run([sys.executable, "-c", code, "segment", str(bad_video), "--out", str(tmp_path / "s.json")],
+                          env=env, capture_output=True, text=True, timeout=300)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1 and "cannot read" in lines[0], proc.stderr
+
+
 def test_bad_inputs_exit_2(tmp_path, capsys):
     bad_video = tmp_path / "bad.mp4"
     bad_video.write_text("not a video")
