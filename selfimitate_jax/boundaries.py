@@ -511,3 +511,14 @@ def segments_from_info(info: BoundaryInfo) -> tuple[list[tuple[int, int]], list[
     edec = np.asarray(info.end_decided)
     segs = flags_to_segments(info.is_start, info.is_end)
     return segs, [(int(sdec[a]), int(edec[b])) for a, b in segs]
+
+
+def segment_series(zeta: Array, params: BoundaryParams,
+                   turn: Array | None = None) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
+    """One whole ζ series ``(T,)`` (every frame valid) decided by ``params``: :func:`detect`, then
+    :func:`segments_from_info` — the segments and the frames at which each start and end was decided.
+    ``turn``: the frames' motion cue, as :func:`detect` takes it. How the reproductions decide the same ζ
+    by another rule."""
+    zeta = jnp.asarray(zeta)
+    return segments_from_info(detect(zeta, jnp.ones(zeta.shape[0], bool), params,
+                                     None if turn is None else jnp.asarray(turn)))

@@ -216,8 +216,8 @@ def test_sweep_segments_use_each_episodes_motion_cue():
     turned[80] = -1.0
     p = bd.default_params()
     assert float(p.reversal) > -1 and int(p.min_gap) >= 2
-    whole = bd.segments_from_info(bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p, still))[0]
-    split = bd.segments_from_info(bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p, turned))[0]
+    whole = bd.segment_series(z, p, still)[0]
+    split = bd.segment_series(z, p, turned)[0]
     assert len(whole) == 1 and len(split) == 2
     assert detect_segments([z, z], [still, turned], [float(p.tau)]) == [[whole, split]]
     # a sweep's [segmentation] reversal = -1 turns the cue off: the dip is bridged whatever the cue
@@ -296,24 +296,24 @@ def test_reversal_ends_an_action_at_a_dip_the_motion_turns_back_across():
     off_turn = turn.copy()
     off_turn[81] = -1.0  # a straight reversal: still bridged with the cue off (−1: never)
     p = bd.make_params(**{**RULE, "reversal": -1.0})
-    assert bd.segments_from_info(bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p, jnp.asarray(off_turn)))[0] == \
+    assert bd.segment_series(z, p, off_turn)[0] == \
         [(50, 120)]
     for rev in (-1.0, -0.95):  # off, or a cue that does not go that low
         p = bd.make_params(**{**RULE, "reversal": rev})
-        got = bd.segments_from_info(bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p, jnp.asarray(turn)))[0]
+        got = bd.segment_series(z, p, turn)[0]
         assert got == [(50, 120)]
     p = bd.make_params(**{**RULE, "reversal": -0.5})
-    (segs, decided) = bd.segments_from_info(bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p, jnp.asarray(turn)))
+    (segs, decided) = bd.segment_series(z, p, turn)
     assert segs == [(50, 79), (81, 120)]
     assert decided[0][1] == 81 and decided[1][0] == 81 + RULE["min_duration"] - 1
     # with a join gap the two share the boundary (at the least ζ of the gap: the dip frame)
     p = bd.make_params(**{**RULE, "reversal": -0.5, "join_gap": 12, "join_at_min": True})
-    assert bd.segments_from_info(bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p, jnp.asarray(turn)))[0] == \
+    assert bd.segment_series(z, p, turn)[0] == \
         [(50, 79), (80, 120)]
     # a turning cue outside any dip changes nothing
     turn2 = np.ones(len(z), np.float32)
     turn2[100] = -1.0
-    assert bd.segments_from_info(bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p, jnp.asarray(turn2)))[0] == \
+    assert bd.segment_series(z, p, turn2)[0] == \
         [(50, 120)]
     with pytest.raises(InputError, match="reversal -0.5 needs the motion cue"):
         bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p)
@@ -332,9 +332,8 @@ def test_reversal_has_no_dip_to_act_on_with_min_gap_1():
     for _ in range(10):
         z = _bursty_zeta(rng)
         turn = rng.uniform(-1, 1, len(z)).astype(np.float32)
-        a = bd.segments_from_info(bd.detect(jnp.asarray(z, jnp.float32), jnp.ones(len(z), bool), p))
-        b = bd.segments_from_info(bd.detect(jnp.asarray(z, jnp.float32), jnp.ones(len(z), bool), with_cue,
-                                            jnp.asarray(turn)))
+        a = bd.segment_series(jnp.asarray(z, jnp.float32), p)
+        b = bd.segment_series(jnp.asarray(z, jnp.float32), with_cue, turn)
         assert a == b and len(a[0]) > 5
 
 

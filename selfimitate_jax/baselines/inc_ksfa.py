@@ -54,8 +54,7 @@ class IncKSFASegmenter:
         zeta = np.asarray(zeta)
         if len(zeta) != xs.shape[0]:
             raise InputError(f"zeta has {len(zeta)} values for {xs.shape[0]} frames")
-        binfo = boundaries.detect(jnp.asarray(zeta), jnp.ones(len(zeta), dtype=bool),
-                                  boundaries.default_params(), boundaries.motion_turn(xs, cfg.lag))
-        segs, decided = boundaries.segments_from_info(binfo)
+        segs, decided = boundaries.segment_series(zeta, boundaries.default_params(),
+                                                  boundaries.motion_turn(xs, cfg.lag))
         return SegmentResult(segs, [d[0] for d in decided], extra=dict(
             zeta=zeta, end_decided_at=[d[1] for d in decided]))

@@ -72,8 +72,6 @@ def motion_box(clean: list[np.ndarray], level: int = MOTION_LEVEL, grow: float =
 
 def evaluate(placements=PLACEMENTS, speeds=(1.0, 2.5, 4.0), groups=("fixed", "fluid"),
              progress=True) -> list[dict]:
-    import jax.numpy as jnp
-
     from selfimitate_jax import boundaries
     from selfimitate_jax.commands.segment import segment_frames
     from selfimitate_jax.io import progress as pbar
@@ -97,8 +95,7 @@ def evaluate(placements=PLACEMENTS, speeds=(1.0, 2.5, 4.0), groups=("fixed", "fl
                     noisy = add_sensor_noise(frames, NOISE, SEED)
                     res = segment_frames(noisy, crop=box if crop else None, progress=False)
                     sc = score_segments(res["segments"], ep.starts, ep.ends, margin=MARGIN)
-                    z = jnp.asarray(res["zeta"])
-                    off_segs = boundaries.segments_from_info(boundaries.detect(z, jnp.ones(len(z), bool), off))[0]
+                    off_segs = boundaries.segment_series(res["zeta"], off)[0]
                     cs = score_segments(off_segs, ep.starts, ep.ends, margin=MARGIN)
                     rows.append(dict(placement=name, distance=pose[0], yaw_deg=pose[1], lateral=pose[2],
                                      crop=" ".join(map(str, box)) if crop else "", group=ep.spec.group,

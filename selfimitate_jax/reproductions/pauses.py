@@ -76,8 +76,7 @@ def evaluate(conditions=CONDITIONS, speeds=SPEEDS, rules=RULES, progress=True) -
         for rule, values in rules:
             if values:
                 bparams = boundaries.make_params(**values)
-                segs, decided = boundaries.segments_from_info(
-                    boundaries.detect(zeta, jnp.ones(len(zeta), bool), bparams, jnp.asarray(res["turn"])))
+                segs, decided = boundaries.segment_series(zeta, bparams, res["turn"])
             else:
                 segs, decided = res["segments"], res["decided"]
             sc = score_segments(segs, ep.starts, ep.ends, margin=MARGIN, decided_at=[d[0] for d in decided])

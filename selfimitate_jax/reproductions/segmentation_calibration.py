@@ -174,14 +174,10 @@ def stage_point(point: dict) -> dict:
 def segments(series, point: dict) -> list:
     """Segments of each ζ series (:func:`zeta_series`' rows) under one decision point (:func:`stage_point`),
     with the series' motion cue where it has one (``turn=True``): the segments :func:`score_grid` scores."""
-    import jax.numpy as jnp
-
     from selfimitate_jax import boundaries
 
     p = boundaries.make_params(**stage_point(point))
-    return [boundaries.segments_from_info(boundaries.detect(jnp.asarray(z), jnp.ones(len(z), bool), p,
-                                                           jnp.asarray(cue[0]) if cue else None))[0]
-            for z, _, _, *cue in series]
+    return [boundaries.segment_series(z, p, cue[0] if cue else None)[0] for z, _, _, *cue in series]
 
 
 def batched_params(points: list[dict]):

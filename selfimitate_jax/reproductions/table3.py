@@ -383,7 +383,7 @@ def evaluate(speeds=SPEEDS, groups=GROUPS, noise=NOISE, seed=SEED, progress=True
             zeta, turn = jnp.asarray(res["zeta"]), jnp.asarray(res["turn"])
 
             def again(rule):  # the same ζ and motion cue decided by another rule
-                return boundaries.segments_from_info(boundaries.detect(zeta, jnp.ones(len(zeta), bool), rule, turn))[0]
+                return boundaries.segment_series(zeta, rule, turn)[0]
 
             if alt is not None:
                 segs = again(alt)
