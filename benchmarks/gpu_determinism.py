@@ -39,7 +39,6 @@ def _digest(a) -> str:
 
 def fingerprint(config: Path) -> dict:
     import jax
-
     import jax.numpy as jnp
 
     from selfimitate_jax import boundaries, ksfa, sweep

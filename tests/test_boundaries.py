@@ -296,8 +296,7 @@ def test_reversal_ends_an_action_at_a_dip_the_motion_turns_back_across():
     off_turn = turn.copy()
     off_turn[81] = -1.0  # a straight reversal: still bridged with the cue off (−1: never)
     p = bd.make_params(**{**RULE, "reversal": -1.0})
-    assert bd.segment_series(z, p, off_turn)[0] == \
-        [(50, 120)]
+    assert bd.segment_series(z, p, off_turn)[0] == [(50, 120)]
     for rev in (-1.0, -0.95):  # off, or a cue that does not go that low
         p = bd.make_params(**{**RULE, "reversal": rev})
         got = bd.segment_series(z, p, turn)[0]
@@ -308,13 +307,11 @@ def test_reversal_ends_an_action_at_a_dip_the_motion_turns_back_across():
     assert decided[0][1] == 81 and decided[1][0] == 81 + RULE["min_duration"] - 1
     # with a join gap the two share the boundary (at the least ζ of the gap: the dip frame)
     p = bd.make_params(**{**RULE, "reversal": -0.5, "join_gap": 12, "join_at_min": True})
-    assert bd.segment_series(z, p, turn)[0] == \
-        [(50, 79), (80, 120)]
+    assert bd.segment_series(z, p, turn)[0] == [(50, 79), (80, 120)]
     # a turning cue outside any dip changes nothing
     turn2 = np.ones(len(z), np.float32)
     turn2[100] = -1.0
-    assert bd.segment_series(z, p, turn2)[0] == \
-        [(50, 120)]
+    assert bd.segment_series(z, p, turn2)[0] == [(50, 120)]
     with pytest.raises(InputError, match="reversal -0.5 needs the motion cue"):
         bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p)
     for bad in (-1.5, 1.01, float("nan")):
