@@ -287,6 +287,11 @@ def simulate_batch(specs, *, cache: bool = True, progress: bool = True) -> list[
 
     Episodes of different lengths are padded to the longest with a ``valid`` mask (padded frames are
     not stepped) and cut back to their own length afterwards.
+
+    On the CPU an episode's bits depend on how many episodes are simulated with it (the batch size of
+    the vmapped rollout; not on which ones, their order or their lengths): alone, in a batch of two and
+    of three, one episode's joint angles were up to 4·10⁻⁶ rad apart, and its frames differed in a few
+    hundred pixels. The cache keeps whichever was simulated first (README, "On one machine").
     """
     specs = list(specs)
     if not specs:
