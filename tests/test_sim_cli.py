@@ -151,6 +151,23 @@ def test_non_numeric_speed_is_an_argparse_error(tmp_path, capsys):
 
 
 @pytest.mark.lenient_promotion
+def test_an_episode_is_the_same_bits_however_it_is_asked_for():
+    """On the CPU a vmapped rollout's bits depend on its batch size, so ``simulate_batch`` simulates one
+    episode per rollout there: an episode asked for with another is the one asked for alone."""
+    import jax
+
+    from selfimitate_jax.sim import simulate_batch
+
+    assert jax.default_backend() == "cpu"
+    a = EpisodeSpec(("RAR90", "RAL90"), 4.0, "fixed")
+    b = EpisodeSpec(("BOD", "BOU"), 4.0, "fluid")
+    alone = simulate_batch([a], cache=False, progress=False)[0]
+    together = simulate_batch([b, a], cache=False, progress=False)[1]
+    np.testing.assert_array_equal(alone.joints, together.joints)
+    np.testing.assert_array_equal(alone.frames, together.frames)
+
+
+@pytest.mark.lenient_promotion
 def test_simulate_batch_pads_and_caches(cache):
     import time
 
@@ -158,7 +175,7 @@ def test_simulate_batch_pads_and_caches(cache):
 
     specs = [EpisodeSpec(("RAR90", "RAL90"), 4.0, "fluid"), EpisodeSpec(("BOD", "BOU"), 4.0, "fixed"),
              EpisodeSpec(("RAR90", "RAL90"), 4.0, "fluid", noise=0.02, seed=1)]
-    eps = simulate_batch(specs, progress=False)
+    eps = simulate_batch(specs, progress=False, batch=True)  # one vmapped rollout, padded to the longest
     # one file per motion (the CLI test above may have cached the first): noise shares a simulation
     assert sorted(cache.glob("episodes/*.npz")) == sorted({cache_path(s) for s in specs})
     assert len({cache_path(s) for s in specs}) == 2

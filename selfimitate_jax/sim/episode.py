@@ -282,16 +282,22 @@ def simulate(spec: EpisodeSpec, *, cache: bool = True, progress: bool = True) ->
     return simulate_batch([spec], cache=cache, progress=progress)[0]
 
 
-def simulate_batch(specs, *, cache: bool = True, progress: bool = True) -> list[Episode]:
-    """Episodes of ``specs``; those not cached are simulated as one vmapped MJX rollout.
+def simulate_batch(specs, *, cache: bool = True, progress: bool = True, batch: bool | None = None) -> list[Episode]:
+    """Episodes of ``specs``; those not cached are simulated by MJX, as one vmapped rollout (``batch``
+    True) or one rollout each (False). None, the default: one each on the CPU, one batch on an
+    accelerator.
 
-    Episodes of different lengths are padded to the longest with a ``valid`` mask (padded frames are
-    not stepped) and cut back to their own length afterwards.
+    Why one each on the CPU: there an episode's bits depend on how many episodes one vmapped rollout
+    simulates with it (its batch size; not which ones, their order or their lengths). Alone, in a batch
+    of two and of three, one episode's joint angles were up to 4·10⁻⁶ rad apart and its frames differed
+    in a few hundred pixels, and since the cache keeps whichever was simulated first, a report's numbers
+    depended on which reports had filled the cache before it (README, "On one machine"). One rollout
+    each makes an episode the same bits however it is asked for, and on a few cores it is also faster:
+    a batch is padded to its longest episode (padded frames are not stepped but still scanned), and
+    Table 3's six episodes took 115 s one at a time against 159 s as one batch on a 2-core CPU.
 
-    On the CPU an episode's bits depend on how many episodes are simulated with it (the batch size of
-    the vmapped rollout; not on which ones, their order or their lengths): alone, in a batch of two and
-    of three, one episode's joint angles were up to 4·10⁻⁶ rad apart, and its frames differed in a few
-    hundred pixels. The cache keeps whichever was simulated first (README, "On one machine").
+    In a batch, episodes of different lengths are padded to the longest with a ``valid`` mask and cut
+    back to their own length afterwards.
     """
     specs = list(specs)
     if not specs:
@@ -308,10 +314,15 @@ def simulate_batch(specs, *, cache: bool = True, progress: bool = True) -> list[
                     path.unlink(missing_ok=True)  # a corrupt cache entry is rebuilt
     todo = list({s.key(): s for s in clean if s.key() not in found}.values())
     if todo:
-        for s, ep in zip(todo, _simulate_clean(todo, progress=progress)):
-            found[s.key()] = ep
-            if cache:
-                save_episode(ep, cache_path(s))
+        if batch is None:
+            import jax
+
+            batch = jax.default_backend() != "cpu"
+        for group in [todo] if batch else [[s] for s in todo]:
+            for s, ep in zip(group, _simulate_clean(group, progress=progress)):
+                found[s.key()] = ep
+                if cache:
+                    save_episode(ep, cache_path(s))
     return [_with_noise(found[c.key()], s) for c, s in zip(clean, specs)]
 
 
