@@ -158,7 +158,8 @@ def test_an_episode_is_the_same_bits_however_it_is_asked_for():
 
     from selfimitate_jax.sim import simulate_batch
 
-    assert jax.default_backend() == "cpu"
+    if jax.default_backend() != "cpu":
+        pytest.skip("on an accelerator simulate_batch runs one vmapped batch by design")
     a = EpisodeSpec(("RAR90", "RAL90"), 4.0, "fixed")
     b = EpisodeSpec(("BOD", "BOU"), 4.0, "fluid")
     alone = simulate_batch([a], cache=False, progress=False)[0]

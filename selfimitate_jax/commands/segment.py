@@ -249,7 +249,6 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, cfg=None, kp
     Returns a dict with ``segments``, ``decided``, ``zeta``, ``turn`` (the frames' motion cue,
     :func:`selfimitate_jax.boundaries.motion_turn`), the KSFA state counters and the settings.
     """
-    import jax
     import jax.numpy as jnp
 
     from selfimitate_jax import boundaries, ksfa
@@ -278,9 +277,7 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, cfg=None, kp
             bar.update(n)
     zeta = np.concatenate(zetas) if zetas else np.zeros(0, np.float32)
     turn = boundaries.motion_turn(jnp.asarray(xs), cfg.lag)  # the reversal cue (bparams.reversal)
-    binfo = boundaries.detect(jnp.asarray(zeta), jnp.ones(num, bool), bparams, turn)
-    segs, decided = boundaries.segments_from_info(binfo)
-    jax.block_until_ready(binfo)
+    segs, decided = boundaries.segment_series(zeta, bparams, turn)
     return {
         "segments": [list(s) for s in segs],
         "decided": [list(d) for d in decided],
