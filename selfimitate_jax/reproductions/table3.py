@@ -53,13 +53,14 @@ results/reversal_calibration.md) added the reversal cue to stage 2's rule. The b
 three are stage 1's and quote stage 1's numbers,
 measured with its decision point (τ 0.1, hysteresis 0.3, onset gate 1, min gap 1, no lead) and, unless
 they say otherwise, on the host without AVX-512 of README's "Across machines"; the tables above are this
-release's, from the AVX-512 host, where stage 1's point scores Table 3 at 91.03 / 92.84 / 0.839 (1.7586).
+release's, from that host too (regenerated on an empty episode cache), where stage 1's point scored
+Table 3 at 90.71 / 92.83 / 0.837 (1.754; on the AVX-512 host 91.03 / 92.84 / 0.839, 1.7586).
 
 - Stage 2, where a start is reported (`BoundaryParams.start_lead`, `onset_gate`). With stage 1's point,
   starts after a pause were late: in the fixed group the signed start error was +1 or +2 frames for 59
   of the 90 actions and ≤ 0 for 10. The ground truth is the first frame of commanded motion on a
   raised-cosine ramp, and the picture shows the motion only one to three frames later (the "first frames
-  of motion" table above; a noise-free frame-difference oracle lags by 1.3–1.7 frames), while the
+  of motion" table above; a noise-free frame-difference oracle lags by 1.2–1.9 frames), while the
   trace-back stops where ζ sinks into the noise. The start lead reports a start after a pause that many
   frames before the traced-back one (never within a frame of the last end; a shared fluid boundary
   stays at its least ζ), the same latency. Stage 2 scored stage 1's decision grid with the onset gate
@@ -72,7 +73,9 @@ release's, from the AVX-512 host, where stage 1's point scores Table 3 at 91.03 
   fixed lead place starts better than a trace-back through the noise. Held out, chosen against stage 1's
   point: 1.0 and 4.0 rad/s (seed 0) 1.7707 against 1.7192, all six with noise seed 1 1.7895 / 1.7712,
   shuffled 1.5 / 2.0 / 3.0 rad/s 1.7273 / 1.7053, shuffled 1.75 / 3.25 rad/s at σ 0.015 1.7873 /
-  1.7521; Table 3's six 1.8140 against 1.7586 (91.14 / 94.26 / 0.887 against 91.03 / 92.84 / 0.839).
+  1.7521; Table 3's six 1.8140 against 1.7586 (91.14 / 94.26 / 0.887 against 91.03 / 92.84 / 0.839;
+  these stage-2 numbers are results/start_calibration.md's, from the AVX-512 host; on the host of the
+  tables above 1.8161 against 1.754, 91.53 / 93.93 / 0.888 against 90.71 / 92.83 / 0.837).
   The gain is in F1 and ends more than in start accuracy: the share of starts after a pause within ±1
   frame rises from 0.27–0.45 to 0.56–0.74 on every set (median signed error +1 or +2 → −1 … 0), but
   mean start accuracy falls on three held-out sets (by 1.2–2.2 points; up 0.9 on the fourth), because a
@@ -88,10 +91,10 @@ release's, from the AVX-512 host, where stage 1's point scores Table 3 at 91.03 
   the picture can: at a reversal the frames' lag-2 difference turns straight back (cosine with the one
   before it near −1), inside a slow motion it keeps its direction. A dip shorter than the min gap ends
   the action where that cosine falls below the threshold. Scored on stage 1's six series (where no pair
-  merges) and five episodes of mixed paces, the threshold −0.5 scored 1.8426 against 1.8184 with the
-  cue off (5 → 0 actions unmatched of 330); held out +0.016 / +0.024 / −0.002 / +0.016 / +0.056 on five
-  sets (18 → 8 of 720 unmatched). On Table 3's six it takes 91.14 / 94.26 / 0.887 to 91.81 / 95.40 /
-  0.889 (the line under the headline): the fluid 4.0 rad/s BAR180 + BAL180 split (below), and the
+  merges) and five episodes of mixed paces (results/reversal_calibration.md, from the AVX-512 host),
+  the threshold −0.5 scored 1.8426 against 1.8184 with the cue off (5 → 0 actions unmatched of 330); held out +0.016 / +0.024 / −0.002 / +0.016 / +0.056 on five
+  sets (18 → 8 of 720 unmatched). On Table 3's six it takes 91.53 / 93.93 / 0.888 to 92.20 / 95.08 /
+  0.890 (the line under the headline): the fluid 4.0 rad/s BAR180 + BAL180 split (below), and the
   fixed 4.0 rad/s episode's ends move closer (95.3 → 96.6 %). What it costs is the kick: its leg
   extends and retracts, a reversal inside one label, and LKE's end falls 84.4 → 79.5 %.
 - Frames 40×30 (INTER_AREA, which also averages the σ = 0.01 sensor noise down by 4×4): measured
@@ -206,18 +209,19 @@ release's, from the AVX-512 host, where stage 1's point scores Table 3 at 91.03 
   until a median 4–5 frames (2.5 and 4.0 rad/s) and 6–11 frames (1.0 rad/s) after the start; 99 % on
   a 26-frame action needs |error| ≤ 0.26 frames. With stage 1's decision point starts after a pause
   were 1–2 frames late for most actions (traced back to the onset level, but noise bounds how far);
-  the start lead (3 frames, stage 2) puts them within a frame for most (fixed 2.5 rad/s: 1.1 frames'
-  mean start error, 96.5 %), a prior that is one to two frames early where the picture changes at once
+  the start lead (3 frames, stage 2) puts them within a frame for most (fixed 2.5 rad/s: 1.2 frames'
+  mean start error, 96.2 %), a prior that is one to two frames early where the picture changes at once
   (median signed error −1 on the calibration series). In the fluid group the joined boundary sits at
   the slowest frame and is within a frame.
 - **Kicks (RKE, LKE): split.** A kick is a chain of six segments whose velocity passes through zero
   between them (weight shift, lift, extend, retract, lower, settle), and its leg moves toward the
   camera: in the lift-to-lower phases the noise-free frame-difference RMS is 2–9·10⁻³ against 15–23·10⁻³
   in the weight shift and the settle, beside the noise's 3.5·10⁻³ (40×30, 2.5 rad/s). Only the shift and
-  the settle are found, with 0–1 short pieces between them at 4.0 rad/s; the matched piece is the
-  longer of the two ends, now mostly the settle (starts 36–37 %, ends 80–84 %; with stage 1's point
-  the shift: starts 48–50 %, ends 65 %; with J 16, rank 32 the settle: 19–26 %, 87–98 %), 4 points of
-  the start mean and 1 of the end's. In ζ the middle
+  the settle are found, with short pieces between them at 4.0 rad/s; the matched piece is the one
+  that overlaps the kick most: the settle at 1.0 rad/s, the weight shift at 2.5 (LKE's settle in the
+  fluid group), a middle piece at 4.0 (starts 41–64 frames late), so RKE scores 50.7 / 69.8 % and LKE
+  35.6 / 79.5 % (with stage 1's point the shift: starts 48–50 %, ends 65 %; with J 16, rank 32 the
+  settle: 19–26 %, 87–98 %), 3.5 points of the start mean and 1.5 of the end's. In ζ the middle
   phases are hardly louder than the pauses (at 2.5 rad/s their δ is 0.2–8× the still frames', ≈ 2.5× on
   average; at 1.0 rad/s their ζ stays below the pauses'), so no hysteresis or sustain rule on ζ bridges
   them, nor does a temporal difference over 2 or 3 frames. Why they are quiet in ζ: after the weight
@@ -235,9 +239,9 @@ release's, from the AVX-512 host, where stage 1's point scores Table 3 at 91.03 
 - **1.0 rad/s (both groups): fragmented.** Per-frame changes scale with speed²: at 1 rad/s the median
   action has only 29 % of its frames visibly above the noise (40×30, noise-free oracle), so ζ drops out
   inside actions. The lag-2 difference (above) halves the splits, and stage 2's min gap 2 bridges
-  one-frame dips (37 and 36 segments for 30 against 41 and 40 with stage 1's point), but in the fixed
+  one-frame dips (37 and 35 segments for 30 against 41 and 40 with stage 1's point), but in the fixed
   1.0 rad/s episode RAR180, RLAF90, LLAF90, BOD and SQD still split in two (fluid: the same five); the
-  matched piece's inner boundary is 13–25 frames off (the 180° raises end 20–25 frames early: the arm passes
+  matched piece's inner boundary is 13–20 frames off (RAR180's end 20 frames early: the arm passes
   overhead toward the camera's line of sight, where little of it moves in the image). A lag-3
   difference, tried alone with an earlier release's rule, merged adjacent fluid actions (fluid 4.0:
   start/end 73/79 % → 42/48 %); calibrated with its own rule it ranks just below lag 2. A lag of 8
@@ -253,10 +257,10 @@ release's, from the AVX-512 host, where stage 1's point scores Table 3 at 91.03 
   97.9 / 97.5 %, BAL180 98.0 / 98.8 %, and the episode 92.8 / 95.7 / 0.899 against 88.8 / 90.1 / 0.896.
   LAR180 + LAL180, merged with J 16, rank 32, split with J 32, rank 48.
 - **Fluid group: precision.** A dip of ζ longer than the join gap leaves the end and the next start
-  as two change points, one of them unmatched (fluid precision 0.67–0.89, recall 0.90–1.00).
-- **Bow and squat (BOD 84 / 97 %, SQD 90 / 91 %).** At 1.0 rad/s the bow and the squat-down split into
-  adjacent pieces and the later of the bow's is matched (its start 17 frames late), the first of the
-  squat's (its end 13 frames early). With stage 1's point the bow's last ≈ 9 frames at 2.5 rad/s stayed
+  as two change points, one of them unmatched (fluid precision 0.68–0.89, recall 0.90–1.00).
+- **Bow and squat (BOD 82 / 97 %, SQD 89 / 94 %).** At 1.0 rad/s the bow and the squat-down split into
+  adjacent pieces; the later of the bow's is matched (its start 17 frames late in both groups), and
+  in the fixed group the first of the squat's (its end 13 frames early). With stage 1's point the bow's last ≈ 9 frames at 2.5 rad/s stayed
   below the low level (the trunk's end of travel is mostly toward the camera); with stage 2's rule its
   end is exact at 2.5 rad/s and within a frame at 4.0 (BOD's end 84 → 97 %).
 - **Clean frames.** Without noise ζ is exactly 0 in true stillness, so ν is set by the few still frames
@@ -273,12 +277,12 @@ release's, from the AVX-512 host, where stage 1's point scores Table 3 at 91.03 
   variance crosses the floor before anything moves, the pure-noise direction is whitened to unit
   variance (its whitened derivative variance h is 2.2–2.5; white noise's is 2) and ζ is O(1) while
   the noise reference ν is still being learnt: every episode opens with a spurious segment 35 frames
-  before the first action (15 and 23 spurious segments in all at σ 0.02 and 0.03; 13 and 14 without the
+  before the first action (15 and 25 spurious segments in all at σ 0.02 and 0.03; 13 and 14 without the
   reversal cue, which splits some noise pieces further: for noise alone its cosine sits near −0.5, its
   threshold; with stage 1's point 27 and 27). The rest of this bullet was measured with stage 1's
   decision point (its scores at σ 0 / 0.01 / 0.015 / 0.02 / 0.03: 1.765 / 1.754 / 1.713 / 1.606 / 1.188,
-  on the host without AVX-512; the defaults now score 1.806 / 1.825 / 1.785 / 1.666 / 1.522 here, and
-  without the reversal cue 1.793 / 1.814 / 1.761 / 1.632 / 1.426). Tried and dropped (Table 3's six
+  on the host without AVX-512; the defaults now score 1.815 / 1.826 / 1.782 / 1.666 / 1.525 here, and
+  without the reversal cue 1.802 / 1.815 / 1.758 / 1.633 / 1.400). Tried and dropped (Table 3's six
   episodes at each σ; score = (start + end)/200 + F1): (a) using only slow directions with h < 2, "no
   faster than white noise", a rule free of the noise's scale: at σ 0.02 spurious segments 27 → 4 and
   no opening segment, score 1.606 → 1.619, at 0.03 1.188 → 1.327, but lower where the defaults were
@@ -322,18 +326,18 @@ release's, from the AVX-512 host, where stage 1's point scores Table 3 at 91.03 
   (median ζ 1.5 within two frames of an admission, 0.6 elsewhere) and dips below the low level between
   them; the velocity ramps take the same 0.25 s at every speed, so the extra dips are inside the
   actions. Pieces that follow within the join gap share a boundary, so a slow action counts as two to
-  five segments (45 and 47 for 30): F1 falls to 0.70 / 0.58, while start and end accuracy, which score
-  the matched piece, stay 85–91 %. At 5.0 rad/s (17-frame actions) both groups score below 4.0 rad/s:
-  fixed 92.6 / 91.2 / 0.921 against 90.9 / 96.6 / 0.952, fluid 85.9 / 91.9 / 0.853 against 92.8 / 95.7 /
-  0.899 (33 segments for 30; the cause not measured). Without the reversal cue the fluid 5.0 rad/s
-  episode scores 80.2 / 88.6 / 0.848 (31 segments), the fixed one 90.3 / 93.9 / 0.928.
+  five segments (45 and 45 for 30): F1 falls to 0.70 / 0.60, while start and end accuracy, which score
+  the matched piece, stay 89–91 %. At 5.0 rad/s (17-frame actions) both groups score below 4.0 rad/s:
+  fixed 89.1 / 93.9 / 0.912 against 91.0 / 96.6 / 0.952, fluid 84.8 / 92.8 / 0.866 against 92.8 / 95.7 /
+  0.899 (33 and 32 segments for 30; the cause not measured). Without the reversal cue the fluid 5.0
+  rad/s episode scores 78.8 / 89.5 / 0.848 (31 segments), the fixed one the same as with it.
   The calibration (2.5 rad/s) sees none of this; the 1.0 rad/s bullet above is the same effect, milder.
 - **Other frame rates (held out, results/frame_rates.md).** A 60 fps camera segmented frame by frame
   halves every per-frame change as 0.5 rad/s does here, and fragments the same way (58 and 61 segments
   for 30 at 1.0 rad/s); at 15 fps fluid actions merge. `selfimitate segment` therefore matches a frame
   input to 30 fps (`selfimitate_jax.rate`: frames averaged in groups of round(fps / 30), the frame
-  counts scaled to the rate seen): score 1.628 → 1.809 at 60 fps and 1.362 → 1.668 at 15, against
-  1.825 here. Every result in this file is at 30 fps, where matching changes nothing.
+  counts scaled to the rate seen): score 1.630 → 1.809 at 60 fps and 1.362 → 1.668 at 15, against
+  1.827 here. Every result in this file is at 30 fps, where matching changes nothing.
 - **Other camera placements (held out, results/camera_placement.md).** The same motion re-rendered
   with the observer elsewhere (scores there): near the scene's view (0.8 and 1.3 m, 30° round, 0.15 m
   to either side) the score holds within 0.05 (0.14 at 1.3 m); at 1.7 m, where the demonstrator stands 4×10 pixels of the 40×30, it
