@@ -95,21 +95,26 @@ NOTES = """
 - Mixed: every action's peak speed uniform in 1.0–4.0 rad/s, one draw per seed (`EpisodeSpec.speeds`,
   its own stream of the seed; the sensor noise uses the seed too). A move too short to reach its
   speed within its two 0.25 s velocity ramps peaks lower, as in every episode.
-- Mixed speeds hold: score 1.8291 against Table 3's 1.8246 (fixed 1.8467 against 1.8416, fluid 1.8115
-  against 1.8076); starts are higher (95.3 against 91.8 %; Table 3's lowest are its 1.0 rad/s
-  episodes', 89.0 and 89.4 %), ends and F1 lower (93.2 / 0.887 against 95.4 / 0.889). The reversal
-  cue (the default since stage 3, results/reversal_calibration.md) narrowed the lead (1.8234 against
-  1.8136 without it): it adds a segment to the fluid draws 0 and 1 (32 → 33, F1 0.794 → 0.812 and
-  0.853 → 0.870, starts and ends unchanged) and leaves the fixed draws as they were, while Table 3's
-  4.0 rad/s episodes gain more (its fluid group 1.7906 → 1.8076: BAL180, merged with BAR180 without
-  the cue, is matched).
-- A slow action after fast ones starts as well, although ζ divides by the running mean of δ: the 1–2
-  rad/s actions after one faster by more than 1 rad/s start at 97.2 % as those after one within 1 rad/s
-  do (97.2 %); their ends are lower (90.4 against 96.8 %, 24 and 38 actions). Over all actions after the
-  first, the correlation of the speed drop from the action before with the start / end accuracy is
-  +0.05 / +0.07. The two groups share the three draws, so each of the 90 drawn speeds is in the bins
-  twice, once per group.
-- Table 3's rows are its six episodes segmented in this run, on the machine Table 3 was made on.
+- Mixed speeds hold, within what a boundary or two moves: score 1.8245 against Table 3's 1.8267
+  (fixed 1.8380 against 1.8423, fluid 1.8109 against 1.8111); starts are higher (94.55 against
+  92.20 %; Table 3's lowest are its 1.0 rad/s episodes', 89.07 and 89.36 %), ends and F1 lower
+  (93.48 / 0.884 against 95.08 / 0.890). On the AVX-512 host (README, "Across machines") the same code
+  scored 1.8291 against 1.8246, so which of the two leads is not a finding. The reversal cue (the
+  default since stage 3, results/reversal_calibration.md), against the same ζ without it, adds a
+  segment to the fluid draws 0 and 1 (32 → 33; 1.7386 → 1.7561 and 1.8036 → 1.8212), raises the fixed
+  draw 0 (1.8021 → 1.8180, F1 0.873 → 0.889) and moves the fixed draws 1 and 2 by less than 0.001
+  (the fluid draw 2 was not measured without it); Table 3's six gain 1.8161 → 1.8267.
+- A slow action after fast ones starts as well, although ζ divides by the running mean of δ, but for
+  the kicks: the 1–2 rad/s actions after one faster by more than 1 rad/s start at 89.70 % against
+  96.24 % after one within 1 rad/s, and the gap is two actions, RKE of draw 1 in both groups (1.73
+  rad/s after 3.56: starts 10.1 and 12.4 %, ends 99.2 and 98.4 %), a kick matched by its last piece as
+  in Table 3 (every kick here has one boundary at 98–100 % and the other at 10–17 %); without them
+  96.83 % (22 actions). Their ends are higher (97.56 against 96.20 %, 24 and 38 actions). Over all
+  actions after the first, the correlation of the speed drop from the action before with the start /
+  end accuracy is −0.07 / +0.15. The two groups share the three draws, so each of the 90 drawn speeds
+  is in the bins twice, once per group.
+- Table 3's rows are its six episodes segmented in this run, on the machine Table 3 was made on (the
+  EPYC without AVX-512).
 """
 
 
