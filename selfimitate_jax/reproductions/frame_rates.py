@@ -106,7 +106,7 @@ def write(rows: list[dict], out: Path, command: str) -> list[Path]:
         "default (`selfimitate_jax.rate`): frames of a camera at ≥ 45 fps averaged in groups of round(fps / 30), "
         "the defaults' frame counts scaled to the rate seen. Scored as Table 3 (accuracy per boundary "
         "relative to the action's length, in the input's frames); F1 within ±0.1 s. At 30 fps the two are "
-        "the same thing (Table 3: 91.81 / 95.40 / 0.889).",
+        "the same thing (Table 3: 92.20 / 95.08 / 0.890).",
         "",
         "| fps | mode | seen at (fps) | start % | end % | F1@±0.1 s | score | latency (s) | segments (true 30): "
         "fixed 1.0, 2.5, 4.0, fluid 1.0, 2.5, 4.0 rad/s |",
