@@ -134,25 +134,26 @@ NOTES = """
   were scored.
 - **The defaults see shake as motion.** A shake moves every edge of the picture; in the pauses nothing
   else moves, and ζ is measured against the pauses' own level. On the fixed 2.5 rad/s episode in the
-  textured room (steady: 93.33 / 87.72 / 0.902, score 1.807, 31 segments) servo jitter of 0.01° (0.025
-  pixels of 160) already adds segments (33) and costs 2.3 points of starts (score 1.827), 0.02° splits
-  it more (37, 1.794) and 0.05° (0.13 pixels) breaks the stream (44 segments for 30, 1.626); one servo
-  step (0.088°) and the slow sway leave little of Table 3 (scores 0.44–1.22 over the six episodes).
-  The jitter, independent each frame, turns the picture's motion back from frame to frame, and the
-  reversal cue splits it: at one servo step 292 and 266 segments for 180 (bare, textured room; 158
-  and 124 with the cue off, when the fluid episodes merged), so more actions are matched by some piece
-  (starts 35.8 → 68.8 %, 29.0 → 57.1 %) while F1 stays at 0.53 and 0.44. The slow sway it hardly
-  changes (144 and 110 segments, 142 and 107 with the cue off).
+  textured room (steady: 93.22 / 87.85 / 0.902, score 1.807, 31 segments) servo jitter of 0.01° (0.025
+  pixels of 160) already adds segments (33; its score, 1.828, is no lower), 0.02° splits it more (36,
+  1.747) and 0.05° (0.13 pixels) breaks the stream (44 segments for 30, 1.607); one servo step (0.088°)
+  and the slow sway leave little of Table 3 (scores 0.44–1.23 over the six episodes). The jitter,
+  independent each frame, turns the picture's motion back from frame to frame, and the reversal cue
+  splits it: at one servo step 290 and 267 segments for 180 (bare, textured room), so more actions are
+  matched by some piece (starts 70.4 and 57.7 %) while F1 stays at 0.54 and 0.44; on the AVX-512 host
+  of README's "Across machines" the cue turned off gave 158 and 124 segments, the fluid episodes
+  merged, and starts of 35.8 and 29.0 % (against 68.8 and 57.1 % with it). The slow sway it hardly
+  changes (146 and 114 segments; on that host 144 and 110, and 142 and 107 with the cue off).
 - **`--stabilize`** tracks corners of the first frame (pyramidal Lucas–Kanade), keeps the tracks that
   agree within 0.3 pixels of their median displacement (those on the demonstrator's moving parts do
   not) and warps each frame back by their mean. The reference stays the first frame, so its errors do
   not add up over the stream (registering each frame to the previous steadied one, tried first, was off
   by 2.5–3.5 pixels RMS over the fixed 2.5 rad/s episode, up to 9). It brings the shaken episodes back
-  to 1.70–1.76 (steady 1.773–1.785), and every jitter size on the fixed 2.5 rad/s episode to 1.79–1.81
-  (at 0.01° below the 1.827 it scores without). What it leaves is a median 0.04 pixels of the jitter,
+  to 1.70–1.76 (steady 1.769–1.790), and every jitter size on the fixed 2.5 rad/s episode to 1.79–1.80
+  (at 0.01° below the 1.828 it scores without). What it leaves is a median 0.04 pixels of the jitter,
   about the size the defaults begin to see: the fixed 1.0 rad/s episode, with the most frames of pause,
-  splits a little more (under the sway 39 and 44 segments for 30, the jitter 39 and 41, against 36 and
-  37 steady).
+  splits a little more (textured and bare room: under the sway 41 and 40 segments for 30, the jitter
+  38 and 40, against 37 and 36 steady).
 - In the textured room the stabiliser works on the wall and the floor (about 170 corners): it never
   fails, and with the head still the shifts it finds are at most 0.03 pixels. The shift error under
   the sway (0.10 pixels) is measured at the demonstrator's torso, nearer than the wall: the camera
@@ -164,18 +165,21 @@ NOTES = """
   a translation.
 - **In the bare room it is misled by the demonstrator.** The plain wall and floor have no corners;
   the ~30 it finds are on the demonstrator, and while it moves as a whole (squats, kicks that shift
-  the weight, the bow) the agreeing tracks follow its body: 15–17 % of the frames are not registered
-  and the shift it applies reaches 15–16 pixels (the 10 %-of-width limit) with the head still. On the
-  fixed 2.5 rad/s episode, steady head, every frame off by more than a pixel (373) lies in or just
+  the weight, the bow) the agreeing tracks follow its body: 13–15 % of the frames are not registered
+  and the shift it applies reaches 16 pixels (the 10 %-of-width limit) with the head still. On the
+  fixed 2.5 rad/s episode (measured on the AVX-512 host), steady head, every frame off by more than a pixel (373) lies in or just
   after SQD, SQU, RKE and LKE. Renewing the reference after 30 failures, there in the middle of such
   a motion, adds to it (without renewal: 253 frames, at most 6.7 pixels). The scores hold all the same
   (those frames are inside actions, which they do not split), but the shifts there are not the
   camera's; `segment` warns of the frames it could not steady.
-- With the head steady, `--stabilize` changes the scores by at most 0.013 (bare 1.7846 → 1.7721,
-  textured 1.7726 → 1.7718). It costs about 1 ms a 160×120 frame on one CPU core (the rest of the conversion:
+- With the head steady, `--stabilize` changes the scores by at most 0.006 (bare 1.7904 → 1.7847,
+  textured 1.7689 → 1.7707). It costs about 1 ms a 160×120 frame on one CPU core (the rest of the conversion:
   0.06 ms). It is off by default, so that the paper's setting (Table 3) is computed on the frames as
   they are.
 - The motion is the recorded one (no new physics); only the picture changes.
+- Made on Table 3's host (the EPYC without AVX-512 of README's "Across machines", on an empty episode
+  cache). The homography and previous-frame registration trials, and the comparisons with stage 1's
+  rule, were made earlier, on the AVX-512 host.
 """
 
 

@@ -115,23 +115,24 @@ NOTES = """
   start of the next are put on one frame inside the pause, about half of it from each true boundary,
   outside F1's ±3 frames. No pair is merged into one segment; the boundaries are misplaced.
 - By the gap alone the two cannot be told apart (measured with stage 1's decision point,
-  results/start_calibration.md). Between detected segments (decided without joins),
-  the gap below the low level is 1–5 frames (10th–90th percentile) at a fluid boundary and 7–11 frames
-  in a 0.25 s pause, and the join gap trades one for the other: on these series join gap 0 / 3 / 5 /
-  8 / 12 frames scores 1.737 / 1.745 / 1.742 / 1.646 / 1.398 on the 0.25 s pauses and 1.474 / 1.600 /
-  1.679 / 1.726 / 1.747 on the fluid group. Nor does ζ inside the gap separate them: its longest run
-  below the noise reference ν is 1–4 frames at a fluid boundary and 1–9 in a 0.25 s pause (medians 2
-  and 3).
+  results/start_calibration.md, on the AVX-512 host of README's "Across machines"). Between detected
+  segments (decided without joins), the gap below the low level is 1–5 frames (10th–90th percentile) at
+  a fluid boundary and 7–11 frames in a 0.25 s pause, and the join gap trades one for the other: on
+  these series join gap 0 / 3 / 5 / 8 / 12 frames scores 1.737 / 1.745 / 1.742 / 1.646 / 1.398 on the
+  0.25 s pauses and 1.474 / 1.600 / 1.679 / 1.726 / 1.747 on the fluid group. Nor does ζ inside the gap
+  separate them: its longest run below the noise reference ν is 1–4 frames at a fluid boundary and 1–9
+  in a 0.25 s pause (medians 2 and 3).
 - So the default stays as chosen (with the fluid group), and a demonstrator known to hold still between
-  actions, even briefly, is segmented with `segment --join-gap 0`: on the 0.25 s pauses ends 85.5 →
-  94.4 %, F1 0.631 → 0.885, starts 85.6 → 92.1 %; on pauses of 0.5 s and longer it moves the score by
-  −0.010 to +0.038.
+  actions, even briefly, is segmented with `segment --join-gap 0`: on the 0.25 s pauses ends 85.6 →
+  94.4 %, F1 0.629 → 0.883, starts 85.1 → 91.8 %; on pauses of 0.5 s and longer it moves the score by
+  −0.010 to +0.030.
 - The reversal cue (the default since stage 3, results/reversal_calibration.md) moved the 4.0 rad/s
   episodes. With pauses of 0.5–3.0 s each has one segment more, overlapping no action (the spurious
   column), and ends 1.1–1.3 points higher. At 0.25 s and in the fluid episode one action was unmatched
   without it (in the fluid episode BAL180, merged with BAR180: results/table3.md); now every action is
   matched (start / end 79.7 / 76.5 → 82.4 / 82.7 % at 0.25 s, 88.8 / 90.1 → 92.8 / 95.7 % fluid).
-- The 1.0 s and fluid rows are Table 3's episodes and machine.
+- The 1.0 s and fluid rows are Table 3's episodes, and this report was made on Table 3's host (the
+  EPYC without AVX-512 of README's "Across machines", on an empty episode cache).
 """
 
 
