@@ -142,28 +142,30 @@ NOTES = """
 - **The defaults read brightness changes as motion.** A gain moves every pixel of the picture at
   once, in the pauses as much as in the actions, and ζ is measured against the pauses' own level.
   Frame-to-frame gain noise costs 0.01 of score at 0.1–0.2 %, 0.11 at 0.5 % and 0.45 at 2 % (the
-  fixed episodes split, 46–64 segments for 30; of the fluid ones 1.0 rad/s splits, 45, and 4.0 rad/s
-  merges, 25). Gain noise, independent each frame, turns the picture's change back from frame to frame
-  and trips the reversal cue: with the cue off the fixed episodes had 36–44 segments at 2 % and the
-  fluid ones merged more (14–27). The 10 Hz beat costs 0.24 at 1 % and leaves 0.71 of 1.82 at 3 %
-  (actions merge: 12–28 segments, 7–14 with the cue off); a slow drift of 3 % costs 0.03, of 10 % 0.18
-  (starts 92 → 83 %); a step of the light during the stream 0.02 (×1.05) and 0.10 (×1.2), mostly as
-  extra segments at 1.0 rad/s (41–45 for 30, against 36–37 in steady light).
+  fixed episodes split, 45–63 segments for 30; of the fluid ones 1.0 rad/s splits, 40, and 4.0 rad/s
+  merges, 26). Gain noise, independent each frame, turns the picture's change back from frame to frame
+  and trips the reversal cue: with the cue off (measured on the AVX-512 host of README's "Across
+  machines") the fixed episodes had 36–44 segments at 2 % and the fluid ones merged more (14–27). The
+  10 Hz beat costs 0.23 at 1 % and leaves 0.74 of 1.83 at 3 % (actions merge: 11–27 segments; 7–14
+  with the cue off on that host); a slow drift of 3 % costs 0.03, of 10 % 0.16 (starts 92 → 85 %); a
+  step of the light during the stream 0.02 (×1.05) and 0.10 (×1.2), mostly as extra segments at
+  1.0 rad/s (42 and 45 for 30 in the fixed episode, 37 and 42 in the fluid one, against 37 and 35 in
+  steady light).
 - **`--deflicker`** (`frames.normalize_gain`) divides each 40×30 frame by its gain against the first
   frame: the median, over the reference's mid-grey pixels, of the frame's ratio to it. The
   demonstrator covers a minority of the pixels, so the median follows the wall and the floor (gain
   error 0.015–0.027 %); the reference stays fixed, so errors do not add up over the stream. Every
-  gain condition comes back to 1.793–1.828 (steady light, normalised: 1.822), the 10 Hz beat of 3 %
-  from 0.713.
-- **Through a codec** (mp4v, the 2.5 rad/s episodes) the steady picture loses 0.09 already (1.809
-  against 1.899 from the frames) and the normaliser brings the conditions to 1.779–1.827 from
-  1.136–1.825 (the 1 % beat, the drift and the step, 1.785–1.825 coded without it, lose up to 0.006
-  with it). The codec's errors change with the brightness and are not a gain: normalised, the coded
-  conditions score 0.07–0.12 below the same conditions from the frames.
+  gain condition comes back to 1.782–1.829 (steady light, normalised: 1.822), the 10 Hz beat of 3 %
+  from 0.736.
+- **Through a codec** (mp4v, the 2.5 rad/s episodes) the steady picture loses 0.10 already (1.801
+  against 1.898 from the frames) and the normaliser brings the conditions to 1.786–1.826 from
+  1.120–1.812 (the 1 % beat, 1.799 coded without it, loses 0.003 with it; the drift and the step gain
+  0.001 and 0.027). The codec's errors change with the brightness and are not a gain: normalised, the
+  coded conditions score 0.07–0.11 below the same conditions from the frames.
 - A gain does not model an offset: under the step ×1.2 + 12 (robustness.md's lighting change) the
-  measured gain is off by 5.8 % (the offset read as gain) and that row recovers less (1.773).
-- With steady light the normaliser changes the scores by a few thousandths (steady rows: 1.8246 →
-  1.8222). It is off by default, so that Table 3 and every result computed with the defaults stay as
+  measured gain is off by 5.8 % (the offset read as gain) and that row recovers less (1.775).
+- With steady light the normaliser changes the scores by a few thousandths (steady rows: 1.8267 →
+  1.8219). It is off by default, so that Table 3 and every result computed with the defaults stay as
   they are; `selfimitate segment` measures the gain either way, reports it in the JSON (`brightness`)
   and says on stderr when it is above the warning's levels with `--deflicker` off.
 - The motion and the rendering are Table 3's; only the frames' brightness changes.
