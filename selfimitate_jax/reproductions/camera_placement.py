@@ -131,29 +131,32 @@ NOTES = """
   the 40×30 Inc-KSFA sees; 9×22 at 0.8 m, 5.5×13 at 1.3 m and 4×10 at 1.7 m. At 1.7 m the bow, the
   lateral arm raises and the 180° raises lose most (with stage 1's decision rule, per action, start /
   end %: BOU 33 / 55, BOD 74 / 30, LAL90 43 / 64, LAR90 82 / 44; every RAR180 split). Cropping to where
-  it moves (`--crop 41,21,78,59`) gives it back the pixels (score 1.609 → 1.763). Where it already fills
-  the frame, cropping helps little or costs: at 1.3 m +0.016 (1.688 → 1.704), at 0.95 m −0.060 (1.825 →
-  1.765), with more pieces at 1.0 rad/s (46 and 48 segments for 30 against 37 and 36). That crop (144×108) averages
+  it moves (`--crop 41,21,78,59`) gives it back the pixels (score 1.613 → 1.747). Where it already fills
+  the frame, cropping helps little or costs: at 1.3 m +0.020 (1.690 → 1.710), at 0.95 m −0.057 (1.827 →
+  1.770), with more pieces at 1.0 rad/s (46 and 47 segments for 30 against 37 and 35). That crop (144×108) averages
   3.6×3.6 camera pixels into each of the 40×30 instead of 4×4, so 11 % more sensor noise stays, and
   makes the demonstrator 11 % larger; which of the two fragments the slow episodes was not separated.
 - Round the side the observer sees the demonstrator's left: at 90° the right arm moves behind the
   torso, and the lateral raises move along the line of sight (with stage 1's rule RAR90, RAL90 and
   LAR90 were never found, LAL90 scored 57 / 36 %, and at 60° RAL90 and RAR90 14–32 %). At 30° the score
-  is 1.784 against Table 3's 1.825.
+  is 1.783 against Table 3's 1.827.
 - Stepped 0.15 m left or right (the demonstrator 24 pixels of 160 off centre, either way) the score
-  is 1.809 and 1.799, both below Table 3's 1.825: the size of what moving the same motion across the
+  is 1.809 and 1.804, both below Table 3's 1.827: the size of what moving the same motion across the
   pixels does, with nothing else changed.
 - The decision rule of stage 2 (the start lead, results/start_calibration.md) was chosen on the
-  scene's view only, and its gain there (+0.059 over stage 1's rule on these six episodes) does not
-  carry to the other views: without the reversal cue, against stage 1's rule (made on the host without
-  AVX-512), the scores moved by −0.104 (90°) … +0.055 (0.8 m), about 0 on average over the eleven other
-  rows.
+  scene's view only, and its gain there (+0.061 over stage 1's rule on these six episodes) does not
+  carry to the other views: without the reversal cue (last column), against stage 1's rule (the
+  release before's report, made on the same host), the scores moved by −0.079 (90°) … +0.059 (stepped
+  right), +0.005 on average over the eleven other rows.
 - The reversal cue (stage 3, results/reversal_calibration.md; last column: the rule without it) was
   chosen on the scene's view and on episodes of mixed paces, and these views were scored only after.
   It scores above the rule without it on ten of the twelve rows, most where stage 2's rule lost most:
-  round the side (90°: 1.330 → 1.468; 60°: 1.591 → 1.664) and far away (1.7 m: 1.495 → 1.609); below it
-  at 0.8 m and 1.3 m uncropped (−0.004, −0.005).
+  round the side (90°: 1.354 → 1.467; 60°: 1.595 → 1.656) and far away (1.7 m: 1.499 → 1.613); below it
+  at 0.8 m and 1.3 m uncropped (−0.002, −0.003).
 - The motion is the recorded one (no new physics); only the picture changes.
+- Made on Table 3's host (the EPYC without AVX-512 of README's "Across machines"), on an empty episode
+  cache: the front view's row is Table 3's. The per-action figures with stage 1's rule are from the
+  release before.
 """
 
 

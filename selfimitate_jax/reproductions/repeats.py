@@ -84,14 +84,15 @@ NOTES = """
   fewer segments (33 against 36, one action unmatched: boundaries merged), why was not measured. The
   reversal cue (stage 3, results/reversal_calibration.md) narrowed the loss: without it the passes
   scored 1.8114 → 1.7746, and both fluid second passes merged (31 and 31 segments against 32 and 34).
-  The first pass's start mean is Table 3's (91.81); ends 95.39 against 95.40 (fluid 2.5 rad/s 97.98
-  against 98.04 %) and F1 0.886 against 0.889 (in the fluid 4.0 rad/s episode one more segment, 36
+  The first pass's start mean is Table 3's (92.20); ends 95.07 against 95.08 (fluid 2.5 rad/s 94.79
+  against 94.85 %) and F1 0.888 against 0.890 (in the fluid 4.0 rad/s episode one more segment, 36
   against 35): in the fluid group the second pass follows without a pause.
-- The dictionary nearly fills in the first pass (209–257 atoms admitted; in the fixed 1.0 rad/s
-  episode the 257th already replaces one). The second admits only 22–111 more, its poses being mostly
-  those of the first: they fill the dictionary, then replace (3–67 atoms by the stream's end,
+- The dictionary nearly fills in the first pass (209–255 atoms admitted, none replaced). The second
+  admits only 23–111 more, its poses being mostly those of the first: they fill the dictionary, then
+  replace (4–68 atoms by the stream's end,
   `replace_lru`: the atom least recently matched goes). A full dictionary costs nothing here.
-- The report was made on the AVX-512 machine of README's "Across machines", as Table 3 was.
+- The report was made on Table 3's host (the EPYC without AVX-512 of README's "Across machines"), on
+  an empty episode cache.
 """
 
 
