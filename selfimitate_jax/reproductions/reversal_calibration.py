@@ -222,16 +222,21 @@ NOTES = """
 - Its weak side is a noisy picture. For sensor noise alone the cue sits near −0.5, the threshold, so in
   pauses where ζ already makes spurious pieces (σ ≥ 0.02) it splits some of them further: on Table 3's
   six episodes (results/table3.md, last column of "Other sensor-noise levels") spurious segments go
-  13 → 15 at σ 0.02 and 14 → 23 at σ 0.03, though start and end accuracy still rise there. At σ ≤ 0.015
-  it scores above the rule without it; at 0.5 rad/s it changes nothing; at 5.0 rad/s it scores +0.05 in
-  the fluid group and −0.009 in the fixed one (the "Other speeds" table).
+  13 → 15 at σ 0.02 and 14 → 25 at σ 0.03, though start and end accuracy still rise there. At σ ≤ 0.015
+  it scores above the rule without it; at 0.5 rad/s it changes next to nothing (+0.001 in the fluid
+  group); at 5.0 rad/s it scores +0.065 in the fluid group and the same in the fixed one (the "Other
+  speeds" table; on the AVX-512 host of README's "Across machines" +0.05 and −0.009).
 - The cue is computed from the frames Inc-KSFA reads (40×30, after any crop, steadying, deflicker and
   frame-rate matching), frame by frame in `segmenter.update` (`boundaries.turn_step`, 2·lag frames of
   memory) and in one pass in `selfimitate segment`; the decisions are made at the same frames as
   without it except at a reversed dip, whose end is decided on the frame rising out of it (one frame
   sooner than a real pause's end, after min gap 2).
-- Why the calibration has its own episodes: on stage 1's six (2.5 rad/s) no threshold of −0.4 or
-  below changes the score — no fluid pair merges there — so they cannot choose it; the paced episodes
-  hold both what the cue mends (fast fluid pairs) and what it can break (slow actions, whose dips
-  must stay bridged).
+- Why the calibration has its own episodes: on stage 1's six (2.5 rad/s; measured on the AVX-512 host)
+  no threshold of −0.4 or below changes the score — no fluid pair merges there — so they cannot choose
+  it; the paced episodes hold both what the cue mends (fast fluid pairs) and what it can break (slow
+  actions, whose dips must stay bridged).
+- Made on Table 3's host (the EPYC without AVX-512 of README's "Across machines"), on an empty episode
+  cache. The AVX-512 host chose the same threshold: −0.5 scored 1.8426 there against 1.8389 for −0.4,
+  +0.0243 over the cue off (here 1.8499, 1.8448, +0.0383), and left the same 8 of 720 held-out actions
+  unmatched against 18 with the cue off.
 """

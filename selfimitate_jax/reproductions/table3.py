@@ -85,15 +85,15 @@ Table 3 at 90.71 / 92.83 / 0.837 (1.754; on the AVX-512 host 91.03 / 92.84 / 0.8
   on both boundaries; RAR90 + RAL90 at 4.0 rad/s alone in a clip (true [46, 64] and [65, 83]) is one
   segment, [46, 82]. Segments come closer to the actions (held out 726 → 668 for 600). Chosen on the
   scene's view only, the gain does not carry to other camera placements (results/camera_placement.md:
-  −0.10 … +0.06 against stage 1's rule, about 0 on average).
+  −0.08 … +0.06 against stage 1's rule, about 0 on average).
 - Stage 3, the reversal cue (`BoundaryParams.reversal`, `boundaries.motion_turn`). Stage 2's min gap 2
   cannot tell the one-frame dip of ζ at the top of a fast fluid pair from a dip inside a slow motion;
   the picture can: at a reversal the frames' lag-2 difference turns straight back (cosine with the one
   before it near −1), inside a slow motion it keeps its direction. A dip shorter than the min gap ends
   the action where that cosine falls below the threshold. Scored on stage 1's six series (where no pair
-  merges) and five episodes of mixed paces (results/reversal_calibration.md, from the AVX-512 host),
-  the threshold −0.5 scored 1.8426 against 1.8184 with the cue off (5 → 0 actions unmatched of 330); held out +0.016 / +0.024 / −0.002 / +0.016 / +0.056 on five
-  sets (18 → 8 of 720 unmatched). On Table 3's six it takes 91.53 / 93.93 / 0.888 to 92.20 / 95.08 /
+  merges) and five episodes of mixed paces (results/reversal_calibration.md),
+  the threshold −0.5 scored 1.8499 against 1.8116 with the cue off (7 → 0 actions unmatched of 330);
+  held out +0.017 / +0.024 / −0.005 / +0.016 / +0.056 on five sets (18 → 8 of 720 unmatched). On Table 3's six it takes 91.53 / 93.93 / 0.888 to 92.20 / 95.08 /
   0.890 (the line under the headline): the fluid 4.0 rad/s BAR180 + BAL180 split (below), and the
   fixed 4.0 rad/s episode's ends move closer (95.3 → 96.6 %). What it costs is the kick: its leg
   extends and retracts, a reversal inside one label, and LKE's end falls 84.4 → 79.5 %.
