@@ -76,14 +76,15 @@ NOTES = """
   sensor noise (the noise is drawn frame after frame from the same seed). Where Table 3's episode then
   stands still for its 1.0 s tail, here the second pass begins (after a 1.0 s pause in the fixed
   group, at once in the fluid group).
-- The second pass scores below the first (1.8224 → 1.8058; per episode −0.048 to +0.042), most in the
-  fluid group (−0.02 to −0.05; fixed 1.0 rad/s gains +0.04, fixed 2.5 and 4.0 rad/s lose 0.03 and
-  0.01). It fragments less in the fixed 1.0 rad/s episode (37 → 33 segments for 30; fluid 36 → 36).
-  With stage 1's decision point (results/start_calibration.md) the second pass had scored above the
-  first, 1.7565 → 1.7795, so the loss comes with stage 2's rule; the fluid 4.0 rad/s second pass has
-  fewer segments (33 against 36, one action unmatched: boundaries merged), why was not measured. The
-  reversal cue (stage 3, results/reversal_calibration.md) narrowed the loss: without it the passes
-  scored 1.8114 → 1.7746, and both fluid second passes merged (31 and 31 segments against 32 and 34).
+- The second pass scores a little below the first (1.8245 → 1.8212; per episode −0.045 to +0.083):
+  the fluid group loses (−0.009 to −0.045), fixed 1.0 rad/s gains +0.083, fixed 2.5 and 4.0 rad/s lose
+  0.022 and 0.002. It fragments less in the fixed 1.0 rad/s episode (37 → 34 segments for 30; fluid
+  35 → 35). With stage 1's decision point (results/start_calibration.md) the second pass scores above
+  the first, 1.7524 → 1.7561, and without the reversal cue well below it, 1.8135 → 1.7763 (both fluid
+  second passes at 2.5 and 4.0 rad/s merge, 31 and 31 segments against 32 and 33 with it), so the loss
+  comes with stage 2's rule and the cue (stage 3, results/reversal_calibration.md) takes back most of
+  it. The fluid 4.0 rad/s second pass has fewer segments than its first (33 against 36, one action
+  unmatched: boundaries merged), why was not measured.
   The first pass's start mean is Table 3's (92.20); ends 95.07 against 95.08 (fluid 2.5 rad/s 94.79
   against 94.85 %) and F1 0.888 against 0.890 (in the fluid 4.0 rad/s episode one more segment, 36
   against 35): in the fluid group the second pass follows without a pause.

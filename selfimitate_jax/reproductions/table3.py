@@ -75,7 +75,10 @@ Table 3 at 90.71 / 92.83 / 0.837 (1.754; on the AVX-512 host 91.03 / 92.84 / 0.8
   shuffled 1.5 / 2.0 / 3.0 rad/s 1.7273 / 1.7053, shuffled 1.75 / 3.25 rad/s at σ 0.015 1.7873 /
   1.7521; Table 3's six 1.8140 against 1.7586 (91.14 / 94.26 / 0.887 against 91.03 / 92.84 / 0.839;
   these stage-2 numbers are results/start_calibration.md's, from the AVX-512 host; on the host of the
-  tables above 1.8161 against 1.754, 91.53 / 93.93 / 0.888 against 90.71 / 92.83 / 0.837).
+  tables above 1.8161 against 1.754, 91.53 / 93.93 / 0.888 against 90.71 / 92.83 / 0.837). Re-run on
+  the host of the tables above, the grid ranks a neighbour first (τ 0.2, hysteresis 0.5, join gap 16:
+  1.8972 against the defaults' 1.8757 there), which scores below the defaults on three of the four
+  held-out sets; the defaults were kept (results/start_calibration.md, last note).
   The gain is in F1 and ends more than in start accuracy: the share of starts after a pause within ±1
   frame rises from 0.27–0.45 to 0.56–0.74 on every set (median signed error +1 or +2 → −1 … 0), but
   mean start accuracy falls on three held-out sets (by 1.2–2.2 points; up 0.9 on the fourth), because a
@@ -93,8 +96,8 @@ Table 3 at 90.71 / 92.83 / 0.837 (1.754; on the AVX-512 host 91.03 / 92.84 / 0.8
   the action where that cosine falls below the threshold. Scored on stage 1's six series (where no pair
   merges) and five episodes of mixed paces (results/reversal_calibration.md),
   the threshold −0.5 scored 1.8499 against 1.8116 with the cue off (7 → 0 actions unmatched of 330);
-  held out +0.017 / +0.024 / −0.005 / +0.016 / +0.056 on five sets (18 → 8 of 720 unmatched). On Table 3's six it takes 91.53 / 93.93 / 0.888 to 92.20 / 95.08 /
-  0.890 (the line under the headline): the fluid 4.0 rad/s BAR180 + BAL180 split (below), and the
+  held out +0.017 / +0.024 / −0.005 / +0.016 / +0.056 on five sets (18 → 8 of 720 unmatched).
+  On Table 3's six it takes 91.53 / 93.93 / 0.888 to 92.20 / 95.08 / 0.890 (the line under the headline): the fluid 4.0 rad/s BAR180 + BAL180 split (below), and the
   fixed 4.0 rad/s episode's ends move closer (95.3 → 96.6 %). What it costs is the kick: its leg
   extends and retracts, a reversal inside one label, and LKE's end falls 84.4 → 79.5 %.
 - Frames 40×30 (INTER_AREA, which also averages the σ = 0.01 sensor noise down by 4×4): measured
