@@ -128,9 +128,10 @@ NOTES = """
   −0.010 to +0.030.
 - The reversal cue (the default since stage 3, results/reversal_calibration.md) moved the 4.0 rad/s
   episodes. With pauses of 0.5–3.0 s each has one segment more, overlapping no action (the spurious
-  column), and ends 1.1–1.3 points higher. At 0.25 s and in the fluid episode one action was unmatched
+  column), and ends 1.0–1.3 points higher. At 0.25 s and in the fluid episode one action was unmatched
   without it (in the fluid episode BAL180, merged with BAR180: results/table3.md); now every action is
-  matched (start / end 79.7 / 76.5 → 82.4 / 82.7 % at 0.25 s, 88.8 / 90.1 → 92.8 / 95.7 % fluid).
+  matched (start / end 79.1 / 77.2 → 81.8 / 83.3 % at 0.25 s, 88.8 / 90.1 → 92.8 / 95.7 % fluid; the
+  same ζ decided with `--reversal -1`, measured on this host).
 - The 1.0 s and fluid rows are Table 3's episodes, and this report was made on Table 3's host (the
   EPYC without AVX-512 of README's "Across machines", on an empty episode cache).
 """
