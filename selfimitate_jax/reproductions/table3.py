@@ -67,7 +67,7 @@ Table 3 at 90.71 / 92.83 / 0.837 (1.754; on the AVX-512 host 91.03 / 92.84 / 0.8
   1–3 and the lead 0–5 (31,104 points) on stage 1's six calibration series, ζ from the chosen Inc-KSFA
   setting: best τ 0.1, hysteresis 0.7, noise gate 1.5, onset gate 3, min duration 6, min gap 2, no
   smoothing, join gap 12, start lead 3, score 1.8924 (start 94.6 %, end 94.2 %, F1 0.950) against stage
-  1's 1.8396 (95.3 / 92.4 / 0.901) on this host, beyond the re-run margin. Beyond the grid's edges
+  1's 1.8396 (95.3 / 92.4 / 0.901) on the AVX-512 host, beyond the re-run margin. Beyond the grid's edges
   (onset gate 4 and 6, hysteresis 0.85, lead 4) it stayed the best. A lead alone, with stage 1's other
   values, gained less (lead 2: 1.8636; 3: 1.8687): a trace-back that stops early (onset gate 3) and a
   fixed lead place starts better than a trace-back through the noise. Held out, chosen against stage 1's
