@@ -61,6 +61,25 @@ def test_choose_keeps_the_defaults_within_the_margin_and_reopens_beyond_it():
     assert not kept and cal.same_setting(chosen, other)
 
 
+
+def test_start_calibration_reopens_only_when_the_point_leads_with_the_cue_too():
+    """Stage 2 scores its grid with the reversal cue off; the package decides with it, so a re-run's best
+    replaces the defaults only if it leads by more than the margin both ways."""
+    from selfimitate_jax.reproductions import segmentation_calibration as cal
+    from selfimitate_jax.reproductions.start_calibration import reopens, with_cue
+
+    m = cal.REOPEN_MARGIN
+    assert reopens(2 * m, 2 * m)
+    assert not reopens(2 * m, m / 2)  # a lead the cue takes away (a merge the cue splits)
+    assert not reopens(m / 2, 2 * m)
+    assert not reopens(m, 2 * m)  # "more than" the margin, as segmentation_calibration.choose
+    from selfimitate_jax import boundaries
+
+    # the cue as the package decides with it: make_params' default threshold, the other values kept
+    cued = with_cue(dict(tau=0.2, start_lead=3))
+    assert cued["reversal"] == pytest.approx(float(boundaries.default_params().reversal))
+    assert cued["reversal"] > -1 and (cued["tau"], cued["start_lead"]) == (0.2, 3)
+
 @pytest.mark.lenient_promotion  # simulates its two-action episode in MJX when it is not cached
 def test_quick_calibration_runs(tmp_path):
     """The target end to end on a two-action episode and a 2-value decision grid (files and columns)."""

@@ -16,7 +16,8 @@ For stage 1's Inc-KSFA setting (the package's), ζ of the calibration series (st
 both groups, noise seeds 0, 3, 4) once; every point of :data:`GRID` (stage 1's decision grid with the
 onset gate widened to 1–3 and the start lead 0–5) scored as stage 1 scores, (start % + end %)/200 +
 F1@±3. The choice follows stage 1's rule: the package defaults stay unless a point beats them on the
-calibration series by more than ``segmentation_calibration.REOPEN_MARGIN``. Like stage 1, this stage
+calibration series by more than ``segmentation_calibration.REOPEN_MARGIN``, and, since stage 3 added the
+reversal cue to the package's rule, by more than that with the cue too (:func:`reopens`). Like stage 1, this stage
 decides with the reversal cue off (``segmentation_calibration.BEFORE_CUE``): stage 3
 (``reversal_calibration``) chose its threshold on this stage's choice. Held out (never used to
 choose): stage 1's four sets, the choice against stage 1's decision point.
@@ -44,7 +45,7 @@ HELP = "how the start rule (onset gate, start lead) was chosen with the decision
 #: The decision grid: stage 1's with the onset gate widened and the start lead as an axis. The choice
 #: (start lead 3, onset gate 3, hysteresis 0.7) sits inside the lead axis and on the upper edges of the
 #: onset gate and the hysteresis; beyond them (hysteresis 0.5 / 0.7 / 0.85 × onset gate 3 / 4 / 6 ×
-#: start lead 2 / 3 / 4 × stage 1's other axes, 11,664 points) the best point stayed this one, 1.8924,
+#: start lead 2 / 3 / 4 × stage 1's other axes, 11,664 points, on the AVX-512 host) the best point stayed this one, 1.8924,
 #: against 1.8919 (hysteresis 0.85: 1.8918), 1.8902 (onset gate 4), 1.8848 (6), 1.8886 (lead 4).
 LEAD_AXES = dict(onset_gate=(1.0, 1.5, 2.0, 3.0), start_lead=(0, 1, 2, 3, 4, 5))
 
@@ -91,12 +92,32 @@ def run(args) -> list[Path]:
         g = {k: v[:2] for k, v in g.items()}
     points, params = cal.decision_points(g)
     defaults = cal.package_defaults()
-    series = cal.zeta_series(cal.calibration_specs(quick), **defaults["ksfa"])
+    series = cal.zeta_series(cal.calibration_specs(quick), **defaults["ksfa"], turn=True)
     scores = cal.score_grid(series, params, len(points))
     return report(points, scores, series, out, quick=quick)
 
 
+def with_cue(point: dict) -> dict:
+    """A decision point as the package decides with it: with stage 3's reversal threshold."""
+    from selfimitate_jax import boundaries
+
+    return {**point, "reversal": boundaries.REVERSAL_THRESHOLD}
+
+
+def reopens(gain: float, gain_with_cue: float) -> bool:
+    """Whether the grid's best replaces the package defaults: it must beat them on the calibration series
+    by more than ``segmentation_calibration.REOPEN_MARGIN`` both as this stage scores (reversal cue off)
+    and as the package decides (with the cue). A lead that the cue takes away is a merge the package
+    already splits, not a better rule."""
+    from selfimitate_jax.reproductions import segmentation_calibration as cal
+
+    return gain > cal.REOPEN_MARGIN and gain_with_cue > cal.REOPEN_MARGIN
+
+
 def report(points, scores, series, out: Path, *, quick: bool) -> list[Path]:
+    """Write the CSV and md; ``series`` are :func:`segmentation_calibration.zeta_series` rows with the
+    motion cue (``turn=True``), which the reopening test (:func:`reopens`) decides with."""
+    from selfimitate_jax import boundaries
     from selfimitate_jax.io import atomic_path
     from selfimitate_jax.reproductions import segmentation_calibration as cal
 
@@ -107,7 +128,11 @@ def report(points, scores, series, out: Path, *, quick: bool) -> list[Path]:
     d_obj = float(cal.objective(d_scores))
     b = int(np.argmax(obj))
     best = points[b]
-    kept = float(obj[b]) <= d_obj + cal.REOPEN_MARGIN
+    # the package decides with stage 3's reversal cue: the grid's best reopens the choice only if it also
+    # leads with the cue (the series carry the frames' motion cue for it)
+    cued = _score(series, [with_cue(best), with_cue(defaults["decision"])])
+    best_cue, d_cue = (float(v) for v in cal.objective(cued))
+    kept = not reopens(float(obj[b]) - d_obj, best_cue - d_cue)
     chosen = defaults["decision"] if kept else best
 
     # the best point for each onset gate × start lead
@@ -151,14 +176,23 @@ def report(points, scores, series, out: Path, *, quick: bool) -> list[Path]:
                      f"{int(p['min_duration'])} | {int(p['min_gap'])} | {int(p['smooth'])} | "
                      f"{int(p['join_gap'])} | {scores[i, 0]:.2f} | {scores[i, 1]:.2f} | {scores[i, 2]:.3f} | "
                      f"{obj[i]:.4f} |")
+    cue = f"with the package's reversal cue ({boundaries.REVERSAL_THRESHOLD:g})"
     if kept and _same(best, defaults["decision"]):
-        why = f" (the package defaults, score {d_obj:.4f} without the reversal cue, are this grid's best)."
+        why = (f" (the package defaults, score {d_obj:.4f} without the reversal cue, are this grid's best; "
+               f"{d_cue:.4f} {cue}).")
+    elif kept and float(obj[b]) - d_obj <= cal.REOPEN_MARGIN:
+        why = (f" — the package defaults, kept: they score {d_obj:.4f} without the reversal cue, the grid's best "
+               f"({describe(best)}) {float(obj[b]):.4f}, within the re-run margin {cal.REOPEN_MARGIN:g} "
+               f"({d_cue:.4f} and {best_cue:.4f} {cue}).")
     elif kept:
-        why = (f" — the package defaults, kept: they score {d_obj:.4f} without the reversal cue, the grid's best ({describe(best)}) "
-               f"{float(obj[b]):.4f}, within the re-run margin {cal.REOPEN_MARGIN:g}.")
+        why = (f" — the package defaults, kept: without the reversal cue the grid's best ({describe(best)}) "
+               f"scores {float(obj[b]):.4f}, {float(obj[b]) - d_obj:.4f} above their {d_obj:.4f}, but {cue} "
+               f"it scores {best_cue:.4f} against their {d_cue:.4f}, within the re-run margin "
+               f"{cal.REOPEN_MARGIN:g}: its lead is in what the cue already mends (notes).")
     else:
         why = (f" — the grid's best, {float(obj[b]) - d_obj:.4f} above the package defaults' {d_obj:.4f} "
-               f"(more than the re-run margin {cal.REOPEN_MARGIN:g}): the package defaults must become this; "
+               f"without the reversal cue and {best_cue - d_cue:.4f} above them {cue} (more than the re-run "
+               f"margin {cal.REOPEN_MARGIN:g} both ways): the package defaults must become this; "
                "`tests/test_segmentation_calibration.py` fails until they do.")
     lines += ["", "Chosen: " + describe(chosen) + why,
               f"Stage 1's decision point ({describe(stage1)}) scores {float(cal.objective(s1_scores)):.4f} "
@@ -175,7 +209,7 @@ def report(points, scores, series, out: Path, *, quick: bool) -> list[Path]:
         both = _score(ser, [chosen, stage1])
         for label, point, s in (("chosen", chosen, both[0]), ("stage 1", stage1, both[1])):
             err = np.concatenate([signed_start_errors(segs, st, en)
-                                  for segs, (_, st, en) in zip(cal.segments(ser, point), ser)])
+                                  for segs, (_, st, en, *_) in zip(cal.segments(ser, point), ser)])
             lines.append(f"| {name} | {label} | {s[0]:.2f} | {s[1]:.2f} | {s[2]:.3f} | "
                          f"{float(cal.objective(s)):.4f} | {np.median(err):+g}, "
                          f"{np.mean(np.abs(err) <= 1):.2f} |")
@@ -208,18 +242,33 @@ NOTES = """
   stage 1 chose. Decisions are made at the same frames as without it: the latency is unchanged.
 - A lead is a frame count: `selfimitate segment` scales it with the other counts to a camera's rate
   (`selfimitate_jax.rate`). Feature streams (joint angles, mocap) keep their own pinned rule, lead 0.
-- Every score here is with the reversal cue off: this stage came before it. Stage 3
+- Every score in the tables is with the reversal cue off: this stage came before it (the cue enters
+  only the reopening test, the "Chosen" line above). Stage 3
   (`reversal_calibration.md`) chose its threshold, −0.5, on this stage's choice, and the package's rule
   is this choice with it (Table 3 with it: `table3.md`).
-- **Made on the AVX-512 host** of README's "Across machines" (re-run there after the batch mend on an
-  empty cache: this CSV byte-identical). Re-run on the EPYC without AVX-512 (Table 3's host, empty
-  cache), the same code ranks the grid otherwise: the package defaults score 1.8757 on the calibration
-  series there (1.8924 here) and the best point is τ 0.2, hysteresis 0.5, onset gate 3, min gap 2, join
-  gap 16, lead 3, 1.8972, 0.0214 above them, beyond the re-run margin (stage 1's point 1.8453, as in
-  `segmentation_calibration.md`, made on that host). The defaults were kept, against the margin rule: on
-  that host's held-out sets (with the cue off: the −1 rows of `reversal_calibration.md`) they score
-  1.7748 / 1.7850 / 1.7263 / 1.7953 against that point's 1.7573 / 1.7910 / 1.7253 / 1.7891, better on
-  three of the four (mean +0.005), so the re-ranking does not carry off the calibration series; and a
-  rule that flips between two hosts on the same code is choosing within the hosts' noise. Changing them
-  would also mean re-running stage 3 on the new rule and regenerating every report.
+- **Why a re-run also asks with the cue (`reopens`).** This CSV and the tables above are from the EPYC
+  without AVX-512 (Table 3's host, empty episode cache); until this release they were the AVX-512
+  host's of README's "Across machines", where the package defaults were the grid's best (1.8924).
+  Here the same code ranks the grid otherwise with the cue off: the package defaults score 1.8757 on
+  the calibration series and the best point is τ 0.2, hysteresis
+  0.5, onset gate 3, min gap 2, join gap 16, lead 3, 1.8972, 0.0214 above them, beyond the margin.
+  0.0210 of it is one pair: in the fluid series of noise seeds 3 and 4 the squat's SQD + SQU (it
+  turns at the bottom with no pause) merged under the defaults, SQD 0 % on both boundaries, 0.063 off
+  each series' score, and not under that point, whose low level (τ × hysteresis 0.10 against 0.07)
+  sits above the dip (on the AVX-512 host's ζ, not re-checked there, the defaults' 1.8924 is near
+  their 1.8971 with the cue here: the pair did not merge, or not in both). Stage
+  3's reversal cue splits the pair: with it the defaults score 1.8971 and that point 1.8972. The
+  package decides with the cue, so since then a point reopens the choice only if it leads by more than
+  the margin both without the cue (as this stage chose) and with it; the defaults are this table's
+  choice on both hosts. On the first re-run, under the margin rule alone, they were kept by hand.
+- **That point held out, on the EPYC without AVX-512** (by hand, not in the table; ζ of the package's
+  Inc-KSFA setting, start / end / F1 as above). With the cue, the package defaults against it: stage 1's
+  four held-out sets 1.7913 / 1.8085 / 1.7215 / 1.8108 against 1.7813 / 1.8074 / 1.7155 / 1.7932 (the
+  defaults ahead on all four; without the cue 1.7748 / 1.7850 / 1.7263 / 1.7953 against 1.7573 / 1.7910 /
+  1.7253 / 1.7891); ten more noise draws of the calibration episodes (2.5 rad/s, seeds 5–14, both
+  groups) 1.8752 against 1.8748 (without the cue 1.8587 against 1.8748: SQD + SQU merged, one of them
+  unmatched, in 5 of the 10 fluid series under the defaults, in none under that point); 1.0 and 4.0 rad/s, seeds 5–9, both groups
+  (20 series) 1.7857 against 1.7779 (without the cue 1.7554 against 1.7520). A decision point that
+  merges a fluid pair on some noise draws and not on others moves the mean by ≈ 0.02 over six series:
+  that is how far two hosts' ζ can move this grid's ranking without the cue.
 """

@@ -66,27 +66,31 @@ Table 3 at 90.71 / 92.83 / 0.837 (1.754; on the AVX-512 host 91.03 / 92.84 / 0.8
   stays at its least ζ), the same latency. Stage 2 scored stage 1's decision grid with the onset gate
   1–3 and the lead 0–5 (31,104 points) on stage 1's six calibration series, ζ from the chosen Inc-KSFA
   setting: best τ 0.1, hysteresis 0.7, noise gate 1.5, onset gate 3, min duration 6, min gap 2, no
-  smoothing, join gap 12, start lead 3, score 1.8924 (start 94.6 %, end 94.2 %, F1 0.950) against stage
-  1's 1.8396 (95.3 / 92.4 / 0.901) on the AVX-512 host, beyond the re-run margin. Beyond the grid's edges
-  (onset gate 4 and 6, hysteresis 0.85, lead 4) it stayed the best. A lead alone, with stage 1's other
-  values, gained less (lead 2: 1.8636; 3: 1.8687): a trace-back that stops early (onset gate 3) and a
-  fixed lead place starts better than a trace-back through the noise. Held out, chosen against stage 1's
-  point: 1.0 and 4.0 rad/s (seed 0) 1.7707 against 1.7192, all six with noise seed 1 1.7895 / 1.7712,
-  shuffled 1.5 / 2.0 / 3.0 rad/s 1.7273 / 1.7053, shuffled 1.75 / 3.25 rad/s at σ 0.015 1.7873 /
-  1.7521; Table 3's six 1.8140 against 1.7586 (91.14 / 94.26 / 0.887 against 91.03 / 92.84 / 0.839;
-  these stage-2 numbers are results/start_calibration.md's, from the AVX-512 host; on the host of the
-  tables above 1.8161 against 1.754, 91.53 / 93.93 / 0.888 against 90.71 / 92.83 / 0.837). Re-run on
-  the host of the tables above, the grid ranks a neighbour first (τ 0.2, hysteresis 0.5, join gap 16:
-  1.8972 against the defaults' 1.8757 there), which scores below the defaults on three of the four
-  held-out sets; the defaults were kept (results/start_calibration.md, last note).
+  smoothing, join gap 12, start lead 3, chosen on the AVX-512 host, where it scored 1.8924 (start
+  94.6 %, end 94.2 %, F1 0.950) against stage 1's 1.8396 (95.3 / 92.4 / 0.901), beyond the re-run
+  margin; on the host of the tables above (results/start_calibration.md, re-run there) 1.8757 (92.8 /
+  92.7 / 0.948) against 1.8453 (94.9 / 92.4 / 0.909). On the AVX-512 host, beyond the grid's edges
+  (onset gate 4 and 6, hysteresis 0.85, lead 4) it stayed the best, and a lead alone, with stage 1's
+  other values, gained less (lead 2: 1.8636; 3: 1.8687): a trace-back that stops early (onset gate 3)
+  and a fixed lead place starts better than a trace-back through the noise. Held out, chosen against
+  stage 1's point (the host of the tables above): 1.0 and 4.0 rad/s (seed 0) 1.7748 against 1.7147,
+  all six with noise seed 1 1.7850 / 1.7685, shuffled 1.5 / 2.0 / 3.0 rad/s 1.7263 / 1.7110, shuffled
+  1.75 / 3.25 rad/s at σ 0.015 1.7953 / 1.7495; Table 3's six 1.8161 against 1.754 (91.53 / 93.93 /
+  0.888 against 90.71 / 92.83 / 0.837; on the AVX-512 host 1.8140 against 1.7586). On the host of the tables above the
+  grid without the cue ranks a neighbour first (τ 0.2, hysteresis 0.5, join gap 16: 1.8972 against the
+  defaults' 1.8757): under the defaults the fluid SQD + SQU merge in two of the three noise draws, under
+  that point not; with the package's reversal cue (stage 3, below) the two are level (1.8972 / 1.8971)
+  and the defaults lead on all four held-out sets, so a re-run reopens the choice only if a point leads
+  by the margin with the cue too (results/start_calibration.md, last two notes).
   The gain is in F1 and ends more than in start accuracy: the share of starts after a pause within ±1
-  frame rises from 0.27–0.45 to 0.56–0.74 on every set (median signed error +1 or +2 → −1 … 0), but
-  mean start accuracy falls on three held-out sets (by 1.2–2.2 points; up 0.9 on the fourth), because a
+  frame rises from 0.27–0.39 to 0.58–0.74 on every set (median signed error +2 → −1 … 0), but
+  mean start accuracy falls on three held-out sets (by 1.1–2.3 points; up 1.1 on the fourth), because a
   few actions are lost whole. The cost is min gap 2, which bridges a one-frame dip of ζ, and between
   two fast fluid actions that dip is their boundary: held out, actions no segment is matched to go from
-  8 to 14 of 600 (most in the fluid 3.0–4.0 rad/s episodes: BAR180 + BAL180, SQD + SQU), each one 0 %
-  on both boundaries; RAR90 + RAL90 at 4.0 rad/s alone in a clip (true [46, 64] and [65, 83]) is one
-  segment, [46, 82]. Segments come closer to the actions (held out 726 → 668 for 600). Chosen on the
+  8 to 14 of 600 (on both hosts; on the AVX-512 host most in the fluid 3.0–4.0 rad/s episodes: BAR180 +
+  BAL180, SQD + SQU), each one 0 % on both boundaries; RAR90 + RAL90 at 4.0 rad/s alone in a clip (true
+  [46, 64] and [65, 83]) is one segment, [46, 82]. Segments come closer to the actions (held out 724 →
+  666 for 600; 726 → 668 on the AVX-512 host). Chosen on the
   scene's view only, the gain does not carry to other camera placements (results/camera_placement.md:
   −0.08 … +0.06 against stage 1's rule, about 0 on average).
 - Stage 3, the reversal cue (`BoundaryParams.reversal`, `boundaries.motion_turn`). Stage 2's min gap 2
