@@ -17,8 +17,8 @@ both groups, noise seeds 0, 3, 4) once; every point of :data:`GRID` (stage 1's d
 onset gate widened to 1–3 and the start lead 0–5) scored as stage 1 scores, (start % + end %)/200 +
 F1@±3. The choice follows stage 1's rule: the package defaults stay unless a point beats them on the
 calibration series by more than ``segmentation_calibration.REOPEN_MARGIN``, and, since stage 3 added the
-reversal cue to the package's rule, by more than that with the cue too (:func:`reopens`). Like stage 1, this stage
-decides with the reversal cue off (``segmentation_calibration.BEFORE_CUE``): stage 3
+reversal cue to the package's rule, by more than that with the cue too (:func:`reopens`). Like stage 1,
+this stage decides with the reversal cue off (``segmentation_calibration.BEFORE_CUE``): stage 3
 (``reversal_calibration``) chose its threshold on this stage's choice. Held out (never used to
 choose): stage 1's four sets, the choice against stage 1's decision point.
 
@@ -45,8 +45,9 @@ HELP = "how the start rule (onset gate, start lead) was chosen with the decision
 #: The decision grid: stage 1's with the onset gate widened and the start lead as an axis. The choice
 #: (start lead 3, onset gate 3, hysteresis 0.7) sits inside the lead axis and on the upper edges of the
 #: onset gate and the hysteresis; beyond them (hysteresis 0.5 / 0.7 / 0.85 × onset gate 3 / 4 / 6 ×
-#: start lead 2 / 3 / 4 × stage 1's other axes, 11,664 points, on the AVX-512 host) the best point stayed this one, 1.8924,
-#: against 1.8919 (hysteresis 0.85: 1.8918), 1.8902 (onset gate 4), 1.8848 (6), 1.8886 (lead 4).
+#: start lead 2 / 3 / 4 × stage 1's other axes, 11,664 points, on the AVX-512 host) the best point
+#: stayed this one, 1.8924, against 1.8919 (hysteresis 0.85: 1.8918), 1.8902 (onset gate 4), 1.8848 (6),
+#: 1.8886 (lead 4).
 LEAD_AXES = dict(onset_gate=(1.0, 1.5, 2.0, 3.0), start_lead=(0, 1, 2, 3, 4, 5))
 
 
@@ -267,8 +268,9 @@ NOTES = """
   defaults ahead on all four; without the cue 1.7748 / 1.7850 / 1.7263 / 1.7953 against 1.7573 / 1.7910 /
   1.7253 / 1.7891); ten more noise draws of the calibration episodes (2.5 rad/s, seeds 5–14, both
   groups) 1.8752 against 1.8748 (without the cue 1.8587 against 1.8748: SQD + SQU merged, one of them
-  unmatched, in 5 of the 10 fluid series under the defaults, in none under that point); 1.0 and 4.0 rad/s, seeds 5–9, both groups
-  (20 series) 1.7857 against 1.7779 (without the cue 1.7554 against 1.7520). A decision point that
-  merges a fluid pair on some noise draws and not on others moves the mean by ≈ 0.02 over six series:
-  that is how far two hosts' ζ can move this grid's ranking without the cue.
+  unmatched, in 5 of the 10 fluid series under the defaults, in none under that point); 1.0 and 4.0
+  rad/s, seeds 5–9, both groups (20 series) 1.7857 against 1.7779 (without the cue 1.7554 against
+  1.7520). A decision point that merges a fluid pair on some noise draws and not on others moves the
+  mean by ≈ 0.02 over six series: that is how far two hosts' ζ can move this grid's ranking without the
+  cue.
 """
