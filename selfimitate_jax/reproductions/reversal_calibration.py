@@ -18,13 +18,14 @@ The same cue in Inc-KSFA's own slow-feature space does not work: with the narrow
 the direction of the slow-feature change turns back at every atom the motion passes (cos < −0.9 inside
 slow arm raises), and a test there splits slow actions as often as it finds reversals.
 
-Calibration series: stage 1's six (2.5 rad/s, both groups, noise seeds 0, 3, 4), which have no merged
-pairs and guard what they score, and :func:`pace_specs`, five shuffled episodes whose actions each
-take their own pace (fluid 2.0–4.0 rad/s, seeds 5 and 6; fixed 1.0–2.0 rad/s, seeds 5 and 6; fluid
-1.0–2.0 rad/s, seed 7), where a threshold can both gain (merged fast pairs) and lose (slow actions).
+Calibration series: stage 1's six (2.5 rad/s, both groups, noise seeds 0, 3, 4), which guard what they
+score (on the AVX-512 host of README's "Across machines" they had no merged pair; on Table 3's host the
+fluid SQD + SQU of seeds 3 and 4 merge without the cue), and :func:`pace_specs`, five shuffled episodes
+whose actions each take their own pace (fluid 2.0–4.0 rad/s, seeds 5 and 6; fixed 1.0–2.0 rad/s, seeds
+5 and 6; fluid 1.0–2.0 rad/s, seed 7), where a threshold can both gain (merged fast pairs) and lose (slow actions).
 Every value of :data:`REVERSALS` at stage 2's decision point (the package's other values) is scored as
-stages 1 and 2 score, mean (start % + end %)/200 + F1@±3. Held out (never used to choose): stage 1's four sets and
-:func:`fresh_specs`, four episodes no other report uses.
+stages 1 and 2 score, mean (start % + end %)/200 + F1@±3. Held out (never used to choose): stage 1's
+four sets and :func:`fresh_specs`, four episodes no other report uses.
 
 Writes results/reversal_calibration.csv and results/reversal_calibration.md. About 5 minutes on 2 CPU
 cores once the episodes are cached (simulating the nine new ones takes about 6 more).
@@ -231,10 +232,12 @@ NOTES = """
   memory) and in one pass in `selfimitate segment`; the decisions are made at the same frames as
   without it except at a reversed dip, whose end is decided on the frame rising out of it (one frame
   sooner than a real pause's end, after min gap 2).
-- Why the calibration has its own episodes: on stage 1's six (2.5 rad/s; measured on the AVX-512 host)
-  no threshold of −0.4 or below changes the score — no fluid pair merges there — so they cannot choose
-  it; the paced episodes hold both what the cue mends (fast fluid pairs) and what it can break (slow
-  actions, whose dips must stay bridged).
+- Why the calibration has its own episodes: on stage 1's six (2.5 rad/s) every threshold from −0.9 to
+  −0.4 scores the same, so they cannot choose it. On Table 3's host that is 1.8971 against 1.8757 with
+  the cue off (−0.3 … 0: 1.8897–1.8895): the fluid SQD + SQU of noise seeds 3 and 4, merged without the
+  cue, split at any of them (start_calibration.md, notes); on the AVX-512 host no fluid pair merged there
+  and no threshold of −0.4 or below changed the score. The paced episodes hold both what the cue mends
+  (fast fluid pairs) and what it can break (slow actions, whose dips must stay bridged).
 - Made on Table 3's host (the EPYC without AVX-512 of README's "Across machines"), on an empty episode
   cache. The AVX-512 host chose the same threshold: −0.5 scored 1.8426 there against 1.8389 for −0.4,
   +0.0243 over the cue off (here 1.8499, 1.8448, +0.0383), and left the same 8 of 720 held-out actions

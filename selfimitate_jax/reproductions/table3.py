@@ -76,8 +76,8 @@ Table 3 at 90.71 / 92.83 / 0.837 (1.754; on the AVX-512 host 91.03 / 92.84 / 0.8
   stage 1's point (the host of the tables above): 1.0 and 4.0 rad/s (seed 0) 1.7748 against 1.7147,
   all six with noise seed 1 1.7850 / 1.7685, shuffled 1.5 / 2.0 / 3.0 rad/s 1.7263 / 1.7110, shuffled
   1.75 / 3.25 rad/s at σ 0.015 1.7953 / 1.7495; Table 3's six 1.8161 against 1.754 (91.53 / 93.93 /
-  0.888 against 90.71 / 92.83 / 0.837; on the AVX-512 host 1.8140 against 1.7586). On the host of the tables above the
-  grid without the cue ranks a neighbour first (τ 0.2, hysteresis 0.5, join gap 16: 1.8972 against the
+  0.888 against 90.71 / 92.83 / 0.837; on the AVX-512 host 1.8140 against 1.7586). On the host of the
+  tables above the grid without the cue ranks a neighbour first (τ 0.2, hysteresis 0.5, join gap 16: 1.8972 against the
   defaults' 1.8757): under the defaults the fluid SQD + SQU merge in two of the three noise draws, under
   that point not; with the package's reversal cue (stage 3, below) the two are level (1.8972 / 1.8971)
   and the defaults lead on all four held-out sets, so a re-run reopens the choice only if a point leads
@@ -97,13 +97,15 @@ Table 3 at 90.71 / 92.83 / 0.837 (1.754; on the AVX-512 host 91.03 / 92.84 / 0.8
   cannot tell the one-frame dip of ζ at the top of a fast fluid pair from a dip inside a slow motion;
   the picture can: at a reversal the frames' lag-2 difference turns straight back (cosine with the one
   before it near −1), inside a slow motion it keeps its direction. A dip shorter than the min gap ends
-  the action where that cosine falls below the threshold. Scored on stage 1's six series (where no pair
-  merges) and five episodes of mixed paces (results/reversal_calibration.md),
-  the threshold −0.5 scored 1.8499 against 1.8116 with the cue off (7 → 0 actions unmatched of 330);
-  held out +0.017 / +0.024 / −0.005 / +0.016 / +0.056 on five sets (18 → 8 of 720 unmatched).
-  On Table 3's six it takes 91.53 / 93.93 / 0.888 to 92.20 / 95.08 / 0.890 (the line under the headline): the fluid 4.0 rad/s BAR180 + BAL180 split (below), and the
-  fixed 4.0 rad/s episode's ends move closer (95.3 → 96.6 %). What it costs is the kick: its leg
-  extends and retracts, a reversal inside one label, and LKE's end falls 84.4 → 79.5 %.
+  the action where that cosine falls below the threshold. Scored on stage 1's six series (where every
+  threshold from −0.9 to −0.4 scores the same: on the host of the tables above it splits the fluid SQD +
+  SQU of two noise draws, on the AVX-512 host no pair merged there) and five episodes of mixed paces
+  (results/reversal_calibration.md), the threshold −0.5 scored 1.8499 against 1.8116 with the cue off
+  (7 → 0 actions unmatched of 330); held out +0.017 / +0.024 / −0.005 / +0.016 / +0.056 on five sets
+  (18 → 8 of 720 unmatched). On Table 3's six it takes 91.53 / 93.93 / 0.888 to 92.20 / 95.08 / 0.890
+  (the line under the headline): the fluid 4.0 rad/s BAR180 + BAL180 split (below), and the fixed 4.0
+  rad/s episode's ends move closer (95.3 → 96.6 %). What it costs is the kick: its leg extends and
+  retracts, a reversal inside one label, and LKE's end falls 84.4 → 79.5 %.
 - Frames 40×30 (INTER_AREA, which also averages the σ = 0.01 sensor noise down by 4×4): measured
   against 20×15, 80×60 and 160×120 with the noise-free frame-difference energy relative to the noise's
   (the fraction of each action's frames where the motion is > 3× the noise): 40×30 and 20×15 are best
