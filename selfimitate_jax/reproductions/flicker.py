@@ -144,13 +144,13 @@ NOTES = """
   Frame-to-frame gain noise costs 0.01 of score at 0.1–0.2 %, 0.11 at 0.5 % and 0.45 at 2 % (the
   fixed episodes split, 45–63 segments for 30; of the fluid ones 1.0 rad/s splits, 40, and 4.0 rad/s
   merges, 26). Gain noise, independent each frame, turns the picture's change back from frame to frame
-  and trips the reversal cue: with the cue off (measured on the AVX-512 host of README's "Across
-  machines") the fixed episodes had 36–44 segments at 2 % and the fluid ones merged more (14–27). The
-  10 Hz beat costs 0.23 at 1 % and leaves 0.74 of 1.83 at 3 % (actions merge: 11–27 segments; 7–14
-  with the cue off on that host); a slow drift of 3 % costs 0.03, of 10 % 0.16 (starts 92 → 85 %); a
-  step of the light during the stream 0.02 (×1.05) and 0.10 (×1.2), mostly as extra segments at
-  1.0 rad/s (42 and 45 for 30 in the fixed episode, 37 and 42 in the fluid one, against 37 and 35 in
-  steady light).
+  and trips the reversal cue: with the cue off (`--reversal -1`, the same frames) the fixed episodes
+  have 35–42 segments at 2 % and the fluid ones merge more (16–24; on the AVX-512 host of README's
+  "Across machines" 36–44 and 14–27). The 10 Hz beat costs 0.23 at 1 % and leaves 0.74 of 1.83 at 3 %
+  (actions merge: 11–27 segments; 7–13 with the cue off, 7–14 on that host); a slow drift of 3 %
+  costs 0.03, of 10 % 0.16 (starts 92 → 85 %); a step of the light during the stream 0.02 (×1.05) and
+  0.10 (×1.2), mostly as extra segments at 1.0 rad/s (42 and 45 for 30 in the fixed episode, 37 and 42
+  in the fluid one, against 37 and 35 in steady light).
 - **`--deflicker`** (`frames.normalize_gain`) divides each 40×30 frame by its gain against the first
   frame: the median, over the reference's mid-grey pixels, of the frame's ratio to it. The
   demonstrator covers a minority of the pixels, so the median follows the wall and the floor (gain
