@@ -140,10 +140,12 @@ NOTES = """
   and the slow sway leave little of Table 3 (scores 0.44–1.23 over the six episodes). The jitter,
   independent each frame, turns the picture's motion back from frame to frame, and the reversal cue
   splits it: at one servo step 290 and 267 segments for 180 (bare, textured room), so more actions are
-  matched by some piece (starts 70.4 and 57.7 %) while F1 stays at 0.54 and 0.44; on the AVX-512 host
-  of README's "Across machines" the cue turned off gave 158 and 124 segments, the fluid episodes
-  merged, and starts of 35.8 and 29.0 % (against 68.8 and 57.1 % with it). The slow sway it hardly
-  changes (146 and 114 segments; on that host 144 and 110, and 142 and 107 with the cue off).
+  matched by some piece (starts 70.4 and 57.7 %) while F1 stays at 0.54 and 0.44; with the cue off
+  (`--reversal -1`, the same frames) 153 and 125 segments, the fluid episodes merged, and starts of
+  36.9 and 28.5 % (scores 0.659 and 0.526 against 1.228 and 1.002; on the AVX-512 host of README's
+  "Across machines" 158 and 124 segments, starts 35.8 and 29.0 % against 68.8 and 57.1 %). The slow
+  sway it hardly changes (146 and 114 segments, 144 and 110 with the cue off; on that host 144 and
+  110, and 142 and 107).
 - **`--stabilize`** tracks corners of the first frame (pyramidal Lucas–Kanade), keeps the tracks that
   agree within 0.3 pixels of their median displacement (those on the demonstrator's moving parts do
   not) and warps each frame back by their mean. The reference stays the first frame, so its errors do
@@ -178,8 +180,10 @@ NOTES = """
   they are.
 - The motion is the recorded one (no new physics); only the picture changes.
 - Made on Table 3's host (the EPYC without AVX-512 of README's "Across machines", on an empty episode
-  cache). The homography and previous-frame registration trials, and the comparisons with stage 1's
-  rule, were made earlier, on the AVX-512 host.
+  cache); the cue-off comparisons were re-measured there on the same frames (steadied, the cue scores
+  +0.011 to +0.108 above the rule without it on the six main rows, −0.004 to +0.050 on the jitter
+  steps). The homography and previous-frame registration trials, the 373-frame count and the
+  comparisons with stage 1's rule were made earlier, on the AVX-512 host.
 """
 
 
