@@ -125,14 +125,14 @@ def report(points, scores, series, out: Path, *, quick: bool) -> list[Path]:
     obj = cal.objective(scores)
     defaults = cal.package_defaults()
     stage1 = dict(cal.STAGE1_DECISION)
-    d_scores, s1_scores = _score(series, [defaults["decision"], stage1])
-    d_obj = float(cal.objective(d_scores))
     b = int(np.argmax(obj))
     best = points[b]
     # the package decides with stage 3's reversal cue: the grid's best reopens the choice only if it also
-    # leads with the cue (the series carry the frames' motion cue for it)
-    cued = _score(series, [with_cue(best), with_cue(defaults["decision"])])
-    best_cue, d_cue = (float(v) for v in cal.objective(cued))
+    # leads with the cue (the series carry the frames' motion cue for it); one pass over the series
+    d_scores, s1_scores, *cued = _score(series, [defaults["decision"], stage1, with_cue(best),
+                                                 with_cue(defaults["decision"])])
+    d_obj = float(cal.objective(d_scores))
+    best_cue, d_cue = (float(v) for v in cal.objective(np.asarray(cued)))
     kept = not reopens(float(obj[b]) - d_obj, best_cue - d_cue)
     chosen = defaults["decision"] if kept else best
 
