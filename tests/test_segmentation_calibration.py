@@ -62,23 +62,46 @@ def test_choose_keeps_the_defaults_within_the_margin_and_reopens_beyond_it():
 
 
 
-def test_start_calibration_reopens_only_when_the_point_leads_with_the_cue_too():
-    """Stage 2 scores its grid with the reversal cue off; the package decides with it, so a re-run's best
-    replaces the defaults only if it leads by more than the margin both ways."""
+def test_a_rerun_reopens_only_when_the_point_leads_with_the_cue_too():
+    """Stages 1 and 2 score their grids with the reversal cue off; the package decides with it, so a
+    re-run's best replaces the defaults only if it leads by more than the margin both ways."""
     from selfimitate_jax.reproductions import segmentation_calibration as cal
-    from selfimitate_jax.reproductions.start_calibration import reopens, with_cue
 
     m = cal.REOPEN_MARGIN
-    assert reopens(2 * m, 2 * m)
-    assert not reopens(2 * m, m / 2)  # a lead the cue takes away (a merge the cue splits)
-    assert not reopens(m / 2, 2 * m)
-    assert not reopens(m, 2 * m)  # "more than" the margin, as segmentation_calibration.choose
+    assert cal.reopens(2 * m, 2 * m)
+    assert not cal.reopens(2 * m, m / 2)  # a lead the cue takes away (a merge the cue splits)
+    assert not cal.reopens(m / 2, 2 * m)
+    assert not cal.reopens(m, 2 * m)  # "more than" the margin, as choose without the cue
     from selfimitate_jax import boundaries
 
     # the cue as the package decides with it: make_params' default threshold, the other values kept
-    cued = with_cue(dict(tau=0.2, start_lead=3))
+    cued = cal.with_cue(dict(tau=0.2, start_lead=3))
     assert cued["reversal"] == pytest.approx(float(boundaries.default_params().reversal))
     assert cued["reversal"] > -1 and (cued["tau"], cued["start_lead"]) == (0.2, 3)
+
+
+def test_stage1_choose_asks_the_cue_only_past_the_margin():
+    """Stage 1's rule with the cue (``lead_with_cue``): asked for the best setting only when its lead
+    without the cue is past the margin; a lead the cue takes away keeps the defaults."""
+    from selfimitate_jax.reproductions import segmentation_calibration as cal
+
+    m = cal.REOPEN_MARGIN
+    defaults = cal.package_defaults()
+    other = dict(ksfa={**defaults["ksfa"], "rank": defaults["ksfa"]["rank"] + 16}, decision=defaults["decision"])
+    row = dict(**other["ksfa"], **other["decision"], objective=1.5)
+    asked = []
+
+    def lead(value):
+        return lambda best: asked.append(best) or value
+
+    chosen, _, kept = cal.choose([row], defaults, 1.5 - m / 2, lead(2 * m))
+    assert kept and cal.same_setting(chosen, defaults) and not asked  # within the margin: not asked
+    chosen, _, kept = cal.choose([row], defaults, 1.5 - 2 * m, lead(m / 2))
+    assert kept and cal.same_setting(chosen, defaults)
+    assert len(asked) == 1 and cal.same_setting(asked[0], other)  # asked about the grid's best
+    chosen, _, kept = cal.choose([row], defaults, 1.5 - 2 * m, lead(2 * m))
+    assert not kept and cal.same_setting(chosen, other)
+
 
 @pytest.mark.lenient_promotion  # simulates its two-action episode in MJX when it is not cached
 def test_quick_calibration_runs(tmp_path):

@@ -9,12 +9,14 @@ vmapped ``boundaries.detect``. The score is
 mean (start + end accuracy) / 200 + F1@±3 (DESIGN.md's metrics), averaged over the six series; the
 best point over both grids became the Inc-KSFA defaults (``ksfa.default_config/default_params``) and
 stage 1's decision point (:data:`STAGE1_DECISION`), chosen once: a re-run keeps them unless its best
-point beats them by more than ``REOPEN_MARGIN`` on the calibration series (:func:`choose`; the report
-then names both). Every start of this grid is where its trace-back ends; stage 2 (``start_calibration``)
-chose the package's decision rule (``boundaries.default_params``) from stage 1's point with a start lead
-and a wider onset gate, on the same series and held-out sets; stage 3 (``reversal_calibration``) then
-chose the reversal cue's threshold on top. Stages 1 and 2 came before the cue: their decision points
-leave it off (reversal −1) unless they name it (:data:`BEFORE_CUE`, :func:`stage_point`).
+point beats them by more than ``REOPEN_MARGIN`` on the calibration series, and, since stage 3 added the
+reversal cue to the package's rule, by more than that with the cue too (:func:`choose`, :func:`reopens`;
+the report then names both). Every start of this grid is where its trace-back ends; stage 2
+(``start_calibration``) chose the package's decision rule (``boundaries.default_params``) from stage
+1's point with a start lead and a wider onset gate, on the same series and held-out sets; stage 3
+(``reversal_calibration``) then chose the reversal cue's threshold on top. Stages 1 and 2 came before
+the cue: their decision points leave it off (reversal −1) unless they name it (:data:`BEFORE_CUE`,
+:func:`stage_point`).
 
 Held out (never used to choose): the 1.0 and 4.0 rad/s episodes (seed 0), all six with another noise
 seed (1), six shuffled episodes at speeds no issue names (1.5, 2.0, 3.0 rad/s, seed 1), and four
@@ -261,14 +263,48 @@ def package_defaults() -> dict:
                 decision={k: py[k] for k in (*DECISION_GRID, "start_lead")})
 
 
-def choose(rows, defaults: dict, defaults_score: float) -> tuple[dict, dict, bool]:
+def with_cue(point: dict) -> dict:
+    """A decision point as the package decides with it: with stage 3's reversal threshold."""
+    from selfimitate_jax import boundaries
+
+    return {**point, "reversal": boundaries.REVERSAL_THRESHOLD}
+
+
+def reopens(gain: float, gain_with_cue: float) -> bool:
+    """Whether a re-run's best replaces the package defaults: it must beat them on the calibration series
+    by more than :data:`REOPEN_MARGIN` both as stages 1 and 2 score (reversal cue off, :data:`BEFORE_CUE`)
+    and as the package decides (with stage 3's cue, :func:`with_cue`). A lead that the cue takes away is a
+    merge the package already splits, not a better rule."""
+    return gain > REOPEN_MARGIN and gain_with_cue > REOPEN_MARGIN
+
+
+def choose(rows, defaults: dict, defaults_score: float, lead_with_cue=None) -> tuple[dict, dict, bool]:
     """``(chosen, best, kept)``: the package defaults stay unless the grid's best row beats their score on
-    the calibration series by more than :data:`REOPEN_MARGIN` (then the best row is the choice)."""
+    the calibration series by more than :data:`REOPEN_MARGIN` (then the best row is the choice) and, where
+    ``lead_with_cue`` is given, by more than that with the package's reversal cue too (:func:`reopens`).
+    ``lead_with_cue(best)`` returns the best's score less the defaults' with the cue; it is asked only
+    once the lead without the cue is past the margin (it needs ζ of the best's Inc-KSFA setting)."""
     best_row = max(rows, key=lambda r: r["objective"])
     best = dict(ksfa={k: best_row[k] for k in KSFA_GRID},  # this grid's starts are at their trace-back
                 decision={**{k: best_row[k] for k in DECISION_GRID}, "start_lead": best_row.get("start_lead", 0)})
-    kept = float(best_row["objective"]) <= defaults_score + REOPEN_MARGIN
-    return (defaults if kept else best), best, kept
+    gain = float(best_row["objective"]) - defaults_score
+    reopen = gain > REOPEN_MARGIN
+    if reopen and lead_with_cue is not None:
+        reopen = reopens(gain, float(lead_with_cue(best)))
+    return (best if reopen else defaults), best, not reopen
+
+
+def lead_with_cue(specs, defaults: dict, best: dict) -> float:
+    """The score of ``best`` less that of ``defaults`` (``ksfa`` / ``decision`` settings) on ``specs`` as
+    the package decides, with the reversal cue (:func:`with_cue`); ζ of each Inc-KSFA setting once."""
+    def cued(setting, series):
+        one = batched_params([with_cue(setting["decision"])])
+        return float(objective(score_grid(series, one, 1)[0]))
+
+    d_series = zeta_series(specs, **defaults["ksfa"], turn=True)
+    same_ksfa = same_setting({**best, "decision": {}}, {**defaults, "decision": {}})
+    b_series = d_series if same_ksfa else zeta_series(specs, **best["ksfa"], turn=True)
+    return cued(best, b_series) - cued(defaults, d_series)
 
 
 def read_rows(path) -> list[dict]:
@@ -329,7 +365,15 @@ def report(rows, out: Path, *, quick: bool, num_points: int) -> list[Path]:
     defaults = dict(ksfa=package_defaults()["ksfa"], decision=dict(STAGE1_DECISION))
     defaults_cal = score_one(cal, defaults["ksfa"], defaults["decision"])
     d_score = float(objective(defaults_cal))
-    chosen, best, kept = choose(rows, defaults, d_score)
+    # the package decides with stage 3's reversal cue: a lead past the margin reopens the choice only if
+    # it holds with the cue too (asked only then: it needs the best setting's ζ with the motion cue)
+    cue_lead = []  # the best's lead with the cue, where choose asks for it
+
+    def lead(b):
+        cue_lead.append(lead_with_cue(cal, defaults, b))
+        return cue_lead[-1]
+
+    chosen, best, kept = choose(rows, defaults, d_score, lead)
     best_score = float(max(r["objective"] for r in rows))
 
     compared = [("chosen", chosen)]
@@ -381,6 +425,11 @@ def report(rows, out: Path, *, quick: bool, num_points: int) -> list[Path]:
     if kept and same_setting(best, defaults):
         why = (f" (stage 1's choice, score {d_score:.4f}, is this grid's best; "
                "`tests/test_segmentation_calibration.py` checks they stay the choice).")
+    elif kept and cue_lead:
+        why = (f" — stage 1's choice, kept: without the reversal cue the grid's best ({describe(best)}) "
+               f"scores {best_score:.4f}, {best_score - d_score:.4f} above its {d_score:.4f}, but with the "
+               f"package's cue it leads by {cue_lead[-1]:.4f}, within the re-run margin {REOPEN_MARGIN:g} "
+               "(`reopens`): its lead is in what the cue already mends.")
     elif kept:
         why = (f" — stage 1's choice, kept: it scores {d_score:.4f} on the calibration series, the "
                f"grid's best ({describe(best)}) {best_score:.4f}, within the re-run margin "
@@ -388,7 +437,8 @@ def report(rows, out: Path, *, quick: bool, num_points: int) -> list[Path]:
                "`tests/test_segmentation_calibration.py` checks the rule on this file.")
     else:
         why = (f" — the grid's best, {best_score - d_score:.4f} above stage 1's choice's "
-               f"{d_score:.4f} (more than the re-run margin {REOPEN_MARGIN:g}): the package's Inc-KSFA "
+               f"{d_score:.4f} ({cue_lead[-1]:.4f} with the package's reversal cue; both more than the "
+               f"re-run margin {REOPEN_MARGIN:g}): the package's Inc-KSFA "
                "setting and STAGE1_DECISION must become this (then re-run start_calibration); "
                "`tests/test_segmentation_calibration.py` fails until they do.")
     lines += ["", "Chosen: " + describe(chosen) + why]

@@ -17,8 +17,9 @@ both groups, noise seeds 0, 3, 4) once; every point of :data:`GRID` (stage 1's d
 onset gate widened to 1–3 and the start lead 0–5) scored as stage 1 scores, (start % + end %)/200 +
 F1@±3. The choice follows stage 1's rule: the package defaults stay unless a point beats them on the
 calibration series by more than ``segmentation_calibration.REOPEN_MARGIN``, and, since stage 3 added the
-reversal cue to the package's rule, by more than that with the cue too (:func:`reopens`). Like stage 1,
-this stage decides with the reversal cue off (``segmentation_calibration.BEFORE_CUE``): stage 3
+reversal cue to the package's rule, by more than that with the cue too
+(``segmentation_calibration.reopens``, which stage 1's re-runs ask too). Like stage 1, this stage
+decides with the reversal cue off (``segmentation_calibration.BEFORE_CUE``): stage 3
 (``reversal_calibration``) chose its threshold on this stage's choice. Held out (never used to
 choose): stage 1's four sets, the choice against stage 1's decision point.
 
@@ -98,26 +99,10 @@ def run(args) -> list[Path]:
     return report(points, scores, series, out, quick=quick)
 
 
-def with_cue(point: dict) -> dict:
-    """A decision point as the package decides with it: with stage 3's reversal threshold."""
-    from selfimitate_jax import boundaries
-
-    return {**point, "reversal": boundaries.REVERSAL_THRESHOLD}
-
-
-def reopens(gain: float, gain_with_cue: float) -> bool:
-    """Whether the grid's best replaces the package defaults: it must beat them on the calibration series
-    by more than ``segmentation_calibration.REOPEN_MARGIN`` both as this stage scores (reversal cue off)
-    and as the package decides (with the cue). A lead that the cue takes away is a merge the package
-    already splits, not a better rule."""
-    from selfimitate_jax.reproductions import segmentation_calibration as cal
-
-    return gain > cal.REOPEN_MARGIN and gain_with_cue > cal.REOPEN_MARGIN
-
-
 def report(points, scores, series, out: Path, *, quick: bool) -> list[Path]:
     """Write the CSV and md; ``series`` are :func:`segmentation_calibration.zeta_series` rows with the
-    motion cue (``turn=True``), which the reopening test (:func:`reopens`) decides with."""
+    motion cue (``turn=True``), which the reopening test (``segmentation_calibration.reopens``) decides
+    with."""
     from selfimitate_jax import boundaries
     from selfimitate_jax.io import atomic_path
     from selfimitate_jax.reproductions import segmentation_calibration as cal
@@ -129,11 +114,11 @@ def report(points, scores, series, out: Path, *, quick: bool) -> list[Path]:
     best = points[b]
     # the package decides with stage 3's reversal cue: the grid's best reopens the choice only if it also
     # leads with the cue (the series carry the frames' motion cue for it); one pass over the series
-    d_scores, s1_scores, *cued = _score(series, [defaults["decision"], stage1, with_cue(best),
-                                                 with_cue(defaults["decision"])])
+    d_scores, s1_scores, *cued = _score(series, [defaults["decision"], stage1, cal.with_cue(best),
+                                                 cal.with_cue(defaults["decision"])])
     d_obj = float(cal.objective(d_scores))
     best_cue, d_cue = (float(v) for v in cal.objective(np.asarray(cued)))
-    kept = not reopens(float(obj[b]) - d_obj, best_cue - d_cue)
+    kept = not cal.reopens(float(obj[b]) - d_obj, best_cue - d_cue)
     chosen = defaults["decision"] if kept else best
 
     # the best point for each onset gate × start lead
@@ -247,10 +232,10 @@ NOTES = """
   only the reopening test, the "Chosen" line above). Stage 3
   (`reversal_calibration.md`) chose its threshold, −0.5, on this stage's choice, and the package's rule
   is this choice with it (Table 3 with it: `table3.md`).
-- **Why a re-run also asks with the cue (`reopens`).** This CSV and the tables above are from the EPYC
-  without AVX-512 (Table 3's host, empty episode cache); until this release they were the AVX-512
-  host's of README's "Across machines", where the package defaults were the grid's best (1.8924).
-  Here the same code ranks the grid otherwise with the cue off: the package defaults score 1.8757 on
+- **Why a re-run also asks with the cue (`segmentation_calibration.reopens`).** This CSV and the tables
+  above are from the EPYC without AVX-512 (Table 3's host, empty episode cache); until this release they
+  were the AVX-512 host's of README's "Across machines", where the package defaults were the grid's best
+  (1.8924). Here the same code ranks the grid otherwise with the cue off: the package defaults score 1.8757 on
   the calibration series and the best point is τ 0.2, hysteresis
   0.5, onset gate 3, min gap 2, join gap 16, lead 3, 1.8972, 0.0214 above them, beyond the margin.
   0.0210 of it is one pair: in the fluid series of noise seeds 3 and 4 the squat's SQD + SQU (it
@@ -262,6 +247,8 @@ NOTES = """
   package decides with the cue, so since then a point reopens the choice only if it leads by more than
   the margin both without the cue (as this stage chose) and with it; the defaults are this table's
   choice on both hosts. On the first re-run, under the margin rule alone, they were kept by hand.
+  Stage 1's re-runs ask the same (`segmentation_calibration.choose`): on this host its grid's best
+  is the defaults, so its lead with the cue is not asked.
 - **That point held out, on the EPYC without AVX-512** (by hand, not in the table; ζ of the package's
   Inc-KSFA setting, start / end / F1 as above). With the cue, the package defaults against it: stage 1's
   four held-out sets 1.7913 / 1.8085 / 1.7215 / 1.8108 against 1.7813 / 1.8074 / 1.7155 / 1.7932 (the
