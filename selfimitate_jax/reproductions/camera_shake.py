@@ -169,9 +169,10 @@ NOTES = """
   the ~30 it finds are on the demonstrator, and while it moves as a whole (squats, kicks that shift
   the weight, the bow) the agreeing tracks follow its body: 13–15 % of the frames are not registered
   and the shift it applies reaches 16 pixels (the 10 %-of-width limit) with the head still. On the
-  fixed 2.5 rad/s episode (measured on the AVX-512 host), steady head, every frame off by more than a pixel (373) lies in or just
-  after SQD, SQU, RKE and LKE. Renewing the reference after 30 failures, there in the middle of such
-  a motion, adds to it (without renewal: 253 frames, at most 6.7 pixels). The scores hold all the same
+  fixed 2.5 rad/s episode, steady head, every frame off by more than a pixel (373, on both hosts of
+  README's "Across machines") lies in or just after SQD, SQU, RKE and LKE (38, 59, 138, 138).
+  Renewing the reference after 30 failures, there in the middle of such a motion, adds to it (without
+  renewal: 253 frames, at most 6.7 pixels; with it 11 renewals, at most 13.5). The scores hold all the same
   (those frames are inside actions, which they do not split), but the shifts there are not the
   camera's; `segment` warns of the frames it could not steady.
 - With the head steady, `--stabilize` changes the scores by at most 0.006 (bare 1.7904 → 1.7847,
@@ -182,7 +183,8 @@ NOTES = """
 - Made on Table 3's host (the EPYC without AVX-512 of README's "Across machines", on an empty episode
   cache); the cue-off comparisons were re-measured there on the same frames (steadied, the cue scores
   +0.011 to +0.108 above the rule without it on the six main rows, −0.004 to +0.050 on the jitter
-  steps). The homography and previous-frame registration trials, the 373-frame count and the
+  steps), and the 373 and 253 frames off by more than a pixel (with and without renewal) counted again:
+  the same as on the AVX-512 host. The homography and previous-frame registration trials and the
   comparisons with stage 1's rule were made earlier, on the AVX-512 host.
 """
 
