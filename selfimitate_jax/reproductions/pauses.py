@@ -114,14 +114,22 @@ NOTES = """
   below the low level for a few frames. A 0.25 s pause is such a gap too: the end of one action and the
   start of the next are put on one frame inside the pause, about half of it from each true boundary,
   outside F1's ±3 frames. No pair is merged into one segment; the boundaries are misplaced.
-- By the gap alone the two cannot be told apart (measured with stage 1's decision point,
-  results/start_calibration.md, on the AVX-512 host of README's "Across machines"). Between detected
-  segments (decided without joins), the gap below the low level is 1–5 frames (10th–90th percentile) at
-  a fluid boundary and 7–11 frames in a 0.25 s pause, and the join gap trades one for the other: on
-  these series join gap 0 / 3 / 5 / 8 / 12 frames scores 1.737 / 1.745 / 1.742 / 1.646 / 1.398 on the
-  0.25 s pauses and 1.474 / 1.600 / 1.679 / 1.726 / 1.747 on the fluid group. Nor does ζ inside the gap
-  separate them: its longest run below the noise reference ν is 1–4 frames at a fluid boundary and 1–9
-  in a 0.25 s pause (medians 2 and 3).
+- By the gap alone the two cannot be told apart (measured with stage 1's decision point, cue off, on
+  Table 3's host; the AVX-512 host's hand count of README's "Across machines" in brackets). Between
+  detected segments decided without joins (the frames between the segments matched to two neighbouring
+  actions), the gap is 1–6.5 frames (10th–90th percentile, median 3) at a fluid boundary and 7–13
+  (median 10) in a 0.25 s pause [1–5, 7–11], and the join gap trades one for the other: on these series
+  join gap 0 / 3 / 5 / 8 / 12 frames scores 1.728 / 1.739 / 1.739 / 1.650 / 1.392 on the 0.25 s pauses
+  [1.737 / 1.745 / 1.742 / 1.646 / 1.398] and 1.475 / 1.609 / 1.679 / 1.724 / 1.745 on the fluid group
+  [1.474 / 1.600 / 1.679 / 1.726 / 1.747]. Nor does ζ inside the gap separate them: its longest run
+  below the noise reference ν is 0–4 frames at a fluid boundary and 1–10 in a 0.25 s pause (medians 2
+  and 3) [1–4, 1–9]. With the package's rule (stage 2's start lead and onset gate, stage 3's reversal
+  cue) the gaps are 1–4 frames (median 1) and 5.5–12 (median 7), still overlapping, and join gap 0 / 3 /
+  5 / 8 / 12 scores 1.814 / 1.820 / 1.822 / 1.788 / 1.483 on the 0.25 s pauses and 1.542 / 1.649 /
+  1.740 / 1.802 / 1.811 on the fluid group (12 and 0 are the table's rows). Join gap 8 would give 0.009
+  of the fluid group for 0.305 on these pauses, but these are held-out episodes: the calibration's
+  fixed group pauses 1.0 s, where 12 was chosen, and the default is not re-chosen on what it is tested
+  on.
 - So the default stays as chosen (with the fluid group), and a demonstrator known to hold still between
   actions, even briefly, is segmented with `segment --join-gap 0`: on the 0.25 s pauses ends 85.6 →
   94.4 %, F1 0.629 → 0.883, starts 85.1 → 91.8 %; on pauses of 0.5 s and longer it moves the score by
