@@ -48,7 +48,11 @@ HELP = "how the start rule (onset gate, start lead) was chosen with the decision
 #: onset gate and the hysteresis; beyond them (hysteresis 0.5 / 0.7 / 0.85 × onset gate 3 / 4 / 6 ×
 #: start lead 2 / 3 / 4 × stage 1's other axes, 11,664 points, on the AVX-512 host) the best point
 #: stayed this one, 1.8924, against 1.8919 (hysteresis 0.85: 1.8918), 1.8902 (onset gate 4), 1.8848 (6),
-#: 1.8886 (lead 4).
+#: 1.8886 (lead 4). On Table 3's host the same points, without the cue: the best stays inside the grid
+#: (its neighbour τ 0.2, hysteresis 0.5, join gap 16, 1.8972, the "Chosen" line), beyond it hysteresis
+#: 0.85 1.8861, onset gate 4 1.8944, 6 1.8843, lead 4 1.8934; with the cue the defaults score 1.8971,
+#: the best 1.8972, and beyond the edges 1.8968 (hysteresis 0.85), 1.8948 / 1.8884 (onset gate 4 / 6),
+#: 1.8936 (lead 4).
 LEAD_AXES = dict(onset_gate=(1.0, 1.5, 2.0, 3.0), start_lead=(0, 1, 2, 3, 4, 5))
 
 

@@ -69,10 +69,12 @@ Table 3 at 90.71 / 92.83 / 0.837 (1.754; on the AVX-512 host 91.03 / 92.84 / 0.8
   smoothing, join gap 12, start lead 3, chosen on the AVX-512 host, where it scored 1.8924 (start
   94.6 %, end 94.2 %, F1 0.950) against stage 1's 1.8396 (95.3 / 92.4 / 0.901), beyond the re-run
   margin; on the host of the tables above (results/start_calibration.md, re-run there) 1.8757 (92.8 /
-  92.7 / 0.948) against 1.8453 (94.9 / 92.4 / 0.909). On the AVX-512 host, beyond the grid's edges
-  (onset gate 4 and 6, hysteresis 0.85, lead 4) it stayed the best, and a lead alone, with stage 1's
-  other values, gained less (lead 2: 1.8636; 3: 1.8687): a trace-back that stops early (onset gate 3)
-  and a fixed lead place starts better than a trace-back through the noise. Held out, chosen against
+  92.7 / 0.948) against 1.8453 (94.9 / 92.4 / 0.909). Beyond the grid's edges (onset gate 4 and 6,
+  hysteresis 0.85, lead 4) no point scored higher than inside the grid (on the AVX-512 host the
+  choice stayed the best; here, with the cue, 1.8968 at most against the defaults' 1.8971), and a lead
+  alone, with stage 1's other values, gained less (lead 2: 1.8683; 3: 1.8723; on the AVX-512 host
+  1.8636 / 1.8687): a trace-back that stops early (onset gate 3) and a fixed lead place starts better
+  than a trace-back through the noise. Held out, chosen against
   stage 1's point (the host of the tables above): 1.0 and 4.0 rad/s (seed 0) 1.7748 against 1.7147,
   all six with noise seed 1 1.7850 / 1.7685, shuffled 1.5 / 2.0 / 3.0 rad/s 1.7263 / 1.7110, shuffled
   1.75 / 3.25 rad/s at σ 0.015 1.7953 / 1.7495; Table 3's six 1.8161 against 1.754 (91.53 / 93.93 /
@@ -269,9 +271,10 @@ Table 3 at 90.71 / 92.83 / 0.837 (1.754; on the AVX-512 host 91.03 / 92.84 / 0.8
   as two change points, one of them unmatched (fluid precision 0.68–0.89, recall 0.90–1.00).
 - **Bow and squat (BOD 82 / 97 %, SQD 89 / 94 %).** At 1.0 rad/s the bow and the squat-down split into
   adjacent pieces; the later of the bow's is matched (its start 17 frames late in both groups), and
-  in the fixed group the first of the squat's (its end 13 frames early). With stage 1's point the bow's last ≈ 9 frames at 2.5 rad/s stayed
-  below the low level (the trunk's end of travel is mostly toward the camera); with stage 2's rule its
-  end is exact at 2.5 rad/s and within a frame at 4.0 (BOD's end 84 → 97 %).
+  in the fixed group the first of the squat's (its end 13 frames early). With stage 1's point the
+  bow's last ≈ 9 frames at 2.5 rad/s stayed below the low level (the trunk's end of travel is mostly
+  toward the camera); with stage 2's rule its end is exact at 2.5 rad/s and within a frame at 4.0
+  (BOD's end 84 → 97 %).
 - **Clean frames.** Without noise ζ is exactly 0 in true stillness, so ν is set by the few still frames
   with ζ > 0 — single-pixel flicker while the robot settles after a fast arm raise — and a short
   spurious segment can appear in a pause (`tests/test_ray_render.py` saw one at 4.0 rad/s under an
@@ -349,8 +352,9 @@ Table 3 at 90.71 / 92.83 / 0.837 (1.754; on the AVX-512 host 91.03 / 92.84 / 0.8
   1.827 here. Every result in this file is at 30 fps, where matching changes nothing.
 - **Other camera placements (held out, results/camera_placement.md).** The same motion re-rendered
   with the observer elsewhere (scores there): near the scene's view (0.8 and 1.3 m, 30° round, 0.15 m
-  to either side) the score holds within 0.05 (0.14 at 1.3 m); at 1.7 m, where the demonstrator stands 4×10 pixels of the 40×30, it
-  falls, and `segment --crop` round where it moves gives most of it back; from the side (90°) the
+  to either side) the score holds within 0.05 (0.14 at 1.3 m); at 1.7 m, where the demonstrator
+  stands 4×10 pixels of the 40×30, it falls, and `segment --crop` round where it moves gives most of
+  it back; from the side (90°) the
   lateral arm raises move along the line of sight (with stage 1's rule RAR90, RAL90 and LAR90 were never
   found).
 """
