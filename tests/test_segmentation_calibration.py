@@ -14,7 +14,9 @@ RESULTS = Path(__file__).resolve().parents[1] / "results" / "segmentation_calibr
 def test_package_defaults_are_the_calibrated_choice():
     """The committed calibration keeps the package's Inc-KSFA setting and its stage-1 decision point by
     its own rule (`choose`): the setting is a row of the grid whose best decision point is
-    STAGE1_DECISION, and no row beats that row's score by more than the re-run margin."""
+    STAGE1_DECISION, and no row beats that row's score by more than the re-run margin. (The rule's
+    second question, the lead with the reversal cue, is asked only past the margin; the CSV does not
+    hold it, so a re-run kept by the cue alone would fail here, and its report's Chosen line names why.)"""
     from selfimitate_jax.reproductions import segmentation_calibration as cal
 
     rows = cal.read_rows(RESULTS)
