@@ -45,6 +45,15 @@ The rule (a four-state machine: still → pending start → action → pending e
   where the demonstrator moves slowest (the velocity passes through zero there), while the rising
   crossing of the next action lags that instant by its velocity ramp. Otherwise b is the traced-back
   start. The earlier action ends at b − 1, the later starts at b.
+- **Bridge** (``bridge``, 0 = off, the default): a start confirmed after a gap longer than the join
+  gap continues the action before it when the picture never rested during the gap: the motion energy
+  (:func:`motion_energy`, the RMS of x_t − x_{t−k}, k = :data:`BRIDGE_LAG`) stayed above ``bridge`` ×
+  its still reference (a running mean over the frames judged still whose picture was still) on all but
+  fewer than ``bridge_rest`` frames in a row, counted from the frame that fell into the gap. Such a
+  start reopens the earlier action (``Decision.resumed``: its end, ``moved_end``, is withdrawn) rather
+  than beginning a new one. It is meant for motions whose middle is quiet in ζ though the picture keeps
+  changing (a kick's leg lifted toward the camera: results/table3.md); before the reference has a
+  frame, no gap is bridged. A stream with no picture has no energy and runs with it off.
 
 δ_t compares frame t with t−k (k = ``KSFAConfig.lag``, 2 by default), so the first frame of motion t₀ that
 the picture shows is the first with a high ζ: the trace-back ends at t₀, and the start lead reports the
@@ -66,7 +75,10 @@ from selfimitate_jax.errors import InputError
 
 STILL, PENDING_START, ACTION, PENDING_END = 0, 1, 2, 3
 HISTORY = 32  # frames of ζ kept to trace a confirmed start back to its onset
-INT_FIELDS = ("min_duration", "min_gap", "smooth", "join_gap", "start_lead")  # BoundaryParams fields held as int32
+#: frames between the two pictures the bridge's motion energy compares (:func:`motion_energy`)
+BRIDGE_LAG = 8
+INT_FIELDS = ("min_duration", "min_gap", "smooth", "join_gap", "start_lead",
+              "bridge_rest")  # BoundaryParams fields held as int32
 BOOL_FIELDS = ("join_at_min",)  # ... and as bool; the others are floats
 
 
@@ -89,6 +101,9 @@ class BoundaryParams(NamedTuple):
     #   before the traced-back one (never within a frame of the last end); a shared boundary is not moved
     reversal: Array  # () in [−1, 1]: a dip shorter than min_gap is an end where the motion cue falls below
     #   this within it (−1: never, the rule without the cue)
+    bridge: Array  # () ≥ 0: a gap longer than the join gap whose motion energy stays above this × its
+    #   still reference is bridged (0: never, the default)
+    bridge_rest: Array  # () int32 ≥ 1: still-picture frames in a row that make a gap a rest (not bridged)
 
 
 class BoundaryInfo(NamedTuple):
@@ -156,7 +171,8 @@ def to_python(params: BoundaryParams) -> dict:
 
 def make_params(tau=0.1, hysteresis=0.7, noise_gate=1.5, noise_rate=0.05, noise_init=1.0,
                 onset_gate=3.0, min_duration=6, min_gap=2, smooth=1, join_gap=12, join_at_min=True,
-                start_lead=3, reversal=REVERSAL_THRESHOLD, dtype=jnp.float32) -> BoundaryParams:
+                start_lead=3, reversal=REVERSAL_THRESHOLD, bridge=0.0, bridge_rest=3,
+                dtype=jnp.float32) -> BoundaryParams:
     """Build :class:`BoundaryParams`, checking ranges (InputError names the bad value)."""
     if np.any(np.asarray(tau) < 0) or not np.all(np.isfinite(np.asarray(tau, np.float64))):
         raise InputError(f"tau must be a finite number ≥ 0, got {tau!r}")
@@ -183,11 +199,17 @@ def make_params(tau=0.1, hysteresis=0.7, noise_gate=1.5, noise_rate=0.05, noise_
     r = np.asarray(reversal, np.float64)
     if np.any(~np.isfinite(r)) or np.any(r < -1) or np.any(r > 1):
         raise InputError(f"reversal must be a cosine in [-1, 1] (-1: off), got {reversal!r}")
+    b = np.asarray(bridge, np.float64)
+    if np.any(~np.isfinite(b)) or np.any(b < 0):
+        raise InputError(f"bridge must be a finite factor ≥ 0 (0: off), got {bridge!r}")
+    if np.any(np.asarray(bridge_rest) < 1):
+        raise InputError(f"bridge_rest must be ≥ 1 frame, got {bridge_rest!r}")
     f = lambda v: jnp.asarray(v, dtype)  # noqa: E731
     i = lambda v: jnp.asarray(v, jnp.int32)  # noqa: E731
     return BoundaryParams(f(tau), f(hysteresis), f(noise_gate), f(noise_rate), f(noise_init),
                           f(onset_gate), i(min_duration), i(min_gap), i(smooth), i(join_gap),
-                          jnp.asarray(join_at_min, bool), i(start_lead), f(reversal))
+                          jnp.asarray(join_at_min, bool), i(start_lead), f(reversal), f(bridge),
+                          i(bridge_rest))
 
 
 class DecisionState(NamedTuple):
@@ -206,6 +228,11 @@ class DecisionState(NamedTuple):
     tail: Array  # () int32 last frame of the run above the onset level that follows a falling crossing
     tail_open: Array  # () bool that run is still going on
     turn_min: Array  # () least motion cue since the falling crossing (pending end)
+    energy_ref: Array  # () the bridge's still reference of the motion energy
+    energy_n: Array  # () int32 frames that reference has seen
+    rest: Array  # () int32 still-picture frames in a row, up to this one
+    rested: Array  # () bool the picture rested (bridge_rest still frames in a row) since the last dip began
+    prev_end: Array  # () int32 the end before the last one (−1: none): the last end again once bridged
 
 
 class Decision(NamedTuple):
@@ -218,7 +245,9 @@ class Decision(NamedTuple):
     started: Array  # bool: a start was confirmed at this frame ...
     start: Array  # int32 ... at this earlier (or the same) frame; −1 when not started
     joined: Array  # bool: that start shares its boundary with the previous action, whose end moves
-    moved_end: Array  # int32 ... from this frame to ``start − 1``; −1 when not joined
+    moved_end: Array  # int32 ... from this frame to ``start − 1`` (or, resumed, is withdrawn); else −1
+    resumed: Array  # bool: a start confirmed here continues the previous action (bridge): no new start,
+    #   and that action's end at ``moved_end`` is withdrawn
     ended: Array  # bool: an end was confirmed at this frame ...
     end: Array  # int32 ... at this frame or an earlier one; −1 when not ended
     in_action: Array  # bool: a confirmed action is open after this frame (it may still end earlier)
@@ -238,14 +267,17 @@ def init_decision(params: BoundaryParams, dtype=jnp.float32) -> DecisionState:
                          noise=jnp.asarray(params.noise_init, dtype), noise_n=izero,
                          last_valid=jnp.asarray(-1, jnp.int32), last_end=jnp.asarray(-1, jnp.int32),
                          hist=jnp.zeros((HISTORY,), dtype), tail=jnp.asarray(-1, jnp.int32),
-                         tail_open=jnp.zeros((), bool), turn_min=jnp.ones((), dtype))
+                         tail_open=jnp.zeros((), bool), turn_min=jnp.ones((), dtype),
+                         energy_ref=jnp.zeros((), dtype), energy_n=izero, rest=izero,
+                         rested=jnp.ones((), bool), prev_end=jnp.asarray(-1, jnp.int32))
 
 
-def decide(params: BoundaryParams, c: DecisionState, z: Array, ok: Array = True, turn: Array = 1.0
-           ) -> tuple[DecisionState, Decision]:
+def decide(params: BoundaryParams, c: DecisionState, z: Array, ok: Array = True, turn: Array = 1.0,
+           energy: Array = 0.0) -> tuple[DecisionState, Decision]:
     """One frame of the rule: ζ of frame ``c.t`` (``ok`` False: a padded frame, a no-op that still
-    advances the frame index) and its motion cue ``turn`` (:func:`motion_turn`; 1, the default, never
-    reverses). Pure and constant-size; :func:`detect` scans it over a series."""
+    advances the frame index), its motion cue ``turn`` (:func:`motion_turn`; 1, the default, never
+    reverses) and its motion energy ``energy`` (:func:`motion_energy`; 0, the default, never bridges).
+    Pure and constant-size; :func:`detect` scans it over a series."""
     dt = c.hist.dtype
     p = _typed(params, dt)
     ok = jnp.asarray(ok, bool)
@@ -254,6 +286,8 @@ def decide(params: BoundaryParams, c: DecisionState, z: Array, ok: Array = True,
     z = jnp.where(jnp.isfinite(z), z, 0.0)
     turn = jnp.asarray(turn, dt)
     turn = jnp.where(jnp.isfinite(turn), turn, 1.0)
+    e = jnp.asarray(energy, dt)
+    e = jnp.where(jnp.isfinite(e), e, 0.0)
     hist = c.hist.at[t % HISTORY].set(z)
     level = jnp.maximum(p.tau, p.noise_gate * c.noise)
     onset = jnp.minimum(p.onset_gate * c.noise, level)
@@ -273,6 +307,12 @@ def decide(params: BoundaryParams, c: DecisionState, z: Array, ok: Array = True,
     go_pend_end = act & ~above_low
     turn_min = jnp.where(go_pend_end, turn, jnp.where(pe, jnp.minimum(c.turn_min, turn), c.turn_min))
     flip = pe & above_low & (turn_min < p.reversal)
+    # the bridge's picture: still unless its motion energy is above bridge × the still reference (and
+    # still while that reference has no frame yet); a rest is bridge_rest such frames in a row
+    known = c.energy_n > 0
+    pic_still = ~known | (e <= p.bridge * c.energy_ref)
+    rest = jnp.where(pic_still, c.rest + 1, 0)
+    rested = jnp.where(go_pend_end, rest >= p.bridge_rest, c.rested | (rest >= p.bridge_rest))
 
     # still -> pending start (also the frame that rises out of a reversed dip; confirmed later)
     go_pending = ((mode == STILL) | flip) & high_now
@@ -308,6 +348,8 @@ def decide(params: BoundaryParams, c: DecisionState, z: Array, ok: Array = True,
     led = jnp.maximum(start_frame - p.start_lead, jnp.where(c.last_end >= 0, c.last_end + 2, 0))
     start_frame = jnp.where(join, jnp.where(p.join_at_min, slowest, start_frame),
                             jnp.minimum(start_frame, led))
+    # bridge: a start after a gap the picture never rested in continues the action before it
+    bridged = new_start & ~join & (c.last_end >= 0) & (p.bridge > 0) & ~rested
     # the end: the falling crossing, carried forward over the frames that stay above the onset level
     # (a motion that stops slowly is visible near the noise floor after it falls below the low level)
     on_tail = (go_pend_end | (pe & c.tail_open)) & (z > onset)
@@ -327,7 +369,7 @@ def decide(params: BoundaryParams, c: DecisionState, z: Array, ok: Array = True,
     new_mode = jnp.where(flip, jnp.where(high_now, PENDING_START, STILL), new_mode)
     new_run = jnp.where(go_pending | go_pend_end, 1, jnp.where(ps_cont | pe_cont, run + 1, 0))
     new_cand = jnp.where(go_pending | go_pend_end, t, cand)
-    new_start_open = jnp.where(new_start, start_frame, start)
+    new_start_open = jnp.where(new_start & ~bridged, start_frame, start)
 
     # ν: geometric running mean of ζ over frames judged still whose ζ is defined (> 0), robust to
     # the heavy tail of ζ; clipped at the level so that an onset cannot drag it up; rate 1/n at first
@@ -338,17 +380,32 @@ def decide(params: BoundaryParams, c: DecisionState, z: Array, ok: Array = True,
     noise_n = c.noise_n + still_now.astype(jnp.int32)
     rate = jnp.maximum(p.noise_rate, 1.0 / jnp.maximum(noise_n, 1).astype(dt))
     noise = jnp.where(still_now, jnp.exp(log_nu + rate * (log_z - log_nu)), c.noise)
-    last_end = jnp.where(new_end, end_frame, c.last_end)
+    last_end = jnp.where(new_end, end_frame, jnp.where(bridged, c.prev_end, c.last_end))
+    prev_end = jnp.where(new_end, c.last_end, c.prev_end)
+    # the still reference of the motion energy: a plain mean over the first 1/noise_rate still frames
+    # (ζ's verdict) whose energy is defined, then an EMA at noise_rate over those whose picture is still
+    n_e = c.energy_n
+    judged_still = (new_mode == STILL) & (mode == STILL) & (e > 0)
+    learn = judged_still & ((n_e.astype(dt) * p.noise_rate < 1.0) | (known & (e <= p.bridge * c.energy_ref)))
+    energy_n = n_e + learn.astype(jnp.int32)
+    rate_e = jnp.maximum(p.noise_rate, 1.0 / jnp.maximum(energy_n, 1).astype(dt))
+    energy_ref = jnp.where(learn, c.energy_ref + rate_e * (e - c.energy_ref), c.energy_ref)
 
-    new = DecisionState(t + 1, new_mode.astype(jnp.int32), new_run.astype(jnp.int32),
-                        new_cand.astype(jnp.int32), new_start_open.astype(jnp.int32), noise,
-                        noise_n.astype(jnp.int32), t, last_end.astype(jnp.int32), hist,
-                        tail.astype(jnp.int32), tail_open, turn_min)
+    new = DecisionState(t=t + 1, mode=new_mode.astype(jnp.int32), run=new_run.astype(jnp.int32),
+                        cand=new_cand.astype(jnp.int32), start=new_start_open.astype(jnp.int32),
+                        noise=noise, noise_n=noise_n.astype(jnp.int32), last_valid=t,
+                        last_end=last_end.astype(jnp.int32), hist=hist, tail=tail.astype(jnp.int32),
+                        tail_open=tail_open, turn_min=turn_min, energy_ref=energy_ref,
+                        energy_n=energy_n.astype(jnp.int32), rest=rest.astype(jnp.int32), rested=rested,
+                        prev_end=prev_end.astype(jnp.int32))
     new = jax.tree.map(lambda a, b: jnp.where(ok, a, b), new, c)._replace(t=t + 1)
-    started, joined, ended = new_start & ok, join & ok, new_end & ok
+    started, joined, ended = new_start & ~bridged & ok, join & ok, new_end & ok
+    resumed = bridged & ok
     none = jnp.asarray(-1, jnp.int32)
     dec = Decision(started=started, start=jnp.where(started, start_frame, none).astype(jnp.int32),
-                   joined=joined, moved_end=jnp.where(joined, jnp.maximum(c.last_end, 0), none),
+                   joined=joined, moved_end=jnp.where(joined, jnp.maximum(c.last_end, 0),
+                                                      jnp.where(resumed, c.last_end, none)).astype(jnp.int32),
+                   resumed=resumed,
                    ended=ended, end=jnp.where(ended, end_frame, none).astype(jnp.int32),
                    in_action=(new.mode == ACTION) | (new.mode == PENDING_END),
                    level=level, noise=c.noise)
@@ -364,17 +421,20 @@ def close(state: DecisionState) -> Decision:
     at = jnp.where(c.mode == PENDING_END, jnp.maximum(c.cand - 1, c.tail), c.last_valid)
     none = jnp.asarray(-1, jnp.int32)
     false = jnp.zeros((), bool)
-    return Decision(started=false, start=none, joined=false, moved_end=none, ended=open_act,
+    return Decision(started=false, start=none, joined=false, moved_end=none, resumed=false, ended=open_act,
                     end=jnp.where(open_act, at, none).astype(jnp.int32), in_action=false,
                     level=jnp.zeros((), c.hist.dtype), noise=c.noise)
 
 
-def detect(zeta: Array, valid: Array, params: BoundaryParams, turn: Array | None = None) -> BoundaryInfo:
+def detect(zeta: Array, valid: Array, params: BoundaryParams, turn: Array | None = None,
+           energy: Array | None = None) -> BoundaryInfo:
     """Segmentation of one ζ series ``(T,)`` (padded frames: ``valid`` False) into actions: :func:`decide`
     scanned over it, its decisions written into per-frame flags. ``turn``: the motion cue of each frame
     (:func:`motion_turn` of the frames ζ came from), needed where ``params.reversal`` > −1. None: no
     reversal anywhere, allowed only for concrete params with ``reversal`` −1 (InputError otherwise, and
     for traced params, whose threshold cannot be checked: pass ``turn``, all ones for no reversal).
+    ``energy``: the motion energy of each frame (:func:`motion_energy`), needed where ``params.bridge``
+    > 0 (InputError for concrete params without it); None: zeros, under which no gap is bridged.
 
     An action still open at the last valid frame ends there (decided there); a start still pending
     there is dropped (:func:`close`). Vmappable over episodes and over params.
@@ -390,11 +450,20 @@ def detect(zeta: Array, valid: Array, params: BoundaryParams, turn: Array | None
                              "boundaries.motion_turn(frames, lag) (or reversal=-1)")
         turn = jnp.ones(jnp.shape(zeta), jnp.result_type(zeta) if jnp.issubdtype(
             jnp.result_type(zeta), jnp.floating) else jnp.float32)
-    return _detect(zeta, valid, params, turn)
+    if energy is None:
+        try:
+            b = np.asarray(params.bridge)
+        except jax.errors.TracerArrayConversionError:  # traced: zeros bridge nothing, as documented
+            b = np.zeros(())
+        if np.any(b > 0):
+            raise InputError(f"bridge {np.asarray(b).tolist()} needs the motion energy: pass energy="
+                             "boundaries.motion_energy(frames) (or bridge=0)")
+        energy = jnp.zeros(jnp.shape(zeta), jnp.result_type(turn))
+    return _detect(zeta, valid, params, turn, energy)
 
 
 @jax.jit
-def _detect(zeta: Array, valid: Array, params: BoundaryParams, turn: Array) -> BoundaryInfo:
+def _detect(zeta: Array, valid: Array, params: BoundaryParams, turn: Array, energy: Array) -> BoundaryInfo:
     zeta = jnp.asarray(zeta)
     dt = zeta.dtype if jnp.issubdtype(zeta.dtype, jnp.floating) else jnp.float32
     zeta = zeta.astype(dt)
@@ -405,10 +474,13 @@ def _detect(zeta: Array, valid: Array, params: BoundaryParams, turn: Array) -> B
 
     def step(carry, inp):
         state, (is_start, is_end, sdec, edec) = carry
-        t, z, ok, u = inp
-        state, d = decide(params, state, z, ok, u)
+        t, z, ok, u, e = inp
+        state, d = decide(params, state, z, ok, u, e)
         is_start = jnp.where(d.started, is_start.at[d.start].set(True), is_start)
         sdec = jnp.where(d.started, sdec.at[d.start].set(t), sdec)
+        # a bridged gap: the earlier action's end is withdrawn, and that action goes on
+        is_end = jnp.where(d.resumed, is_end.at[d.moved_end].set(False), is_end)
+        edec = jnp.where(d.resumed, edec.at[d.moved_end].set(-1), edec)
         is_end = jnp.where(d.joined, is_end.at[d.moved_end].set(False).at[d.start - 1].set(True), is_end)
         edec = jnp.where(d.joined, edec.at[d.moved_end].set(-1).at[d.start - 1].set(t), edec)
         is_end = jnp.where(d.ended, is_end.at[d.end].set(True), is_end)
@@ -417,7 +489,7 @@ def _detect(zeta: Array, valid: Array, params: BoundaryParams, turn: Array) -> B
 
     ts = jnp.arange(num, dtype=jnp.int32)
     (state, (is_start, is_end, sdec, edec)), (levels, noises) = jax.lax.scan(
-        step, (init_decision(params, dt), flags), (ts, zeta, valid, jnp.asarray(turn, dt)))
+        step, (init_decision(params, dt), flags), (ts, zeta, valid, jnp.asarray(turn, dt), jnp.asarray(energy, dt)))
 
     # close an action still open at the last valid frame
     d = close(state)
@@ -462,6 +534,47 @@ def motion_turn(xs: Array, lag: int = 2) -> Array:
         return out
     d = xs[lag:] - xs[:-lag]  # d[i] = x_{i+lag} − x_i
     return out.at[2 * lag:].set(_cosine(d[lag:], d[:-lag]).astype(out.dtype))
+
+
+class EnergyState(NamedTuple):
+    """The motion energy's memory for one stream: the last ``lag`` frames (constant size)."""
+
+    frames: Array  # (lag, m) ring buffer, frame t at index t % lag
+    n: Array  # () int32 frames seen
+
+
+def motion_energy(xs: Array, lag: int = BRIDGE_LAG) -> Array:
+    """The bridge's cue, ``(T,)`` for frames ``xs`` ``(T, m)`` (Inc-KSFA's input): the RMS over pixels of
+    x_t − x_{t−lag}, how much the picture changed over ``lag`` frames; 0 for the first ``lag`` frames
+    and where it is not finite (0 never bridges). Over several frames a slow motion adds up while the
+    sensor noise does not (each frame's is independent), so a leg that moves 1–3× the noise per frame
+    shows several times the still frames' energy (results/table3.md)."""
+    xs = jnp.asarray(xs)
+    if xs.ndim != 2 or lag < 1:
+        raise InputError(f"motion_energy needs frames (T, m) and lag ≥ 1, got shape {xs.shape}, lag {lag}")
+    dt = xs.dtype if jnp.issubdtype(xs.dtype, jnp.floating) else jnp.float32
+    out = jnp.zeros((xs.shape[0],), dt)
+    if xs.shape[0] <= lag:
+        return out
+    d = (xs[lag:] - xs[:-lag]).astype(dt)
+    rms = jnp.sqrt(jnp.mean(d * d, axis=-1))
+    return out.at[lag:].set(jnp.where(jnp.isfinite(rms), rms, 0.0))
+
+
+def init_energy(lag: int, dim: int, dtype=jnp.float32) -> EnergyState:
+    """The motion energy's state before the first frame."""
+    return EnergyState(jnp.zeros((lag, dim), dtype), jnp.zeros((), jnp.int32))
+
+
+def energy_step(state: EnergyState, x: Array, lag: int = BRIDGE_LAG) -> tuple[EnergyState, Array]:
+    """One frame ``x`` ``(m,)`` of :func:`motion_energy`, online: the new state and this frame's energy
+    (the same value as :func:`motion_energy` of the stream gives it)."""
+    t = state.n
+    x = jnp.asarray(x, state.frames.dtype)
+    d = x - state.frames[t % lag]
+    rms = jnp.sqrt(jnp.mean(d * d))
+    e = jnp.where((t >= lag) & jnp.isfinite(rms), rms, 0.0).astype(state.frames.dtype)
+    return EnergyState(state.frames.at[t % lag].set(x), t + 1), e
 
 
 def init_turn(lag: int, dim: int, dtype=jnp.float32) -> TurnState:
@@ -513,12 +626,13 @@ def segments_from_info(info: BoundaryInfo) -> tuple[list[tuple[int, int]], list[
     return segs, [(int(sdec[a]), int(edec[b])) for a, b in segs]
 
 
-def segment_series(zeta: Array, params: BoundaryParams,
-                   turn: Array | None = None) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
+def segment_series(zeta: Array, params: BoundaryParams, turn: Array | None = None,
+                   energy: Array | None = None) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
     """One whole ζ series ``(T,)`` (every frame valid) decided by ``params``: :func:`detect`, then
     :func:`segments_from_info` — the segments and the frames at which each start and end was decided.
-    ``turn``: the frames' motion cue, as :func:`detect` takes it. How the reproductions decide the same ζ
-    by another rule."""
+    ``turn`` and ``energy``: the frames' motion cue and motion energy, as :func:`detect` takes them. How
+    the reproductions decide the same ζ by another rule."""
     zeta = jnp.asarray(zeta)
     return segments_from_info(detect(zeta, jnp.ones(zeta.shape[0], bool), params,
-                                     None if turn is None else jnp.asarray(turn)))
+                                     None if turn is None else jnp.asarray(turn),
+                                     None if energy is None else jnp.asarray(energy)))

@@ -39,7 +39,7 @@ from selfimitate_jax.errors import InputError
 REFERENCE_FPS = 30.0
 
 #: The decision rule's frame counts, with the least value each may take.
-RULE_COUNTS = {"min_duration": 1, "min_gap": 1, "smooth": 1, "join_gap": 0, "start_lead": 0}
+RULE_COUNTS = {"min_duration": 1, "min_gap": 1, "smooth": 1, "join_gap": 0, "start_lead": 0, "bridge_rest": 1}
 
 
 class RatePlan(NamedTuple):

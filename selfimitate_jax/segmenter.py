@@ -24,8 +24,10 @@ before the first frame; what ``selfimitate segment --deflicker`` does).
 A decision may name an earlier frame than the one it is made at (a start is confirmed after the minimum
 duration and traced back to its onset; an end after the minimum gap); the difference is the detection
 latency. A start that ``joined`` the action before it (no pause between them) also moves that action's
-end, from ``moved_end`` to ``start − 1``: :func:`segments` replays the decisions into ``[start, end]``
-pairs, exactly those of :func:`selfimitate_jax.boundaries.detect` on the same ζ series (tested).
+end, from ``moved_end`` to ``start − 1``; one that ``resumed`` it (the rule's bridge, off by default)
+withdraws that action's end at ``moved_end`` and starts nothing. :func:`segments` replays the decisions
+into ``[start, end]`` pairs, exactly those of :func:`selfimitate_jax.boundaries.detect` on the same ζ
+series (tested).
 
 For whole recordings, :func:`run` scans :func:`update` over an episode with a ``valid`` mask; the
 ``selfimitate segment`` command and the sweeps compute ζ first and decide afterwards instead, so that a
@@ -46,11 +48,12 @@ from selfimitate_jax import boundaries, ksfa
 
 
 class SegmenterState(NamedTuple):
-    """Inc-KSFA's state, the decision rule's and its motion cue's, all fixed in size."""
+    """Inc-KSFA's state, the decision rule's and its motion cue's and energy's, all fixed in size."""
 
     ksfa: ksfa.KSFAState
     decision: boundaries.DecisionState
     turn: boundaries.TurnState
+    energy: boundaries.EnergyState
 
 
 class SegmenterInfo(NamedTuple):
@@ -66,22 +69,24 @@ def init(cfg: ksfa.KSFAConfig, kparams: ksfa.KSFAParams, bparams: boundaries.Bou
     """The state before the first frame."""
     dt = ksfa._dtype(cfg)
     return SegmenterState(ksfa.init(cfg, kparams), boundaries.init_decision(bparams, dt),
-                          boundaries.init_turn(cfg.lag, cfg.input_dim, dt))
+                          boundaries.init_turn(cfg.lag, cfg.input_dim, dt),
+                          boundaries.init_energy(boundaries.BRIDGE_LAG, cfg.input_dim, dt))
 
 
 def update(cfg: ksfa.KSFAConfig, kparams: ksfa.KSFAParams, bparams: boundaries.BoundaryParams,
            state: SegmenterState, x: Array) -> tuple[SegmenterState, SegmenterInfo]:
     """One frame ``x`` (``(m,)``, preprocessed: :func:`selfimitate_jax.frames.preprocess`): Inc-KSFA's
-    update (Eqs. (11)–(18)), then the start/end decision on its ζ_t (and the frame's motion cue,
-    :func:`selfimitate_jax.boundaries.turn_step`).
+    update (Eqs. (11)–(18)), then the start/end decision on its ζ_t (and the frame's motion cue and
+    energy, :func:`selfimitate_jax.boundaries.turn_step`, :func:`~selfimitate_jax.boundaries.energy_step`).
 
     A frame with NaN/inf pixels leaves Inc-KSFA's state unchanged (counted there) and reaches the rule
     as ζ = 0, as in ``selfimitate segment``.
     """
     kstate, kinfo = ksfa.update(cfg, kparams, state.ksfa, x)
     tstate, turn = boundaries.turn_step(state.turn, x, cfg.lag)
-    dstate, dec = boundaries.decide(bparams, state.decision, kinfo.zeta, True, turn)
-    return SegmenterState(kstate, dstate, tstate), SegmenterInfo(kinfo, dec)
+    estate, energy = boundaries.energy_step(state.energy, x, boundaries.BRIDGE_LAG)
+    dstate, dec = boundaries.decide(bparams, state.decision, kinfo.zeta, True, turn, energy)
+    return SegmenterState(kstate, dstate, tstate, estate), SegmenterInfo(kinfo, dec)
 
 
 def finish(state: SegmenterState) -> boundaries.Decision:
@@ -104,8 +109,10 @@ def run(cfg: ksfa.KSFAConfig, kparams: ksfa.KSFAParams, bparams: boundaries.Boun
         kst, kinfo = ksfa.update_valid(cfg, kparams, st.ksfa, x, ok)
         tst, turn = boundaries.turn_step(st.turn, x, cfg.lag)
         tst = jax.tree.map(lambda a, b: jnp.where(ok, a, b), tst, st.turn)
-        dst, dec = boundaries.decide(bparams, st.decision, kinfo.zeta, ok, turn)
-        return SegmenterState(kst, dst, tst), SegmenterInfo(kinfo, dec)
+        est, energy = boundaries.energy_step(st.energy, x, boundaries.BRIDGE_LAG)
+        est = jax.tree.map(lambda a, b: jnp.where(ok, a, b), est, st.energy)
+        dst, dec = boundaries.decide(bparams, st.decision, kinfo.zeta, ok, turn, energy)
+        return SegmenterState(kst, dst, tst, est), SegmenterInfo(kinfo, dec)
 
     xs = jnp.asarray(xs, ksfa._dtype(cfg))
     return jax.lax.scan(step, state, (xs, jnp.asarray(valid, bool)))
@@ -116,13 +123,18 @@ def segments(decisions: boundaries.Decision, final: boundaries.Decision | None =
     """Replay a stream's decisions (leaves with a leading ``(T,)`` axis, e.g. ``run(...)[1].decision``)
     and the closing one (:func:`finish`) into inclusive ``[(start, end), ...]`` frame pairs (NumPy).
 
-    Raises ``RuntimeError`` if the decisions are inconsistent (an end without a start, a join that does
-    not move the last end), which the rule never produces.
+    Raises ``RuntimeError`` if the decisions are inconsistent (an end without a start, a join or a resume
+    that does not name the last end), which the rule never produces.
     """
     d = jax.tree.map(np.asarray, decisions)
     starts: list[int] = []
     ends: list[int] = []
-    for t in np.nonzero(d.started | d.ended)[0]:
+    for t in np.nonzero(d.started | d.ended | d.resumed)[0]:
+        if d.resumed[t]:  # a bridged gap: the last action goes on, its end withdrawn
+            if not ends or ends[-1] != int(d.moved_end[t]):
+                raise RuntimeError(f"frame {t}: a resume withdraws end {int(d.moved_end[t])}, "
+                                   f"but the last end is {ends[-1] if ends else None}")
+            ends.pop()
         if d.started[t]:
             if d.joined[t]:
                 if not ends or ends[-1] != int(d.moved_end[t]):

@@ -373,3 +373,128 @@ def test_replace_params_checks_like_make_params():
     assert bd.to_python(bd.replace_params(p, smooth=2)) == bd.to_python(bd.make_params(tau=0.3, join_gap=4, smooth=2))
     with pytest.raises(InputError, match="smooth must be in"):
         bd.replace_params(p, smooth=0)
+
+
+def _moving_energy(rng, num=600):
+    """A motion-energy-like series: still frames near 1 (the sensor noise's change), blocks where the
+    picture moves (3–6× that), the first lag frames 0, and a few non-finite values."""
+    e = np.exp(rng.normal(0.0, 0.1, num))
+    t = int(rng.integers(0, 40))
+    while t < num:
+        length = int(rng.integers(10, 80))
+        e[t:t + length] *= rng.choice([1.0, 3.0, 6.0])
+        t += length + int(rng.integers(5, 60))
+    e[:bd.BRIDGE_LAG] = 0.0
+    e[rng.random(num) < 0.01] = np.nan
+    return e
+
+
+def test_bridge_matches_the_plain_python_reference():
+    """The rule with the bridge (float64) against ``reference.boundaries.detect``: the same segments and
+    decision frames over random ζ, motion cues and motion energies and random settings, and the online
+    replay (``segmenter.segments`` of the decisions :func:`decide` gives frame by frame) the same again."""
+    from selfimitate_jax import segmenter
+    from selfimitate_jax.reference import boundaries as ref
+
+    rng = np.random.default_rng(7)
+    settings = [dict(
+        tau=float(rng.choice([0.1, 0.3])), hysteresis=float(rng.choice([0.3, 0.7])),
+        noise_gate=float(rng.choice([0.0, 1.5])), onset_gate=float(rng.choice([1.0, 3.0])),
+        noise_rate=float(rng.choice([0.05, 0.5])), min_duration=int(rng.choice([1, 4, 6])),
+        min_gap=int(rng.choice([1, 2, 4])), smooth=int(rng.choice([1, 2])),
+        join_gap=int(rng.choice([0, 4, 12])), join_at_min=bool(rng.choice([False, True])),
+        start_lead=int(rng.choice([0, 3])), reversal=float(rng.choice([-1.0, -0.5])),
+        bridge=float(rng.choice([0.0, 1.5, 2.0, 4.0])), bridge_rest=int(rng.choice([1, 3, 5])))
+        for _ in range(12)]
+    num_bridged = 0
+    with jax.enable_x64(True):
+        for _ in range(6):
+            z = _bursty_zeta(rng)
+            turn = rng.uniform(-1, 1, len(z))
+            energy = _moving_energy(rng, len(z))
+            for kw in settings:
+                p = bd.make_params(**kw, dtype=jnp.float64)
+                info = bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p, jnp.asarray(turn), jnp.asarray(energy))
+                got = bd.segments_from_info(info)
+                assert got == ref.detect(z, **kw, turn=turn, energy=energy), kw
+                if kw["bridge"] > 0:
+                    num_bridged += len(ref.detect(z, **{**kw, "bridge": 0.0}, turn=turn)[0]) - len(got[0])
+
+                def step(c, inp, p=p):
+                    return bd.decide(p, c, *inp)
+
+                state, decs = jax.lax.scan(step, bd.init_decision(p, jnp.float64),
+                                           (jnp.asarray(z), jnp.ones(len(z), bool), jnp.asarray(turn),
+                                            jnp.asarray(energy)))
+                assert segmenter.segments(decs, bd.close(state)) == got[0], kw
+    assert num_bridged > 50  # the bridge acts in these series
+
+
+def test_bridge_continues_an_action_across_a_gap_the_picture_moves_through():
+    """Two bursts of ζ with a 60-frame quiet gap (longer than the join gap): with the bridge on and the
+    motion energy high all through the gap, one action from the first start to the second end (the
+    first end withdrawn: ``Decision.resumed``); a rest of ``bridge_rest`` still-picture frames in the gap,
+    the bridge off, or a gap within the join gap keep the rule as before. Asking for the bridge without
+    the energy is refused."""
+    from selfimitate_jax import segmenter
+
+    z = series(240, [(50, 70), (131, 150)])
+    energy = np.ones(len(z), np.float32)
+    energy[:bd.BRIDGE_LAG] = 0.0
+    energy[50:151] = 5.0  # the picture changes from the first start to the second end
+    p = bd.make_params(**{**RULE, "join_gap": 12, "bridge": 2.0, "bridge_rest": 3})
+    off = bd.make_params(**{**RULE, "join_gap": 12})
+    both = [(50, 70), (131, 150)]
+    assert bd.segment_series(z, off, None, energy)[0] == both
+    segs, decided = bd.segment_series(z, p, None, energy)
+    assert segs == [(50, 150)]
+    assert decided[0][1] > 150  # its end is decided after the second burst
+    state, decs = jax.lax.scan(lambda c, inp: bd.decide(p, c, *inp), bd.init_decision(p),
+                               (jnp.asarray(z), jnp.ones(len(z), bool), jnp.ones(len(z)), jnp.asarray(energy)))
+    resumed = np.flatnonzero(np.asarray(decs.resumed))
+    assert len(resumed) == 1 and 131 <= resumed[0] <= 131 + RULE["min_duration"]
+    assert int(decs.moved_end[resumed[0]]) == 70 and not np.asarray(decs.started)[resumed[0]]
+    assert segmenter.segments(decs, bd.close(state)) == [(50, 150)]
+    rested = energy.copy()
+    rested[100:103] = 1.0  # three still frames in a row: a rest
+    assert bd.segment_series(z, p, None, rested)[0] == both
+    rested[100:102] = 1.0
+    rested[102] = 5.0  # two: not a rest at bridge_rest 3
+    assert bd.segment_series(z, p, None, rested)[0] == [(50, 150)]
+    still = energy.copy()
+    still[71:131] = 1.0  # the picture rests in the gap (the demonstrator pauses)
+    assert bd.segment_series(z, p, None, still)[0] == both
+    with pytest.raises(InputError, match="bridge 2.0 needs the motion energy"):
+        bd.detect(jnp.asarray(z), jnp.ones(len(z), bool), p)
+    for bad, field in ((-0.5, "bridge"), (float("nan"), "bridge"), (0, "bridge_rest")):
+        with pytest.raises(InputError, match=f"{field} must be"):
+            bd.make_params(**{field: bad})
+
+
+def test_motion_energy_matches_its_reference_online():
+    """motion_energy (the bridge's cue) against the float64 frame-by-frame reference, energy_step online
+    against motion_energy; 0 for the first lag frames and where a frame is not finite; a slow drift
+    adds up over the lag while independent noise does not."""
+    from selfimitate_jax.reference import boundaries as ref
+
+    rng = np.random.default_rng(5)
+    xs = rng.normal(size=(50, 12)).astype(np.float32)
+    xs[30, 2] = np.nan
+    for lag in (1, 4, 8):
+        got = np.asarray(bd.motion_energy(jnp.asarray(xs), lag))
+        np.testing.assert_allclose(got, ref.motion_energy(xs, lag), rtol=1e-5, atol=1e-6)
+        st = bd.init_energy(lag, xs.shape[1])
+        online = []
+        for x in xs:
+            st, e = bd.energy_step(st, jnp.asarray(x), lag)
+            online.append(float(e))
+        np.testing.assert_allclose(online, got, rtol=1e-5, atol=1e-6)
+        assert (got[:lag] == 0).all() and got[30] == 0 and got[30 + lag] == 0
+    # a drift of v a frame under independent noise σ: over k frames the RMS change is √((k·v)² + 2σ²)
+    v, sigma = 0.004, 0.01
+    drift = v * np.arange(400)[:, None] + sigma * rng.normal(size=(400, 256))
+    for k in (1, 8):
+        e = np.median(np.asarray(bd.motion_energy(jnp.asarray(drift, jnp.float32), k))[10:])
+        assert e == pytest.approx(np.sqrt((k * v) ** 2 + 2 * sigma ** 2), rel=0.03), k
+    with pytest.raises(InputError, match="motion_energy needs frames"):
+        bd.motion_energy(jnp.zeros(10), 8)

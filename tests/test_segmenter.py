@@ -103,7 +103,8 @@ def test_padding_and_vmap_over_tau_equal_separate_runs():
                                    onset_gate=np.ones(3), min_duration=np.full(3, 3),
                                    min_gap=np.ones(3, np.int32), smooth=np.ones(3, np.int32),
                                    join_gap=np.full(3, 12), join_at_min=np.ones(3, bool),
-                                   start_lead=np.zeros(3, np.int32), reversal=np.full(3, -1.0))
+                                   start_lead=np.zeros(3, np.int32), reversal=np.full(3, -1.0),
+                                   bridge=np.zeros(3), bridge_rest=np.full(3, 3))
     batched = jax.vmap(segmenter.run, in_axes=(None, None, 0, None, None))
     st_b, info_b = batched(SMALL, SMALL_PARAMS, rules, jnp.asarray(xs), jnp.asarray(valid))
     for i, tau in enumerate(taus):

@@ -97,6 +97,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         f"turns back across it (cosine of successive frame differences below COS; "
                         f"default: {float(bp.reversal):g}, chosen by `selfimitate reproduce reversal_calibration`; "
                         f"-1: off; not for feature streams, which have no picture and run with it off)")
+    p.add_argument("--bridge", type=float, default=None, metavar="FACTOR",
+                   help=f"a start after a gap longer than the join gap continues the action before it when "
+                        f"the picture never rested in the gap: its change over {boundaries.BRIDGE_LAG} frames "
+                        f"stayed above FACTOR × its level in stillness (a kick's quiet middle: "
+                        f"results/table3.md; default: {float(bp.bridge):g}, off; not for feature streams)")
+    p.add_argument("--bridge-rest", type=int, default=None, metavar="FRAMES",
+                   help=f"still-picture frames in a row that make a gap a rest, not bridged "
+                        f"(default: {int(bp.bridge_rest)})")
     p.add_argument("--native-rate", action="store_true",
                    help="segment every frame with the frame counts as stated, whatever the frame rate "
                         "(default: frames of a camera at 45 fps or more are averaged in groups of "
@@ -135,9 +143,12 @@ FLAG_RULES = {
     "onset_gate": ("a finite number ≥ 0", lambda v: v >= 0),
     "start_lead": ("0 to 30 frames", lambda v: 0 <= v <= 30),
     "reversal": ("a cosine in [-1, 1]", lambda v: -1 <= v <= 1),
+    "bridge": ("a finite factor ≥ 0 (0: off)", lambda v: v >= 0),
+    "bridge_rest": ("at least 1 frame", lambda v: v >= 1),
 }
 RULE_FLAGS = tuple(k for k in FLAG_RULES if k != "sigma")  # the decision rule's: boundaries.make_params'
-FRAME_RULE_FLAGS = ("reversal",)  # rule flags for frame inputs only (the cue is the picture's motion)
+# rule flags for frame inputs only (the picture's cues)
+FRAME_RULE_FLAGS = ("reversal", "bridge", "bridge_rest")
 
 
 def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | None = None,
@@ -246,8 +257,9 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, cfg=None, kp
     boundaries with ``bparams`` (default: the package defaults), frame for frame: a rule given by name
     and a frame rate are :func:`segment_at_rate`'s.
 
-    Returns a dict with ``segments``, ``decided``, ``zeta``, ``turn`` (the frames' motion cue,
-    :func:`selfimitate_jax.boundaries.motion_turn`), the KSFA state counters and the settings.
+    Returns a dict with ``segments``, ``decided``, ``zeta``, ``turn`` and ``energy`` (the frames' motion
+    cue and motion energy, :func:`selfimitate_jax.boundaries.motion_turn` / ``motion_energy``), the KSFA
+    state counters and the settings.
     """
     import jax.numpy as jnp
 
@@ -277,12 +289,14 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, cfg=None, kp
             bar.update(n)
     zeta = np.concatenate(zetas) if zetas else np.zeros(0, np.float32)
     turn = boundaries.motion_turn(jnp.asarray(xs), cfg.lag)  # the reversal cue (bparams.reversal)
-    segs, decided = boundaries.segment_series(zeta, bparams, turn)
+    energy = boundaries.motion_energy(jnp.asarray(xs))  # the bridge's cue (bparams.bridge)
+    segs, decided = boundaries.segment_series(zeta, bparams, turn, energy)
     return {
         "segments": [list(s) for s in segs],
         "decided": [list(d) for d in decided],
         "zeta": zeta,
         "turn": np.asarray(turn),
+        "energy": np.asarray(energy),
         "num_frames": num,
         "dictionary": {"num_active": int(state.num_active), "num_admitted": int(state.num_admitted),
                        "num_replaced": int(state.num_replaced), "num_refused": int(state.num_refused),

@@ -18,21 +18,29 @@ STILL, PENDING_START, ACTION, PENDING_END = "still", "pending start", "action", 
 
 def detect(zeta, tau=0.1, hysteresis=0.7, noise_gate=1.5, noise_rate=0.05, noise_init=1.0, onset_gate=3.0,
            min_duration=6, min_gap=2, smooth=1, join_gap=12, join_at_min=True, start_lead=3, history=32,
-           reversal=-0.5, turn=None):
+           reversal=-0.5, turn=None, bridge=0.0, bridge_rest=3, energy=None):
     """Segments ``[(start, end), ...]`` (inclusive) and, for each, the frames at which its start and its
     end were decided, of one ζ series.
 
     ``history``: how far back (frames) the rule may look — the onset trace-back and the join's search
     cover frames newer than ``t − history`` and at most ``history − 2`` frames back from the crossing.
     ``turn``: the motion cue of each frame (:func:`motion_turn`; None: 1 everywhere, no reversal).
+    ``energy``: the motion energy of each frame (:func:`motion_energy`; None: 0 everywhere, no bridge).
     """
     z = [0.0 if not math.isfinite(float(v)) else float(v) for v in np.asarray(zeta, np.float64)]
     u = [1.0] * len(z) if turn is None else [
         1.0 if not math.isfinite(float(v)) else float(v) for v in np.asarray(turn, np.float64)]
+    en = [0.0] * len(z) if energy is None else [
+        0.0 if not math.isfinite(float(v)) else float(v) for v in np.asarray(energy, np.float64)]
     mode, run, cand, tail, tail_open = STILL, 0, 0, -1, False
     noise, noise_n, last_end = float(noise_init), 0, -1
+    energy_ref, energy_n, rest, rested, prev_end = 0.0, 0, 0, True, -1
     starts, ends = [], []  # [frame, decided at]
     for t, zt in enumerate(z):
+        et = en[t]
+        # the bridge's picture: still unless the energy is above bridge × the still reference
+        pic_still = energy_n == 0 or et <= bridge * energy_ref
+        rest = rest + 1 if pic_still else 0
         level = max(tau, noise_gate * noise)
         onset = min(onset_gate * noise, level)
         low = hysteresis * level
@@ -55,15 +63,16 @@ def detect(zeta, tau=0.1, hysteresis=0.7, noise_gate=1.5, noise_rate=0.05, noise
             new_mode, run, cand = PENDING_END, 1, t
             tail = t if zt > onset else t - 1
             tail_open = zt > onset
+            rested = rest >= bridge_rest  # a dip begins: has the picture rested since?
             if min_gap <= 1:
                 new_mode = STILL
-                last_end = t - 1
+                prev_end, last_end = last_end, t - 1
                 ends.append([last_end, t])
         elif mode == PENDING_END:
             if zs > low and min(u[cand:t + 1]) < reversal:
                 # the motion reversed across the dip: the end now, at the falling crossing (or its
                 # tail); the rising frame, if above the level, begins a pending start
-                last_end = max(cand - 1, tail)
+                prev_end, last_end = last_end, max(cand - 1, tail)
                 ends.append([last_end, t])
                 tail_open = False
                 if zs > level:
@@ -81,10 +90,12 @@ def detect(zeta, tau=0.1, hysteresis=0.7, noise_gate=1.5, noise_rate=0.05, noise
                     tail_open = False
                 if run >= min_gap:
                     new_mode = STILL
-                    last_end = max(cand - 1, tail)
+                    prev_end, last_end = last_end, max(cand - 1, tail)
                     ends.append([last_end, t])
         elif mode == ACTION:
             run = 0
+        if not (mode == ACTION and not zs > low):  # (a dip that begins reset it above)
+            rested = rested or rest >= bridge_rest
 
         if new_mode == ACTION and mode in (STILL, PENDING_START):  # a confirmed start
             rise = t if mode == STILL else cand
@@ -98,11 +109,22 @@ def detect(zeta, tau=0.1, hysteresis=0.7, noise_gate=1.5, noise_rate=0.05, noise
                            if f > last_end and f > t - history and f >= 0]
                     start = min(gap, key=lambda f: z[f])
                 ends[-1] = [start - 1, t]
+                starts.append([start, t])
+            elif last_end >= 0 and bridge > 0 and not rested:
+                # a gap the picture never rested in: the last action goes on, its end withdrawn
+                ends.pop()
+                last_end = prev_end
             else:  # after a pause: start_lead frames earlier, keeping a still frame after the last end
                 start = min(start, max(start - start_lead, last_end + 2 if last_end >= 0 else 0))
-            starts.append([start, t])
+                starts.append([start, t])
             run = 0
 
+        # the energy's still reference: a plain mean over the first 1/noise_rate frames judged still,
+        # then an EMA over those whose picture is still (its energy within bridge × the reference)
+        if new_mode == STILL and mode == STILL and et > 0 and (
+                energy_n * noise_rate < 1 or (energy_n > 0 and et <= bridge * energy_ref)):
+            energy_n += 1
+            energy_ref += max(noise_rate, 1.0 / energy_n) * (et - energy_ref)
         if new_mode == STILL and mode == STILL and zt > 0:  # ν over still frames with ζ defined
             noise_n += 1
             rate = max(noise_rate, 1.0 / noise_n)
@@ -115,6 +137,18 @@ def detect(zeta, tau=0.1, hysteresis=0.7, noise_gate=1.5, noise_rate=0.05, noise
     if len(starts) != len(ends):
         raise RuntimeError(f"{len(starts)} starts, {len(ends)} ends")
     return ([(s[0], e[0]) for s, e in zip(starts, ends)], [(s[1], e[1]) for s, e in zip(starts, ends)])
+
+
+def motion_energy(xs, lag=8):
+    """The bridge's motion energy of frames ``xs`` (T, m), frame by frame in float64: the RMS over pixels
+    of x_t − x_{t−lag}; 0 for t < lag and where it is not finite."""
+    xs = np.asarray(xs, np.float64)
+    out = np.zeros(len(xs))
+    for t in range(lag, len(xs)):
+        d = xs[t] - xs[t - lag]
+        v = math.sqrt(float(d @ d) / d.size)
+        out[t] = v if math.isfinite(v) else 0.0
+    return out
 
 
 def motion_turn(xs, lag=2):
