@@ -165,3 +165,45 @@ def test_quick_reversal_calibration_runs(tmp_path):
     assert sum(r["best"] == "1" for r in rows) == 1 and any(float(r["reversal"]) == -1 for r in rows)
     assert rc.read_best(paths[0]) in [float(r["reversal"]) for r in rows]
     assert "Best: reversal" in paths[1].read_text()
+
+
+@pytest.mark.lenient_promotion  # simulates its two-action episode in MJX when it is not cached
+def test_quick_bridge_calibration_runs(tmp_path):
+    """The bridge calibration end to end on the two-action episode and 4 grid points: the bridge off
+    first, one best row, read back by read_best; a bridge point scored without the motion energy is
+    refused rather than scored as off."""
+    from types import SimpleNamespace
+
+    from selfimitate_jax.reproductions import bridge_calibration as bc
+    from selfimitate_jax.reproductions import segmentation_calibration as cal
+
+    paths = bc.run(SimpleNamespace(out=str(tmp_path), quick=True))
+    assert [p.name for p in paths] == ["bridge_calibration.csv", "bridge_calibration.md"]
+    with open(paths[0], newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 5 and float(rows[0]["bridge"]) == 0 and sum(r["best"] == "1" for r in rows) == 1
+    best = bc.read_best(paths[0])
+    assert any((float(r["bridge"]), int(r["bridge_rest"])) == (best["bridge"], best["bridge_rest"]) for r in rows)
+    assert "Best: bridge" in paths[1].read_text()
+    series = cal.zeta_series(cal.calibration_specs(True), **cal.package_defaults()["ksfa"], turn=True)
+    with pytest.raises(ValueError, match="need series with the motion energy"):
+        cal.score_grid(series, cal.batched_params(bc.points()[1:2]), 1)
+
+
+def test_bridge_calibrations_off_row_is_stage_3s_choice():
+    """The committed stage 4 scores, with the bridge off, exactly what stage 3 chose on the same series
+    (results/reversal_calibration.csv's best row): the bridge off leaves the rule as it was. Its best
+    point is a bridge, which stays off by default until the reports are made with it (its notes)."""
+    from selfimitate_jax import boundaries
+    from selfimitate_jax.reproductions import bridge_calibration as bc
+
+    with open(RESULTS.with_name("bridge_calibration.csv"), newline="") as f:
+        rows = list(csv.DictReader(f))
+    with open(RESULTS.with_name("reversal_calibration.csv"), newline="") as f:
+        stage3 = next(r for r in csv.DictReader(f) if r["best"] == "1")
+    off = rows[0]
+    assert float(off["bridge"]) == 0
+    for key in ("acc_start", "acc_end", "f1", "objective", "missed", "segments"):
+        assert float(off[key]) == pytest.approx(float(stage3[key]), abs=1e-4), key
+    assert bc.read_best(RESULTS.with_name("bridge_calibration.csv"))["bridge"] > 0
+    assert float(boundaries.default_params().bridge) == 0

@@ -80,7 +80,7 @@ def _misses(series, point) -> tuple[int, int, int]:
     from selfimitate_jax.reproductions import segmentation_calibration as cal
 
     missed = segs_n = true_n = 0
-    for (_, starts, ends, _), segs in zip(series, cal.segments(series, point)):
+    for (_, starts, ends, *_), segs in zip(series, cal.segments(series, point)):
         sc = score_segments(segs, starts, ends, margin=3)
         missed += int(np.sum(np.asarray(sc.matched) < 0))
         segs_n += len(segs)
@@ -95,7 +95,7 @@ def new_boundaries(series, labels, off: dict, on: dict, margin: int = 3) -> dict
     from selfimitate_jax.reproductions import segmentation_calibration as cal
 
     out = dict(true=0, kick=0, other=0, gone=0)
-    for (_, starts, ends, _), labs, a, b in zip(series, labels, cal.segments(series, off), cal.segments(series, on)):
+    for (_, starts, ends, *_), labs, a, b in zip(series, labels, cal.segments(series, off), cal.segments(series, on)):
         was, now = {s for s, _ in a}, {s for s, _ in b}
         truth = np.concatenate([starts, np.asarray(ends) + 1])
         for x in sorted(now - was):

@@ -144,9 +144,10 @@ def heldout_sets():
     }
 
 
-def zeta_series(specs, sigma, admit, num_slow, rank=32, lag=1, progress=False, turn=False):
+def zeta_series(specs, sigma, admit, num_slow, rank=32, lag=1, progress=False, turn=False, energy=False):
     """ζ of each episode with one Inc-KSFA setting (the CLI's chunked path), with its ground truth:
-    ``(ζ, starts, ends)``, and with ``turn`` the frames' motion cue (``boundaries.motion_turn``) last."""
+    ``(ζ, starts, ends)``, and with ``turn`` the frames' motion cue (``boundaries.motion_turn``) after
+    them; with ``energy`` the cue and then the frames' motion energy (``boundaries.motion_energy``)."""
     import dataclasses
 
     from selfimitate_jax import ksfa
@@ -162,8 +163,10 @@ def zeta_series(specs, sigma, admit, num_slow, rank=32, lag=1, progress=False, t
         ep = simulate(spec)
         r = segment_frames(ep.frames, cfg=cfg, kparams=kp, progress=progress)
         row = (np.asarray(r["zeta"]), np.asarray(ep.starts), np.asarray(ep.ends))
-        if turn:
+        if turn or energy:
             row += (np.asarray(r["turn"]),)
+        if energy:
+            row += (np.asarray(r["energy"]),)
         out.append(row)
     return out
 
@@ -175,11 +178,12 @@ def stage_point(point: dict) -> dict:
 
 def segments(series, point: dict) -> list:
     """Segments of each ζ series (:func:`zeta_series`' rows) under one decision point (:func:`stage_point`),
-    with the series' motion cue where it has one (``turn=True``): the segments :func:`score_grid` scores."""
+    with the series' motion cue and energy where it has them: the segments :func:`score_grid` scores."""
     from selfimitate_jax import boundaries
 
     p = boundaries.make_params(**stage_point(point))
-    return [boundaries.segment_series(z, p, cue[0] if cue else None)[0] for z, _, _, *cue in series]
+    return [boundaries.segment_series(z, p, cue[0] if cue else None, cue[1] if len(cue) > 1 else None)[0]
+            for z, _, _, *cue in series]
 
 
 def batched_params(points: list[dict]):
@@ -210,13 +214,14 @@ def _detect_over_points():
 
     from selfimitate_jax import boundaries
 
-    return jax.jit(jax.vmap(boundaries.detect, in_axes=(None, None, 0, None)))
+    return jax.jit(jax.vmap(boundaries.detect, in_axes=(None, None, 0, None, None)))
 
 
 def score_grid(series, params, num):
     """Mean (start %, end %, F1@±3) over the episodes for each of ``num`` batched decision points.
     ``series``: ``(ζ, starts, ends)`` or, for points with a reversal threshold, ``(ζ, starts, ends,
-    turn)`` with the frames' motion cue (without it a point's reversal cannot act: refused)."""
+    turn)`` with the frames' motion cue (without it a point's reversal cannot act: refused), and for
+    points with a bridge ``(ζ, starts, ends, turn, energy)`` (likewise)."""
     import jax
     import jax.numpy as jnp
 
@@ -230,9 +235,13 @@ def score_grid(series, params, num):
         if not cue and np.any(np.asarray(params.reversal) > -1):
             raise ValueError("decision points with a reversal threshold need series with the motion cue "
                              "(zeta_series(..., turn=True))")
+        if len(cue) < 2 and np.any(np.asarray(params.bridge) > 0):
+            raise ValueError("decision points with a bridge need series with the motion energy "
+                             "(zeta_series(..., energy=True))")
         turn = jnp.asarray(cue[0], z.dtype) if cue else jnp.ones_like(z)
+        energy = jnp.asarray(cue[1], z.dtype) if len(cue) > 1 else jnp.zeros_like(z)
         for c in range(0, num, CHUNK):
-            info = run(z, valid, jax.tree.map(lambda a: a[c:c + CHUNK], params), turn)
+            info = run(z, valid, jax.tree.map(lambda a: a[c:c + CHUNK], params), turn, energy)
             is_start, is_end = np.asarray(info.is_start), np.asarray(info.is_end)
             for k in range(is_start.shape[0]):
                 segs = boundaries.flags_to_segments(is_start[k], is_end[k])

@@ -246,7 +246,12 @@ Table 3 at 90.71 / 92.83 / 0.837 (1.754; on the AVX-512 host 91.03 / 92.84 / 0.8
   30× the time per frame; forgetting (λ 0.995), which lets new directions into the rank-32 subspace
   sooner, does the same (79 % above, five pieces, 91.2 / 95.7 / 0.862). The stops inside a kick are
   kinematically the boundaries between two fluid actions: a detector that finds those cannot keep a kick
-  whole.
+  whole. The picture can: over 8 frames the leg's motion adds up above the noise, and the opt-in bridge
+  (`--bridge`, stage 4: results/bridge_calibration.md) lets an action go on across a gap of ζ that the
+  picture moves through. With its calibrated point the same ζ score 94.09 / 94.99 / 0.920 here (RKE
+  69.6 / 92.6 %, LKE 84.2 / 88.7 %; 6 of the 12 kicks one segment), but it merges fluid pairs whose ζ
+  dips longer than the join gap (BAR180 + BAL180 at 4.0 rad/s here; 8 → 19 of 720 actions held out),
+  and it is not the default (that report's notes).
 - **1.0 rad/s (both groups): fragmented.** Per-frame changes scale with speed²: at 1 rad/s the median
   action has only 29 % of its frames visibly above the noise (40×30, noise-free oracle), so ζ drops out
   inside actions. The lag-2 difference (above) halves the splits, and stage 2's min gap 2 bridges

@@ -1,0 +1,218 @@
+"""Stage 4 of the segmentation calibration: the bridge across a gap the picture moves through (opt-in).
+
+Table 3's largest shortfall is the kicks (RKE, LKE: results/table3.md, "Where and why it falls
+short"). Between the weight shift and the settle the leg lifts, extends, retracts and lowers toward
+the camera, and ζ stays near the noise there (the kick's features live on the few atoms admitted during
+it), so the rule ends the action after the shift and starts another at the settle, and the matched
+piece is one of them. The picture does keep changing: over :data:`boundaries.BRIDGE_LAG` (8) frames a
+leg that moves 1–3× the noise per frame adds up, while the sensor noise does not (each frame's is
+independent). On Table 3's six episodes the RMS change over 8 frames (``boundaries.motion_energy``)
+in those gaps has its 20th percentile at 2.2–5.0× the still frames' median, in the pauses of the
+fixed group at most 1.11×. The bridge (``BoundaryParams.bridge``, ``bridge_rest``; the
+``boundaries`` module docstring) lets a start confirmed after a gap longer than the join gap continue
+the action before it when the picture never rested in the gap: the motion energy stayed above
+``bridge`` × its still reference on all but fewer than ``bridge_rest`` frames in a row.
+
+Calibration series: stage 3's (``reversal_calibration``: stage 1's six at 2.5 rad/s and its five
+episodes of mixed paces), ζ with the package's Inc-KSFA setting, the frames' motion cue and motion
+energy; the package's decision rule (stages 1–3) with each point of :data:`GRID`, scored as stages
+1–3, mean (start % + end %)/200 + F1@±3. The best point is the first of the highest score in the grid's
+order (the lower factor, then the shorter rest). Held out (never used to choose): stage 1's four sets
+and stage 3's four fresh episodes.
+
+Not the default in this release: every report that segments frames (Table 3, Figs. 8–11, the held-out
+reports, the imitation runs, the vigilance sweep) was made without it and would have to be
+regenerated with it. ``selfimitate segment --bridge F --bridge-rest N`` turns it on.
+
+Writes results/bridge_calibration.csv and results/bridge_calibration.md. About 5 minutes on 2 CPU
+cores once the episodes are cached (simulating stage 3's nine of their own takes about 6 more).
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+from pathlib import Path
+
+import numpy as np
+
+NAME = "bridge_calibration"
+HELP = "the bridge across a gap the picture moves through (stage 4 of the decision rule; opt-in)"
+
+#: The points scored besides the bridge off: factor over the still reference × still frames in a row.
+GRID = dict(bridge=(1.25, 1.5, 2.0, 3.0), bridge_rest=(1, 2, 3, 5, 8))
+KICKS = ("RKE", "LKE")
+
+
+def points(grid=GRID) -> list[dict]:
+    """The package's decision rule with the bridge off first, then each point of ``grid``."""
+    from selfimitate_jax import boundaries
+
+    base = boundaries.to_python(boundaries.default_params())
+    off = {**base, "bridge": 0.0}
+    return [off] + [{**base, "bridge": float(b), "bridge_rest": int(r)} for b, r in itertools.product(*grid.values())]
+
+
+def _labels(specs) -> list:
+    from selfimitate_jax.sim import simulate
+
+    return [list(simulate(s, progress=False).labels) for s in specs]
+
+
+def counts(series, labels, point) -> dict:
+    """Over the series at one point: actions no segment is matched to, segments, true actions, and the
+    kicks' mean start and end accuracy (%)."""
+    from selfimitate_jax.metrics import score_segments
+    from selfimitate_jax.reproductions import segmentation_calibration as cal
+
+    out = dict(missed=0, segments=0, actions=0)
+    kick = []
+    for (_, starts, ends, *_), labs, segs in zip(series, labels, cal.segments(series, point)):
+        sc = score_segments(segs, starts, ends, margin=3)
+        out["missed"] += int(np.sum(np.asarray(sc.matched) < 0))
+        out["segments"] += len(segs)
+        out["actions"] += len(starts)
+        kick += [(sc.per_action_acc_start[j], sc.per_action_acc_end[j]) for j, a in enumerate(labs) if a in KICKS]
+    out["kick_start"], out["kick_end"] = (np.mean(kick, axis=0) if kick else (np.nan, np.nan))
+    return out
+
+
+def run(args) -> list[Path]:
+    from selfimitate_jax.reproductions import reversal_calibration as rc
+    from selfimitate_jax.reproductions import segmentation_calibration as cal
+
+    quick = bool(getattr(args, "quick", False))
+    ks = cal.package_defaults()["ksfa"]
+    specs = cal.calibration_specs(quick) + ([] if quick else rc.pace_specs())
+    series = cal.zeta_series(specs, **ks, energy=True)
+    grid = {k: v[1:3] for k, v in GRID.items()} if quick else GRID
+    pts = points(grid)
+    scores = cal.score_grid(series, cal.batched_params(pts), len(pts))
+    held, labels = {}, {"calibration series": _labels(specs)}
+    if not quick:
+        sets = {**cal.heldout_sets(), "fresh: 4 episodes of their own paces (seeds 11–13)": rc.fresh_specs()}
+        held = {name: cal.zeta_series(s, **ks, energy=True) for name, s in sets.items()}
+        labels.update({name: _labels(s) for name, s in sets.items()})
+    return report(pts, scores, series, held, labels, Path(args.out), quick=quick)
+
+
+def report(pts, scores, series, held: dict, labels: dict, out: Path, *, quick: bool) -> list[Path]:
+    from selfimitate_jax.io import atomic_path
+    from selfimitate_jax.reproductions import segmentation_calibration as cal
+
+    obj = cal.objective(scores)
+    b = int(np.argmax(obj))
+    c = [counts(series, labels["calibration series"], p) for p in pts]
+    csv_path, md_path = out / f"{NAME}.csv", out / f"{NAME}.md"
+    with atomic_path(csv_path) as tmp:
+        with open(tmp, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["bridge", "bridge_rest", "acc_start", "acc_end", "f1", "objective", "missed", "segments",
+                        "kick_start", "kick_end", "best"])
+            for i, p in enumerate(pts):
+                w.writerow([f"{p['bridge']:g}", p["bridge_rest"], f"{scores[i, 0]:.4f}", f"{scores[i, 1]:.4f}",
+                            f"{scores[i, 2]:.4f}", f"{obj[i]:.4f}", c[i]["missed"], c[i]["segments"],
+                            _num(c[i]["kick_start"], ".2f"), _num(c[i]["kick_end"], ".2f"), int(i == b)])
+    command = f"selfimitate reproduce {NAME}" + (" --quick" if quick else "")
+    lines = ["# Bridge calibration — a gap the picture moves through (stage 4, opt-in)", "",
+             f"Command: `{command}`", "",
+             ("Calibration series: " + ("the quick run's one two-action episode" if quick else
+                                        f"stage 3's {len(series)} (stage 1's six at 2.5 rad/s and "
+                                        f"{len(series) - 6} of mixed paces)")
+              + ", ζ with the package's Inc-KSFA setting; the package's decision rule (stages 1–3) with the "
+              "bridge off (0) and each point below (factor over the still reference of the motion energy "
+              f"over {_lag()} frames × still frames in a row that make a rest). Score = (start % + end %)/200 "
+              f"+ F1@±3, mean over the series; missed: actions no segment is matched to, of {c[0]['actions']}; "
+              "kicks: RKE and LKE's mean start / end accuracy."), "",
+             "| bridge | rest | start % | end % | F1@±3 | score | missed | segments | kicks start / end % |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for i, p in enumerate(pts):
+        mark = " (best)" if i == b else " (off)" if i == 0 else ""
+        lines.append(f"| {p['bridge']:g}{mark} | {p['bridge_rest']} | {scores[i, 0]:.2f} | {scores[i, 1]:.2f} | "
+                     f"{scores[i, 2]:.3f} | {obj[i]:.4f} | {c[i]['missed']} | {c[i]['segments']} | "
+                     f"{_num(c[i]['kick_start'], '.1f', '–')} / {_num(c[i]['kick_end'], '.1f', '–')} |")
+    lines += ["", f"Best: bridge {pts[b]['bridge']:g}, rest {pts[b]['bridge_rest']}, {float(obj[b] - obj[0]):+.4f} "
+              f"over the bridge off (re-run margin {cal.REOPEN_MARGIN:g}). Not the package default in this "
+              "release (notes)."]
+    if held:
+        lines += ["", "## Held out: the bridge off against the best point", "",
+                  "| episodes | bridge | start % | end % | F1@±3 | score | missed | segments (true) "
+                  "| kicks start / end % |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        two = [pts[0], pts[b]]
+        for name, ser in held.items():
+            sc = cal.score_grid(ser, cal.batched_params(two), 2)
+            for p, s in zip(two, sc):
+                k = counts(ser, labels[name], p)
+                lines.append(f"| {name} | {p['bridge']:g} | {s[0]:.2f} | {s[1]:.2f} | {s[2]:.3f} | "
+                             f"{float(cal.objective(s)):.4f} | {k['missed']} | {k['segments']} ({k['actions']}) | "
+                             f"{_num(k['kick_start'], '.1f', '–')} / {_num(k['kick_end'], '.1f', '–')} |")
+    lines += ["", NOTES.strip()]
+    with atomic_path(md_path) as tmp:
+        tmp.write_text("\n".join(lines) + "\n")
+    return [csv_path, md_path]
+
+
+def _num(v, fmt: str, none: str = "") -> str:
+    return none if not np.isfinite(v) else format(float(v), fmt)
+
+
+def _lag() -> int:
+    from selfimitate_jax import boundaries
+
+    return boundaries.BRIDGE_LAG
+
+
+def read_best(path) -> dict:
+    """The best point of a written ``bridge_calibration.csv``: ``bridge`` and ``bridge_rest``."""
+    with open(path, newline="") as f:
+        row = next(r for r in csv.DictReader(f) if r["best"] == "1")
+    return {"bridge": float(row["bridge"]), "bridge_rest": int(row["bridge_rest"])}
+
+
+NOTES = """
+## Notes
+
+- **What the bridge sees.** On Table 3's six episodes (ζ and frames as Table 3's; measured by hand
+  before the rule was written, between the package's segments, against the median over the still frames
+  that open each stream), in the gaps between the pieces of a kick the motion energy over 8 frames has
+  its 20th percentile at 2.2–5.0× the still frames' (median 2.9–6.9×), in the 30-frame pauses of the
+  fixed group at most 1.11× (medians ≤ 1.3×, 2.5× in two pauses at 4.0 rad/s). Over 2 or 4 frames the
+  kicks' gaps stand out less (medians 1.5–3.3× and 2.0–4.7×). With the chosen point, in 6 of Table 3's
+  12 kicks one segment runs from the weight shift to the settle (start and end within 3 frames; RKE,
+  fixed 2.5 rad/s: [1727, 1837] for the true [1728, 1835]); in 3 at 4.0 rad/s it stops before the
+  settle (28 frames early), and 3 of the 4 at 1.0 rad/s stay split (their gaps are about 150 frames,
+  and the picture rests in them).
+- **The choice.** Bridge 1.25, rest 2 scores 1.9105 against 1.8499 with the bridge off (the off row is
+  stage 3's chosen rule, the same score as results/reversal_calibration.md), well past the re-run
+  margin: the kicks' start / end 58.0 / 58.0 → 91.5 / 90.9 %, F1 0.906 → 0.955, at the cost of 3 of 330
+  actions merged into a neighbour (0 off). Bridge 1.5, rest 2 or 3 scores 1.9078, 0.0027 lower, and merges
+  one; factors of 2 and 3 bridge little (the kick gaps' lower frames fall below them).
+- **Held out,** the score rises on all five sets (+0.015 … +0.057) and F1 on all five (+0.017 … +0.046),
+  the kicks' starts and ends on four each; mean start accuracy falls on three sets (by 0.4–1.9 points)
+  and end accuracy on four (by 0.05–2.2), because actions merged into a neighbour score 0 on both
+  boundaries: 8 → 19 of 720. Every newly merged action is in the fluid group, where ζ dips for longer
+  than the join gap between two actions while the picture keeps changing across the boundary: BAR180 +
+  BAL180 at 4.0 rad/s (the pair the reversal cue splits, results/reversal_calibration.md), RAL180 +
+  LAR180 at 4.0, RAR180 + RAL180 (with a neighbour) at 1.5–4.5 rad/s, LAL180 + BOD + BOU, LBAF with RBAF
+  and a kick. On Table 3's six
+  (by hand, the same ζ): start / end / F1 92.20 / 95.08 / 0.890 → 94.09 / 94.99 / 0.920 (score 1.8267 →
+  1.8658); RKE 50.7 / 69.8 → 69.6 / 92.6 %, LKE 35.6 / 79.5 → 84.2 / 88.7 %; BAR180 + BAL180 merge again in
+  the fluid 4.0 rad/s episode (BAL180 98.0 / 98.8 → 81.9 / 82.1 % over the six).
+- **Tried and dropped: no bridge across a reversal.** Refusing the bridge where the motion cue turns back
+  in the gap (cosine below −0.5 or −0.8; a NumPy variant of the reference rule, not in the package) keeps
+  those fluid pairs apart, but the kick's leg extends and then retracts in its gap too: with bridge 1.5,
+  rest 2, the calibration's six at 2.5 rad/s 1.8971 (no gain, against 1.9716 without the block), Table 3's
+  six 1.8304 / 1.8457 against 1.8720.
+- **Why it is not the default.** Every report that segments frames was made without it and would have
+  to be made again with it (Table 3, Figs. 8–11, the held-out reports, the imitation runs, the vigilance
+  sweep's main job), and its held-out cost, merged fluid pairs, is the one stage 2's min gap had and
+  stage 3 mended. Adopting it means: `make_params`' default bridge and rest set to this table's best;
+  `segmentation_calibration.BEFORE_CUE` given bridge 0, so that stages 1–3 keep scoring as they chose;
+  `sweep.compute_zeta` returning the frames' motion energy for `detect_segments` (which refuses a
+  bridge without it); then the reports regenerated. Until then `selfimitate segment --bridge 1.25
+  --bridge-rest 2` turns it on. The energy's lag is 8 frames whatever the frame rate (at 60 fps with
+  `--native-rate` it spans 0.13 s); `bridge_rest` is scaled with the other counts (`selfimitate_jax.rate`).
+- Made on Table 3's host (the EPYC without AVX-512 of README's "Across machines"), on the episode cache
+  of its other reports.
+"""
