@@ -340,6 +340,10 @@ def decide(params: BoundaryParams, c: DecisionState, z: Array, ok: Array = True,
     # makes the two share one boundary b: the old action ends at b − 1, the new one starts at b
     join = new_start & (c.last_end >= 0) & (start_frame - c.last_end - 1 <= p.join_gap) \
         & (start_frame - 1 > c.last_end)
+    # bridge: a start after a gap longer than the join gap that the picture never rested in continues
+    # the action before it
+    bridged = new_start & (c.last_end >= 0) & (start_frame - c.last_end - 1 > p.join_gap) \
+        & (p.bridge > 0) & ~rested
     # b is the traced-back start, or (join_at_min) the frame of least ζ in (last end, start]
     gap = start_frame - jnp.arange(0, HISTORY - 2, dtype=jnp.int32)
     in_gap = (gap > c.last_end) & (gap > t - HISTORY) & (gap >= 0)
@@ -348,8 +352,6 @@ def decide(params: BoundaryParams, c: DecisionState, z: Array, ok: Array = True,
     led = jnp.maximum(start_frame - p.start_lead, jnp.where(c.last_end >= 0, c.last_end + 2, 0))
     start_frame = jnp.where(join, jnp.where(p.join_at_min, slowest, start_frame),
                             jnp.minimum(start_frame, led))
-    # bridge: a start after a gap the picture never rested in continues the action before it
-    bridged = new_start & ~join & (c.last_end >= 0) & (p.bridge > 0) & ~rested
     # the end: the falling crossing, carried forward over the frames that stay above the onset level
     # (a motion that stops slowly is visible near the noise floor after it falls below the low level)
     on_tail = (go_pend_end | (pe & c.tail_open)) & (z > onset)

@@ -427,7 +427,7 @@ def test_bridge_matches_the_plain_python_reference():
                                            (jnp.asarray(z), jnp.ones(len(z), bool), jnp.asarray(turn),
                                             jnp.asarray(energy)))
                 assert segmenter.segments(decs, bd.close(state)) == got[0], kw
-    assert num_bridged > 50  # the bridge acts in these series
+    assert num_bridged > 20  # the bridge acts in these series (gaps longer than the join gap only)
 
 
 def test_bridge_continues_an_action_across_a_gap_the_picture_moves_through():

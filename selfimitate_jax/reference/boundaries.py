@@ -110,8 +110,9 @@ def detect(zeta, tau=0.1, hysteresis=0.7, noise_gate=1.5, noise_rate=0.05, noise
                     start = min(gap, key=lambda f: z[f])
                 ends[-1] = [start - 1, t]
                 starts.append([start, t])
-            elif last_end >= 0 and bridge > 0 and not rested:
-                # a gap the picture never rested in: the last action goes on, its end withdrawn
+            elif last_end >= 0 and start - last_end - 1 > join_gap and bridge > 0 and not rested:
+                # a gap longer than the join gap that the picture never rested in: the last action goes
+                # on, its end withdrawn
                 ends.pop()
                 last_end = prev_end
             else:  # after a pause: start_lead frames earlier, keeping a still frame after the last end

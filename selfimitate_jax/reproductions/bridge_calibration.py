@@ -178,40 +178,44 @@ NOTES = """
   that open each stream), in the gaps between the pieces of a kick the motion energy over 8 frames has
   its 20th percentile at 2.2–5.0× the still frames' (median 2.9–6.9×), in the 30-frame pauses of the
   fixed group at most 1.11× (medians ≤ 1.3×, 2.5× in two pauses at 4.0 rad/s). Over 2 or 4 frames the
-  kicks' gaps stand out less (medians 1.5–3.3× and 2.0–4.7×). With the chosen point, in 6 of Table 3's
+  kicks' gaps stand out less (medians 1.5–3.3× and 2.0–4.7×). With the chosen point, in 7 of Table 3's
   12 kicks one segment runs from the weight shift to the settle (start and end within 3 frames; RKE,
   fixed 2.5 rad/s: [1727, 1837] for the true [1728, 1835]); in 3 at 4.0 rad/s it stops before the
-  settle (28 frames early), and 3 of the 4 at 1.0 rad/s stay split (their gaps are about 150 frames,
-  and the picture rests in them).
-- **The choice.** Bridge 1.25, rest 2 scores 1.9105 against 1.8499 with the bridge off (the off row is
+  settle (28 frames early); in the fluid 1.0 rad/s episode RKE's settle goes with LKE.
+- **The choice.** Bridge 1.25, rest 3 scores 1.9152 against 1.8499 with the bridge off (the off row is
   stage 3's chosen rule, the same score as results/reversal_calibration.md), well past the re-run
-  margin: the kicks' start / end 58.0 / 58.0 → 91.5 / 90.9 %, F1 0.906 → 0.955, at the cost of 3 of 330
-  actions merged into a neighbour (0 off). Bridge 1.5, rest 2 or 3 scores 1.9078, 0.0027 lower, and merges
-  one; factors of 2 and 3 bridge little (the kick gaps' lower frames fall below them).
-- **Held out,** the score rises on all five sets (+0.015 … +0.057) and F1 on all five (+0.017 … +0.046),
-  the kicks' starts and ends on four each; mean start accuracy falls on three sets (by 0.4–1.9 points)
-  and end accuracy on four (by 0.05–2.2), because actions merged into a neighbour score 0 on both
-  boundaries: 8 → 19 of 720. Every newly merged action is in the fluid group, where ζ dips for longer
-  than the join gap between two actions while the picture keeps changing across the boundary: BAR180 +
-  BAL180 at 4.0 rad/s (the pair the reversal cue splits, results/reversal_calibration.md), RAL180 +
-  LAR180 at 4.0, RAR180 + RAL180 (with a neighbour) at 1.5–4.5 rad/s, LAL180 + BOD + BOU, LBAF with RBAF
-  and a kick. On Table 3's six
-  (by hand, the same ζ): start / end / F1 92.20 / 95.08 / 0.890 → 94.09 / 94.99 / 0.920 (score 1.8267 →
-  1.8658); RKE 50.7 / 69.8 → 69.6 / 92.6 %, LKE 35.6 / 79.5 → 84.2 / 88.7 %; BAR180 + BAL180 merge again in
-  the fluid 4.0 rad/s episode (BAL180 98.0 / 98.8 → 81.9 / 82.1 % over the six).
+  margin: the kicks' start / end 58.0 / 58.0 → 89.9 / 95.0 %, F1 0.906 → 0.952, at the cost of 1 of 330
+  actions merged into a neighbour (0 off). The next points are close (1.5 / 5: 1.9137, none merged;
+  1.25 / 5 and 8: 1.9132; 1.25 / 2: 1.9127); a factor of 2 bridges less (at most 1.8810), 3 nothing.
+  Only a gap longer than the join gap is bridged: a first version also bridged a start traced back to
+  the frame right after the last end (no gap frames, not a join), and merged the fluid BAR180 + BAL180
+  at 4.0 rad/s that the reversal cue splits.
+- **Held out,** the score rises on all five sets, but by +0.002 … +0.071 (+0.052, +0.071 on the two
+  sets of Table 3's paces, +0.002 on the shuffled 1.5 / 2.0 / 3.0 rad/s), and F1 on all five (+0.009 …
+  +0.059); the kicks' starts rise on all five sets, their ends on two; mean start accuracy rises on
+  three sets (by 0.4–4.8 points) and falls on two (1.8, 2.7), end accuracy falls on all five (by
+  0.03–3.3), because actions merged into a neighbour score 0 on both boundaries: 8 → 21 of 720. Every
+  newly merged action is in the fluid group, where ζ dips for longer than the join gap between two
+  actions while the picture keeps changing across the boundary, most at mixed or slow paces: RKE + LKE
+  at 1.0 rad/s, RAL180 + LAR180 at 4.0, RAR180 + RAL180 (with a neighbour) at 1.5–4.5 rad/s, LAL180 +
+  BOD + BOU (+ RLAF90), LLAF90 + RLAF + LLAF. On Table 3's six (by hand, the same ζ): start / end / F1
+  92.20 / 95.08 / 0.890 → 95.90 / 95.66 / 0.928 (score 1.8267 → 1.8860); RKE 50.7 / 69.8 → 99.6 / 78.2
+  %, LKE 35.6 / 79.5 → 97.8 / 88.7 %; no action merged.
 - **Tried and dropped: no bridge across a reversal.** Refusing the bridge where the motion cue turns back
-  in the gap (cosine below −0.5 or −0.8; a NumPy variant of the reference rule, not in the package) keeps
-  those fluid pairs apart, but the kick's leg extends and then retracts in its gap too: with bridge 1.5,
-  rest 2, the calibration's six at 2.5 rad/s 1.8971 (no gain, against 1.9716 without the block), Table 3's
-  six 1.8304 / 1.8457 against 1.8720.
+  in the gap (cosine below −0.5 or −0.8; a NumPy variant of the reference rule, not in the package) would
+  keep fluid pairs apart, but the kick's leg extends and then retracts in its gap too: with bridge 1.25,
+  rest 3, the calibration's six at 2.5 rad/s score 1.8971 either way (no gain, against 1.9716 without
+  the block), Table 3's six 1.8267 / 1.8467 against 1.8860, the shuffled 1.5 / 2.0 / 3.0 rad/s 1.7088 /
+  1.7016 against 1.7237.
 - **Why it is not the default.** Every report that segments frames was made without it and would have
   to be made again with it (Table 3, Figs. 8–11, the held-out reports, the imitation runs, the vigilance
-  sweep's main job), and its held-out cost, merged fluid pairs, is the one stage 2's min gap had and
-  stage 3 mended. Adopting it means: `make_params`' default bridge and rest set to this table's best;
+  sweep's main job), and its held-out cost, merged fluid pairs at mixed paces, is the one stage 2's
+  min gap had and stage 3 mended; what it gains held out outside Table 3's paces is small. Adopting
+  it means: `make_params`' default bridge and rest set to this table's best;
   `segmentation_calibration.BEFORE_CUE` given bridge 0, so that stages 1–3 keep scoring as they chose;
   `sweep.compute_zeta` returning the frames' motion energy for `detect_segments` (which refuses a
   bridge without it); then the reports regenerated. Until then `selfimitate segment --bridge 1.25
-  --bridge-rest 2` turns it on. The energy's lag is 8 frames whatever the frame rate (at 60 fps with
+  --bridge-rest 3` turns it on. The energy's lag is 8 frames whatever the frame rate (at 60 fps with
   `--native-rate` it spans 0.13 s); `bridge_rest` is scaled with the other counts (`selfimitate_jax.rate`).
 - Made on Table 3's host (the EPYC without AVX-512 of README's "Across machines"), on the episode cache
   of its other reports.

@@ -248,10 +248,10 @@ Table 3 at 90.71 / 92.83 / 0.837 (1.754; on the AVX-512 host 91.03 / 92.84 / 0.8
   kinematically the boundaries between two fluid actions: a detector that finds those cannot keep a kick
   whole. The picture can: over 8 frames the leg's motion adds up above the noise, and the opt-in bridge
   (`--bridge`, stage 4: results/bridge_calibration.md) lets an action go on across a gap of ζ that the
-  picture moves through. With its calibrated point the same ζ score 94.09 / 94.99 / 0.920 here (RKE
-  69.6 / 92.6 %, LKE 84.2 / 88.7 %; 6 of the 12 kicks one segment), but it merges fluid pairs whose ζ
-  dips longer than the join gap (BAR180 + BAL180 at 4.0 rad/s here; 8 → 19 of 720 actions held out),
-  and it is not the default (that report's notes).
+  picture moves through. With its calibrated point the same ζ score 95.90 / 95.66 / 0.928 here (RKE
+  99.6 / 78.2 %, LKE 97.8 / 88.7 %; 7 of the 12 kicks one segment, none merged), but held out it merges
+  fluid pairs whose ζ dips longer than the join gap at mixed or slow paces (8 → 21 of 720 actions), and
+  it is not the default (that report's notes).
 - **1.0 rad/s (both groups): fragmented.** Per-frame changes scale with speed²: at 1 rad/s the median
   action has only 29 % of its frames visibly above the noise (40×30, noise-free oracle), so ζ drops out
   inside actions. The lag-2 difference (above) halves the splits, and stage 2's min gap 2 bridges
