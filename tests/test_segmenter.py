@@ -156,3 +156,24 @@ def test_online_segments_match_the_cli_path_on_a_simulated_episode(which):
     got = segmenter.segments(info.decision, segmenter.finish(state))
     assert got == [tuple(s) for s in cli["segments"]]
     assert len(got) >= least and np.asarray(info.decision.joined).any()
+
+
+@pytest.mark.lenient_promotion  # simulates a one-kick episode in MJX when it is not cached
+def test_online_bridge_equals_the_whole_series_path_on_a_kick():
+    """A simulated kick (RKE, 2.5 rad/s, sensor noise): with the bridge on, the online segmenter (motion
+    energy frame by frame, ``energy_step``) gives the segments of ``selfimitate segment``'s path (ζ, then
+    the rule with ``motion_energy`` of the same frames), and it bridges at least one of the kick's gaps
+    (a resume) that the rule without the bridge leaves open."""
+    from selfimitate_jax.commands.segment import segment_frames
+    from selfimitate_jax.sim import EpisodeSpec, simulate
+
+    ep = simulate(EpisodeSpec(("RKE",), 2.5, "fixed", noise=0.01, seed=0), progress=False)
+    on = boundaries.replace_params(boundaries.default_params(), bridge=1.25, bridge_rest=3)
+    offline = [tuple(s) for s in segment_frames(ep.frames, progress=False, bparams=on)["segments"]]
+    without = segment_frames(ep.frames, progress=False)["segments"]
+    cfg, kp = ksfa.default_config(), ksfa.default_params()
+    xs = frames.preprocess(ep.frames, cfg.frame_size)
+    state, info = segmenter.run(cfg, kp, on, jnp.asarray(xs), jnp.ones(len(xs), bool))
+    assert segmenter.segments(info.decision, segmenter.finish(state)) == offline
+    assert np.asarray(info.decision.resumed).sum() >= 1 and len(offline) < len(without)
+    assert offline[0][0] <= ep.starts[0] + 3 and offline[-1][1] >= ep.ends[0] - 3  # the kick is covered
