@@ -201,6 +201,13 @@ NOTES = """
   BOD + BOU (+ RLAF90), LLAF90 + RLAF + LLAF. On Table 3's six (by hand, the same ζ): start / end / F1
   92.20 / 95.08 / 0.890 → 95.90 / 95.66 / 0.928 (score 1.8267 → 1.8860); RKE 50.7 / 69.8 → 99.6 / 78.2
   %, LKE 35.6 / 79.5 → 97.8 / 88.7 %; no action merged.
+- **Where the bridges fall** (by hand, the chosen point, on stage 1's calibration six, Table 3's 1.0 and
+  4.0 rad/s episodes and three of the held-out sets, 26 episodes; not used to choose): 43 bridges inside
+  one action, 41 of them in a kick (gaps of 12–158 frames; 82–84 at 2.5 rad/s), 2 inside RAR180 at 1.0
+  rad/s (14 frames); 8 across two fluid actions, over gaps of 13–40 frames (median 16). On the five
+  calibration episodes of mixed paces: 11 bridges inside a kick (gaps of 16–112 frames) and 1 across
+  RAR180 → RAL180 (fluid, 1.0–2.0 rad/s, 23 frames). A minimum gap length would drop most of the wrong
+  ones, but a kick's own gaps go down to 12–17 frames: gap length alone does not tell them apart.
 - **Tried and dropped: no bridge across a reversal.** Refusing the bridge where the motion cue turns back
   in the gap (cosine below −0.5 or −0.8; a NumPy variant of the reference rule, not in the package) would
   keep fluid pairs apart, but the kick's leg extends and then retracts in its gap too: with bridge 1.25,
