@@ -90,11 +90,13 @@ def _pad_stack(arrays: list[np.ndarray], multiple: int = 256) -> tuple[np.ndarra
     return out, valid
 
 
-def compute_zeta(episodes, sigmas, show_progress: bool = True) -> tuple[list[list[np.ndarray]], list[np.ndarray]]:
+def compute_zeta(episodes, sigmas, show_progress: bool = True, with_energy: bool = False):
     """ζ per (σ, episode): one jit-compiled Inc-KSFA scan, vmapped over σ and over the episodes
     (padded to a common length with a ``valid`` mask); and each episode's motion cue
     (:func:`selfimitate_jax.boundaries.motion_turn` of the same preprocessed frames, at Inc-KSFA's lag),
-    the reversal rule's input, the same for every σ and τ. Returns ``(zetas, turns)``."""
+    the reversal rule's input, the same for every σ and τ. Returns ``(zetas, turns)``, and with
+    ``with_energy`` ``(zetas, turns, energies)``: each episode's motion energy
+    (:func:`selfimitate_jax.boundaries.motion_energy`), the bridge's input (``bridge`` > 0)."""
     import jax
     import jax.numpy as jnp
 
@@ -120,16 +122,22 @@ def compute_zeta(episodes, sigmas, show_progress: bool = True) -> tuple[list[lis
         bar.update(1)
     # the cue is causal (frames t, t − lag, t − 2·lag), so the padding after an episode does not reach it
     turn = np.asarray(jax.jit(jax.vmap(lambda x: boundaries.motion_turn(x, kcfg.lag)))(jnp.asarray(xs)))
-    return ([[zeta[k, e, :len(ep.frames)] for e, ep in enumerate(episodes)] for k in range(len(sigmas))],
-            [turn[e, :len(ep.frames)] for e, ep in enumerate(episodes)])
+    out = ([[zeta[k, e, :len(ep.frames)] for e, ep in enumerate(episodes)] for k in range(len(sigmas))],
+           [turn[e, :len(ep.frames)] for e, ep in enumerate(episodes)])
+    if not with_energy:
+        return out
+    # causal too (frames t and t − BRIDGE_LAG)
+    energy = np.asarray(jax.jit(jax.vmap(boundaries.motion_energy))(jnp.asarray(xs)))
+    return out + ([energy[e, :len(ep.frames)] for e, ep in enumerate(episodes)],)
 
 
 def detect_segments(zetas: list[np.ndarray], turns: list[np.ndarray], taus,
-                    rule=()) -> list[list[list[tuple[int, int]]]]:
+                    rule=(), energies: list[np.ndarray] | None = None) -> list[list[list[tuple[int, int]]]]:
     """Segments per (τ, episode) from the ζ of each episode and its motion cue ``turns`` (both from
     :func:`compute_zeta`): the online boundary decision, one compiled call vmapped over τ and over the
     (padded) episodes. ``rule``: (name, value) pairs that replace the package's other decision values (a
-    config's ``[segmentation]`` table).
+    config's ``[segmentation]`` table). ``energies``: each episode's motion energy
+    (``compute_zeta(..., with_energy=True)``), needed by a rule with a bridge (refused without it).
 
     Segments are read from the decision's start/end flags, not from its ``in_action`` mask: adjacent
     actions that share a boundary (the join rule) are contiguous in the mask and would merge.
@@ -145,17 +153,25 @@ def detect_segments(zetas: list[np.ndarray], turns: list[np.ndarray], taus,
 
     if len(turns) != len(zetas) or any(len(c) != len(z) for c, z in zip(turns, zetas)):
         raise ValueError("detect_segments needs one motion cue per episode, as long as its ζ")
+    if energies is None:
+        if float(base.bridge) > 0:
+            raise InputError(f"bridge {float(base.bridge):g} needs the frames' motion energy "
+                             "(compute_zeta(..., with_energy=True))")
+        energies = [np.zeros(len(z), np.float32) for z in zetas]
+    if len(energies) != len(zetas) or any(len(e) != len(z) for e, z in zip(energies, zetas)):
+        raise ValueError("detect_segments needs one motion energy per episode, as long as its ζ")
 
-    def one(tau, zeta, valid, turn):
-        info = boundaries.detect(zeta, valid, base._replace(tau=jnp.asarray(tau, base.tau.dtype)), turn)
+    def one(tau, zeta, valid, turn, energy):
+        info = boundaries.detect(zeta, valid, base._replace(tau=jnp.asarray(tau, base.tau.dtype)), turn, energy)
         return info.is_start & valid, info.is_end & valid
 
-    program = jax.jit(jax.vmap(jax.vmap(one, in_axes=(None, 0, 0, 0)), in_axes=(0, None, None, None)))
+    program = jax.jit(jax.vmap(jax.vmap(one, in_axes=(None, 0, 0, 0, 0)), in_axes=(0, None, None, None, None)))
     z, valid = _pad_stack([np.asarray(z, np.float32) for z in zetas])
     cue, _ = _pad_stack([np.asarray(c, np.float32) for c in turns])
+    en, _ = _pad_stack([np.asarray(e, np.float32) for e in energies])
     is_start, is_end = (np.asarray(a) for a in program(
         jnp.asarray(np.asarray(taus), dtype=base.tau.dtype), jnp.asarray(z), jnp.asarray(valid),
-        jnp.asarray(cue)))  # (τ, E, T)
+        jnp.asarray(cue), jnp.asarray(en)))  # (τ, E, T)
 
     return [[boundaries.flags_to_segments(is_start[k, e, :len(zetas[e])], is_end[k, e, :len(zetas[e])])
              for e in range(len(zetas))] for k in range(len(taus))]
@@ -364,9 +380,13 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, restart: bool = False, show_
         sigmas = cfg.sigma or (float(ksfa.default_params().sigma),)
         taus = cfg.tau or (float(boundaries.default_params().tau),)
         t = time.perf_counter()
-        zetas, turns = compute_zeta(episodes, sigmas, show_progress)
+        rule = boundaries.replace_params(boundaries.default_params(), **dict(cfg.rule)) if cfg.rule \
+            else boundaries.default_params()
+        bridge = float(rule.bridge) > 0  # the bridge's motion energy, only where the rule has one
+        zetas, turns, *energies = compute_zeta(episodes, sigmas, show_progress, with_energy=bridge)
         timings["zeta_s"] = time.perf_counter() - t
-        per_key = [seg for z in zetas for seg in detect_segments(z, turns, taus, cfg.rule)]
+        per_key = [seg for z in zetas for seg in detect_segments(z, turns, taus, cfg.rule,
+                                                                  energies[0] if energies else None)]
     tables = build_tables(episodes, per_key)  # key index = i_sigma * len(taus) + i_tau
 
     grid = grid_points(cfg.rho, cfg.gamma, taus, sigmas)

@@ -28,7 +28,9 @@ A config file has up to four tables (every key optional except the grid's ``rho`
     smooth = 2              # min_gap, smooth, join_gap, start_lead (frames); boundaries.make_params checks
     join_gap = 16           # them (these seven with grid tau = [0.2] are boundaries.NOISY_CAMERA,
     hysteresis = 0.3        # for a noisy camera); reversal, the reversal cue's threshold (a cosine in
-    onset_gate = 1.0        # [-1, 1]; -1: off; the sweep computes each episode's motion cue)
+    onset_gate = 1.0        # [-1, 1]; -1: off; the sweep computes each episode's motion cue); bridge
+                            # and bridge_rest, the opt-in bridge (results/bridge_calibration.md; the
+                            # sweep then computes each episode's motion energy)
     min_gap = 1
     start_lead = 0
 
@@ -100,7 +102,7 @@ _TABLES = {
     "grid": {"rho", "gamma", "tau", "sigma"},
     "run": {"segments", "chunk_size"},
     "segmentation": {"hysteresis", "noise_gate", "onset_gate", "min_duration", "min_gap", "smooth", "join_gap",
-                     "start_lead", "reversal"},
+                     "start_lead", "reversal", "bridge", "bridge_rest"},
 }
 
 

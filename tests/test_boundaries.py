@@ -226,6 +226,28 @@ def test_sweep_segments_use_each_episodes_motion_cue():
         detect_segments([z], [still[:-1]], [float(p.tau)])
 
 
+def test_sweep_segments_bridge_with_each_episodes_motion_energy():
+    """A sweep's [segmentation] bridge uses each episode's own motion energy, as detect does: the episode
+    whose picture moves through the gap is one action, the one whose picture rests is two; without the
+    energies the rule is refused, not run as if the bridge were off."""
+    from selfimitate_jax.sweep import detect_segments
+
+    z = series(240, [(50, 70), (131, 150)])
+    still = np.ones(len(z), np.float32)
+    moving = still.copy()
+    moving[:bd.BRIDGE_LAG] = 0.0
+    moving[50:151] = 5.0
+    resting = moving.copy()
+    resting[75:125] = 1.0
+    rule = (("bridge", 2.0), ("bridge_rest", 3))
+    p = bd.make_params(**dict(rule))
+    want = [bd.segment_series(z, p, still, e)[0] for e in (moving, resting)]
+    assert [len(w) for w in want] == [1, 2]
+    assert detect_segments([z, z], [still, still], [float(p.tau)], rule, [moving, resting]) == [want]
+    with pytest.raises(InputError, match="bridge 2 needs the frames' motion energy"):
+        detect_segments([z], [still], [float(p.tau)], rule)
+
+
 def test_noise_reference_ignores_undefined_zeta_and_starts_as_a_mean():
     """ζ ≡ 0 (no slow feature yet) leaves ν at noise_init; the first still frames with ζ > 0 set it."""
     z = series(300, [(200, 240)])

@@ -220,9 +220,11 @@ NOTES = """
   min gap had and stage 3 mended; what it gains held out outside Table 3's paces is small. Adopting
   it means: `make_params`' default bridge and rest set to this table's best;
   `segmentation_calibration.BEFORE_CUE` given bridge 0, so that stages 1–3 keep scoring as they chose;
-  `sweep.compute_zeta` returning the frames' motion energy for `detect_segments` (which refuses a
-  bridge without it); then the reports regenerated. Until then `selfimitate segment --bridge 1.25
-  --bridge-rest 3` turns it on. The energy's lag is 8 frames whatever the frame rate (at 60 fps with
+  `sweep.run_sweep` asking `compute_zeta` for the motion energy whenever the rule has a bridge (it does
+  for a config's `[segmentation] bridge` already) and `imitate_run.segment_episodes` likewise
+  (`detect_segments` refuses a bridge without it); then the reports regenerated. Until then
+  `selfimitate segment --bridge 1.25 --bridge-rest 3` turns it on, and so does a sweep config's
+  `[segmentation]` table. The energy's lag is 8 frames whatever the frame rate (at 60 fps with
   `--native-rate` it spans 0.13 s); `bridge_rest` is scaled with the other counts (`selfimitate_jax.rate`).
 - Made on Table 3's host (the EPYC without AVX-512 of README's "Across machines"), on the episode cache
   of its other reports.
