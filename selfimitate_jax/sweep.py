@@ -380,9 +380,8 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, restart: bool = False, show_
         sigmas = cfg.sigma or (float(ksfa.default_params().sigma),)
         taus = cfg.tau or (float(boundaries.default_params().tau),)
         t = time.perf_counter()
-        rule = boundaries.replace_params(boundaries.default_params(), **dict(cfg.rule)) if cfg.rule \
-            else boundaries.default_params()
-        bridge = float(rule.bridge) > 0  # the bridge's motion energy, only where the rule has one
+        # the bridge's motion energy, only where the rule has one
+        bridge = float(boundaries.replace_params(boundaries.default_params(), **dict(cfg.rule)).bridge) > 0
         zetas, turns, *energies = compute_zeta(episodes, sigmas, show_progress, with_energy=bridge)
         timings["zeta_s"] = time.perf_counter() - t
         per_key = [seg for z in zetas for seg in detect_segments(z, turns, taus, cfg.rule,

@@ -53,12 +53,6 @@ def points(grid=GRID) -> list[dict]:
     return [off] + [{**base, "bridge": float(b), "bridge_rest": int(r)} for b, r in itertools.product(*grid.values())]
 
 
-def _labels(specs) -> list:
-    from selfimitate_jax.sim import simulate
-
-    return [list(simulate(s, progress=False).labels) for s in specs]
-
-
 def counts(series, labels, point) -> dict:
     """Over the series at one point: actions no segment is matched to, segments, true actions, and the
     kicks' mean start and end accuracy (%)."""
@@ -88,11 +82,11 @@ def run(args) -> list[Path]:
     grid = {k: v[1:3] for k, v in GRID.items()} if quick else GRID
     pts = points(grid)
     scores = cal.score_grid(series, cal.batched_params(pts), len(pts))
-    held, labels = {}, {"calibration series": _labels(specs)}
+    held, labels = {}, {"calibration series": rc.labels_of(specs)}
     if not quick:
         sets = {**cal.heldout_sets(), "fresh: 4 episodes of their own paces (seeds 11–13)": rc.fresh_specs()}
         held = {name: cal.zeta_series(s, **ks, energy=True) for name, s in sets.items()}
-        labels.update({name: _labels(s) for name, s in sets.items()})
+        labels.update({name: rc.labels_of(s) for name, s in sets.items()})
     return report(pts, scores, series, held, labels, Path(args.out), quick=quick)
 
 

@@ -117,7 +117,7 @@ def run(args) -> list[Path]:
     ks = cal.package_defaults()["ksfa"]
     specs = cal.calibration_specs(quick) + ([] if quick else pace_specs())
     series = cal.zeta_series(specs, **ks, turn=True)
-    labels = {"calibration series": _labels(specs)}
+    labels = {"calibration series": labels_of(specs)}
     reversals = REVERSALS[::3] if quick else REVERSALS
     points = _points(reversals)
     scores = cal.score_grid(series, cal.batched_params(points), len(points))
@@ -125,11 +125,12 @@ def run(args) -> list[Path]:
     if not quick:
         sets = {**cal.heldout_sets(), "fresh: 4 episodes of their own paces (seeds 11–13)": fresh_specs()}
         held = {name: cal.zeta_series(s, **ks, turn=True) for name, s in sets.items()}
-        labels.update({name: _labels(s) for name, s in sets.items()})
+        labels.update({name: labels_of(s) for name, s in sets.items()})
     return report(points, scores, series, held, labels, Path(args.out), quick=quick)
 
 
-def _labels(specs) -> list:
+def labels_of(specs) -> list:
+    """Each episode's action labels in performed order (from the episode cache)."""
     from selfimitate_jax.sim import simulate
 
     return [list(simulate(s, progress=False).labels) for s in specs]

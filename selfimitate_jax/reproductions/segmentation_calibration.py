@@ -303,14 +303,16 @@ def choose(rows, defaults: dict, defaults_score: float, lead_with_cue=None) -> t
     return (best if reopen else defaults), best, not reopen
 
 
-def lead_with_cue(specs, defaults: dict, best: dict) -> float:
+def lead_with_cue(specs, defaults: dict, best: dict, d_series=None) -> float:
     """The score of ``best`` less that of ``defaults`` (``ksfa`` / ``decision`` settings) on ``specs`` as
-    the package decides, with the reversal cue (:func:`with_cue`); ζ of each Inc-KSFA setting once."""
+    the package decides, with the reversal cue (:func:`with_cue`); ζ of each Inc-KSFA setting once
+    (``d_series``: the defaults' :func:`zeta_series` of ``specs`` with ``turn=True``, where already made)."""
     def cued(setting, series):
         one = batched_params([with_cue(setting["decision"])])
         return float(objective(score_grid(series, one, 1)[0]))
 
-    d_series = zeta_series(specs, **defaults["ksfa"], turn=True)
+    if d_series is None:
+        d_series = zeta_series(specs, **defaults["ksfa"], turn=True)
     same_ksfa = same_setting({**best, "decision": {}}, {**defaults, "decision": {}})
     b_series = d_series if same_ksfa else zeta_series(specs, **best["ksfa"], turn=True)
     return cued(best, b_series) - cued(defaults, d_series)
@@ -372,14 +374,16 @@ def report(rows, out: Path, *, quick: bool, num_points: int) -> list[Path]:
     # this grid's own choice: the package's Inc-KSFA setting with STAGE1_DECISION (the package's decision
     # rule is stage 2's, start_calibration, which starts from it)
     defaults = dict(ksfa=package_defaults()["ksfa"], decision=dict(STAGE1_DECISION))
-    defaults_cal = score_one(cal, defaults["ksfa"], defaults["decision"])
+    # ζ of the defaults' setting once, with the motion cue, for their score and for the cued lead below
+    d_series = zeta_series(cal, **defaults["ksfa"], turn=True)
+    defaults_cal = score_grid(d_series, batched_params([defaults["decision"]]), 1)[0]
     d_score = float(objective(defaults_cal))
     # the package decides with stage 3's reversal cue: a lead past the margin reopens the choice only if
     # it holds with the cue too (asked only then: it needs the best setting's ζ with the motion cue)
     cue_lead = []  # the best's lead with the cue, where choose asks for it
 
     def lead(b):
-        cue_lead.append(lead_with_cue(cal, defaults, b))
+        cue_lead.append(lead_with_cue(cal, defaults, b, d_series))
         return cue_lead[-1]
 
     chosen, best, kept = choose(rows, defaults, d_score, lead)
