@@ -81,15 +81,17 @@ def _pad(arrays) -> tuple[np.ndarray, np.ndarray]:
     return table, valid
 
 
-def segment_episodes(episodes, *, show_progress: bool = True) -> list[list[tuple[int, int]]]:
-    """Inc-KSFA segments of each episode at its default σ and τ (the sweep's ζ and boundary stages)."""
+def segment_episodes(episodes, *, rule=(), show_progress: bool = True) -> list[list[tuple[int, int]]]:
+    """Inc-KSFA segments of each episode at its default σ and τ (the sweep's ζ and boundary stages), under
+    the package's decision rule with ``rule``'s (name, value) pairs in place (a bridge gets each episode's
+    motion energy)."""
     from selfimitate_jax import boundaries, ksfa
-    from selfimitate_jax.sweep import compute_zeta, detect_segments
+    from selfimitate_jax.sweep import detect_segments, zeta_for_rule
 
     sigma = float(ksfa.default_params().sigma)
-    tau = float(boundaries.default_params().tau)
-    zetas, turns = compute_zeta(episodes, (sigma,), show_progress)
-    return detect_segments(zetas[0], turns, (tau,))[0]
+    tau = float(boundaries.replace_params(boundaries.default_params(), **dict(rule)).tau)
+    zetas, turns, energies = zeta_for_rule(episodes, (sigma,), rule, show_progress)
+    return detect_segments(zetas[0], turns, (tau,), rule, energies)[0]
 
 
 def learn_libraries(episodes, segments, rhos, gammas, *, lib_cfg=None) -> Learned:

@@ -131,6 +131,17 @@ def compute_zeta(episodes, sigmas, show_progress: bool = True, with_energy: bool
     return out + ([energy[e, :len(ep.frames)] for e, ep in enumerate(episodes)],)
 
 
+def zeta_for_rule(episodes, sigmas, rule=(), show_progress: bool = True):
+    """:func:`compute_zeta` for a decision rule (``rule``: (name, value) pairs replacing the package's
+    values, as :func:`detect_segments` takes them): ``(zetas, turns, energies)``, with each episode's
+    motion energy only where that rule has a bridge (``bridge`` > 0; else ``energies`` is None)."""
+    from selfimitate_jax import boundaries
+
+    bridge = float(boundaries.replace_params(boundaries.default_params(), **dict(rule)).bridge) > 0
+    zetas, turns, *energies = compute_zeta(episodes, sigmas, show_progress, with_energy=bridge)
+    return zetas, turns, (energies[0] if energies else None)
+
+
 def detect_segments(zetas: list[np.ndarray], turns: list[np.ndarray], taus,
                     rule=(), energies: list[np.ndarray] | None = None) -> list[list[list[tuple[int, int]]]]:
     """Segments per (τ, episode) from the ζ of each episode and its motion cue ``turns`` (both from
@@ -380,12 +391,9 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, restart: bool = False, show_
         sigmas = cfg.sigma or (float(ksfa.default_params().sigma),)
         taus = cfg.tau or (float(boundaries.default_params().tau),)
         t = time.perf_counter()
-        # the bridge's motion energy, only where the rule has one
-        bridge = float(boundaries.replace_params(boundaries.default_params(), **dict(cfg.rule)).bridge) > 0
-        zetas, turns, *energies = compute_zeta(episodes, sigmas, show_progress, with_energy=bridge)
+        zetas, turns, energies = zeta_for_rule(episodes, sigmas, cfg.rule, show_progress)
         timings["zeta_s"] = time.perf_counter() - t
-        per_key = [seg for z in zetas for seg in detect_segments(z, turns, taus, cfg.rule,
-                                                                  energies[0] if energies else None)]
+        per_key = [seg for z in zetas for seg in detect_segments(z, turns, taus, cfg.rule, energies)]
     tables = build_tables(episodes, per_key)  # key index = i_sigma * len(taus) + i_tau
 
     grid = grid_points(cfg.rho, cfg.gamma, taus, sigmas)

@@ -163,7 +163,9 @@ def test_online_bridge_equals_the_whole_series_path_on_a_kick():
     """A simulated kick (RKE, 2.5 rad/s, sensor noise): with the bridge on, the online segmenter (motion
     energy frame by frame, ``energy_step``) gives the segments of ``selfimitate segment``'s path (ζ, then
     the rule with ``motion_energy`` of the same frames), and it bridges at least one of the kick's gaps
-    (a resume) that the rule without the bridge leaves open."""
+    (a resume) that the rule without the bridge leaves open; and so do the imitation runs' segments
+    (``imitate_run.segment_episodes``, the sweep's ζ and boundary stages) with that rule."""
+    from selfimitate_jax import imitate_run
     from selfimitate_jax.commands.segment import segment_frames
     from selfimitate_jax.sim import EpisodeSpec, simulate
 
@@ -177,3 +179,5 @@ def test_online_bridge_equals_the_whole_series_path_on_a_kick():
     assert segmenter.segments(info.decision, segmenter.finish(state)) == offline
     assert np.asarray(info.decision.resumed).sum() >= 1 and len(offline) < len(without)
     assert offline[0][0] <= ep.starts[0] + 3 and offline[-1][1] >= ep.ends[0] - 3  # the kick is covered
+    rule = (("bridge", 1.25), ("bridge_rest", 3))
+    assert imitate_run.segment_episodes([ep], rule=rule, show_progress=False) == [offline]
