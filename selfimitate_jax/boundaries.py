@@ -568,9 +568,14 @@ def init_energy(lag: int, dim: int, dtype=jnp.float32) -> EnergyState:
     return EnergyState(jnp.zeros((lag, dim), dtype), jnp.zeros((), jnp.int32))
 
 
-def energy_step(state: EnergyState, x: Array, lag: int = BRIDGE_LAG) -> tuple[EnergyState, Array]:
+def energy_step(state: EnergyState, x: Array, lag: int | None = None) -> tuple[EnergyState, Array]:
     """One frame ``x`` ``(m,)`` of :func:`motion_energy`, online: the new state and this frame's energy
-    (the same value as :func:`motion_energy` of the stream gives it)."""
+    (the same value as :func:`motion_energy` of the stream gives it). The lag is the one the state was
+    made with (:func:`init_energy`); ``lag``, where given, must be it."""
+    if lag is None:
+        lag = state.frames.shape[0]
+    elif lag != state.frames.shape[0]:
+        raise InputError(f"energy_step's lag {lag} is not its state's ({state.frames.shape[0]} frames)")
     t = state.n
     x = jnp.asarray(x, state.frames.dtype)
     d = x - state.frames[t % lag]

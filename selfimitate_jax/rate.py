@@ -12,8 +12,9 @@ fps), and at 15 fps fluid actions merge. So before Inc-KSFA a frame input is mat
   part group is the mean of the frames it has): 60 and 120 fps are seen at 30, 50 fps at 25;
 - the defaults' frame counts are scaled to the rate Inc-KSFA then sees, ``round(n · seen_fps / 30)``
   (at least 1; a join gap or a start lead of 0 stays 0): at 15 fps lag 1, minimum duration 3, minimum
-  gap 1, join gap 6, start lead 2; at 30 fps
-  (and 60, 120) every count is unchanged, so 30 fps results are exactly those of the unmatched rule;
+  gap 1, join gap 6, start lead 2, and the bridge's rest 2 and motion-energy lag 4 (the bridge is off
+  by default); at 30 fps (and 60, 120) every count is unchanged, so 30 fps results are exactly those of
+  the unmatched rule;
 - counts the user gives (``--min-duration`` …) are in the input's frames and are divided by ``k``.
 
 Segments, the frames at which they were decided, and metrics are in the input's frames; ζ has one value
@@ -91,9 +92,21 @@ def margin_frames(fps: float, seconds: float = 0.1) -> int:
     return max(1, math.floor(seconds * float(fps) + 1e-9))
 
 
-def counts(cfg, bparams) -> dict:
-    """The frame counts that :func:`match_config` and :func:`match_rule` set, by name."""
-    return {"lag": int(cfg.lag), **{k: int(getattr(bparams, k)) for k in RULE_COUNTS}}
+def counts(cfg, bparams, energy_lag: int | None = None) -> dict:
+    """The frame counts that :func:`match_config`, :func:`match_rule` and :func:`match_energy_lag` set, by
+    name (``energy_lag`` None: the stated :data:`selfimitate_jax.boundaries.BRIDGE_LAG`)."""
+    from selfimitate_jax.boundaries import BRIDGE_LAG
+
+    return {"lag": int(cfg.lag), **{k: int(getattr(bparams, k)) for k in RULE_COUNTS},
+            "energy_lag": int(BRIDGE_LAG if energy_lag is None else energy_lag)}
+
+
+def match_energy_lag(p: RatePlan) -> int:
+    """The bridge's motion-energy lag (:data:`selfimitate_jax.boundaries.BRIDGE_LAG`, 8 frames at 30 fps)
+    at the seen rate: the same span of time, ``round(8 · seen_fps / 30)`` frames (4 at 15 fps)."""
+    from selfimitate_jax.boundaries import BRIDGE_LAG
+
+    return scale_count(BRIDGE_LAG, p.scale)
 
 
 def group_frames(xs: np.ndarray, group: int) -> np.ndarray:

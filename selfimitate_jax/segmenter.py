@@ -64,13 +64,15 @@ class SegmenterInfo(NamedTuple):
     decision: boundaries.Decision
 
 
-def init(cfg: ksfa.KSFAConfig, kparams: ksfa.KSFAParams, bparams: boundaries.BoundaryParams
-         ) -> SegmenterState:
-    """The state before the first frame."""
+def init(cfg: ksfa.KSFAConfig, kparams: ksfa.KSFAParams, bparams: boundaries.BoundaryParams,
+         energy_lag: int = boundaries.BRIDGE_LAG) -> SegmenterState:
+    """The state before the first frame. ``energy_lag``: the frames the bridge's motion energy spans
+    (:data:`~selfimitate_jax.boundaries.BRIDGE_LAG` at 30 fps; at another rate
+    :func:`selfimitate_jax.rate.match_energy_lag`, as ``cfg`` takes :func:`~selfimitate_jax.rate.match_config`)."""
     dt = ksfa._dtype(cfg)
     return SegmenterState(ksfa.init(cfg, kparams), boundaries.init_decision(bparams, dt),
                           boundaries.init_turn(cfg.lag, cfg.input_dim, dt),
-                          boundaries.init_energy(boundaries.BRIDGE_LAG, cfg.input_dim, dt))
+                          boundaries.init_energy(energy_lag, cfg.input_dim, dt))
 
 
 def update(cfg: ksfa.KSFAConfig, kparams: ksfa.KSFAParams, bparams: boundaries.BoundaryParams,
@@ -84,7 +86,7 @@ def update(cfg: ksfa.KSFAConfig, kparams: ksfa.KSFAParams, bparams: boundaries.B
     """
     kstate, kinfo = ksfa.update(cfg, kparams, state.ksfa, x)
     tstate, turn = boundaries.turn_step(state.turn, x, cfg.lag)
-    estate, energy = boundaries.energy_step(state.energy, x, boundaries.BRIDGE_LAG)
+    estate, energy = boundaries.energy_step(state.energy, x)
     dstate, dec = boundaries.decide(bparams, state.decision, kinfo.zeta, True, turn, energy)
     return SegmenterState(kstate, dstate, tstate, estate), SegmenterInfo(kinfo, dec)
 
@@ -109,7 +111,7 @@ def run(cfg: ksfa.KSFAConfig, kparams: ksfa.KSFAParams, bparams: boundaries.Boun
         kst, kinfo = ksfa.update_valid(cfg, kparams, st.ksfa, x, ok)
         tst, turn = boundaries.turn_step(st.turn, x, cfg.lag)
         tst = jax.tree.map(lambda a, b: jnp.where(ok, a, b), tst, st.turn)
-        est, energy = boundaries.energy_step(st.energy, x, boundaries.BRIDGE_LAG)
+        est, energy = boundaries.energy_step(st.energy, x)
         est = jax.tree.map(lambda a, b: jnp.where(ok, a, b), est, st.energy)
         dst, dec = boundaries.decide(bparams, st.decision, kinfo.zeta, ok, turn, energy)
         return SegmenterState(kst, dst, tst, est), SegmenterInfo(kinfo, dec)

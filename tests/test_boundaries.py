@@ -507,10 +507,12 @@ def test_motion_energy_matches_its_reference_online():
         np.testing.assert_allclose(got, ref.motion_energy(xs, lag), rtol=1e-5, atol=1e-6)
         st = bd.init_energy(lag, xs.shape[1])
         online = []
-        for x in xs:
-            st, e = bd.energy_step(st, jnp.asarray(x), lag)
+        for i, x in enumerate(xs):  # the lag is the state's; naming it is optional
+            st, e = bd.energy_step(st, jnp.asarray(x), lag if i % 2 else None)
             online.append(float(e))
         np.testing.assert_allclose(online, got, rtol=1e-5, atol=1e-6)
+        with pytest.raises(InputError, match=f"energy_step's lag {lag + 1} is not its state's"):
+            bd.energy_step(st, jnp.asarray(xs[0]), lag + 1)
         assert (got[:lag] == 0).all() and got[30] == 0 and got[30 + lag] == 0
     # a drift of v a frame under independent noise σ: over k frames the RMS change is √((k·v)² + 2σ²)
     v, sigma = 0.004, 0.01

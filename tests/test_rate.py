@@ -59,6 +59,9 @@ def test_counts_scale_with_the_seen_rate():
                           rate.plan(5))
     assert (int(low.join_gap), int(low.min_duration), int(low.min_gap), int(low.start_lead)) == (0, 1, 1, 0)
     assert float(at15.tau) == float(bp.tau) and float(at15.noise_rate) == float(bp.noise_rate)
+    # the bridge's motion energy spans the same time: 8 frames at 30 fps
+    assert [rate.match_energy_lag(rate.plan(f)) for f in (15, 20, 30, 40, 50, 60)] == [4, 5, 8, 11, 7, 8]
+    assert rate.match_energy_lag(rate.plan(15, native=True)) == boundaries.BRIDGE_LAG == 8
 
 
 def test_given_counts_are_in_the_input_frames():
@@ -146,7 +149,7 @@ def test_segment_cli_matches_the_rate_and_says_so(tmp_path, capsys, two_actions)
     assert d["rate"] == {"input_fps": 60.0, "group": 1, "seen_fps": 60.0, "count_scale": 1.0,
                          "native": True, "num_seen": len(raw), "counts_stated": d["rate"]["counts"],
                          "counts": {"lag": 2, "min_duration": 6, "min_gap": 2, "smooth": 1, "join_gap": 12,
-                                    "start_lead": 3, "bridge_rest": 3}}
+                                    "start_lead": 3, "bridge_rest": 3, "energy_lag": 8}}
     assert "--native-rate" in d["settings"]["given"] and "averaged" not in capsys.readouterr().err
     assert main(["segment", str(ep), "--fps", "30", "--margin", "2", "--out", str(out)]) == 0
     d = json.loads(out.read_text())
@@ -154,14 +157,16 @@ def test_segment_cli_matches_the_rate_and_says_so(tmp_path, capsys, two_actions)
     assert d["metrics"]["margin"] == 2 and "fps input" not in capsys.readouterr().err
     assert main(["segment", str(ep), "--fps", "15", "--out", str(out)]) == 0
     assert ("15 fps input: seen at 15 fps; frame counts lag 2 → 1, min duration 6 → 3, min gap 2 → 1, "
-            "join gap 12 → 6, start lead 3 → 2, bridge rest 3 → 2" in capsys.readouterr().err)
-    assert json.loads(out.read_text())["rate"]["counts"] == {"lag": 1, "min_duration": 3, "min_gap": 1,
-                                                             "smooth": 1, "join_gap": 6, "start_lead": 2,
-                                                             "bridge_rest": 2}
+            "join gap 12 → 6, start lead 3 → 2, bridge rest 3 → 2, energy lag 8 → 4"
+            in capsys.readouterr().err)
+    d = json.loads(out.read_text())
+    assert d["rate"]["counts"] == {"lag": 1, "min_duration": 3, "min_gap": 1, "smooth": 1, "join_gap": 6,
+                                   "start_lead": 2, "bridge_rest": 2, "energy_lag": 4}
+    assert d["settings"]["energy_lag"] == 4  # the bridge's energy spans the same 0.27 s at 15 fps
     # a count given at 15 fps is taken as given, so the line does not list it as changed
     assert main(["segment", str(ep), "--fps", "15", "--min-duration", "4", "--out", str(out)]) == 0
     assert ("15 fps input: seen at 15 fps; frame counts lag 2 → 1, min gap 2 → 1, join gap 12 → 6, start lead "
-            "3 → 2, bridge rest 3 → 2 (" in capsys.readouterr().err)
+            "3 → 2, bridge rest 3 → 2, energy lag 8 → 4 (" in capsys.readouterr().err)
     d = json.loads(out.read_text())["rate"]
     assert d["counts"]["min_duration"] == d["counts_stated"]["min_duration"] == 4
     # 29.97 fps: every count rounds to the stated one and no frame is grouped, so nothing to say

@@ -100,8 +100,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bridge", type=float, default=None, metavar="FACTOR",
                    help=f"a start after a gap longer than the join gap continues the action before it when "
                         f"the picture never rested in the gap: its change over {boundaries.BRIDGE_LAG} frames "
-                        f"stayed above FACTOR × its level in stillness (a kick's quiet middle: "
-                        f"results/table3.md; default: {float(bp.bridge):g}, off; not for feature streams)")
+                        f"(at 30 fps; scaled with the rate) stayed above FACTOR × its level in stillness (a "
+                        f"kick's quiet middle: results/table3.md; default: {float(bp.bridge):g}, off; not for "
+                        f"feature streams)")
     p.add_argument("--bridge-rest", type=int, default=None, metavar="FRAMES",
                    help=f"still-picture frames in a row that make a gap a rest, not bridged "
                         f"(default: {int(bp.bridge_rest)})")
@@ -242,24 +243,26 @@ def segment_at_rate(xs: np.ndarray, fps: float, *, native: bool = False, sigma: 
     stated = {**rate.counts(cfg, bparams),
               **{k: int(v) for k, v in (rule or {}).items() if k in rate.RULE_COUNTS}}
     cfg, bparams = rate.match_config(cfg, p), rate.match_rule(bparams, p, rule)
+    energy_lag = rate.match_energy_lag(p)
     res = segment_features(rate.group_frames(xs, p.group), sigma=sigma, cfg=cfg, kparams=kparams,
-                           bparams=bparams, progress=progress)
+                           bparams=bparams, energy_lag=energy_lag, progress=progress)
     res["rate"] = {**p.to_json(), "num_seen": res["num_frames"], "counts_stated": stated,
-                   "counts": rate.counts(cfg, bparams)}
+                   "counts": rate.counts(cfg, bparams, energy_lag)}
     res["segments"], res["decided"] = rate.to_input_frames(p, len(xs), res["segments"], res["decided"])
     res["num_frames"] = len(xs)
     return res
 
 
 def segment_features(xs: np.ndarray, *, sigma: float | None = None, cfg=None, kparams=None,
-                     bparams=None, progress: bool = True):
+                     bparams=None, energy_lag: int | None = None, progress: bool = True):
     """Run Inc-KSFA over preprocessed frames ``xs`` (T, m) in chunks (progress bar) and decide the
     boundaries with ``bparams`` (default: the package defaults), frame for frame: a rule given by name
     and a frame rate are :func:`segment_at_rate`'s.
 
     Returns a dict with ``segments``, ``decided``, ``zeta``, ``turn`` and ``energy`` (the frames' motion
-    cue and motion energy, :func:`selfimitate_jax.boundaries.motion_turn` / ``motion_energy``), the KSFA
-    state counters and the settings.
+    cue and motion energy, :func:`selfimitate_jax.boundaries.motion_turn` / ``motion_energy`` over
+    ``energy_lag`` frames, default :data:`~selfimitate_jax.boundaries.BRIDGE_LAG`), the KSFA state
+    counters and the settings.
     """
     import jax.numpy as jnp
 
@@ -289,7 +292,8 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, cfg=None, kp
             bar.update(n)
     zeta = np.concatenate(zetas) if zetas else np.zeros(0, np.float32)
     turn = boundaries.motion_turn(jnp.asarray(xs), cfg.lag)  # the reversal cue (bparams.reversal)
-    energy = boundaries.motion_energy(jnp.asarray(xs))  # the bridge's cue (bparams.bridge)
+    energy_lag = boundaries.BRIDGE_LAG if energy_lag is None else int(energy_lag)
+    energy = boundaries.motion_energy(jnp.asarray(xs), energy_lag)  # the bridge's cue (bparams.bridge)
     segs, decided = boundaries.segment_series(zeta, bparams, turn, energy)
     return {
         "segments": [list(s) for s in segs],
@@ -306,6 +310,7 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, cfg=None, kp
                             "rank": cfg.rank, "num_slow": cfg.num_slow, "kernel": cfg.kernel,
                             "full_policy": cfg.full_policy, "delta_with": cfg.delta_with,
                             "lag": cfg.lag},
+            "energy_lag": energy_lag,
             "ksfa_params": {k: float(v) for k, v in kparams._asdict().items()},
             "boundary_params": boundaries.to_python(bparams),
         },

@@ -214,12 +214,20 @@ NOTES = """
   min gap had and stage 3 mended; what it gains held out outside Table 3's paces is small. Adopting
   it means: `make_params`' default bridge and rest set to this table's best;
   `segmentation_calibration.BEFORE_CUE` given bridge 0, so that stages 1–3 keep scoring as they chose;
-  `sweep.run_sweep` asking `compute_zeta` for the motion energy whenever the rule has a bridge (it does
-  for a config's `[segmentation] bridge` already) and `imitate_run.segment_episodes` likewise
-  (`detect_segments` refuses a bridge without it); then the reports regenerated. Until then
-  `selfimitate segment --bridge 1.25 --bridge-rest 3` turns it on, and so does a sweep config's
-  `[segmentation]` table. The energy's lag is 8 frames whatever the frame rate (at 60 fps with
-  `--native-rate` it spans 0.13 s); `bridge_rest` is scaled with the other counts (`selfimitate_jax.rate`).
+  then the reports regenerated. The sweep and the imitation runs already ask for the motion energy
+  whenever the rule in force has a bridge (`sweep.zeta_for_rule`; `detect_segments` refuses a bridge
+  without it). Until then `selfimitate segment --bridge 1.25 --bridge-rest 3` turns it on, and so does a
+  sweep config's `[segmentation]` table. The energy's lag, 8 frames at 30 fps, is scaled with the other
+  counts at another frame rate (`rate.match_energy_lag`: 4 at 15 fps; as stated with `--native-rate`).
+- **Looked at, not built: where the picture moves.** A fluid pair often moves another limb than the
+  action before it, a kick's pieces the same leg. So at each bridge of the chosen point I compared the
+  per-pixel motion maps (mean |x_t − x_{t−8}|) of the 40 frames before the withdrawn end and of the frames
+  from that end to the confirming one (by hand; the mixed-pace calibration episodes, Table 3's six and
+  four held-out sets, 31 episodes). Their cosine is 0.26–0.96 (median 0.61) for the 53 bridges inside one
+  action and 0.20–0.81 (median 0.34) for the 9 across two; RAR180 → RAL180 lowers the arm it raised and
+  scores 0.20–0.34. A veto below 0.3 would keep 4 of the 9 apart and lose 2 of the 53 (RAR180's own gap
+  at 1.0 rad/s): too little to build a stage on, and the calibration set has one pair across two
+  actions to choose a threshold with.
 - Made on Table 3's host (the EPYC without AVX-512 of README's "Across machines"), on the episode cache
   of its other reports.
 """
