@@ -219,6 +219,9 @@ NOTES = """
   without it). Until then `selfimitate segment --bridge 1.25 --bridge-rest 3` turns it on, and so does a
   sweep config's `[segmentation]` table. The energy's lag, 8 frames at 30 fps, is scaled with the other
   counts at another frame rate (`rate.match_energy_lag`: 4 at 15 fps; as stated with `--native-rate`).
+  On frame_rates' episodes (Table 3's six from the C engine, matched; by hand) the bridge 1.25 / 3 scores
+  1.6677 → 1.7026 with 8 frames, 1.7151 scaled at 15 fps; 1.7221 → 1.7698 / 1.7741 (lag 5) at 20 fps;
+  1.7948 → 1.8515 at 50 fps (seen at 25; lag 7 and 8 the same).
 - **Looked at, not built: where the picture moves.** A fluid pair often moves another limb than the
   action before it, a kick's pieces the same leg. So at each bridge of the chosen point I compared the
   per-pixel motion maps (mean |x_t − x_{t−8}|) of the 40 frames before the withdrawn end and of the frames
