@@ -205,5 +205,5 @@ def test_bridge_calibrations_off_row_is_stage_3s_choice():
     assert float(off["bridge"]) == 0
     for key in ("acc_start", "acc_end", "f1", "objective", "missed", "segments"):
         assert float(off[key]) == pytest.approx(float(stage3[key]), abs=1e-4), key
-    assert bc.read_best(RESULTS.with_name("bridge_calibration.csv"))["bridge"] > 0
+    assert bc.read_best(RESULTS.with_name("bridge_calibration.csv")) == bc.CHOSEN and bc.CHOSEN["bridge"] > 0
     assert float(boundaries.default_params().bridge) == 0

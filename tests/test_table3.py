@@ -103,3 +103,23 @@ def test_write_adds_the_noisy_camera_rule_column_when_rows_have_it(tmp_path):
     assert md.count(header) == 2 and "--noise-gate 4" in md
     plain = table3.write([good], tmp_path, "cmd", noise=[table3.with_alt(0.02, [good])])[1].read_text()
     assert header not in plain and "Last column" not in plain
+
+
+def test_write_states_the_opt_in_bridges_means_and_kicks_when_episodes_have_them(tmp_path):
+    """An episode's ``bridge`` decisions (the same ζ under stage 4's point) give one line under the
+    headline: their means, segments and the kicks' start / end beside the defaults'; none without them."""
+    from selfimitate_jax.reproductions.bridge_calibration import CHOSEN
+
+    split = _episode("fixed", 2.5, [[20, 29], [31, 39], [60, 79]], [20, 60], [39, 79])
+    whole = _episode("fixed", 2.5, [[20, 39], [60, 79]], [20, 60], [39, 79])
+    labels = ["RKE", "A1"]
+    eps = [{**split, "labels": labels, "bridge": {k: whole[k] for k in ("result", "scores", "hits")}}]
+    md = table3.write(eps, tmp_path, "cmd")[1].read_text()
+    on, off = table3.per_action([{**e, **e["bridge"]} for e in eps]), table3.per_action(eps)
+    assert on[0]["acc_end"] == 100.0 > off[0]["acc_end"]
+    line = next(x for x in md.splitlines() if x.startswith("With the opt-in bridge"))
+    assert f"--bridge {CHOSEN['bridge']:g} --bridge-rest {CHOSEN['bridge_rest']}" in line
+    assert "mean start 100.00%, end 100.00%, F1@±3 1.000 (2 segments; RKE 100.0 / 100.0 %" in line
+    assert f"against RKE {off[0]['acc_start']:.1f} / {off[0]['acc_end']:.1f} % without it" in line
+    assert "0 actions unmatched, without it 0" in line
+    assert "With the opt-in bridge" not in table3.write([split], tmp_path, "cmd")[1].read_text()

@@ -42,6 +42,8 @@ HELP = "the bridge across a gap the picture moves through (stage 4 of the decisi
 #: The points scored besides the bridge off: factor over the still reference × still frames in a row.
 GRID = dict(bridge=(1.25, 1.5, 2.0, 3.0), bridge_rest=(1, 2, 3, 5, 8))
 KICKS = ("RKE", "LKE")
+#: The grid's best point (results/bridge_calibration.csv, tested), opt-in: what table3 shows beside the defaults.
+CHOSEN = dict(bridge=1.25, bridge_rest=3)
 
 
 def points(grid=GRID) -> list[dict]:

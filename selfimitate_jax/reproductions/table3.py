@@ -248,8 +248,9 @@ Table 3 at 90.71 / 92.83 / 0.837 (1.754; on the AVX-512 host 91.03 / 92.84 / 0.8
   kinematically the boundaries between two fluid actions: a detector that finds those cannot keep a kick
   whole. The picture can: over 8 frames the leg's motion adds up above the noise, and the opt-in bridge
   (`--bridge`, stage 4: results/bridge_calibration.md) lets an action go on across a gap of ζ that the
-  picture moves through. With its calibrated point the same ζ score 95.90 / 95.66 / 0.928 here (RKE
-  99.6 / 78.2 %, LKE 97.8 / 88.7 %; 7 of the 12 kicks one segment, none merged), but held out it merges
+  picture moves through. With its calibrated point the same ζ score 95.90 / 95.66 / 0.928 here (the
+  line under the headline: RKE 99.6 / 78.2 %, LKE 97.8 / 88.7 %; 7 of the 12 kicks one segment, by
+  hand), but held out it merges
   fluid pairs whose ζ dips longer than the join gap at mixed or slow paces (8 → 21 of 720 actions), and
   it is not the default (that report's notes).
 - **1.0 rad/s (both groups): fragmented.** Per-frame changes scale with speed²: at 1 rad/s the median
@@ -378,12 +379,14 @@ def boundary_hits(pred, starts, ends, margin):
     return np.asarray(hits)
 
 
-def evaluate(speeds=SPEEDS, groups=GROUPS, noise=NOISE, seed=SEED, progress=True, alt=None, reversal=None):
+def evaluate(speeds=SPEEDS, groups=GROUPS, noise=NOISE, seed=SEED, progress=True, alt=None, reversal=None,
+             bridge=None):
     """Segment each episode with the defaults; per-episode scores and per-action arrays. With ``alt``
     (``BoundaryParams``) each episode also holds ``alt``: the same ζ decided by that rule (its
     ``result`` (segments) and ``scores``); with ``reversal`` (a threshold) ``reversal``: the same ζ
     decided by the defaults with that reversal threshold (−1: without the cue) and the frames' motion
-    cue, as ``alt``."""
+    cue, as ``alt``; with ``bridge`` (``BoundaryParams`` with a bridge) ``bridge``: the same ζ, motion
+    cue and motion energy decided by that rule, as ``reversal``."""
     import jax.numpy as jnp
 
     from selfimitate_jax import boundaries
@@ -414,6 +417,11 @@ def evaluate(speeds=SPEEDS, groups=GROUPS, noise=NOISE, seed=SEED, progress=True
             if reversal is not None:
                 segs = again(boundaries.replace_params(boundaries.default_params(), reversal=reversal))
                 episodes[-1]["reversal"] = dict(
+                    result={"segments": [list(x) for x in segs]}, hits=boundary_hits(segs, ep.starts, ep.ends, MARGIN),
+                    scores=score_segments(segs, ep.starts, ep.ends, margin=MARGIN))
+            if bridge is not None:
+                segs = boundaries.segment_series(zeta, bridge, turn, jnp.asarray(res["energy"]))[0]
+                episodes[-1]["bridge"] = dict(
                     result={"segments": [list(x) for x in segs]}, hits=boundary_hits(segs, ep.starts, ep.ends, MARGIN),
                     scores=score_segments(segs, ep.starts, ep.ends, margin=MARGIN))
     return episodes
@@ -553,6 +561,38 @@ def _reversal_line(episodes) -> list[str]:
             f"{sum(int(np.sum(np.asarray(e['scores'].matched) < 0)) for e in episodes)}).", ""]
 
 
+def _bridged():
+    from selfimitate_jax import boundaries
+    from selfimitate_jax.reproductions.bridge_calibration import CHOSEN
+
+    return boundaries.replace_params(boundaries.default_params(), **CHOSEN)
+
+
+def _bridge_line(episodes) -> list[str]:
+    """The headline means with the opt-in bridge (stage 4's chosen point), when evaluated, and the kicks'."""
+    if not all("bridge" in e for e in episodes):
+        return []
+    from selfimitate_jax.reproductions.bridge_calibration import CHOSEN, KICKS
+
+    on, off = per_action([{**e, **e["bridge"]} for e in episodes]), per_action(episodes)
+
+    def kicks(rows):
+        return ", ".join(f"{r['label']} {r['acc_start']:.1f} / {r['acc_end']:.1f}" for r in rows
+                         if r["label"] in KICKS)
+
+    def unmatched(key):
+        return sum(int(np.sum(np.asarray((e[key] if key else e)["scores"].matched) < 0)) for e in episodes)
+
+    segs = sum(len(e["bridge"]["result"]["segments"]) for e in episodes)
+    return [f"With the opt-in bridge (`selfimitate segment --bridge {CHOSEN['bridge']:g} --bridge-rest "
+            f"{CHOSEN['bridge_rest']}`, stage 4's point: results/bridge_calibration.md; not the default), the "
+            f"same ζ score mean start {np.mean([r['acc_start'] for r in on]):.2f}%, end "
+            f"{np.mean([r['acc_end'] for r in on]):.2f}%, F1@±3 "
+            f"{np.mean([e['bridge']['scores'].f1 for e in episodes]):.3f} ({segs} segments; {kicks(on)} %, "
+            f"against {kicks(off)} % without it; {unmatched('bridge')} action"
+            f"{'' if unmatched('bridge') == 1 else 's'} unmatched, without it {unmatched(None)}).", ""]
+
+
 def _alt_cell(r) -> str:
     return f"{r['acc_start']:.2f} / {r['acc_end']:.2f} / {r['f1']:.3f} ({r['segments']}, {r['spurious']})"
 
@@ -607,6 +647,7 @@ def write(episodes, out: Path, command: str, visible=None, noise=None, speeds=No
         f"(paper {paper_e:.2f}%), mean F1@±3 {np.mean(f1s):.3f}.**",
         "",
         *_reversal_line(episodes),
+        *_bridge_line(episodes),
         "| action | start % | end % | paper start % | paper end % | err start (fr) | err end (fr) "
         "| within ±3 | missed |",
         "|---|---|---|---|---|---|---|---|---|",
@@ -698,7 +739,7 @@ def run(args) -> list[Path]:
     speeds = (4.0,) if quick else SPEEDS
     groups = ("fixed",) if quick else GROUPS
     episodes = evaluate(speeds, groups, alt=None if quick else _noisy_camera(),
-                        reversal=None if quick else WITHOUT_CUE)
+                        reversal=None if quick else WITHOUT_CUE, bridge=None if quick else _bridged())
     visible = visibility(speeds) if "fixed" in groups else None
     noise = None if quick else noise_rows(speeds=speeds, groups=groups)
     other = None if quick else speed_rows(groups=groups)
