@@ -250,9 +250,8 @@ Table 3 at 90.71 / 92.83 / 0.837 (1.754; on the AVX-512 host 91.03 / 92.84 / 0.8
   (`--bridge`, stage 4: results/bridge_calibration.md) lets an action go on across a gap of ζ that the
   picture moves through. With its calibrated point the same ζ score 95.90 / 95.66 / 0.928 here (the
   line under the headline: RKE 99.6 / 78.2 %, LKE 97.8 / 88.7 %; 7 of the 12 kicks one segment, by
-  hand), but held out it merges
-  fluid pairs whose ζ dips longer than the join gap at mixed or slow paces (8 → 21 of 720 actions), and
-  it is not the default (that report's notes).
+  hand), but held out it merges fluid pairs whose ζ dips longer than the join gap at mixed or slow
+  paces (8 → 21 of 720 actions), and it is not the default (that report's notes).
 - **1.0 rad/s (both groups): fragmented.** Per-frame changes scale with speed²: at 1 rad/s the median
   action has only 29 % of its frames visibly above the noise (40×30, noise-free oracle), so ζ drops out
   inside actions. The lag-2 difference (above) halves the splits, and stage 2's min gap 2 bridges
@@ -414,16 +413,17 @@ def evaluate(speeds=SPEEDS, groups=GROUPS, noise=NOISE, seed=SEED, progress=True
                 segs = again(alt)
                 episodes[-1]["alt"] = dict(result={"segments": [list(x) for x in segs]},
                                            scores=score_segments(segs, ep.starts, ep.ends, margin=MARGIN))
+            def decided(segs):  # another rule's segments, scored as the defaults'
+                return dict(result={"segments": [list(x) for x in segs]},
+                            hits=boundary_hits(segs, ep.starts, ep.ends, MARGIN),
+                            scores=score_segments(segs, ep.starts, ep.ends, margin=MARGIN))
+
             if reversal is not None:
-                segs = again(boundaries.replace_params(boundaries.default_params(), reversal=reversal))
-                episodes[-1]["reversal"] = dict(
-                    result={"segments": [list(x) for x in segs]}, hits=boundary_hits(segs, ep.starts, ep.ends, MARGIN),
-                    scores=score_segments(segs, ep.starts, ep.ends, margin=MARGIN))
+                episodes[-1]["reversal"] = decided(
+                    again(boundaries.replace_params(boundaries.default_params(), reversal=reversal)))
             if bridge is not None:
-                segs = boundaries.segment_series(zeta, bridge, turn, jnp.asarray(res["energy"]))[0]
-                episodes[-1]["bridge"] = dict(
-                    result={"segments": [list(x) for x in segs]}, hits=boundary_hits(segs, ep.starts, ep.ends, MARGIN),
-                    scores=score_segments(segs, ep.starts, ep.ends, margin=MARGIN))
+                episodes[-1]["bridge"] = decided(
+                    boundaries.segment_series(zeta, bridge, turn, jnp.asarray(res["energy"]))[0])
     return episodes
 
 
