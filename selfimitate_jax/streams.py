@@ -415,13 +415,15 @@ def boundaries_params(stream: Stream, opts: StreamSegmentOptions):
     from selfimitate_jax import boundaries
 
     # smooth = 1, join_gap = 0 and start_lead = 0 are the plain rule (no ζ averaging, no joining of close
-    # actions, a start where its trace-back ends); reversal = -1: a stream has no picture, so no motion cue
+    # actions, a start where its trace-back ends); reversal = -1 and bridge = 0: a stream has no picture,
+    # so no motion cue and no motion energy
     return boundaries.make_params(
         tau=opts.tau, hysteresis=opts.hysteresis, noise_gate=opts.noise_gate, onset_gate=opts.onset_gate,
         min_duration=stream.frames(opts.min_duration_s), min_gap=stream.frames(opts.min_gap_s),
         smooth=1 if opts.smooth_s is None else stream.frames(opts.smooth_s),
         join_gap=0 if opts.join_gap_s == 0 else stream.frames(opts.join_gap_s), noise_init=opts.noise_init,
-        start_lead=0 if opts.start_lead_s == 0 else stream.frames(opts.start_lead_s), reversal=-1.0)
+        start_lead=0 if opts.start_lead_s == 0 else stream.frames(opts.start_lead_s), reversal=-1.0,
+        bridge=0.0)
 
 
 def segment_stream(stream: Stream, opts: StreamSegmentOptions | None = None) -> StreamSegmentation:

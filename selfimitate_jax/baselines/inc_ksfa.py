@@ -55,6 +55,6 @@ class IncKSFASegmenter:
         if len(zeta) != xs.shape[0]:
             raise InputError(f"zeta has {len(zeta)} values for {xs.shape[0]} frames")
         segs, decided = boundaries.segment_series(zeta, boundaries.default_params(),
-                                                  boundaries.motion_turn(xs, cfg.lag))
+                                                  boundaries.motion_turn(xs, cfg.lag), boundaries.motion_energy(xs))
         return SegmentResult(segs, [d[0] for d in decided], extra=dict(
             zeta=zeta, end_decided_at=[d[1] for d in decided]))

@@ -95,7 +95,7 @@ def evaluate(placements=PLACEMENTS, speeds=(1.0, 2.5, 4.0), groups=("fixed", "fl
                     noisy = add_sensor_noise(frames, NOISE, SEED)
                     res = segment_frames(noisy, crop=box if crop else None, progress=False)
                     sc = score_segments(res["segments"], ep.starts, ep.ends, margin=MARGIN)
-                    off_segs = boundaries.segment_series(res["zeta"], off)[0]
+                    off_segs = boundaries.segment_series(res["zeta"], off, None, res["energy"])[0]
                     cs = score_segments(off_segs, ep.starts, ep.ends, margin=MARGIN)
                     rows.append(dict(placement=name, distance=pose[0], yaw_deg=pose[1], lateral=pose[2],
                                      crop=" ".join(map(str, box)) if crop else "", group=ep.spec.group,

@@ -35,7 +35,8 @@ def run(args) -> list[Path]:
     res = segment_frames(frames)
     zeta = np.asarray(res["zeta"])
     bp = boundaries.default_params()
-    binfo = boundaries.detect(jnp.asarray(zeta), jnp.ones(len(zeta), bool), bp, jnp.asarray(res["turn"]))
+    binfo = boundaries.detect(jnp.asarray(zeta), jnp.ones(len(zeta), bool), bp, jnp.asarray(res["turn"]),
+                           jnp.asarray(res["energy"]))
     level = np.asarray(binfo.level)
 
     rows = 3 if not quick else 1

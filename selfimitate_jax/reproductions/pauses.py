@@ -76,7 +76,7 @@ def evaluate(conditions=CONDITIONS, speeds=SPEEDS, rules=RULES, progress=True) -
         for rule, values in rules:
             if values:
                 bparams = boundaries.make_params(**values)
-                segs, decided = boundaries.segment_series(zeta, bparams, res["turn"])
+                segs, decided = boundaries.segment_series(zeta, bparams, res["turn"], res["energy"])
             else:
                 segs, decided = res["segments"], res["decided"]
             sc = score_segments(segs, ep.starts, ep.ends, margin=MARGIN, decided_at=[d[0] for d in decided])

@@ -404,10 +404,10 @@ def evaluate(speeds=SPEEDS, groups=GROUPS, noise=NOISE, seed=SEED, progress=True
                                  scores=sc, result=res, starts=np.asarray(ep.starts),
                                  ends=np.asarray(ep.ends),
                                  hits=boundary_hits(res["segments"], ep.starts, ep.ends, MARGIN)))
-            zeta, turn = jnp.asarray(res["zeta"]), jnp.asarray(res["turn"])
+            zeta, turn, energy = (jnp.asarray(res[k]) for k in ("zeta", "turn", "energy"))
 
-            def again(rule):  # the same ζ and motion cue decided by another rule
-                return boundaries.segment_series(zeta, rule, turn)[0]
+            def again(rule):  # the same ζ, motion cue and motion energy decided by another rule
+                return boundaries.segment_series(zeta, rule, turn, energy)[0]
 
             if alt is not None:
                 segs = again(alt)
@@ -422,8 +422,7 @@ def evaluate(speeds=SPEEDS, groups=GROUPS, noise=NOISE, seed=SEED, progress=True
                 episodes[-1]["reversal"] = decided(
                     again(boundaries.replace_params(boundaries.default_params(), reversal=reversal)))
             if bridge is not None:
-                episodes[-1]["bridge"] = decided(
-                    boundaries.segment_series(zeta, bridge, turn, jnp.asarray(res["energy"]))[0])
+                episodes[-1]["bridge"] = decided(again(bridge))
     return episodes
 
 
