@@ -339,3 +339,19 @@ def test_too_short_and_too_small_inputs_are_said(tmp_path, capsys, write_video):
     assert main(["segment", str(video), "--crop", "0,0,30,30", "--out", str(out)]) == 0
     err = capsys.readouterr().err
     assert "the crop of" in err and "is 30×30 pixels, smaller than the 40×30 frames" in err
+
+
+def test_a_bridge_with_a_short_join_gap_is_warned_of(tmp_path, capsys):
+    """--bridge with a join gap shorter than the motion energy's lag + the rest: the gaps in between are
+    bridged whatever the picture does, and one stderr line says so; with the default join gap (12 ≥ 8 + 3
+    − 1) or without the bridge, nothing is said."""
+    path = tmp_path / "ep.npz"
+    np.savez(path, frames=_frames())
+    out = tmp_path / "seg.json"
+    assert main(["segment", str(path), "--bridge", "1.25", "--join-gap", "4", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "with the bridge and join gap 4, a gap of 5–10 frames is bridged unless" in err
+    assert "a join gap of at least 10 avoids it" in err
+    for flags in (["--bridge", "1.25"], ["--join-gap", "4"]):
+        assert main(["segment", str(path), *flags, "--out", str(out)]) == 0
+        assert "bridged unless" not in capsys.readouterr().err

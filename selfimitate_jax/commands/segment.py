@@ -394,6 +394,7 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr)
     if rate["group"] > 1 or rate["counts"] != rate["counts_stated"]:
         _say_rate(fps, rate)
+    _say_bridge_gaps(result["settings"]["boundary_params"], rate["counts"])
     out = {"input": str(args.input), "fps": fps, "num_frames": result["num_frames"],
            "segments": result["segments"], "decided": result["decided"], "rate": rate,
            "zeta": [float(z) for z in result["zeta"]], "zeta_fps": rate["seen_fps"],
@@ -456,6 +457,20 @@ def _say_brightness(light: dict) -> None:
         print(f"selfimitate segment: warning: {left} of {light['frames']} frames kept their brightness "
               f"({light['unreferenced']} before the first frame with enough mid-grey pixels to be the "
               f"reference, {light['dark']} nearly black)", file=sys.stderr)
+
+
+def _say_bridge_gaps(rule: dict, counts: dict) -> None:
+    """One stderr line where the bridge is on with a join gap so short that some gaps it bridges cannot
+    show a rest: the motion energy of a gap's first ``energy_lag`` frames still reaches back to the frames
+    before it, so a gap of fewer than energy lag + rest frames holds no rest unless the picture was still
+    before it already."""
+    lo, hi = counts["join_gap"] + 1, counts["energy_lag"] + counts["bridge_rest"] - 1
+    if rule["bridge"] > 0 and lo <= hi:
+        print(f"selfimitate segment: warning: with the bridge and join gap {counts['join_gap']}, a gap of "
+              f"{lo}–{hi} frames is bridged unless the picture was still before it (its motion energy over "
+              f"{counts['energy_lag']} frames reaches back past it, so it shows no {counts['bridge_rest']} "
+              f"still frames): fluid actions may merge; a join gap of at least {hi} avoids it "
+              "(results/bridge_calibration.md)", file=sys.stderr)
 
 
 def _say_rate(fps: float, rate: dict) -> None:
