@@ -224,6 +224,25 @@ NOTES = """
   On frame_rates' episodes (Table 3's six from the C engine, matched; by hand) the bridge 1.25 / 3 scores
   1.6677 → 1.7026 with 8 frames, 1.7151 scaled at 15 fps; 1.7221 → 1.7698 / 1.7741 (lag 5) at 20 fps;
   1.7948 → 1.8515 at 50 fps (seen at 25; lag 7 and 8 the same).
+- **What adopting it would change, measured** (by hand: a scratch checkout with `make_params`' default
+  bridge 1.25 / rest 3, the reports made again on the same episode cache, not committed; the score as
+  above, means over each report's episodes). Better: mixed_speeds (each action its own speed) 1.8245 →
+  1.8839, F1 0.884 → 0.935; repeats' second pass 1.8212 → 1.8707; frame_rates, matched, +0.047 … +0.061
+  at all six rates (frame by frame it loses at 15 and 20 fps, 1.3621 → 1.3439 and 1.7569 → 1.7527);
+  pauses, the package rule, +0.027 (0.25 s) … +0.066 (3.0 s), irregular 1.7758 → 1.8285, fluid 1.8111
+  → 1.8760; camera_placement +0.023 … +0.068 nearer, farther, stepped aside and cropped; flicker with
+  `--deflicker` +0.028 … +0.075 in every condition. Worse: **from the side**, 60° and 90° round,
+  1.6564 → 1.5660 and 1.4674 → 1.3683 (ends 86.4 → 73.9 and 75.7 → 67.0 %: fluid neighbours merge;
+  30° +0.003); **under flicker without `--deflicker`**, 2 % gain noise 1.3792 → 1.3042 and the 10 Hz
+  beats 1.5945 → 0.9145 (1 %) and 0.7356 → 0.4844 (3 %; mp4v the same), because the flicker is motion
+  energy and the picture never rests (187 → 113 segments for 180 actions); and pauses' comparison
+  rule with **join gap 0**, which merges a fluid stream (1.5421 → 0.3222, 16 segments for 90) and loses
+  at 0.25 s pauses (1.8142 → 1.7657): a gap shorter than the energy's lag + rest frames cannot show a
+  rest unless the picture was still before it (`selfimitate segment` now says so in one line where the
+  join gap is below lag + rest − 1; the default 12 is not). Not measured: camera_shake, robustness,
+  table4 / fig9, the imitation runs, fig10. As a default it would hold on most held-out data and fail
+  on side views and flickering light, so it stays opt-in; a motion energy that ignores brightness (after
+  the gain normalisation) is the first thing to try.
 - **Looked at, not built: where the picture moves.** A fluid pair often moves another limb than the
   action before it, a kick's pieces the same leg. So at each bridge of the chosen point I compared the
   per-pixel motion maps (mean |x_t − x_{t−8}|) of the 40 frames before the withdrawn end and of the frames
