@@ -241,8 +241,15 @@ NOTES = """
   rest unless the picture was still before it (`selfimitate segment` now says so in one line where the
   join gap is below lag + rest − 1; the default 12 is not). Not measured: camera_shake, robustness,
   table4 / fig9, the imitation runs, fig10. As a default it would hold on most held-out data and fail
-  on side views and flickering light, so it stays opt-in; a motion energy that ignores brightness (after
-  the gain normalisation) is the first thing to try.
+  on side views and flickering light, so it stays opt-in.
+- **Tried by hand, not built: a motion energy blind to brightness.** With each frame divided by its mean
+  brightness before the difference (same ζ and cue; the flicker report's raw episodes), Table 3's six
+  stay at 1.8860 (the same 194 segments), and under flicker without `--deflicker` the bridge no longer
+  loses: the 10 Hz beat 1.5945 off / 0.9145 with the energy as it is / 1.6213 blind (1 %) and 0.7356 /
+  0.4844 / 0.7389 (3 %), gain noise 2 % 1.3792 / 1.3042 / 1.3981; drift 10 % 1.6626 / 1.6851 / 1.6982,
+  step ×1.2 1.7231 / 1.7750 / 1.7771. It would need stage 4 made again and `motion_energy`'s tests
+  changed (a uniform drift, their analytic case, is a change of brightness to it), and the side views
+  would still lose.
 - **Looked at, not built: where the picture moves.** A fluid pair often moves another limb than the
   action before it, a kick's pieces the same leg. So at each bridge of the chosen point I compared the
   per-pixel motion maps (mean |x_t − x_{t−8}|) of the 40 frames before the withdrawn end and of the frames
