@@ -56,21 +56,10 @@ def points(grid=GRID) -> list[dict]:
 
 
 def counts(series, labels, point) -> dict:
-    """Over the series at one point: actions no segment is matched to, segments, true actions, and the
-    kicks' mean start and end accuracy (%)."""
-    from selfimitate_jax.metrics import score_segments
+    """:func:`segmentation_calibration.match_counts` at one point, with the kicks' mean accuracy."""
     from selfimitate_jax.reproductions import segmentation_calibration as cal
 
-    out = dict(missed=0, segments=0, actions=0)
-    kick = []
-    for (_, starts, ends, *_), labs, segs in zip(series, labels, cal.segments(series, point)):
-        sc = score_segments(segs, starts, ends, margin=3)
-        out["missed"] += int(np.sum(np.asarray(sc.matched) < 0))
-        out["segments"] += len(segs)
-        out["actions"] += len(starts)
-        kick += [(sc.per_action_acc_start[j], sc.per_action_acc_end[j]) for j, a in enumerate(labs) if a in KICKS]
-    out["kick_start"], out["kick_end"] = (np.mean(kick, axis=0) if kick else (np.nan, np.nan))
-    return out
+    return cal.match_counts(series, point, labels, KICKS)
 
 
 def run(args) -> list[Path]:

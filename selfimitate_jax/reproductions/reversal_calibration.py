@@ -75,17 +75,11 @@ def _points(reversals) -> list[dict]:
 
 
 def _misses(series, point) -> tuple[int, int, int]:
-    """(actions no segment overlaps, segments, true actions) over the series at one decision point."""
-    from selfimitate_jax.metrics import score_segments
+    """(actions no segment is matched to, segments, true actions) over the series at one decision point."""
     from selfimitate_jax.reproductions import segmentation_calibration as cal
 
-    missed = segs_n = true_n = 0
-    for (_, starts, ends, *_), segs in zip(series, cal.segments(series, point)):
-        sc = score_segments(segs, starts, ends, margin=3)
-        missed += int(np.sum(np.asarray(sc.matched) < 0))
-        segs_n += len(segs)
-        true_n += len(starts)
-    return missed, segs_n, true_n
+    c = cal.match_counts(series, point)
+    return c["missed"], c["segments"], c["actions"]
 
 
 def new_boundaries(series, labels, off: dict, on: dict, margin: int = 3) -> dict:

@@ -186,6 +186,28 @@ def segments(series, point: dict) -> list:
             for z, _, _, *cue in series]
 
 
+def match_counts(series, point: dict, labels=None, kicks=()) -> dict:
+    """Over the ζ series (:func:`zeta_series`' rows) at one decision point: ``missed`` (actions no segment
+    is matched to), ``segments`` and true ``actions``; with ``labels`` (each series' action labels) also
+    ``kick_start`` / ``kick_end``, the mean start and end accuracy (%) of the actions named in ``kicks``
+    (NaN where there are none)."""
+    from selfimitate_jax.metrics import score_segments
+
+    out = dict(missed=0, segments=0, actions=0)
+    kick = []
+    for i, ((_, starts, ends, *_), segs) in enumerate(zip(series, segments(series, point))):
+        sc = score_segments(segs, starts, ends, margin=3)
+        out["missed"] += int(np.sum(np.asarray(sc.matched) < 0))
+        out["segments"] += len(segs)
+        out["actions"] += len(starts)
+        if labels is not None:
+            kick += [(sc.per_action_acc_start[j], sc.per_action_acc_end[j])
+                     for j, a in enumerate(labels[i]) if a in kicks]
+    if labels is not None:
+        out["kick_start"], out["kick_end"] = (np.mean(kick, axis=0) if kick else (np.nan, np.nan))
+    return out
+
+
 def batched_params(points: list[dict]):
     """Decision points (dicts of ``boundaries.make_params`` values, all with the same keys) as one
     ``BoundaryParams`` with a leading axis of ``len(points)``; values not given are the package's, but for
