@@ -546,18 +546,23 @@ ALT_HEADER = " noisy-camera rule: start / end / F1 (segments, spurious) |"  # th
 REV_HEADER = " without the reversal cue: start / end / F1 (segments, spurious) |"  # the comparison's header
 
 
+def _unmatched(runs) -> int:
+    """Actions no segment is matched to, over ``runs`` (episodes, or one of their other rules' entries)."""
+    return sum(int(np.sum(np.asarray(r["scores"].matched) < 0)) for r in runs)
+
+
 def _reversal_line(episodes) -> list[str]:
     """The headline means without the reversal cue (the rule before stage 3), when evaluated."""
     if not all("reversal" in e for e in episodes):
         return []
     rev = per_action([{**e, **e["reversal"]} for e in episodes])
-    missed = sum(int(np.sum(np.asarray(e["reversal"]["scores"].matched) < 0)) for e in episodes)
+    missed = _unmatched(e["reversal"] for e in episodes)
     return ["Without the reversal cue (`selfimitate segment --reversal -1`, the rule as stages 1–2 chose it, "
             "before stage 3 added the cue: results/reversal_calibration.md), the same ζ score mean start "
             f"{np.mean([r['acc_start'] for r in rev]):.2f}%, end {np.mean([r['acc_end'] for r in rev]):.2f}%, "
             f"F1@±3 {np.mean([e['reversal']['scores'].f1 for e in episodes]):.3f}, with {missed} action"
             f"{'' if missed == 1 else 's'} unmatched (with it "
-            f"{sum(int(np.sum(np.asarray(e['scores'].matched) < 0)) for e in episodes)}).", ""]
+            f"{_unmatched(episodes)}).", ""]
 
 
 def _bridged():
@@ -579,17 +584,15 @@ def _bridge_line(episodes) -> list[str]:
         return ", ".join(f"{r['label']} {r['acc_start']:.1f} / {r['acc_end']:.1f}" for r in rows
                          if r["label"] in KICKS)
 
-    def unmatched(key):
-        return sum(int(np.sum(np.asarray((e[key] if key else e)["scores"].matched) < 0)) for e in episodes)
-
     segs = sum(len(e["bridge"]["result"]["segments"]) for e in episodes)
+    missed = _unmatched(e["bridge"] for e in episodes)
     return [f"With the opt-in bridge (`selfimitate segment --bridge {CHOSEN['bridge']:g} --bridge-rest "
             f"{CHOSEN['bridge_rest']}`, stage 4's point: results/bridge_calibration.md; not the default), the "
             f"same ζ score mean start {np.mean([r['acc_start'] for r in on]):.2f}%, end "
             f"{np.mean([r['acc_end'] for r in on]):.2f}%, F1@±3 "
             f"{np.mean([e['bridge']['scores'].f1 for e in episodes]):.3f} ({segs} segments; {kicks(on)} %, "
-            f"against {kicks(off)} % without it; {unmatched('bridge')} action"
-            f"{'' if unmatched('bridge') == 1 else 's'} unmatched, without it {unmatched(None)}).", ""]
+            f"against {kicks(off)} % without it; {missed} action{'' if missed == 1 else 's'} unmatched, "
+            f"without it {_unmatched(episodes)}).", ""]
 
 
 def _alt_cell(r) -> str:
