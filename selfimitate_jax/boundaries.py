@@ -169,6 +169,21 @@ def to_python(params: BoundaryParams) -> dict:
     return {k: value(k, v) for k, v in params._asdict().items()}
 
 
+def short_join_gap(bridge: float, bridge_rest: int, join_gap: int, energy_lag: int = BRIDGE_LAG) -> str | None:
+    """Why a rule with the bridge on and this join gap can merge fluid actions, or None where it cannot.
+
+    The motion energy of a gap's first ``energy_lag`` frames still reaches back to the frames before it, so
+    a gap of fewer than energy lag + rest frames holds no rest unless the picture was still before it
+    already; the join gap (which joins shorter gaps anyway) must cover them (results/bridge_calibration.md)."""
+    lo, hi = int(join_gap) + 1, int(energy_lag) + int(bridge_rest) - 1
+    if not float(bridge) > 0 or lo > hi:
+        return None
+    return (f"with the bridge and join gap {int(join_gap)}, a gap of {lo}–{hi} frames is bridged unless the "
+            f"picture was still before it (its motion energy over {int(energy_lag)} frames reaches back past "
+            f"it, so it shows no {int(bridge_rest)} still frames): fluid actions may merge; a join gap of at "
+            f"least {hi} avoids it (results/bridge_calibration.md)")
+
+
 def make_params(tau=0.1, hysteresis=0.7, noise_gate=1.5, noise_rate=0.05, noise_init=1.0,
                 onset_gate=3.0, min_duration=6, min_gap=2, smooth=1, join_gap=12, join_at_min=True,
                 start_lead=3, reversal=REVERSAL_THRESHOLD, bridge=0.0, bridge_rest=3,

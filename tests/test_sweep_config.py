@@ -140,3 +140,29 @@ def test_bad_files(tmp_path):
     g = grid_points(cfg.rho, cfg.gamma, cfg.tau, (2.0,))
     # (σ, τ, γ, ρ) order: ρ fastest.
     assert g["rho"].tolist() == [0.6, 0.7, 0.6, 0.7] and g["gamma"].tolist() == [0.01, 0.01, 0.02, 0.02]
+
+
+def test_a_bridge_with_a_short_join_gap_in_a_config_is_warned_of(tmp_path, capsys, monkeypatch):
+    """[segmentation] bridge with a join gap shorter than the motion energy's lag + the rest: `selfimitate
+    sweep` says so in one stderr line before it runs, as `selfimitate segment` does; the package's join
+    gap (12 ≥ 8 + 3 − 1) or no bridge says nothing. The sweep itself is replaced (the warning is the
+    config's, not the run's)."""
+    import selfimitate_jax.sweep
+    from selfimitate_jax import boundaries
+    from selfimitate_jax.cli import main
+
+    assert boundaries.short_join_gap(0.0, 3, 4) is None
+    assert boundaries.short_join_gap(1.25, 3, 10) is None and boundaries.short_join_gap(1.25, 3, 9)
+    assert "a gap of 3–5 frames" in boundaries.short_join_gap(1.25, 2, 2, energy_lag=4)
+    ran = []
+    monkeypatch.setattr(selfimitate_jax.sweep, "run_sweep",
+                        lambda cfg, out, **kw: ran.append(cfg.rule) or out / "results.csv")
+    for table, warned in (('bridge = 1.25\njoin_gap = 4', True), ('bridge = 1.25', False),
+                          ('join_gap = 4', False)):
+        path = tmp_path / "grid.toml"
+        path.write_text(f'[grid]\nrho = [0.5, 0.9]\n\n[segmentation]\n{table}\n')
+        assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 0
+        err = capsys.readouterr().err
+        assert ("selfimitate sweep: warning: with the bridge and join gap 4, a gap of 5–10 frames is bridged "
+                "unless" in err) is warned, err
+    assert len(ran) == 3

@@ -461,16 +461,13 @@ def _say_brightness(light: dict) -> None:
 
 def _say_bridge_gaps(rule: dict, counts: dict) -> None:
     """One stderr line where the bridge is on with a join gap so short that some gaps it bridges cannot
-    show a rest: the motion energy of a gap's first ``energy_lag`` frames still reaches back to the frames
-    before it, so a gap of fewer than energy lag + rest frames holds no rest unless the picture was still
-    before it already."""
-    lo, hi = counts["join_gap"] + 1, counts["energy_lag"] + counts["bridge_rest"] - 1
-    if rule["bridge"] > 0 and lo <= hi:
-        print(f"selfimitate segment: warning: with the bridge and join gap {counts['join_gap']}, a gap of "
-              f"{lo}–{hi} frames is bridged unless the picture was still before it (its motion energy over "
-              f"{counts['energy_lag']} frames reaches back past it, so it shows no {counts['bridge_rest']} "
-              f"still frames): fluid actions may merge; a join gap of at least {hi} avoids it "
-              "(results/bridge_calibration.md)", file=sys.stderr)
+    show a rest (:func:`~selfimitate_jax.boundaries.short_join_gap`)."""
+    from selfimitate_jax import boundaries
+
+    why = boundaries.short_join_gap(rule["bridge"], counts["bridge_rest"], counts["join_gap"],
+                                    counts["energy_lag"])
+    if why:
+        print(f"selfimitate segment: warning: {why}", file=sys.stderr)
 
 
 def _say_rate(fps: float, rate: dict) -> None:

@@ -35,6 +35,7 @@ def run(args: argparse.Namespace) -> int:
     from selfimitate_jax.sweep_config import load_config
 
     cfg = load_config(args.config)
+    _say_bridge_gaps(cfg.rule)
     if args.chunk_size is not None:
         if args.chunk_size < 1:
             raise InputError(f"--chunk-size must be >= 1, got {args.chunk_size}")
@@ -46,3 +47,17 @@ def run(args: argparse.Namespace) -> int:
     path = run_sweep(cfg, args.out, restart=args.restart, num_devices=args.devices)
     print(f"wrote {path}")
     return 0
+
+
+def _say_bridge_gaps(rule: tuple) -> None:
+    """One stderr line where the config's [segmentation] turns the bridge on with a join gap too short for
+    every gap it bridges to show a rest (:func:`~selfimitate_jax.boundaries.short_join_gap`; simulated
+    episodes are 30 fps, so the energy's lag is the stated one)."""
+    import sys
+
+    from selfimitate_jax import boundaries
+
+    p = boundaries.to_python(boundaries.make_params(**dict(rule)))
+    why = boundaries.short_join_gap(p["bridge"], p["bridge_rest"], p["join_gap"])
+    if why:
+        print(f"selfimitate sweep: warning: {why}", file=sys.stderr)
