@@ -47,7 +47,8 @@ The rule (a four-state machine: still → pending start → action → pending e
   start. The earlier action ends at b − 1, the later starts at b.
 - **Bridge** (``bridge``, 0 = off, the default): a start confirmed after a gap longer than the join
   gap continues the action before it when the picture never rested during the gap: the motion energy
-  (:func:`motion_energy`, the RMS of x_t − x_{t−k}, k = :data:`BRIDGE_LAG`) stayed above ``bridge`` ×
+  (:func:`motion_energy`, the RMS of x_t − r·x_{t−k}, k = :data:`BRIDGE_LAG`, r the ratio of the two
+  frames' mean brightness) stayed above ``bridge`` ×
   its still reference (a running mean over the frames judged still whose picture was still) on all but
   fewer than ``bridge_rest`` frames in a row, counted from the frame that fell into the gap. Such a
   start reopens the earlier action (``Decision.resumed``: its end, ``moved_end``, is withdrawn) rather
@@ -77,6 +78,8 @@ STILL, PENDING_START, ACTION, PENDING_END = 0, 1, 2, 3
 HISTORY = 32  # frames of ζ kept to trace a confirmed start back to its onset
 #: frames between the two pictures the bridge's motion energy compares (:func:`motion_energy`)
 BRIDGE_LAG = 8
+#: a mean pixel value at or below which a frame is black to the motion energy: no brightness ratio is taken
+ENERGY_DARK = 1e-3
 INT_FIELDS = ("min_duration", "min_gap", "smooth", "join_gap", "start_lead",
               "bridge_rest")  # BoundaryParams fields held as int32
 BOOL_FIELDS = ("join_at_min",)  # ... and as bool; the others are floats
@@ -561,11 +564,17 @@ class EnergyState(NamedTuple):
 
 
 def motion_energy(xs: Array, lag: int = BRIDGE_LAG) -> Array:
-    """The bridge's cue, ``(T,)`` for frames ``xs`` ``(T, m)`` (Inc-KSFA's input): the RMS over pixels of
-    x_t − x_{t−lag}, how much the picture changed over ``lag`` frames; 0 for the first ``lag`` frames
-    and where it is not finite (0 never bridges). Over several frames a slow motion adds up while the
-    sensor noise does not (each frame's is independent), so a leg that moves 1–3× the noise per frame
-    shows several times the still frames' energy (results/table3.md)."""
+    """The bridge's cue, ``(T,)`` for frames ``xs`` ``(T, m)`` (Inc-KSFA's input): how much the picture
+    changed over ``lag`` frames beyond a change of its overall brightness, the RMS over pixels of
+    x_t − r_t·x_{t−lag} with r_t = m_t / m_{t−lag} the ratio of the two frames' mean pixel values (1 where
+    m_{t−lag} ≤ :data:`ENERGY_DARK` or either mean is not finite); 0 for the first ``lag`` frames and where
+    it is not finite (0 never bridges).
+
+    Over several frames a slow motion adds up while the sensor noise does not (each frame's is
+    independent), so a leg that moves 1–3× the noise per frame shows several times the still frames'
+    energy (results/table3.md). The brightness ratio keeps a flickering light (a gain on every pixel) from
+    reading as motion that never rests: with the plain difference a 10 Hz beat of 1 % bridged every gap
+    (results/bridge_calibration.md); under steady light r_t ≈ 1 and the energy is the plain RMS change."""
     xs = jnp.asarray(xs)
     if xs.ndim != 2 or lag < 1:
         raise InputError(f"motion_energy needs frames (T, m) and lag ≥ 1, got shape {xs.shape}, lag {lag}")
@@ -573,9 +582,18 @@ def motion_energy(xs: Array, lag: int = BRIDGE_LAG) -> Array:
     out = jnp.zeros((xs.shape[0],), dt)
     if xs.shape[0] <= lag:
         return out
-    d = (xs[lag:] - xs[:-lag]).astype(dt)
-    rms = jnp.sqrt(jnp.mean(d * d, axis=-1))
-    return out.at[lag:].set(jnp.where(jnp.isfinite(rms), rms, 0.0))
+    xs = xs.astype(dt)
+    e = jax.vmap(_energy)(xs[lag:], xs[:-lag])
+    return out.at[lag:].set(e)
+
+
+def _energy(x: Array, back: Array) -> Array:
+    """:func:`motion_energy` of frame ``x`` against the frame ``back`` ``lag`` frames before it."""
+    m, mb = jnp.mean(x), jnp.mean(back)
+    r = jnp.where((mb > ENERGY_DARK) & jnp.isfinite(m) & jnp.isfinite(mb), m / mb, 1.0)
+    d = x - r * back
+    rms = jnp.sqrt(jnp.mean(d * d))
+    return jnp.where(jnp.isfinite(rms), rms, 0.0)
 
 
 def init_energy(lag: int, dim: int, dtype=jnp.float32) -> EnergyState:
@@ -593,9 +611,7 @@ def energy_step(state: EnergyState, x: Array, lag: int | None = None) -> tuple[E
         raise InputError(f"energy_step's lag {lag} is not its state's ({state.frames.shape[0]} frames)")
     t = state.n
     x = jnp.asarray(x, state.frames.dtype)
-    d = x - state.frames[t % lag]
-    rms = jnp.sqrt(jnp.mean(d * d))
-    e = jnp.where((t >= lag) & jnp.isfinite(rms), rms, 0.0).astype(state.frames.dtype)
+    e = jnp.where(t >= lag, _energy(x, state.frames[t % lag]), 0.0).astype(state.frames.dtype)
     return EnergyState(state.frames.at[t % lag].set(x), t + 1), e
 
 

@@ -429,6 +429,12 @@ def test_bridge_matches_the_plain_python_reference():
         bridge=float(rng.choice([0.0, 1.5, 2.0, 4.0])), bridge_rest=int(rng.choice([1, 3, 5])))
         for _ in range(12)]
     num_bridged = 0
+
+    @jax.jit
+    def replay(p, z, turn, energy):  # frame by frame, as the online segmenter decides
+        return jax.lax.scan(lambda c, inp: bd.decide(p, c, *inp), bd.init_decision(p, jnp.float64),
+                            (z, jnp.ones(z.shape, bool), turn, energy))
+
     with jax.enable_x64(True):
         for _ in range(6):
             z = _bursty_zeta(rng)
@@ -441,13 +447,7 @@ def test_bridge_matches_the_plain_python_reference():
                 assert got == ref.detect(z, **kw, turn=turn, energy=energy), kw
                 if kw["bridge"] > 0:
                     num_bridged += len(ref.detect(z, **{**kw, "bridge": 0.0}, turn=turn)[0]) - len(got[0])
-
-                def step(c, inp, p=p):
-                    return bd.decide(p, c, *inp)
-
-                state, decs = jax.lax.scan(step, bd.init_decision(p, jnp.float64),
-                                           (jnp.asarray(z), jnp.ones(len(z), bool), jnp.asarray(turn),
-                                            jnp.asarray(energy)))
+                state, decs = replay(p, jnp.asarray(z), jnp.asarray(turn), jnp.asarray(energy))
                 assert segmenter.segments(decs, bd.close(state)) == got[0], kw
     assert num_bridged > 20  # the bridge acts in these series (gaps longer than the join gap only)
 
@@ -495,13 +495,15 @@ def test_bridge_continues_an_action_across_a_gap_the_picture_moves_through():
 
 def test_motion_energy_matches_its_reference_online():
     """motion_energy (the bridge's cue) against the float64 frame-by-frame reference, energy_step online
-    against motion_energy; 0 for the first lag frames and where a frame is not finite; a slow drift
-    adds up over the lag while independent noise does not."""
+    against motion_energy; 0 for the first lag frames and where a frame is not finite; a slow motion
+    adds up over the lag while independent noise does not; a change of the whole picture's brightness
+    (a gain on every pixel, a flickering light) is no motion, and a black frame is compared as it is."""
     from selfimitate_jax.reference import boundaries as ref
 
     rng = np.random.default_rng(5)
-    xs = rng.normal(size=(50, 12)).astype(np.float32)
+    xs = (0.5 + 0.1 * rng.normal(size=(50, 12))).astype(np.float32)
     xs[30, 2] = np.nan
+    xs[40] = 0.0  # black: the frames lag after it take no brightness ratio against it
     for lag in (1, 4, 8):
         got = np.asarray(bd.motion_energy(jnp.asarray(xs), lag))
         np.testing.assert_allclose(got, ref.motion_energy(xs, lag), rtol=1e-5, atol=1e-6)
@@ -514,11 +516,24 @@ def test_motion_energy_matches_its_reference_online():
         with pytest.raises(InputError, match=f"energy_step's lag {lag + 1} is not its state's"):
             bd.energy_step(st, jnp.asarray(xs[0]), lag + 1)
         assert (got[:lag] == 0).all() and got[30] == 0 and got[30 + lag] == 0
-    # a drift of v a frame under independent noise σ: over k frames the RMS change is √((k·v)² + 2σ²)
-    v, sigma = 0.004, 0.01
-    drift = v * np.arange(400)[:, None] + sigma * rng.normal(size=(400, 256))
+        plain = np.sqrt(np.mean((xs[40 + lag].astype(np.float64) - 0.0) ** 2))
+        assert got[40 + lag] == pytest.approx(plain, rel=1e-5)
+    # half the pixels brighten by v a frame and half darken (the mean stays), under independent noise σ:
+    # over k frames the RMS change is √((k·v)² + 2σ²)
+    v, sigma = 0.0005, 0.01
+    sign = np.where(np.arange(256) % 2 == 0, 1.0, -1.0)
+    drift = 0.5 + v * np.arange(400)[:, None] * sign + sigma * rng.normal(size=(400, 256))
     for k in (1, 8):
         e = np.median(np.asarray(bd.motion_energy(jnp.asarray(drift, jnp.float32), k))[10:])
         assert e == pytest.approx(np.sqrt((k * v) ** 2 + 2 * sigma ** 2), rel=0.03), k
+    # a 10 Hz beat of 3 % on every pixel at 30 fps on a still picture under noise σ/2: the plain RMS change
+    # over 8 frames is several times the noise's; with the brightness ratio only the noise's √2·σ/2 is left
+    still = rng.uniform(0.2, 0.8, size=256)
+    gain = 1.0 + 0.03 * np.sin(2 * np.pi * 10 * np.arange(300) / 30 + 0.3)
+    lit = gain[:, None] * still + sigma / 2 * rng.normal(size=(300, 256))
+    e = np.median(np.asarray(bd.motion_energy(jnp.asarray(lit, jnp.float32), 8))[10:])
+    plain = np.median(np.sqrt(np.mean((lit[8:] - lit[:-8]) ** 2, axis=1)))
+    assert plain > 2.5 * np.sqrt(2) * sigma / 2  # the beat dominates the plain change
+    assert e == pytest.approx(np.sqrt(2) * sigma / 2, rel=0.05)
     with pytest.raises(InputError, match="motion_energy needs frames"):
         bd.motion_energy(jnp.zeros(10), 8)

@@ -100,7 +100,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bridge", type=float, default=None, metavar="FACTOR",
                    help=f"a start after a gap longer than the join gap continues the action before it when "
                         f"the picture never rested in the gap: its change over {boundaries.BRIDGE_LAG} frames "
-                        f"(at 30 fps; scaled with the rate) stayed above FACTOR × its level in stillness (a "
+                        f"(at 30 fps; scaled with the rate; a change of the whole picture's brightness is no "
+                        f"change) stayed above FACTOR × its level in stillness (a "
                         f"kick's quiet middle: results/table3.md; default: {float(bp.bridge):g}, off; not for "
                         f"feature streams)")
     p.add_argument("--bridge-rest", type=int, default=None, metavar="FRAMES",

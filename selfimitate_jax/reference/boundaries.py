@@ -140,13 +140,16 @@ def detect(zeta, tau=0.1, hysteresis=0.7, noise_gate=1.5, noise_rate=0.05, noise
     return ([(s[0], e[0]) for s, e in zip(starts, ends)], [(s[1], e[1]) for s, e in zip(starts, ends)])
 
 
-def motion_energy(xs, lag=8):
+def motion_energy(xs, lag=8, dark=1e-3):
     """The bridge's motion energy of frames ``xs`` (T, m), frame by frame in float64: the RMS over pixels
-    of x_t − x_{t−lag}; 0 for t < lag and where it is not finite."""
+    of x_t − r·x_{t−lag}, r = mean(x_t) / mean(x_{t−lag}) (1 where mean(x_{t−lag}) ≤ ``dark`` or a mean
+    is not finite); 0 for t < lag and where it is not finite."""
     xs = np.asarray(xs, np.float64)
     out = np.zeros(len(xs))
     for t in range(lag, len(xs)):
-        d = xs[t] - xs[t - lag]
+        m, mb = float(np.mean(xs[t])), float(np.mean(xs[t - lag]))
+        r = m / mb if mb > dark and math.isfinite(m) and math.isfinite(mb) else 1.0
+        d = xs[t] - r * xs[t - lag]
         v = math.sqrt(float(d @ d) / d.size)
         out[t] = v if math.isfinite(v) else 0.0
     return out

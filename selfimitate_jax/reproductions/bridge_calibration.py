@@ -6,8 +6,9 @@ the camera, and ζ stays near the noise there (the kick's features live on the f
 it), so the rule ends the action after the shift and starts another at the settle, and the matched
 piece is one of them. The picture does keep changing: over :data:`boundaries.BRIDGE_LAG` (8) frames a
 leg that moves 1–3× the noise per frame adds up, while the sensor noise does not (each frame's is
-independent). On Table 3's six episodes the RMS change over 8 frames (``boundaries.motion_energy``)
-in those gaps has its 20th percentile at 2.2–5.0× the still frames' median, in the pauses of the
+independent). On Table 3's six episodes the RMS change over 8 frames (``boundaries.motion_energy``;
+measured with the plain difference, before it took the brightness ratio, which under steady light is
+≈ 1) in those gaps has its 20th percentile at 2.2–5.0× the still frames' median, in the pauses of the
 fixed group at most 1.11×. The bridge (``BoundaryParams.bridge``, ``bridge_rest``; the
 ``boundaries`` module docstring) lets a start confirmed after a gap longer than the join gap continue
 the action before it when the picture never rested in the gap: the motion energy stayed above
@@ -175,11 +176,12 @@ NOTES = """
   Only a gap longer than the join gap is bridged: a first version also bridged a start traced back to
   the frame right after the last end (no gap frames, not a join), and merged the fluid BAR180 + BAL180
   at 4.0 rad/s that the reversal cue splits.
-- **Held out,** the score rises on all five sets, but by +0.002 … +0.071 (+0.052, +0.071 on the two
+- **Held out,** the score rises on all five sets, but by +0.002 … +0.073 (+0.052, +0.073 on the two
   sets of Table 3's paces, +0.002 on the shuffled 1.5 / 2.0 / 3.0 rad/s), and F1 on all five (+0.009 …
-  +0.059); the kicks' starts rise on all five sets, their ends on two; mean start accuracy rises on
+  +0.055); the kicks' starts rise on all five sets, their ends on three; mean start accuracy rises on
   three sets (by 0.4–4.8 points) and falls on two (1.8, 2.7), end accuracy falls on all five (by
-  0.03–3.3), because actions merged into a neighbour score 0 on both boundaries: 8 → 21 of 720. Every
+  0.03–3.3), because actions merged into a neighbour score 0 on both boundaries: 8 → 20 of 720 (21
+  with the plain difference the energy was before it took the brightness ratio, below). Every
   newly merged action is in the fluid group, where ζ dips for longer than the join gap between two
   actions while the picture keeps changing across the boundary, most at mixed or slow paces: RKE + LKE
   at 1.0 rad/s, RAL180 + LAR180 at 4.0, RAR180 + RAL180 (with a neighbour) at 1.5–4.5 rad/s, LAL180 +
@@ -223,22 +225,32 @@ NOTES = """
   `--deflicker` +0.028 … +0.075 in every condition. Worse: **from the side**, 60° and 90° round,
   1.6564 → 1.5660 and 1.4674 → 1.3683 (ends 86.4 → 73.9 and 75.7 → 67.0 %: fluid neighbours merge;
   30° +0.003); **under flicker without `--deflicker`**, 2 % gain noise 1.3792 → 1.3042 and the 10 Hz
-  beats 1.5945 → 0.9145 (1 %) and 0.7356 → 0.4844 (3 %; mp4v the same), because the flicker is motion
-  energy and the picture never rests (187 → 113 segments for 180 actions); and pauses' comparison
+  beats 1.5945 → 0.9145 (1 %) and 0.7356 → 0.4844 (3 %; mp4v the same), because to the plain
+  difference the flicker is motion and the picture never rests (187 → 113 segments for 180 actions;
+  mended since: the energy's brightness ratio, next note); and pauses' comparison
   rule with **join gap 0**, which merges a fluid stream (1.5421 → 0.3222, 16 segments for 90) and loses
   at 0.25 s pauses (1.8142 → 1.7657): a gap shorter than the energy's lag + rest frames cannot show a
   rest unless the picture was still before it (`selfimitate segment` now says so in one line where the
   join gap is below lag + rest − 1; the default 12 is not). Not measured: camera_shake, robustness,
-  table4 / fig9, the imitation runs, fig10. As a default it would hold on most held-out data and fail
-  on side views and flickering light, so it stays opt-in.
-- **Tried by hand, not built: a motion energy blind to brightness.** With each frame divided by its mean
-  brightness before the difference (same ζ and cue; the flicker report's raw episodes), Table 3's six
-  stay at 1.8860 (the same 194 segments), and under flicker without `--deflicker` the bridge no longer
-  loses: the 10 Hz beat 1.5945 off / 0.9145 with the energy as it is / 1.6213 blind (1 %) and 0.7356 /
-  0.4844 / 0.7389 (3 %), gain noise 2 % 1.3792 / 1.3042 / 1.3981; drift 10 % 1.6626 / 1.6851 / 1.6982,
-  step ×1.2 1.7231 / 1.7750 / 1.7771. It would need stage 4 made again and `motion_energy`'s tests
-  changed (a uniform drift, their analytic case, is a change of brightness to it), and the side views
-  would still lose.
+  table4 / fig9, the imitation runs, fig10. These figures are the plain difference's; under steady
+  light the brightness ratio is ≈ 1 and changes little (this table, Table 3's six: the same 194
+  segments). As a default it would hold on most held-out data and fail on side views, so it stays
+  opt-in.
+- **The energy is blind to the brightness.** It compares frame t with r·frame t−8, r the ratio of the
+  two frames' mean pixel values (`boundaries.motion_energy`), so a gain on every pixel (a flickering
+  light, auto-exposure) is no motion. With the plain difference x_t − x_{t−8} that it was first written
+  with, the bridge lost to the bridge off under flicker without `--deflicker` (above). Remade with the
+  ratio, this table's grid and best point are unchanged but for one row (2 / 3: 1.8697 → 1.8735) and
+  the held-out "all six" (1.8796 → 1.8811, missed 2 → 1), and Table 3's six keep their 194 segments.
+  On the flicker report's raw episodes (Table 3's six, no `--deflicker`; by hand, the package's ζ and
+  cue; the bridge off / 1.25 / 3 with the plain difference where measured / 1.25 / 3 as built) the
+  bridge now gains in all 12 conditions: steady 1.8267 / 1.8860; gain noise 0.1 % 1.8117 / 1.8805,
+  0.2 % 1.8169 / 1.8759, 0.5 % 1.7163 / 1.7675, 2 % 1.3792 / 1.3042 / 1.3981; the 10 Hz beats 1 %
+  1.5945 / 0.9145 / 1.6213 and 3 % 0.7356 / 0.4844 / 0.7389; drift 3 % 1.7943 / 1.8563, 10 % 1.6626 /
+  1.6851 / 1.6973; steps ×1.05 1.8039 / 1.8767, ×1.2 1.7231 / 1.7750 / 1.7750, ×1.2 + 12 1.7336 /
+  1.7876. The ratio is taken only where the earlier frame's mean exceeds `boundaries.ENERGY_DARK`
+  (1e-3; a black frame is compared as it is). An offset added to every pixel is not divided out
+  (×1.2 + 12 still gains). The side views are not mended by it.
 - **Looked at, not built: where the picture moves.** A fluid pair often moves another limb than the
   action before it, a kick's pieces the same leg. So at each bridge of the chosen point I compared the
   per-pixel motion maps (mean |x_t − x_{t−8}|) of the 40 frames before the withdrawn end and of the frames

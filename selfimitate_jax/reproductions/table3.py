@@ -251,7 +251,7 @@ Table 3 at 90.71 / 92.83 / 0.837 (1.754; on the AVX-512 host 91.03 / 92.84 / 0.8
   picture moves through. With its calibrated point the same ζ score 95.90 / 95.66 / 0.928 here (the
   line under the headline: RKE 99.6 / 78.2 %, LKE 97.8 / 88.7 %; 7 of the 12 kicks one segment, by
   hand), but held out it merges fluid pairs whose ζ dips longer than the join gap at mixed or slow
-  paces (8 → 21 of 720 actions), and it is not the default (that report's notes).
+  paces (8 → 20 of 720 actions), and it is not the default (that report's notes).
 - **1.0 rad/s (both groups): fragmented.** Per-frame changes scale with speed²: at 1 rad/s the median
   action has only 29 % of its frames visibly above the noise (40×30, noise-free oracle), so ζ drops out
   inside actions. The lag-2 difference (above) halves the splits, and stage 2's min gap 2 bridges
