@@ -251,22 +251,25 @@ NOTES = """
   1.7876. The ratio is taken only where the earlier frame's mean exceeds `boundaries.ENERGY_DARK`
   (1e-3; a black frame is compared as it is). An offset added to every pixel is not divided out
   (×1.2 + 12 still gains). The side views are not mended by it.
-- **Why the side views lose** (by hand: Table 3's six re-rendered 0° / 30° / 60° / 90° round as
-  camera_placement renders them, the energy as built, bridge 1.25 / 3 against off). The means are
-  -0.090 at 60° and -0.099 at 90°, as with the plain difference. The fixed group loses most: at 60°
-  1.0 / 2.5 / 4.0 rad/s -0.033 / -0.172 / -0.248 against the fluid's +0.042 / -0.135 / +0.003; at 90°
-  +0.020 / -0.201 / -0.260 against -0.103 / -0.008 / -0.042. Of the 38 bridges across two actions at
-  30°–90° (one more at 0°: fluid 1.0 rad/s, RKE into LKE), some 25 (counted by eye from the listing) are
-  across the fixed group's 1.0 s pauses, after BAR180, RBAF, RRAF, BOU or a kick. In
-  such a pause the energy's least value is at the still level (0.97–1.12× the opening's median), but its
-  median is at 1.9–4.8×, so it never shows 3 still frames in a row. The cause is the demonstrator: after
-  these actions it sways through the whole pause. In the 2.5 rad/s fixed episode the root's largest
-  change over 8 frames has a median of 0.7–2.4e-3 in those pauses, against 1.3e-5 in the opening and
-  1.0–1.3e-5 after the 90° arm raises. From the front the sway hardly shows (no bridge across a pause
-  at 0°); from the side it is motion of the picture, though ζ reads it as still. A veto on the gap's
-  energy against the energy of the pieces it joins was looked at: the 10th percentile of the gap over
-  the pieces' median is 0.07–0.15 over the fixed pauses (0.25 after a kick), 0.15–0.84 for the 43 bridges
-  inside a kick. That is too little margin to build on: a front-view kick at 1.0 rad/s is at 0.15.
+- **Why the side views lose** (by hand: Table 3's six re-rendered 0° / 30° / 60° / 90° round as camera_placement
+  renders them, the energy as built, bridge 1.25 / 3 against off). The means are -0.090 at 60° and -0.099 at 90°, as
+  with the plain difference. The fixed group loses most: at 60° 1.0 / 2.5 / 4.0 rad/s -0.033 / -0.172 / -0.248 against
+  the fluid's +0.042 / -0.135 / +0.003; at 90° +0.020 / -0.201 / -0.260 against -0.103 / -0.008 / -0.042. Of the 38
+  bridges across two actions at 30°–90° (one more at 0°: fluid 1.0 rad/s, RKE into LKE), some 25 (counted by eye from
+  the listing) are across the fixed group's 1.0 s pauses, after BAR180, RBAF, RRAF, BOU or a kick. In such a pause the
+  energy's least value is at the still level (0.97–1.12× the opening's median), but its median is at 1.9–4.8×, so it
+  never shows 3 still frames in a row. The cause is the demonstrator: after these actions it sways through the whole
+  pause. In the 2.5 rad/s fixed episode the largest change of the root's pose (position and quaternion) over 8 frames
+  has a median of 0.7–2.4e-3 in those pauses (on both hosts), against 1.3e-5 in the opening and 1.0–1.3e-5 after the
+  90° arm raises. The sway is a lightly damped rocking, mostly of the orientation: about 2.8 Hz (2.6–3.8 over 22
+  pauses), its peak-to-peak 2.2–3.0× smaller in the pause's second half than in its first (5.2× after BOD), a time
+  constant of about 0.5 s (damping ratio about 0.1), so it lasts the whole 1.0 s pause. It is the model's (position
+  servos kp 60, joint damping 0.3, box feet in `assets/darwin_op.xml`); how long the real robot rocks is not known
+  here, and damping it would change every committed episode. From the front the sway hardly shows (no bridge across a
+  pause at 0°); from the side it is motion of the picture, though ζ reads it as still. A veto on the gap's energy
+  against the energy of the pieces it joins was looked at: the 10th percentile of the gap over the pieces' median is
+  0.07–0.15 over the fixed pauses (0.25 after a kick), 0.15–0.84 for the 43 bridges inside a kick. That is too little
+  margin to build on: a front-view kick at 1.0 rad/s is at 0.15.
 - **Looked at, not built: where the picture moves.** A fluid pair often moves another limb than the
   action before it, a kick's pieces the same leg. So at each bridge of the chosen point I compared the
   per-pixel motion maps (mean |x_t − x_{t−8}|) of the 40 frames before the withdrawn end and of the frames
