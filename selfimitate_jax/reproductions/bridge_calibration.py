@@ -265,11 +265,13 @@ NOTES = """
   pauses), its peak-to-peak 2.2–3.0× smaller in the pause's second half than in its first (5.2× after BOD), a time
   constant of about 0.5 s (damping ratio about 0.1), so it lasts the whole 1.0 s pause. It is the model's (position
   servos kp 60, joint damping 0.3, box feet in `assets/darwin_op.xml`); how long the real robot rocks is not known
-  here, and damping it would change every committed episode. From the front the sway hardly shows (no bridge across a
-  pause at 0°); from the side it is motion of the picture, though ζ reads it as still. A veto on the gap's energy
-  against the energy of the pieces it joins was looked at: the 10th percentile of the gap over the pieces' median is
-  0.07–0.15 over the fixed pauses (0.25 after a kick), 0.15–0.84 for the 43 bridges inside a kick. That is too little
-  margin to build on: a front-view kick at 1.0 rad/s is at 0.15.
+  here, and damping it would change every committed episode. Nor is it the servos' damping: raised from 0.3 to 0.5 (by
+  hand, the same episode) that change's median over the episode's 29 pauses falls only from 3.4e-4 to 2.4e-4 (21
+  pauses above 1e-4 against 22), and at 1.0 the demonstrator falls over. From the front the sway hardly shows (no
+  bridge across a pause at 0°); from the side it is motion of the picture, though ζ reads it as still. A veto on the
+  gap's energy against the energy of the pieces it joins was looked at: the 10th percentile of the gap over the
+  pieces' median is 0.07–0.15 over the fixed pauses (0.25 after a kick), 0.15–0.84 for the 43 bridges inside a kick.
+  That is too little margin to build on: a front-view kick at 1.0 rad/s is at 0.15.
 - **Looked at, not built: where the picture moves.** A fluid pair often moves another limb than the
   action before it, a kick's pieces the same leg. So at each bridge of the chosen point I compared the
   per-pixel motion maps (mean |x_t − x_{t−8}|) of the 40 frames before the withdrawn end and of the frames
