@@ -362,6 +362,14 @@ Table 3 at 90.71 / 92.83 / 0.837 (1.754; on the AVX-512 host 91.03 / 92.84 / 0.8
   it back; from the side (90°) the
   lateral arm raises move along the line of sight (with stage 1's rule RAR90, RAL90 and LAR90 were never
   found).
+- **Other draws of the sensor noise (held out; by hand, on the AVX-512 host, where the table above is
+  91.81 / 95.40 / 0.889).** The same six episodes and settings with noise seeds 0–4 (`evaluate(seed=s,
+  bridge=_bridged())` in this module): start 91.55 ± 0.60 %, end 94.93 ± 0.36 %, F1@±3 0.883 ± 0.004
+  (mean ± sd over the five draws). Seed 0 scores highest of the five (1.8246); seeds 1 and 2, in no
+  calibration, score 1.8131 and 1.8124, seeds 3 and 4 (whose 2.5 rad/s episodes the calibrations also
+  used) 1.8118 and 1.8154. So the table sits about 0.01 of score above another draw, mostly in F1 (0.889
+  against 0.877–0.885). The opt-in bridge scores 95.42 ± 0.41 / 95.13 ± 0.56 / 0.928 ± 0.006, a gain
+  of +0.059 to +0.073 on every draw, with 0–2 actions unmatched per draw (0–1 without it).
 """
 
 
