@@ -271,7 +271,9 @@ NOTES = """
   bridge across a pause at 0°); from the side it is motion of the picture, though ζ reads it as still. A veto on the
   gap's energy against the energy of the pieces it joins was looked at: the 10th percentile of the gap over the
   pieces' median is 0.07–0.15 over the fixed pauses (0.25 after a kick), 0.15–0.84 for the 43 bridges inside a kick.
-  That is too little margin to build on: a front-view kick at 1.0 rad/s is at 0.15.
+  That is too little margin to build on: a front-view kick at 1.0 rad/s is at 0.15. Nor can a cap on the bridged gap's
+  length: from the front (Table 3's six, no bridge, seed 0, on the AVX-512 host) the 12 gaps inside a kick are 25–156
+  frames long (median 79), the 87 across the fixed group's pauses 17–53 (median 30).
 - **Looked at, not built: where the picture moves.** A fluid pair often moves another limb than the
   action before it, a kick's pieces the same leg. So at each bridge of the chosen point I compared the
   per-pixel motion maps (mean |x_t − x_{t−8}|) of the 40 frames before the withdrawn end and of the frames
