@@ -57,7 +57,7 @@ def _say_bridge_gaps(rule: tuple) -> None:
 
     from selfimitate_jax import boundaries
 
-    p = boundaries.to_python(boundaries.make_params(**dict(rule)))
+    p = boundaries.to_python(boundaries.replace_params(boundaries.default_params(), **dict(rule)))  # as the sweep
     why = boundaries.short_join_gap(p["bridge"], p["bridge_rest"], p["join_gap"])
     if why:
         print(f"selfimitate sweep: warning: {why}", file=sys.stderr)
