@@ -283,6 +283,17 @@ NOTES = """
   scores 0.20–0.34. A veto below 0.3 would keep 4 of the 9 apart and lose 2 of the 53 (RAR180's own gap
   at 1.0 rad/s): too little to build a stage on, and the calibration set has one pair across two
   actions to choose a threshold with.
+- **Looked at, not built: the picture averaged over the sway's period.** The sway rocks at 2.6–3.8 Hz,
+  8–11.5 frames a period, so a mean of the picture over a box of about that many frames nearly cancels
+  it while a slow motion passes. By hand (Table 3's six at 0°, 60° and 90° round, noise seed 0, on the
+  AVX-512 host; the score's mean over the six) the energy of the box-averaged picture (box W frames, the
+  change over L: W 8, 11, 16 × L 8, 11, 16; W/L and L/W are the same filter) with the bridge 1.25 / 3
+  scores below the plain energy in every view: 0° 1.8447 at best against 1.8839, 60° 1.5404 against
+  1.5952, 90° 1.3921 against 1.4052 (bridge off 1.8246 / 1.6638 / 1.4682). The mean lowers the sensor
+  noise, hence the still reference, more than the sway. With the factor raised to match (1.5–4; boxes
+  of 8 and 12, L 4–8) every point lies on the plain energy's trade between the views: box 8 / L 4 at 1.5
+  scores 1.8840 / 1.5841 / 1.4012 against the plain energy's 1.8839 / 1.5952 / 1.4052 at 1.25, at 2.0
+  1.8732 / 1.6432 / 1.4123 against 1.8732 / 1.6413 / 1.4265 at 1.5.
 - Made on Table 3's host (the EPYC without AVX-512 of README's "Across machines"), on the episode cache
   of its other reports.
 """
