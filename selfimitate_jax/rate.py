@@ -24,6 +24,11 @@ The sensor-noise rate of the rule's running level ν (``noise_rate``, per frame)
 left as it is. Matched against frame by frame, the calibration's score goes 1.435 → 1.792 at 100 fps,
 1.626 → 1.794 at 60, 1.671 → 1.753 at 50, 1.771 → 1.769 at 25, 1.665 → 1.722 at 20 and 1.168 → 1.668
 at 15 (1.814 at 30 fps; designed on 60 and 15, the others scored after).
+
+A camera slower than its file repeats each picture (a 10 fps camera at 30 fps: three times), and where
+the runs are longer than δ spans, δ compares a picture with its own copy: :func:`find_repeats` reads the
+camera's pace and keeps one frame of each picture, segmented at the picture's rate (as a camera at that
+rate is), :func:`from_kept` maps the result back (results/repeated_frames.md).
 """
 
 from __future__ import annotations
@@ -152,4 +157,72 @@ def to_input_frames(p: RatePlan, num_frames: int, segments, decided):
         return [list(map(int, s)) for s in segments], [list(map(int, d)) for d in decided]
     segs = [[int(a) * k, min(last, int(b) * k + k - 1)] for a, b in segments]
     dec = [[int(x) if int(x) < 0 else min(last, int(x) * k + k - 1) for x in d] for d in decided]  # −1: none
+    return segs, dec
+
+
+# --- repeated pictures -----------------------------------------------------------------------------
+
+#: Runs of identical frames a stream must have before its typical run is read as its picture's rate.
+MIN_RUNS = 8
+
+
+class Repeats(NamedTuple):
+    """Frames that repeat the frame before them exactly, and what is done about them
+    (:func:`find_repeats`)."""
+
+    repeated: int              # frames identical to the frame before them
+    runs: int                  # runs of identical consecutive frames (a frame unlike both neighbours: 1)
+    every: float               # the camera's pace: the picture changes every `every` frames
+    span: int                  # input frames δ_t spans (Inc-KSFA's lag × the rate plan's group)
+    kept: np.ndarray | None    # (n,) the input frame of each frame segmented; None: every frame is
+
+    @property
+    def slow(self) -> bool:
+        """The picture changes less often than δ_t spans (what :func:`find_repeats` keeps frames for)."""
+        return self.runs >= MIN_RUNS and self.every > self.span
+
+    def to_json(self) -> dict:
+        return {"repeated": self.repeated, "runs": self.runs, "every": self.every, "span": self.span,
+                "slow": self.slow, "kept": None if self.kept is None else len(self.kept)}
+
+
+def find_repeats(xs: np.ndarray, span: int) -> Repeats:
+    """The frames of ``xs`` ``(T, ...)`` that repeat the frame before them exactly, and the frames to
+    segment instead where the picture changes less often than Inc-KSFA's temporal difference spans.
+
+    A camera slower than its file (a 10 fps webcam saved at 30 fps, a recorder padding the frames it
+    dropped) repeats each picture: in runs of 3 at 10 fps in 30. δ_t (eq. 16) compares frame t with the
+    frame ``span`` input frames before it (the lag, times the rate plan's group); in runs of k > ``span``
+    it compares a picture with its own copy on k − ``span`` of every k frames, ζ is 0 there and the
+    actions fall apart (results/frame_rates.md). The camera's pace ``every`` is the mean run, leaving out
+    runs longer than twice the median and one (a picture that stood still: a pause without noise), so
+    runs of 2 and 3 (12 fps in 30) are every 2.5 frames. Where it exceeds ``span`` (and the stream has at
+    least :data:`MIN_RUNS` runs), each run of length L keeps max(1, round(L / every)) of its frames,
+    evenly from its first, and the stream is segmented at the picture's rate, ``fps / every``
+    (:func:`from_kept` maps the result back); otherwise every frame is. A 15 fps camera in a 30 fps file
+    (runs of 2) leaves δ comparing distinct pictures and is segmented as it is."""
+    xs = np.asarray(xs)
+    n = len(xs)
+    if n == 0:
+        return Repeats(0, 0, 1.0, int(span), None)
+    same = np.all(xs[1:].reshape(n - 1, -1) == xs[:-1].reshape(n - 1, -1), axis=1)
+    firsts = np.concatenate([[0], np.flatnonzero(~same) + 1])
+    lengths = np.diff(np.concatenate([firsts, [n]]))
+    every = float(np.mean(lengths[lengths <= 2 * np.median(lengths) + 1]))
+    rep = Repeats(int(same.sum()), int(len(lengths)), every, int(span), None)
+    if rep.slow:
+        keep = np.maximum(1, np.floor(lengths / every + 0.5)).astype(np.int64)  # half up, as _round
+        rep = rep._replace(kept=np.concatenate([f + (np.arange(m) * L) // m
+                                                for f, L, m in zip(firsts, lengths, keep)]))
+    return rep
+
+
+def from_kept(kept: np.ndarray, num_frames: int, segments, decided):
+    """Segments and their decision frames on the kept frames of :func:`find_repeats`, in the input's
+    ``num_frames`` frames: a start at its kept frame, an end at the last frame before the next kept one
+    (the end's picture lasts until then), a decision at the kept frame it was made on."""
+    kept = np.asarray(kept, np.int64)
+    until = np.concatenate([kept[1:] - 1, [int(num_frames) - 1]])
+    segs = [[int(kept[a]), int(until[b])] for a, b in segments]
+    dec = [[int(x) if int(x) < 0 else int(kept[x]) for x in d] for d in decided]  # −1: none
     return segs, dec

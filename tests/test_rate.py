@@ -155,6 +155,10 @@ def test_segment_cli_matches_the_rate_and_says_so(tmp_path, capsys, two_actions)
     d = json.loads(out.read_text())
     assert d["fps"] == 30 and d["rate"]["group"] == 1 and len(d["zeta"]) == len(raw)
     assert d["metrics"]["margin"] == 2 and "fps input" not in capsys.readouterr().err
+    # the 30 fps frames themselves read as 15 fps (read so, the doubled copy's pairs would be a 7.5 fps
+    # camera's pictures: test_repeated_pictures_are_segmented_at_the_pictures_rate)
+    ep = tmp_path / "ep30.npz"
+    np.savez(ep, frames=two_actions.frames, fps=30.0)
     assert main(["segment", str(ep), "--fps", "15", "--out", str(out)]) == 0
     assert ("15 fps input: seen at 15 fps; frame counts lag 2 → 1, min duration 6 → 3, min gap 2 → 1, "
             "join gap 12 → 6, start lead 3 → 2, bridge rest 3 → 2, energy lag 8 → 4"
@@ -294,3 +298,110 @@ def test_a_video_that_reports_no_frame_rate_is_taken_at_30_fps_and_said(tmp_path
     assert main(["segment", str(video), "--fps", "60", "--out", str(out)]) == 0
     assert "reports no frame rate" not in capsys.readouterr().err
     assert json.loads(out.read_text())["rate"]["group"] == 2
+
+
+def _pictures(n, rng=None):
+    """``n`` distinct noisy 4×3 frames."""
+    rng = rng or np.random.default_rng(0)
+    return rng.random((n, 12)).astype(np.float32)
+
+
+def test_find_repeats_reads_the_cameras_pace():
+    pics = _pictures(40)
+    fresh = rate.find_repeats(pics, span=2)
+    assert (fresh.repeated, fresh.runs, fresh.every, fresh.slow, fresh.kept) == (0, 40, 1.0, False, None)
+    # a 10 fps camera in a 30 fps file: runs of 3, one frame of each kept
+    tri = rate.find_repeats(np.repeat(pics, 3, axis=0), span=2)
+    assert (tri.repeated, tri.runs, tri.every, tri.slow) == (80, 40, 3.0, True)
+    np.testing.assert_array_equal(tri.kept, np.arange(0, 120, 3))
+    assert tri.to_json() == {"repeated": 80, "runs": 40, "every": 3.0, "span": 2, "slow": True, "kept": 40}
+    # 15 fps in 30: δ over 2 frames still compares distinct pictures; over 1 it would not
+    assert not rate.find_repeats(np.repeat(pics, 2, axis=0), span=2).slow
+    assert rate.find_repeats(np.repeat(pics, 2, axis=0), span=1).slow
+    # 12 fps in 30: runs of 2 and 3, every 2.5 frames, the first frame of each run kept
+    idx = (np.floor(np.arange(100) * 12 / 30) * 30 / 12 + 1e-9).astype(int)
+    twelve = rate.find_repeats(_pictures(100)[idx], span=2)
+    assert twelve.every == pytest.approx(2.5) and twelve.slow
+    np.testing.assert_array_equal(twelve.kept, np.flatnonzero(np.diff(idx, prepend=-1)))
+    # a pause seen without noise is one long run: it neither makes a 30 fps stream slow nor, in a slow
+    # one, shrinks to one frame (a 30-frame pause at every 3 keeps 10)
+    paused = np.concatenate([pics[:20], np.repeat(pics[20:21], 40, axis=0), pics[21:]])
+    p = rate.find_repeats(paused, span=2)
+    assert (p.repeated, p.every, p.slow) == (39, 1.0, False)
+    slow = rate.find_repeats(np.concatenate([np.repeat(pics[:20], 3, axis=0), np.repeat(pics[20:21], 30, axis=0),
+                                             np.repeat(pics[21:], 3, axis=0)]), span=2)
+    assert slow.every == 3.0 and len(slow.kept) == 20 + 10 + 19
+    np.testing.assert_array_equal(slow.kept[20:30], 60 + np.arange(0, 30, 3))
+    # too few runs to read a pace from: a still picture, a short clip
+    for xs in (np.repeat(pics[:1], 50, axis=0), np.repeat(pics[:5], 4, axis=0), pics[:0]):
+        r = rate.find_repeats(xs, span=2)
+        assert not r.slow and r.kept is None
+
+
+def test_from_kept_maps_the_kept_frames_back():
+    segs, dec = rate.from_kept(np.array([0, 3, 6, 9]), 12, [[1, 2], [3, 3]], [[2, -1], [3, 3]])
+    assert segs == [[3, 8], [9, 11]]  # a start at its frame, an end at the last frame of its picture
+    assert dec == [[6, -1], [9, 9]]   # a decision at the frame it was made on; none stays none
+
+
+@pytest.mark.lenient_promotion
+def test_repeated_pictures_are_segmented_at_the_pictures_rate(tmp_path, capsys, two_actions):
+    """Each picture shown three times (a 10 fps camera in a 30 fps file): segmented as the pictures
+    themselves at 10 fps, mapped to the file's frames; with --native-rate every frame, and said."""
+    from selfimitate_jax.cli import main
+    from selfimitate_jax.commands.segment import segment_frames
+
+    raw = two_actions.frames
+    n = len(raw)
+    at10 = segment_frames(raw, fps=10, progress=False)
+    tri = segment_frames(np.repeat(raw, 3, axis=0), fps=30, progress=False)
+    np.testing.assert_array_equal(tri["zeta"], at10["zeta"])
+    assert len(at10["segments"]) >= 1
+    assert tri["segments"] == [[3 * a, 3 * b + 2] for a, b in at10["segments"]]
+    assert tri["decided"] == [[3 * a if a >= 0 else a, 3 * b if b >= 0 else b] for a, b in at10["decided"]]
+    assert tri["repeats"] == {"repeated": 2 * n, "runs": n, "every": 3.0, "span": 2, "slow": True, "kept": n}
+    assert tri["num_frames"] == 3 * n
+    assert (tri["rate"]["input_fps"], tri["rate"]["picture_fps"], tri["rate"]["seen_fps"]) == (30, 10, 10)
+    assert at10["repeats"]["repeated"] == 0 and at10["repeats"]["kept"] is None
+
+    ep = tmp_path / "ep.npz"
+    np.savez(ep, frames=np.repeat(raw, 3, axis=0), starts=3 * np.asarray(two_actions.starts),
+             ends=3 * np.asarray(two_actions.ends) + 2, fps=30.0)
+    out = tmp_path / "seg.json"
+    assert main(["segment", str(ep), "--out", str(out)]) == 0
+    assert (f"{2 * n} of {3 * n} frames of {ep} repeat the frame before them (the picture changes every 3 "
+            f"frames, at 10 fps): {n} frames, one of each picture, are segmented at that rate"
+            in capsys.readouterr().err)
+    d = json.loads(out.read_text())
+    assert d["segments"] == tri["segments"] and d["repeats"] == tri["repeats"] and len(d["zeta"]) == n
+    assert d["rate"]["counts_stated"]["min_duration"] == 6 and d["rate"]["counts"]["min_duration"] == 2
+    # a count given is in the file's frames: 9 of them are 3 pictures
+    assert main(["segment", str(ep), "--min-duration", "9", "--out", str(out)]) == 0
+    d = json.loads(out.read_text())["rate"]
+    assert (d["counts_stated"]["min_duration"], d["counts"]["min_duration"]) == (9, 3)
+    assert main(["segment", str(ep), "--native-rate", "--out", str(out)]) == 0
+    assert ("more than the 2 Inc-KSFA's temporal difference spans): with --native-rate every frame is kept"
+            in capsys.readouterr().err)
+    d = json.loads(out.read_text())
+    assert d["repeats"]["kept"] is None and d["repeats"]["slow"] and len(d["zeta"]) == 3 * n
+
+
+def test_repeated_frames_report_shows_what_each_slow_camera_films(tmp_path):
+    from selfimitate_jax.reproductions import repeated_frames as rf
+
+    assert rf.shown(6, 30.0).tolist() == list(range(6))
+    assert rf.shown(9, 10.0).tolist() == [0, 0, 0, 3, 3, 3, 6, 6, 6]
+    assert rf.shown(10, 12.0).tolist() == [0, 0, 0, 3, 3, 5, 5, 5, 8, 8]  # runs of 3 and 2, 2.5 frames a picture
+    dropped = rf.shown(2000, None)
+    assert dropped[0] == 0 and np.all(dropped <= np.arange(2000))
+    assert np.mean(dropped != np.arange(2000)) == pytest.approx(rf.DROPPED, abs=0.02)
+    base = dict(group="fixed", speed=2.5, err_start=1.0, err_end=2.0, actions=30)
+    rows = [dict(base, pace="10 fps: runs of 3", mode="native", every=3.0, kept=300, acc_start=60.0,
+                 acc_end=62.0, f1=0.5, segments=20),
+            dict(base, pace="10 fps: runs of 3", mode="default", every=3.0, kept=100, acc_start=85.0,
+                 acc_end=87.0, f1=0.75, segments=33)]
+    csv_path, md_path = rf.write(rows, tmp_path, "cmd")
+    assert len(csv_path.read_text().strip().splitlines()) == 3
+    md = md_path.read_text()
+    assert "| 10 fps: runs of 3 | default | 3 | 85.00 | 87.00 | 0.750 | 1.6100 | 33 |" in md
+    assert md.endswith(rf.NOTES)

@@ -17,8 +17,11 @@ Defaults are the values chosen once for all episodes (see results/segmentation_c
 the third example is the rule for a noisier camera (results/table3.md). They were chosen at 30 fps: frames
 of a faster camera are averaged in groups of round(fps / 30) (a 60 fps video: pairs) and the defaults'
 frame counts scaled to the rate then seen (selfimitate_jax.rate); segments, decision frames and metrics
-stay in the input's frames, ζ has one value per group. --native-rate keeps every frame and the counts as
-stated; --fps overrides the rate a video or .npz gives.
+stay in the input's frames, ζ has one value per group. A picture that changes only every k > 2 frames (a
+10 fps camera's file at 30 fps repeats each picture three times) is segmented one frame per picture at
+the picture's rate (said on stderr; the JSON's ``repeats`` counts the frames that repeat the one before
+them: results/repeated_frames.md). --native-rate keeps every frame and the counts as stated; --fps
+overrides the rate a video or .npz gives.
 
 examples:
   selfimitate segment ep.npz --out seg.json
@@ -235,8 +238,36 @@ def segment_at_rate(xs: np.ndarray, fps: float, *, native: bool = False, sigma: 
     ``num_frames`` the input's, ``zeta`` one value per group, and ``rate`` (:meth:`RatePlan.to_json`
     and ``num_seen``, the frames Inc-KSFA saw; ``counts`` the frame counts used, on the seen frames,
     and ``counts_stated`` those asked for: the defaults' or ``cfg``/``bparams``', and ``rule``'s in the
-    input's frames).
+    input's frames), and ``repeats`` (:meth:`selfimitate_jax.rate.Repeats.to_json`): where the
+    picture repeats in runs longer than Inc-KSFA's temporal difference spans (a slower camera in a
+    faster file), one frame of each picture is segmented at the picture's rate
+    (:func:`selfimitate_jax.rate.find_repeats`; not with ``native``), and ``rate`` also holds
+    ``picture_fps``.
     """
+    from selfimitate_jax import ksfa, rate
+
+    p = rate.plan(fps, native)
+    rep = rate.find_repeats(xs, rate.match_config(cfg or ksfa.default_config(), p).lag * p.group)
+    if native or rep.kept is None:
+        res = _at_rate(xs, fps, native, sigma, rule, cfg, kparams, bparams, progress)
+        res["repeats"] = rep._replace(kept=None).to_json()
+        return res
+    # the rule's counts given in the input's frames, in the picture's
+    seen_rule = {k: rate.scale_count(v, 1.0 / rep.every, rate.RULE_COUNTS[k]) if k in rate.RULE_COUNTS else v
+                 for k, v in (rule or {}).items()}
+    res = _at_rate(np.asarray(xs)[rep.kept], fps / rep.every, native, sigma, seen_rule, cfg, kparams, bparams,
+                   progress)
+    res["segments"], res["decided"] = rate.from_kept(rep.kept, len(xs), res["segments"], res["decided"])
+    res["num_frames"] = len(xs)
+    stated = {k: int(v) for k, v in (rule or {}).items() if k in rate.RULE_COUNTS}
+    res["rate"] = {**res["rate"], "input_fps": float(fps), "picture_fps": float(fps) / rep.every,
+                   "counts_stated": {**res["rate"]["counts_stated"], **stated}}
+    res["repeats"] = rep.to_json()
+    return res
+
+
+def _at_rate(xs, fps, native, sigma, rule, cfg, kparams, bparams, progress):
+    """:func:`segment_at_rate` of every frame of ``xs``."""
     from selfimitate_jax import boundaries, ksfa, rate
 
     p = rate.plan(fps, native)
@@ -395,9 +426,11 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr)
     if rate["group"] > 1 or rate["counts"] != rate["counts_stated"]:
         _say_rate(fps, rate)
+    _say_repeats(args.input, result["repeats"], result["num_frames"], rate)
     _say_bridge_gaps(result["settings"]["boundary_params"], rate["counts"])
     out = {"input": str(args.input), "fps": fps, "num_frames": result["num_frames"],
            "segments": result["segments"], "decided": result["decided"], "rate": rate,
+           "repeats": result["repeats"],
            "zeta": [float(z) for z in result["zeta"]], "zeta_fps": rate["seen_fps"],
            "settings": result["settings"], "dictionary": result["dictionary"]}
     if video:
@@ -439,6 +472,22 @@ def _say_upscaled(path, source, crop) -> None:
         print(f"selfimitate segment: warning: the {what} of {path} is {width}×{height} pixels, smaller "
               f"than the {fw}×{fh} frames Inc-KSFA segments: it is enlarged, and the defaults were "
               f"chosen on 160×120 pictures", file=sys.stderr)
+
+
+def _say_repeats(path, rep: dict, num_frames: int, rate: dict) -> None:
+    """A stderr line where the picture repeats in runs longer than Inc-KSFA's temporal difference spans:
+    how it was segmented (one frame per picture), or with --native-rate that it was not."""
+    if not rep["slow"]:
+        return
+    what = (f"{rep['repeated']} of {num_frames} frames of {path} repeat the frame before them (the picture "
+            f"changes every {rep['every']:.3g} frames")
+    if rep["kept"] is None:
+        print(f"selfimitate segment: warning: {what}, more than the {rep['span']} Inc-KSFA's temporal "
+              "difference spans): with --native-rate every frame is kept, and ζ is 0 where it compares a "
+              "picture with its own copy", file=sys.stderr)
+    else:
+        print(f"selfimitate segment: {what}, at {rate['picture_fps']:.3g} fps): {rep['kept']} frames, one "
+              "of each picture, are segmented at that rate (--native-rate keeps every frame)", file=sys.stderr)
 
 
 def _say_brightness(light: dict) -> None:
