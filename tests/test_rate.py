@@ -405,3 +405,21 @@ def test_repeated_frames_report_shows_what_each_slow_camera_films(tmp_path):
     md = md_path.read_text()
     assert "| 10 fps: runs of 3 | default | 3 | 85.00 | 87.00 | 0.750 | 1.6100 | 33 |" in md
     assert md.endswith(rf.NOTES)
+
+
+@pytest.mark.lenient_promotion
+def test_a_slow_cameras_video_is_read_as_its_pictures(tmp_path, two_actions, write_video):
+    """The same pictures in an MJPG file at 10 fps, and each three times in one at 30 fps: the decoder
+    repeats the copies exactly, so the 30 fps file is segmented as the 10 fps one, in its own frames."""
+    from selfimitate_jax.cli import main
+
+    out = tmp_path / "seg.json"
+    got = {}
+    for fps, frames in ((10, two_actions.frames), (30, np.repeat(two_actions.frames, 3, axis=0))):
+        assert main(["segment", str(write_video(tmp_path / f"clip{fps}.avi", frames, fps)), "--out", str(out)]) == 0
+        got[fps] = json.loads(out.read_text())
+    n = len(two_actions.frames)
+    assert got[30]["repeats"]["kept"] == n and got[30]["repeats"]["every"] == 3.0
+    assert got[10]["repeats"]["kept"] is None and not got[10]["repeats"]["slow"]
+    assert got[30]["zeta"] == got[10]["zeta"] and len(got[10]["segments"]) >= 1
+    assert got[30]["segments"] == [[3 * a, 3 * b + 2] for a, b in got[10]["segments"]]

@@ -100,8 +100,14 @@ NOTES = """
   episodes keep their score (1.0 rad/s at 10 fps: 1.724 fixed, 1.706 fluid; 1.727 and 1.690 at 30).
 - Dropped frames in a 30 fps file (runs of 1 and now and then 2: a pace of 1.11) are segmented as they
   are; they cost 0.080 (1.8246 → 1.7443), and the JSON's `repeats` counts them. Not mended here.
-- Only exact repeats count: a file that encodes a repeated picture again with new compression noise
-  gives frames that differ, and they are segmented as a 30 fps camera's.
+- Only exact repeats count. An MJPG file decodes each copy exactly (tests/test_rate.py: a slow
+  camera's video is segmented as its pictures). OpenCV's mp4v encodes each copy again, and decoded the
+  copies differ by a fraction of the change between pictures (by hand, a 320×240 clip of a square moving
+  twice, 10 fps in 30: 1.6e-4 RMS at 40×30 against 3.1e-3); such a file is segmented as a 30 fps
+  camera's, and the copies' small δ still cut ζ (one of the two moves found). A threshold on the change
+  was not built: mp4v takes the noise out between its key frames as well (a 1280×720 60 fps clip of the
+  same kind: about 1e-4 from frame to frame, 1.3e-3 at a key frame), so a small change does not tell a
+  copy from a new picture.
 - Made on the AVX-512 host of README's "Across machines": its first rows are Table 3's six on that host
   (91.81 / 95.40 / 0.889), not the committed table's 92.20 / 95.08 / 0.890.
 """
