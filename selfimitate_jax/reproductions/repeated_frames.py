@@ -99,7 +99,12 @@ NOTES = """
   is about 6 pictures); at 7.5 fps the fluid 2.5 and 4.0 rad/s neighbours merge (28 and 24 segments). The slow
   episodes keep their score (1.0 rad/s at 10 fps: 1.724 fixed, 1.706 fluid; 1.727 and 1.690 at 30).
 - Dropped frames in a 30 fps file (runs of 1 and now and then 2: a pace of 1.11) are segmented as they
-  are; they cost 0.080 (1.8246 → 1.7443), and the JSON's `repeats` counts them. Not mended here.
+  are; they cost 0.080 (1.8246 → 1.7443), and the JSON's `repeats` counts them. Looked at by hand,
+  not built: each padded frame replaced by the linear blend of the fresh frames either side scores
+  1.7991; marked not valid (Inc-KSFA and the rule skip it) 1.7660. A noise-free picture repeats frames
+  of its own (Table 3's six rendered without noise: 27–140 exact repeats each, in the opening and the
+  pauses; 7 inside actions at fixed 1.0 rad/s), and there a repeat is no dropped frame: a blend would
+  change Table 3's noise-0 row, and telling the two apart wants a rule of its own.
 - Only exact repeats count. An MJPG file decodes each copy exactly (tests/test_rate.py: a slow
   camera's video is segmented as its pictures). OpenCV's mp4v encodes each copy again, and decoded the
   copies differ by a fraction of the change between pictures (by hand, a 320×240 clip of a square moving
