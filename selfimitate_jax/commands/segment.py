@@ -114,7 +114,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="segment every frame with the frame counts as stated, whatever the frame rate "
                         "(default: frames of a camera at 45 fps or more are averaged in groups of "
                         "round(fps / 30), and the defaults' frame counts, stated at 30 fps, are scaled to "
-                        "the rate seen; counts you give are in the input's frames)")
+                        "the rate seen, and a picture repeated in runs of more than 2 frames, a slower "
+                        "camera's, is segmented once per picture at its rate; counts you give are in the "
+                        "input's frames)")
     p.add_argument("--crop", default=None, metavar="X,Y,W,H",
                    help="segment only this region of each frame (pixels of the input: left, top, width, "
                         "height), resized to the Inc-KSFA frame size; for a demonstrator that fills "
