@@ -194,7 +194,7 @@ def find_repeats(xs: np.ndarray, span: int) -> Repeats:
     dropped) repeats each picture: in runs of 3 at 10 fps in 30. δ_t (eq. 16) compares frame t with the
     frame ``span`` input frames before it (the lag, times the rate plan's group); in runs of k > ``span``
     it compares a picture with its own copy on k − ``span`` of every k frames, ζ is 0 there and the
-    actions fall apart (results/frame_rates.md). The camera's pace ``every`` is the mean run, leaving out
+    actions fall apart (results/repeated_frames.md). The camera's pace ``every`` is the mean run, leaving out
     runs longer than twice the median and one (a picture that stood still: a pause without noise), so
     runs of 2 and 3 (12 fps in 30) are every 2.5 frames. Where it exceeds ``span`` (and the stream has at
     least :data:`MIN_RUNS` runs), each run of length L keeps max(1, round(L / every)) of its frames,
