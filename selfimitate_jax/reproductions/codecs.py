@@ -1,0 +1,287 @@
+"""Held-out video codecs: the Table 3 episodes written to a video file by common encoders, read back and
+segmented as ``selfimitate segment`` reads a video, against the same frames segmented as they are.
+
+Each episode is Table 3's (MJX, 160×120, sensor noise σ = 0.01, seed 0, 30 fps), written grey as a
+colour camera's file holds it (the grey level in each of B, G and R; the encoders keep their own chroma
+format). The encoders:
+
+- through OpenCV's writer (every install has it): FFV1 (lossless: the check that the file path changes
+  nothing), MJPEG, MPEG-4 Part 2 (``mp4v``, ``simulate --preview``'s writer), VP8 and VP9 (OpenCV's
+  libvpx settings), each in its usual container;
+- through an ``ffmpeg`` program, where one is found (:func:`find_ffmpeg`: ``$FFMPEG``, ``ffmpeg`` on the
+  PATH, or the binary of the ``imageio-ffmpeg`` package): H.264 (libx264) at CRF 18, 23 (its default) and
+  28, and H.265 (libx265) at CRF 28 (its default), preset medium, yuv420p: what a phone or a screen
+  recorder writes. Without one those rows are left out, and the report says so.
+
+Each file is read with :func:`selfimitate_jax.frames.preprocess_video` at the rate the file reports and
+segmented with :func:`selfimitate_jax.commands.segment.segment_at_rate`, the defaults; scored as Table 3,
+F1 within ±3 frames. Also measured, per file: its bit rate, and the picture's change in stillness (the
+RMS over the 40×30 pixels of x_t − x_{t−2}, Inc-KSFA's temporal difference, over the frames more than 3
+from any action, in grey levels), whose median and 90th percentile show how the encoder treats the
+sensor noise.
+
+Writes results/codecs.csv (one row per encoder and episode) and results/codecs.md.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+NAME = "codecs"
+HELP = "Inc-KSFA on the Table 3 episodes written by common video encoders (FFV1 … H.264, H.265) and read back"
+
+NOISE, SEED, MARGIN, FPS, STILL_PAD = 0.01, 0, 3, 30.0, 3
+#: (name, writer, fourcc for OpenCV or ffmpeg's encoder arguments, file suffix)
+CODECS = (("frames (no file)", "none", None, ""),
+          ("FFV1 (lossless)", "opencv", "FFV1", ".mkv"),
+          ("MJPEG", "opencv", "MJPG", ".avi"),
+          ("MPEG-4 Part 2 (mp4v)", "opencv", "mp4v", ".mp4"),
+          ("VP8", "opencv", "VP80", ".mkv"),
+          ("VP9", "opencv", "VP90", ".mkv"),
+          ("H.264 CRF 18", "ffmpeg", ("-c:v", "libx264", "-preset", "medium", "-crf", "18"), ".mp4"),
+          ("H.264 CRF 23 (x264's default)", "ffmpeg", ("-c:v", "libx264", "-preset", "medium", "-crf", "23"),
+           ".mp4"),
+          ("H.264 CRF 28", "ffmpeg", ("-c:v", "libx264", "-preset", "medium", "-crf", "28"), ".mp4"),
+          ("H.265 CRF 28 (x265's default)", "ffmpeg",
+           ("-c:v", "libx265", "-preset", "medium", "-crf", "28", "-x265-params", "log-level=error"), ".mp4"))
+FIELDS = ("codec", "writer", "group", "speed", "kbit_s", "still_median_grey", "still_p90_grey", "acc_start", "acc_end",
+          "f1", "err_start", "err_end", "starts_within_1", "starts_early", "segments", "actions")
+
+
+def find_ffmpeg() -> str | None:
+    """The ``ffmpeg`` program the H.264 / H.265 rows are written with: ``$FFMPEG``, else ``ffmpeg`` on the
+    PATH, else the ``imageio-ffmpeg`` package's binary; None where there is none."""
+    found = os.environ.get("FFMPEG") or shutil.which("ffmpeg")
+    if found:
+        return found
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        return None
+    try:
+        return imageio_ffmpeg.get_ffmpeg_exe()
+    except RuntimeError:
+        return None
+
+
+def ffmpeg_version(ffmpeg: str) -> str:
+    """The first line of ``ffmpeg -version``, up to its copyright."""
+    out = subprocess.run([ffmpeg, "-hide_banner", "-version"], capture_output=True, text=True, check=True).stdout
+    return out.splitlines()[0].split(" Copyright")[0] if out else "ffmpeg"
+
+
+def encode(frames: np.ndarray, codec: tuple, path: Path, fps: float = FPS, ffmpeg: str | None = None) -> Path:
+    """Grey uint8 ``frames`` ``(T, H, W)`` written by one of :data:`CODECS` to ``path`` (its suffix
+    added); returns the file's path.
+
+    Raises:
+      RuntimeError: the writer cannot be opened (OpenCV without the encoder), or ffmpeg fails.
+    """
+    import cv2
+
+    _, writer, spec, suffix = codec
+    path = Path(path).with_suffix(suffix)
+    height, width = frames.shape[1:]
+    if writer == "opencv":
+        out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*spec), fps, (width, height))
+        if not out.isOpened():
+            raise RuntimeError(f"OpenCV cannot write {spec} to {path}")
+        try:
+            for frame in frames:
+                out.write(cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR))
+        finally:
+            out.release()
+        return path
+    if writer != "ffmpeg" or ffmpeg is None:
+        raise RuntimeError(f"{codec[0]} needs an ffmpeg program (none found)")
+    cmd = [ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "gray", "-s", f"{width}x{height}",
+           "-r", f"{fps:g}", "-i", "-", *spec, "-pix_fmt", "yuv420p", str(path)]
+    done = subprocess.run(cmd, input=np.ascontiguousarray(frames, np.uint8).tobytes(), capture_output=True)
+    if done.returncode:
+        raise RuntimeError(f"ffmpeg failed on {codec[0]}: {done.stderr.decode(errors='replace').strip()}")
+    return path
+
+
+def still_change(xs: np.ndarray, starts, ends, lag: int = 2, pad: int = STILL_PAD) -> np.ndarray:
+    """The RMS over pixels of x_t − x_{t−lag} for the frames t whose span [t − lag, t] lies more than
+    ``pad`` frames from every action [start, end]: the picture's change where nothing moves."""
+    xs = np.asarray(xs, np.float64)
+    moving = np.zeros(len(xs), bool)
+    for s, e in zip(starts, ends):
+        moving[max(0, s - pad):e + pad + 1] = True
+    still = ~moving
+    ok = still[lag:] & still[:-lag]
+    d = np.sqrt(np.mean((xs[lag:] - xs[:-lag]) ** 2, axis=1))
+    return d[ok]
+
+
+def evaluate(codecs=CODECS, speeds=(1.0, 2.5, 4.0), groups=("fixed", "fluid"), ffmpeg: str | None = None,
+             progress=True) -> list[dict]:
+    """One row per encoder of ``codecs`` and episode; the ffmpeg rows only with ``ffmpeg``."""
+    import tempfile
+
+    from selfimitate_jax import frames as fr
+    from selfimitate_jax.commands.segment import segment_at_rate
+    from selfimitate_jax.io import progress as pbar
+    from selfimitate_jax.metrics import match_segments, score_segments
+    from selfimitate_jax.sim import ACTION_LABELS, EpisodeSpec, simulate
+
+    import cv2
+
+    codecs = [c for c in codecs if c[1] != "ffmpeg" or ffmpeg is not None]
+    writers = {"none": "", "opencv": f"OpenCV {cv2.__version__}",
+               "ffmpeg": ffmpeg_version(ffmpeg) if ffmpeg is not None else ""}
+    todo = [(g, s) for g in groups for s in speeds]
+    rows = []
+    with pbar(total=len(todo) * len(codecs), enabled=progress, desc="codecs", unit="file") as bar, \
+            tempfile.TemporaryDirectory() as tmp:
+        for group, speed in todo:
+            ep = simulate(EpisodeSpec(ACTION_LABELS, speed, group, noise=NOISE, seed=SEED), progress=False)
+            seconds = len(ep.frames) / FPS
+            for codec in codecs:
+                if codec[1] == "none":
+                    xs, fps, kbit = fr.preprocess(ep.frames), FPS, float("nan")
+                else:
+                    path = encode(ep.frames, codec, Path(tmp) / "episode", FPS, ffmpeg)
+                    xs, fps = fr.preprocess_video(path), fr.video_fps(path)
+                    kbit = path.stat().st_size * 8 / 1000 / seconds
+                    path.unlink()
+                if len(xs) != len(ep.frames):
+                    raise RuntimeError(f"{codec[0]}: {len(xs)} frames read back of {len(ep.frames)}")
+                res = segment_at_rate(xs, fps, progress=False)
+                sc = score_segments(res["segments"], ep.starts, ep.ends, margin=MARGIN)
+                pred = np.asarray(res["segments"], np.int64).reshape(-1, 2)
+                true = np.stack([ep.starts, ep.ends], axis=1)
+                matched = match_segments(pred, true)
+                ok = matched >= 0
+                off = pred[matched[ok], 0] - true[ok, 0]
+                still = still_change(xs, ep.starts, ep.ends)
+                rows.append(dict(codec=codec[0], writer=writers[codec[1]], group=group, speed=speed, kbit_s=kbit,
+                                 still_median_grey=255 * float(np.median(still)),
+                                 still_p90_grey=255 * float(np.percentile(still, 90)),
+                                 acc_start=sc.acc_start, acc_end=sc.acc_end, f1=sc.f1, err_start=sc.err_start,
+                                 err_end=sc.err_end, starts_within_1=float(np.sum(np.abs(off) <= 1) / len(true)),
+                                 starts_early=int(np.sum(off < -MARGIN)), segments=len(pred),
+                                 actions=len(ep.starts)))
+                bar.update(1)
+    return rows
+
+
+def summary(rows: list[dict]) -> list[dict]:
+    """Means over the episodes of each encoder."""
+    from selfimitate_jax.reproductions._heldout import SCORED, mean_by
+
+    out = mean_by(rows, ("codec",), SCORED + ("kbit_s", "still_median_grey", "still_p90_grey", "starts_within_1"))
+    for s in out:
+        s["starts_early"] = sum(r["starts_early"] for r in rows if r["codec"] == s["codec"])
+    return out
+
+
+NOTES = """
+## Notes
+
+- Nothing was chosen here: the segmentation is `selfimitate segment`'s defaults, the encoders' settings
+  their own (OpenCV's for its writers; preset medium and the CRFs named for x264 and x265). Made on the host
+  with AVX-512, where Table 3's frames score 1.8246 (91.81 / 95.40 / 0.889; the committed table3.md, made on
+  the other host: 92.20 / 95.08 / 0.890).
+- **The file path itself changes nothing.** FFV1 is lossless, and its row is the frames' own to the digit:
+  OpenCV's reader, the grey conversion and the resize to 40×30 give Inc-KSFA the same input from a file as
+  from the frames. Every other row's difference is its encoder's.
+- **Encoders that keep the sensor noise** (MJPEG, mp4v, VP8, VP9, H.264 at CRF 18: still change 0.76–0.91
+  grey levels, against 0.91 for the frames) cost 0.000–0.033 of score: H.264 CRF 18 1.8243, VP8 1.8192, VP9
+  1.8150, MJPEG 1.8018, mp4v 1.7920. Per episode the changes go both ways (mp4v: −0.131 on the fluid 2.5
+  rad/s episode, where fluid neighbours merge twice, −0.050 on the fixed one, at most 0.016 on the other
+  four), as a decision that sits near τ flips one way or the other; the 2.5 rad/s episodes alone
+  (flicker.md's "Through a codec") lose more than the six on average.
+- **Encoders that take the noise out.** H.264 at CRF 23 (x264's default) and 28 and H.265 at CRF 28 (x265's
+  default), the files a phone or a screen recorder writes, spend 12–24 kbit/s on this 160×120 picture and
+  copy the still parts of the picture from frame to frame: the still change falls to 0.01–0.16 grey levels
+  (median). That is the picture of a camera without noise: Table 3's six rendered without sensor noise (by
+  hand, the same host) have a still change of 0.02 (median) and 0.30 (90th percentile), against 0.01–0.16
+  and 0.26–0.35 here, and score 1.8063 (91.61 / 93.83 / 0.879), 0.018 below the noisy frames. H.264 at CRF
+  23 and 28 score 1.7913 and 1.7932, 0.013–0.015 below that: most of what they lose is what a noise-free
+  camera loses under defaults chosen on noisy frames (Table 3's noise rows), the rest their artefacts. Their
+  starts are found within a frame less often (0.58 and 0.54 of them, against 0.71), and 3 and 5 of 180 more
+  than 3 frames early.
+- **H.265 at CRF 28 loses most** (1.7616): the slow 1.0 rad/s episodes fragment (40 and 41 segments for 30,
+  against 37 and 36; the fixed one's first 180° arm raise in four pieces, against two). It is not the motion
+  looking still in the pixels: inside the six 180° arm actions of the fixed 1.0 rad/s episode, 5.6 % of the
+  frames change by less than twice the still change's 90th percentile, against 51 % in the frames themselves
+  (the encoder steadies the still picture more than the slow motion). Not traced further.
+- **Looked at, not built: a dither.** Gaussian noise added to the 40×30 input before Inc-KSFA (σ 0.0025:
+  Table 3's σ = 0.01 averaged over the 4×4 pixels of each; seed 5) brings the noise-free encoders up (H.264
+  CRF 23 1.7913 → 1.8105, CRF 28 1.7932 → 1.8062, H.265 1.7616 → 1.7939) but costs the frames themselves
+  0.024 (1.8011) and mp4v 0.013; at σ 0.0015 it lowers both H.264 rows (1.7858, 1.7844). Not monotone in σ,
+  one draw, and it would have to tell a denoised file from a noisy one first: not built.
+- **Left:** the encoders see the 160×120 render, 4× Inc-KSFA's 40×30 each way; a camera's file is larger
+  (640×480 to 1920×1080), and an encoder spends its bits differently there. Not measured: the renderer
+  draws 160×120 (`sim.render_frames`), and a larger picture with the same noise per pixel is also a less
+  noisy input (the resize to 40×30 averages 16×16 pixels instead of 4×4), so it would not tell the
+  encoder's part from the noise's.
+"""
+
+
+def written_by(rows: list[dict]) -> str:
+    """The report's sentence on what wrote the files (the rows' ``writer``), and on missing ffmpeg rows."""
+    names = {}
+    for r in rows:
+        if r["writer"]:
+            names.setdefault(r["writer"], []).append(r["codec"])
+    text = "Written by " + "; ".join(f"{w} ({', '.join(dict.fromkeys(c))})" for w, c in names.items()) + "."
+    if not any(r["codec"].startswith(("H.264", "H.265")) for r in rows):
+        text += (" No H.264 or H.265 rows: they need an ffmpeg program (`$FFMPEG`, `ffmpeg` on the PATH, or "
+                 "`pip install imageio-ffmpeg`), and none was found or none was asked for.")
+    return text
+
+
+def write(rows: list[dict], out: Path, command: str) -> list[Path]:
+    from selfimitate_jax.io import atomic_path, write_rows_csv
+    from selfimitate_jax.reproductions._heldout import per_episode_lines, rounded
+
+    rows = rounded(rows)  # as the CSV holds them: the report is the same made from a run or from its CSV
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path, md_path = write_rows_csv(out / "codecs.csv", rows, FIELDS), out / "codecs.md"
+    lines = [
+        "# Held-out video codecs — Inc-KSFA on the Table 3 episodes written to a file and read back",
+        "",
+        f"Command: `{command}`",
+        "",
+        "The Table 3 episodes (30 actions × 1.0 / 2.5 / 4.0 rad/s × fixed / fluid, 160×120, sensor noise "
+        f"σ = {NOISE}, seed {SEED}, 30 fps) written by each encoder with its own settings, read back as "
+        "`selfimitate segment` reads a video and segmented with the defaults; the first row segments the "
+        f"frames themselves (Table 3). Scored as Table 3; F1 within ±{MARGIN} frames. {written_by(rows)}",
+        "",
+        "Bit rate: of the file. Still change: the RMS over the 40×30 pixels of x_t − x_{t−2} (Inc-KSFA's "
+        f"temporal difference) over the frames more than {STILL_PAD} from any action, in grey levels of 255: "
+        "each episode's median and 90th percentile, averaged over the episodes. Starts ±1: the share of true "
+        f"starts found within a frame; early: the starts found more than {MARGIN} frames early (summed over the "
+        "episodes).",
+        "",
+        "| encoder | kbit/s | still change (grey levels): median, p90 | start % | end % | F1@±3 | score | "
+        "starts ±1 | early | segments (true 30): fixed 1.0, 2.5, 4.0, fluid 1.0, 2.5, 4.0 rad/s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for s in summary(rows):
+        rate = "—" if not np.isfinite(s["kbit_s"]) else f"{s['kbit_s']:.0f}"
+        lines.append(f"| {s['codec']} | {rate} | {s['still_median_grey']:.2f}, {s['still_p90_grey']:.2f} | "
+                     f"{s['acc_start']:.2f} | {s['acc_end']:.2f} | {s['f1']:.3f} | {s['score']:.4f} | "
+                     f"{s['starts_within_1']:.2f} | {s['starts_early']} | {', '.join(map(str, s['segments']))} |")
+    lines += per_episode_lines(rows, ("encoder",), lambda r: (r["codec"],))
+    with atomic_path(md_path) as tmp:
+        tmp.write_text("\n".join(lines) + "\n" + NOTES)
+    return [csv_path, md_path]
+
+
+def run(args) -> list[Path]:
+    quick = bool(getattr(args, "quick", False))
+    ffmpeg = find_ffmpeg()
+    codecs = CODECS[:4] if quick else CODECS
+    rows = evaluate(codecs=codecs, speeds=(4.0,) if quick else (1.0, 2.5, 4.0),
+                    groups=("fixed",) if quick else ("fixed", "fluid"), ffmpeg=ffmpeg)
+    command = "selfimitate reproduce codecs" + (" --quick" if quick else "")
+    return write(rows, Path(args.out), command)
