@@ -359,6 +359,19 @@ def test_sensor_noise():
         add_sensor_noise(frames, -0.1, 0)
 
 
+def test_sensor_noise_drawn_in_chunks_is_one_draw(monkeypatch):
+    """A few frames at a time (a long episode at 640×480) gives the values of the whole draw."""
+    from selfimitate_jax.sim import render
+
+    frames = np.random.default_rng(3).integers(0, 256, (7, 12, 16), dtype=np.uint8)
+    whole = frames.astype(np.float32) / 255.0 + np.random.default_rng(5).normal(
+        0.0, 0.03, frames.shape).astype(np.float32)
+    want = np.clip(np.rint(whole * 255.0), 0, 255).astype(np.uint8)
+    np.testing.assert_array_equal(add_sensor_noise(frames, 0.03, seed=5), want)
+    monkeypatch.setattr(render, "NOISE_CHUNK", 2 * 12 * 16 + 5)  # two frames at a time, the last alone
+    np.testing.assert_array_equal(add_sensor_noise(frames, 0.03, seed=5), want)
+
+
 def _fake_episode(num_frames=12):
     rng = np.random.default_rng(0)
     spec = EpisodeSpec(("RAR90", "RAL90"), 2.5, "fluid", seed=4, noise=0.01)

@@ -178,6 +178,12 @@ def test_render_head_motion_and_supersampling(standing):
     fine = render_frames(scene, qpos, supersample=4)
     assert np.abs(fine.astype(int) - plain).mean() < 3  # the same picture, its edges averaged
     assert len(np.unique(fine)) > len(np.unique(plain))
+    # a camera of 640×480 pixels sees what the supersampled render averages: each 4×4 block of it is one
+    # of fine's pixels, but for the rounding (fine rounds the block's mean, big each of its pixels)
+    big = render_frames(scene, qpos, size=(640, 480))
+    assert big.shape == (1, 480, 640) and big.dtype == np.uint8
+    np.testing.assert_allclose(big.reshape(1, 120, 4, 160, 4).mean(axis=(2, 4)), fine, atol=1.0)
+    assert render_frames(scene, qpos, size=(200, 100)).shape == (1, 100, 200)
 
     # head_shift of a far point on the optical axis is the rotation alone: focal · tan(angle), the pan's
     # shortened by the cosine of the camera's pitch (the neck's axis is vertical, the camera looks down)
@@ -210,7 +216,10 @@ def test_render_head_motion_and_supersampling(standing):
                       ({"supersample": 2.5}, "got 2.5"),
                       ({"head": np.zeros((2, 2))}, r"head must be \(1, 2\)"),
                       ({"head": np.full((1, 2), np.nan)}, "finite pan and tilt"),
-                      ({"camera": "observer/no_cam"}, "model has no camera 'observer/no_cam'")):
+                      ({"camera": "observer/no_cam"}, "model has no camera 'observer/no_cam'"),
+                      ({"size": (640, 0)}, r"size must be \(width, height\), whole numbers from 1 to 2048, "
+                                           r"got \(640, 0\)"),
+                      ({"size": (640.5, 480)}, "got .640.5, 480."), ({"size": 640}, "got 640")):
         with pytest.raises(InputError, match=says):
             render_frames(scene, qpos, **bad)
     with pytest.raises(InputError, match=rf"qpos_seq must have shape \(T, {scene.nq}\), got \(1, 3\)"):

@@ -13,6 +13,8 @@ import numpy as np
 from selfimitate_jax.sim.model import CAMERA, OBSERVER_PREFIX, camera_id
 
 WIDTH, HEIGHT = 160, 120
+MAX_SIZE = 2048  # the largest picture side render_frames draws (1920×1080 fits)
+NOISE_CHUNK = 1 << 24  # pixels add_sensor_noise draws at once
 
 # BT.601 luma, the weights OpenCV's RGB2GRAY uses.
 _LUMA = np.array([0.299, 0.587, 0.114])
@@ -106,8 +108,9 @@ def head_shift(model, head: np.ndarray, point, *, camera: str = CAMERA) -> np.nd
     return np.array([pixel(*h) - still for h in head]).reshape(len(head), 2)
 
 
-def render_frames(model, qpos_seq: np.ndarray, *, camera: str = CAMERA,
-                  progress: bool = False, supersample: int = 1, head: np.ndarray | None = None) -> np.ndarray:
+def render_frames(model, qpos_seq: np.ndarray, *, camera: str = CAMERA, progress: bool = False,
+                  supersample: int = 1, head: np.ndarray | None = None,
+                  size: tuple[int, int] = (WIDTH, HEIGHT)) -> np.ndarray:
     """Render the observer's view of each qpos row.
 
     Args:
@@ -121,13 +124,16 @@ def render_frames(model, qpos_seq: np.ndarray, *, camera: str = CAMERA,
       head: ``(T, 2)`` the observer's head pan (about its neck's vertical axis; + turns to its left)
         and tilt (+ looks down), in radians, added to its fixed pose frame by frame: the jitter or
         sway of its head servos (results/camera_shake.md). None: still.
+      size: ``(width, height)`` of the picture, the same camera and field of view (its height spans the
+        camera's ``fovy``): a camera with more pixels (results/codecs.md). Default 160×120, the scene's.
 
     Returns:
-      ``(T, 120, 160)`` uint8 grayscale frames.
+      ``(T, height, width)`` uint8 grayscale frames (``(T, 120, 160)`` by default).
 
     Raises:
       InputError: ``qpos_seq`` not ``(T, nq)``, no camera ``camera`` in ``model``, ``supersample`` not a
-        whole number from 1 to 8, or ``head`` not ``(T, 2)`` finite.
+        whole number from 1 to 8, ``head`` not ``(T, 2)`` finite, or ``size`` not two whole numbers from 1
+        to :data:`MAX_SIZE`.
     """
     import copy
 
@@ -143,23 +149,30 @@ def render_frames(model, qpos_seq: np.ndarray, *, camera: str = CAMERA,
     if not (isinstance(supersample, (int, np.integer)) and 1 <= supersample <= 8):
         raise InputError(f"supersample must be a whole number from 1 to 8, got {supersample!r}")
     k = int(supersample)
+    try:
+        width, height = (int(v) for v in size)
+        whole = all(float(v) == int(v) for v in size)
+    except (TypeError, ValueError):
+        whole = False
+    if not whole or not (1 <= width <= MAX_SIZE and 1 <= height <= MAX_SIZE):
+        raise InputError(f"size must be (width, height), whole numbers from 1 to {MAX_SIZE}, got {size!r}")
     if head is not None:
         head = np.asarray(head, np.float64)
         if head.shape != (len(qpos_seq), 2) or not np.all(np.isfinite(head)):
             raise InputError(f"head must be ({len(qpos_seq)}, 2) finite pan and tilt angles (radians), "
                              f"got shape {head.shape}")
-    if k > 1 or head is not None:
+    if k > 1 or head is not None or (width, height) != (WIDTH, HEIGHT):
         model = copy.copy(model)  # the caller's model keeps its buffer size and head pose
-        model.vis.global_.offwidth = max(model.vis.global_.offwidth, WIDTH * k)
-        model.vis.global_.offheight = max(model.vis.global_.offheight, HEIGHT * k)
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, width * k)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, height * k)
     data = mujoco.MjData(model)
-    renderer = make_renderer(model, HEIGHT * k, WIDTH * k)
+    renderer = make_renderer(model, height * k, width * k)
     flags = renderer.scene.flags
     for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION,
                  mujoco.mjtRndFlag.mjRND_SKYBOX):
         flags[flag] = 0
     pivot = _Head(model) if head is not None else None
-    out = np.empty((len(qpos_seq), HEIGHT, WIDTH), dtype=np.uint8)
+    out = np.empty((len(qpos_seq), height, width), dtype=np.uint8)
     opt = mujoco.MjvOption()
     try:
         quiet = {} if progress else {"disable": True}   # else the SELFIMITATE_NO_PROGRESS default
@@ -173,7 +186,7 @@ def render_frames(model, qpos_seq: np.ndarray, *, camera: str = CAMERA,
             renderer.update_scene(data, camera=cam, scene_option=opt)
             gray = renderer.render() @ _LUMA
             if k > 1:
-                gray = gray.reshape(HEIGHT, k, WIDTH, k).mean(axis=(1, 3))
+                gray = gray.reshape(height, k, width, k).mean(axis=(1, 3))
             out[t] = np.clip(np.rint(gray), 0, 255).astype(np.uint8)
     finally:
         renderer.close()
@@ -187,6 +200,9 @@ def add_sensor_noise(frames: np.ndarray, std: float, seed: int) -> np.ndarray:
       frames: ``(T, H, W)`` uint8.
       std: noise standard deviation in units of full-scale intensity (0 returns the frames unchanged).
       seed: NumPy seed (the same seed gives the same noise).
+
+    Drawn :data:`NOISE_CHUNK` pixels at a time, so that a long episode at a camera's size (640×480) is
+    not held as float64 noise whole; the values are those of one draw.
     """
     frames = np.asarray(frames)
     if std == 0:
@@ -196,5 +212,10 @@ def add_sensor_noise(frames: np.ndarray, std: float, seed: int) -> np.ndarray:
 
         raise InputError(f"noise std must be >= 0, got {std}")
     rng = np.random.default_rng(seed)
-    noisy = frames.astype(np.float32) / 255.0 + rng.normal(0.0, std, frames.shape).astype(np.float32)
-    return np.clip(np.rint(noisy * 255.0), 0, 255).astype(np.uint8)
+    out = np.empty(frames.shape, np.uint8)
+    step = max(1, NOISE_CHUNK // max(1, frames[:1].size))
+    for i in range(0, len(frames), step):  # one generator drawn in order: the same values as in one draw
+        part = frames[i:i + step]
+        noisy = part.astype(np.float32) / 255.0 + rng.normal(0.0, std, part.shape).astype(np.float32)
+        out[i:i + step] = np.clip(np.rint(noisy * 255.0), 0, 255)
+    return out
