@@ -262,11 +262,11 @@ NOTES = """
   sampling costs 0.024–0.039, without it 0.014 (1.7918–1.7920 against 1.8063); the level of the noise at
   40×30, from none to Table 3's, moves an area-sampled picture's score by 0.006–0.008. The loss is in
   decisions that flip (2–3 of 180 actions unmatched, against none), not in the boundaries' precision (starts
-  within a frame: 0.69–0.75 of them, against 0.71). Table 3's noise draw is the best of five by about 0.01
-  (table3.md), so against the draws' mean the area-sampled pictures lose 0.015–0.03. Every calibration stage
-  chose the defaults on the centre-sampled frames; camera_shake.md's still-head rows (4×4 samples, the other
-  host: 1.790 bare room, 1.769 textured, against Table 3's 1.827) show the same. Not re-chosen here: it
-  would re-make every result.
+  within a frame: 0.69–0.75 of them, against 0.71). It holds over the sensor noise's draws: on draws 0–4 (by
+  hand) the 4×4-sampled 160×120 picture scores 1.7633–1.8003 (mean 1.7836) against Table 3's 1.8118–1.8246
+  (mean 1.8155), below it on every draw, by 0.022–0.049. Every calibration stage chose the defaults on the
+  centre-sampled frames; camera_shake.md's still-head rows (4×4 samples, the other host: 1.790 bare room,
+  1.769 textured, against Table 3's 1.827) show the same. Not re-chosen here: it would re-make every result.
 - **Looked at, not built: a dither.** Gaussian noise added to the 40×30 input before Inc-KSFA (σ 0.0025:
   Table 3's σ = 0.01 averaged over the 4×4 pixels of each; seed 5) brings the 160×120 noise-free encoders up
   (H.264 CRF 23 1.7913 → 1.8105, CRF 28 1.7932 → 1.8062, H.265 1.7616 → 1.7939) but costs the frames
