@@ -74,17 +74,19 @@ def parse_actions(text: str) -> tuple[str, ...]:
     return labels
 
 
-def write_preview(frames, path: Path, fps: float) -> Path:
-    """An mp4 of grayscale frames (OpenCV writer), written atomically."""
+def write_preview(frames, path: Path, fps: float, fourcc: str = "mp4v") -> Path:
+    """A video of grayscale frames (OpenCV writer; each frame's grey level in B, G and R, as a colour
+    camera's file holds it), written atomically. ``fourcc``: OpenCV's code of the encoder (default
+    mp4v, the preview's); the container follows ``path``'s suffix (``.mp4`` when it has none)."""
     import cv2
 
     from selfimitate_jax.io import atomic_path
 
-    with atomic_path(path, suffix=".mp4") as tmp:
+    with atomic_path(path, suffix=Path(path).suffix or ".mp4") as tmp:
         height, width = frames.shape[1:]
-        writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height))
+        writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*fourcc), fps, (width, height))
         if not writer.isOpened():
-            raise InputError(f"OpenCV cannot write an mp4 at {path}")
+            raise InputError(f"OpenCV cannot write {fourcc} video at {path}")
         try:
             for frame in frames:
                 writer.write(cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR))

@@ -87,23 +87,16 @@ def encode(frames: np.ndarray, codec: tuple, path: Path, fps: float = FPS, ffmpe
     added); returns the file's path.
 
     Raises:
-      RuntimeError: the writer cannot be opened (OpenCV without the encoder), or ffmpeg fails.
+      InputError: OpenCV cannot open the writer (a build without the encoder).
+      RuntimeError: no ffmpeg for an ffmpeg encoder, or ffmpeg fails.
     """
-    import cv2
+    from selfimitate_jax.commands.simulate import write_preview
 
     _, writer, spec, suffix = codec
     path = Path(path).with_suffix(suffix)
     height, width = frames.shape[1:]
     if writer == "opencv":
-        out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*spec), fps, (width, height))
-        if not out.isOpened():
-            raise RuntimeError(f"OpenCV cannot write {spec} to {path}")
-        try:
-            for frame in frames:
-                out.write(cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR))
-        finally:
-            out.release()
-        return path
+        return write_preview(frames, path, fps, fourcc=spec)
     if writer != "ffmpeg" or ffmpeg is None:
         raise RuntimeError(f"{codec[0]} needs an ffmpeg program (none found)")
     cmd = [ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "gray", "-s", f"{width}x{height}",
