@@ -51,10 +51,15 @@ def test_still_change_is_the_temporal_difference_away_from_the_actions():
 def test_ffmpeg_is_found_where_the_report_says(monkeypatch):
     import shutil
 
+    from selfimitate_jax.errors import InputError
     from selfimitate_jax.reproductions import codecs
 
+    program = shutil.which("true") or pytest.skip("no `true` program")
+    monkeypatch.setenv("FFMPEG", program)
+    assert codecs.find_ffmpeg() == program
     monkeypatch.setenv("FFMPEG", "/opt/video/ffmpeg")
-    assert codecs.find_ffmpeg() == "/opt/video/ffmpeg"
+    with pytest.raises(InputError, match=r"\$FFMPEG is '/opt/video/ffmpeg', which is no program"):
+        codecs.find_ffmpeg()
     monkeypatch.delenv("FFMPEG")
     monkeypatch.setattr(shutil, "which", lambda name: None)
     monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)  # not installed

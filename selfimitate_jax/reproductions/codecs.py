@@ -62,8 +62,21 @@ FIELDS = ("picture", "codec", "writer", "group", "speed", "kbit_s", "still_media
 
 def find_ffmpeg() -> str | None:
     """The ``ffmpeg`` program the H.264 / H.265 rows are written with: ``$FFMPEG``, else ``ffmpeg`` on the
-    PATH, else the ``imageio-ffmpeg`` package's binary; None where there is none."""
-    found = os.environ.get("FFMPEG") or shutil.which("ffmpeg")
+    PATH, else the ``imageio-ffmpeg`` package's binary; None where there is none.
+
+    Raises:
+      InputError: ``$FFMPEG`` is set and names no program that can be run.
+    """
+    from selfimitate_jax.errors import InputError
+
+    given = os.environ.get("FFMPEG")
+    if given:
+        found = shutil.which(given)
+        if found is None:
+            raise InputError(f"$FFMPEG is {given!r}, which is no program that can be run (unset it to look "
+                             "for ffmpeg on the PATH)")
+        return found
+    found = shutil.which("ffmpeg")
     if found:
         return found
     try:
