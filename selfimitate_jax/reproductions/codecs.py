@@ -272,7 +272,10 @@ NOTES = """
   hand) the 4×4-sampled 160×120 picture scores 1.7633–1.8003 (mean 1.7836) against Table 3's 1.8118–1.8246
   (mean 1.8155), below it on every draw, by 0.022–0.049. Every calibration stage chose the defaults on the
   centre-sampled frames; camera_shake.md's still-head rows (4×4 samples, the other host: 1.790 bare room,
-  1.769 textured, against Table 3's 1.827) show the same. Not re-chosen here: it would re-make every result.
+  1.769 textured, against Table 3's 1.827) show the same. The kernel width does not give it back (by hand,
+  seed 0): RBF σ 0.015 / 0.02 / 0.035 score 1.7695 / 1.7614 / 1.7750 on the 4×4-sampled picture against
+  1.8003 at the default 0.025, as on the centre-sampled frames (1.7420 / 1.7335 / 1.7898 against 1.8246).
+  Not re-chosen here: it would re-make every result.
 - **Looked at, not built: a dither.** Gaussian noise added to the 40×30 input before Inc-KSFA (σ 0.0025:
   Table 3's σ = 0.01 averaged over the 4×4 pixels of each; seed 5) brings the 160×120 noise-free encoders up
   (H.264 CRF 23 1.7913 → 1.8105, CRF 28 1.7932 → 1.8062, H.265 1.7616 → 1.7939) but costs the frames
