@@ -275,7 +275,12 @@ NOTES = """
   1.769 textured, against Table 3's 1.827) show the same. The kernel width does not give it back (by hand,
   seed 0): RBF σ 0.015 / 0.02 / 0.035 score 1.7695 / 1.7614 / 1.7750 on the 4×4-sampled picture against
   1.8003 at the default 0.025, as on the centre-sampled frames (1.7420 / 1.7335 / 1.7898 against 1.8246).
-  Not re-chosen here: it would re-make every result.
+  The decision rule gives part of it back: over τ 0.05 / 0.1 / 0.2 × hysteresis 0.5 / 0.7 × min gap 1–3 ×
+  join gap 8 / 12 / 16 × start lead 2–4 (162 points on the same ζ, seed 0, by hand) the 4×4-sampled
+  picture's best is the defaults with join gap 16 and lead 4 (1.8188; the defaults rank 14th), which is also
+  the best point for the centre-sampled frames here (1.8292 against 1.8246, 6th); a longer join costs short
+  pauses (pauses.md: 0.25 s pauses already lose with 12). Not re-chosen here: one draw, and it would re-make
+  every result.
 - **Looked at, not built: a dither.** Gaussian noise added to the 40×30 input before Inc-KSFA (σ 0.0025:
   Table 3's σ = 0.01 averaged over the 4×4 pixels of each; seed 5) brings the 160×120 noise-free encoders up
   (H.264 CRF 23 1.7913 → 1.8105, CRF 28 1.7932 → 1.8062, H.265 1.7616 → 1.7939) but costs the frames
