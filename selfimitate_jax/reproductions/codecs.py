@@ -158,13 +158,13 @@ def evaluate(codecs=CODECS, sizes=SIZES, speeds=(1.0, 2.5, 4.0), groups=("fixed"
     ``ffmpeg``, those of :data:`SMALL_ONLY` only at the first of :data:`SIZES`."""
     import tempfile
 
+    import cv2
+
     from selfimitate_jax import frames as fr
     from selfimitate_jax.commands.segment import segment_at_rate
     from selfimitate_jax.io import progress as pbar
     from selfimitate_jax.metrics import match_segments, score_segments
     from selfimitate_jax.sim import ACTION_LABELS, EpisodeSpec, simulate
-
-    import cv2
 
     codecs = [c for c in codecs if c[1] != "ffmpeg" or ffmpeg is not None]
     writers = {"none": "", "opencv": f"OpenCV {cv2.__version__}",
