@@ -271,6 +271,12 @@ NOTES = """
 
   So codecs.md's "below the centre-sampled frames on each of five noise draws" was five draws of the same
   poses, not five pictures: what area sampling changes is which decisions near τ flip, episode by episode.
+- **How little flips a decision.** codecs.md's area-sampled six (1.8003, by hand) are the 640×480 render
+  box-averaged by 4; this report's are `render_frames(supersample=4)`, 1.7846. The two differ by one grey
+  level in 1.2 % of the pixels (rounding), with the same noise draw. On the fluid 4.0 rad/s episode that
+  is 1.7552 against 1.8205: LAR180 is unmatched in one and found in the other. The fixed 2.5 rad/s, fixed
+  4.0 and fluid 1.0 rad/s episodes score the same within 0.0012 both ways (by hand). A set's score moves by
+  about 0.01 for each decision that flips, so sets of six should be compared with that in mind.
 - **Why BOD is lost.** In the area-sampled fixed 2.5 rad/s episode BOD's ζ peaks at 5.8 and 7.3, far above
   τ 0.1. But it dips below the low level for one frame (0.017) on the 6th frame after it crossed τ, one
   frame before its start would have been confirmed (min duration 6). The rule drops a pending start at its
