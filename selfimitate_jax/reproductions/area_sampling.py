@@ -288,7 +288,12 @@ NOTES = """
   reference rule with that one change). It finds the lost actions on the area picture (missed 6 → 0, 3 → 1,
   2 → 2, 2 → 0 on the calibration series, Table 3's six, the fresh four and the pauses; score +0.022 /
   +0.014 / −0.003 / +0.016). But it costs the centre-sampled picture −0.011 / −0.005 / −0.004 / −0.006,
-  as more noise flickers become confirmed starts.
+  as more noise flickers become confirmed starts. On the held-out sets it gains only on the noise-seed-1
+  six's area picture (+0.017, missed 2 → 0) and loses on both shuffled sets (centre −0.017 and −0.008,
+  area −0.000 and −0.009). Two stricter variants (the dip's frames do not count toward the min duration;
+  and also the frame after the dip must rise above the high level) cost the four sets' centre picture less
+  (−0.007 … +0.001) and lose on the shuffled held-out sets as well (centre −0.012, −0.008; the noisier
+  set's area −0.011).
 - **The calibration best** (τ 0.04, join gap 20, lead 4: +0.040 on the calibration series' area picture)
   is what a stage re-run on these series would choose. Its checks refuse it:
   - −0.37 on the short pauses in both pictures: join gap 20 joins across a 0.5 s (15-frame) pause, and
