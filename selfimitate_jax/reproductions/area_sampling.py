@@ -27,8 +27,8 @@ one whose least gain over the checks is highest). The candidate is chosen with t
 only the held-out sets judge it.
 
 Writes results/area_sampling.csv (every grid point's scores; held-out columns for the named points) and
-results/area_sampling.md. About 27 minutes on 2 CPU cores with the episodes cached (43 episodes rendered
-at 16 samples a pixel, Inc-KSFA run twice on each, the grid scored on 27 of them).
+results/area_sampling.md. About 27 minutes on 2 CPU cores, nine of its episodes simulated and the rest
+cached (43 episodes rendered at 16 samples a pixel, Inc-KSFA run twice on each, the grid scored on 27).
 """
 
 from __future__ import annotations
