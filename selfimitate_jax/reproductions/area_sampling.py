@@ -100,6 +100,7 @@ def picture_series(specs, progress: bool = True) -> dict:
 
 
 def grid_points(grid=GRID) -> list[dict]:
+    """Every point of ``grid`` (a product of its axes), with the package's reversal threshold."""
     from selfimitate_jax import boundaries
 
     rev = float(boundaries.default_params().reversal)
@@ -107,6 +108,7 @@ def grid_points(grid=GRID) -> list[dict]:
 
 
 def defaults_index(points, grid) -> int:
+    """The index of the package's decision point among ``points`` (ValueError unless there once)."""
     from selfimitate_jax import boundaries
 
     py = boundaries.to_python(boundaries.default_params())
@@ -129,6 +131,7 @@ def choose(gain: dict, cal_set: str, checks) -> dict:
 
 
 def run(args) -> list[Path]:
+    from selfimitate_jax.io import progress as pbar
     from selfimitate_jax.reproductions import segmentation_calibration as cal, reversal_calibration as rc
 
     quick = bool(getattr(args, "quick", False))
@@ -140,10 +143,9 @@ def run(args) -> list[Path]:
     series = {"calibration series": picture_series(cal_specs)}
     series.update({name: picture_series(s) for name, s in checks.items()})
     rows = [{k: p[k] for k in grid} | {"role": ""} for p in points]
-    for name, ser in series.items():
-        for pic in PICTURES:
-            for row, v in zip(rows, cal.objective(cal.score_grid(ser[pic], params, len(points)))):
-                row[column(name, pic)] = f"{float(v):.4f}"
+    for name, pic in pbar([(n, p) for n in series for p in PICTURES], desc="scoring the grid", unit="set"):
+        for row, v in zip(rows, cal.objective(cal.score_grid(series[name][pic], params, len(points)))):
+            row[column(name, pic)] = f"{float(v):.4f}"
     d = defaults_index(points, grid)
     named = choose_rows(rows, d)
     roles = {"defaults": d, **{r: named[r] for r in ROLES[1:] if named[r] is not None}}
