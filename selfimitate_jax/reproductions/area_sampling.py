@@ -305,11 +305,17 @@ NOTES = """
   on two held-out sets in both pictures (+0.013 … +0.030). On the third, the noisier shuffled set (σ
   0.015), it loses 0.030 on the area picture (missed 2 → 4): its lower hysteresis keeps actions open
   through noise, and they merge.
-- **The defaults stay.** No point of the grid gains on the calibration series' area picture and holds on
-  every check and held-out set, so no change to the rule's values gives the area picture's loss back
-  without a cost elsewhere. The one mechanism found, a pending start's dip, costs the centre-sampled
-  picture about what it gives the area one. Table 3 and every other report keep Table 3's renderer, one
-  sample a pixel.
+- **The other six that hold on every check, held out** (by hand, on the same ζ). The three others with
+  hysteresis 0.5 fail the noisier set's area picture as the candidate does (−0.021 … −0.045). The three
+  with hysteresis 0.7 and onset gate 2 hold on all three held-out sets in both pictures: τ 0.1 with lead 3
+  (+0.002 … +0.009) or lead 4 (−0.003 … +0.010), and τ 0.075 with lead 3 (−0.009 … +0.022). The first is
+  the defaults with onset gate 2 alone: +0.017 / +0.005 on the calibration series (area / centre), −0.004
+  … +0.018 on the checks (Table 3's six +0.010 / −0.002).
+- **The defaults stay, for now.** The candidate that the report's rule names fails a held-out set. Onset
+  gate 2 gains almost everywhere, but by less than the margin on each held-out set, and it was found with
+  them in view. Adopting it would re-make every report, so it is left for a calibration on fresh sets.
+  The one mechanism found, a pending start's dip, costs the centre-sampled picture about what it gives the
+  area one. Table 3 and every other report keep Table 3's renderer, one sample a pixel.
 - Made on the AVX-512 host of README's "Across machines" (Table 3's frames score 1.8246 there, against
   1.8267 on Table 3's host), with episodes simulated there; 27 minutes.
 """

@@ -283,8 +283,8 @@ NOTES = """
   every result. results/area_sampling.md takes it further, on 43 episodes in both pictures: the five draws
   above are draws of the same poses, and most of the loss is one action of Table 3's 2.5 rad/s episodes
   (BOD, a pending start dropped at a one-frame dip); on other episodes area sampling goes both ways (+0.048
-  on a shuffled held-out set), and no decision point gains there and holds on every check and held-out set.
-  The defaults stay.
+  on a shuffled held-out set). Of the decision points that gain there, the report's candidate fails a
+  held-out set; onset gate 2 holds on all of them, by less than the margin. The defaults stay for now.
 - **Looked at, not built: a dither.** Gaussian noise added to the 40×30 input before Inc-KSFA (σ 0.0025:
   Table 3's σ = 0.01 averaged over the 4×4 pixels of each; seed 5) brings the 160×120 noise-free encoders up
   (H.264 CRF 23 1.7913 → 1.8105, CRF 28 1.7932 → 1.8062, H.265 1.7616 → 1.7939) but costs the frames

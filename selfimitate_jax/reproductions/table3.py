@@ -370,8 +370,8 @@ Table 3 at 90.71 / 92.83 / 0.837 (1.754; on the AVX-512 host 91.03 / 92.84 / 0.8
   left unmatched, not in the boundaries' precision (starts within a frame 0.69–0.75 of them, against
   0.71). Every calibration stage chose the defaults on the centre-sampled frames. The draws share these
   poses: on 43 episodes (results/area_sampling.md) most of the loss is BOD at 2.5 rad/s, dropped as a
-  pending start at a one-frame dip, other episodes go both ways, and no change of the rule's values gives
-  it back without a cost elsewhere.
+  pending start at a one-frame dip, and other episodes go both ways. Onset gate 2 gives part of it back
+  on every held-out set, by less than the margin; the defaults stay for now.
 - **Other draws of the sensor noise (held out; by hand, on the AVX-512 host, where the table above is
   91.81 / 95.40 / 0.889).** The same six episodes and settings with noise seeds 0–4 (`evaluate(seed=s,
   bridge=_bridged())` in this module): start 91.55 ± 0.60 %, end 94.93 ± 0.36 %, F1@±3 0.883 ± 0.004
