@@ -364,24 +364,58 @@ def preprocess(frames: np.ndarray, size: tuple[int, int] = DEFAULT_SIZE,
       deflicker: divide each frame by its global gain (:func:`normalize_gain`), after the resize.
 
     Returns:
-      float32 ``(T, height * width)`` in [0, 1].
+      float32 ``(T, height * width)`` in [0, 1]. A uint8 stack is converted :data:`CHUNK_BYTES` at a time
+      (as :func:`preprocess_video` converts a file), with the same values as at once.
 
     Raises:
       InputError: bad shape or dtype, NaN/inf values, values outside [0, 1], bad size, a crop outside the
         frame.
     """
     width, height = _check_size(size)
-    xs, shifts, failed, state = _preprocess(frames, width, height, crop,
-                                            stabilize_init() if stabilize else None)
+    return _preprocess_stream(_frame_chunks(frames), width, height, crop, stabilize, deflicker, stats)
+
+
+CHUNK_BYTES = 64 << 20  # native-size float32 frames converted at once by preprocess(_video)
+
+
+def _frame_chunks(frames, chunk_bytes: int | None = None):
+    """``frames`` in chunks of as many frames as fit ``chunk_bytes`` (default :data:`CHUNK_BYTES`) once
+    converted to float32, where they are a uint8 stack: a long episode at a camera's size (640×480) is not
+    converted whole (3,106 frames: 3.8 GB). Anything else comes as one chunk, checked whole by
+    :func:`_to_float_gray` (a float stack already takes at least its float32 size)."""
+    shape = np.shape(frames)
+    if getattr(frames, "dtype", None) != np.uint8 or len(shape) not in (3, 4) or 0 in shape:
+        yield frames
+        return
+    step = max(1, (CHUNK_BYTES if chunk_bytes is None else chunk_bytes) // (4 * int(np.prod(shape[1:]))))
+    for i in range(0, shape[0], step):
+        yield frames[i:i + step]
+
+
+def _preprocess_stream(chunks, width: int, height: int, crop, stabilize: bool, deflicker: bool,
+                       stats: dict | None) -> np.ndarray:
+    """:func:`preprocess` of a stream given in chunks of frames, in order: the stabiliser's and the gain's
+    states carry from chunk to chunk, so the values are those of the stream as one chunk."""
+    state = stabilize_init() if stabilize else None
+    measure = deflicker or stats is not None
+    gstate = gain_init()
+    parts, shifts, failed, gains = [], [], [], []
+    for chunk in chunks:
+        xs, sh, fa, state = _preprocess(chunk, width, height, crop, state)
+        if measure:
+            normalised, g, gstate = normalize_gain(xs, gstate)
+            gains.append(g)
+            if deflicker:
+                xs = normalised
+        parts.append(xs)
+        if stabilize:
+            shifts.append(sh)
+            failed.append(fa)
     if stabilize and stats is not None:
-        stats["stabilize"] = stabilize_report(shifts, failed, state)
-    if deflicker or stats is not None:
-        normalised, gains, gstate = normalize_gain(xs)
-        if stats is not None:
-            stats["brightness"] = gain_report(gains, gstate, deflicker)
-        if deflicker:
-            xs = normalised
-    return xs
+        stats["stabilize"] = stabilize_report(np.concatenate(shifts), np.concatenate(failed), state)
+    if stats is not None:
+        stats["brightness"] = gain_report(np.concatenate(gains), gstate, deflicker)
+    return np.concatenate(parts)
 
 
 def _check_size(size) -> tuple[int, int]:
@@ -419,7 +453,6 @@ def _preprocess(frames, width: int, height: int, crop, state: StabilizeState | N
     return np.clip(small, 0.0, 1.0).reshape(num, height * width), shifts, failed, state
 
 
-CHUNK_BYTES = 64 << 20  # native-size float32 frames converted at once by preprocess_video
 
 
 def _capture(path: Path):
@@ -510,26 +543,8 @@ def preprocess_video(path: str | Path, size: tuple[int, int] = DEFAULT_SIZE,
     at 40×30). ``stats``: as :func:`iter_video`, and ``stabilize`` and ``brightness`` as
     :func:`preprocess`'s."""
     width, height = _check_size(size)
-    state = stabilize_init() if stabilize else None
-    measure = deflicker or stats is not None
-    gstate = gain_init()
-    parts, shifts, failed, gains = [], [], [], []
-    for chunk in iter_video(path, max_frames, stats=stats):
-        xs, sh, fa, state = _preprocess(chunk, width, height, crop, state)
-        if measure:
-            normalised, g, gstate = normalize_gain(xs, gstate)
-            gains.append(g)
-            if deflicker:
-                xs = normalised
-        parts.append(xs)
-        if stabilize:
-            shifts.append(sh)
-            failed.append(fa)
-    if stabilize and stats is not None:
-        stats["stabilize"] = stabilize_report(np.concatenate(shifts), np.concatenate(failed), state)
-    if stats is not None:
-        stats["brightness"] = gain_report(np.concatenate(gains), gstate, deflicker)
-    return np.concatenate(parts)
+    return _preprocess_stream(iter_video(path, max_frames, stats=stats), width, height, crop, stabilize,
+                              deflicker, stats)
 
 
 def video_fps(path: str | Path, default: float = 30.0) -> float:

@@ -264,6 +264,25 @@ def test_preprocess_checks():
     np.testing.assert_allclose(g, 0.587, atol=1e-3)
 
 
+def test_preprocess_converts_a_uint8_stack_in_chunks_with_the_values_of_one(monkeypatch):
+    """With CHUNK_BYTES set to 7 frames of 60×80, preprocess goes through the stack 7 frames at a time
+    (steadied, cropped and deflickered as asked) and gives the values and the reports of one chunk; a float
+    stack stays one chunk."""
+    frames = _frames()
+    kinds = ({}, {"deflicker": True}, {"stabilize": True, "crop": (4, 12, 64, 36)})
+    whole = []
+    for kw in kinds:
+        stats = {}
+        whole.append((fr.preprocess(frames, stats=stats, **kw), stats))
+    monkeypatch.setattr(fr, "CHUNK_BYTES", 7 * 4 * 60 * 80)
+    assert [len(c) for c in fr._frame_chunks(frames)] == [7] * 25 + [5]
+    assert len(list(fr._frame_chunks(frames.astype(np.float32) / 255))) == 1
+    for kw, (xs, stats) in zip(kinds, whole):
+        got = {}
+        np.testing.assert_array_equal(fr.preprocess(frames, stats=got, **kw), xs)
+        assert repr(got) == repr(stats)
+
+
 def test_crop_takes_the_region_before_the_resize(tmp_path, capsys, write_video):
     """--crop X,Y,W,H: the frames' region (x, y, width, height) resized to the Inc-KSFA size, the same for
     an .npz, a video and the library; the JSON records it; a bad box is one line and exit 2."""

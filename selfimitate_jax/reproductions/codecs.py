@@ -180,9 +180,8 @@ def evaluate(codecs=CODECS, sizes=SIZES, speeds=(1.0, 2.5, 4.0), groups=("fixed"
             frames = pictures(ep, size)
             seconds = len(frames) / FPS
             for codec in per_size[size]:
-                if codec[1] == "none":  # in pieces: a 640×480 episode is 4 GB as float32
-                    xs = np.concatenate([fr.preprocess(frames[i:i + 256]) for i in range(0, len(frames), 256)])
-                    fps, kbit = FPS, float("nan")
+                if codec[1] == "none":  # preprocess converts a 640×480 episode in chunks
+                    xs, fps, kbit = fr.preprocess(frames), FPS, float("nan")
                 else:
                     path = encode(frames, codec, Path(tmp) / "episode", FPS, ffmpeg)
                     xs, fps = fr.preprocess_video(path), fr.video_fps(path)
