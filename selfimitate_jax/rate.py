@@ -25,10 +25,14 @@ left as it is. Matched against frame by frame, the calibration's score goes 1.43
 1.626 → 1.794 at 60, 1.671 → 1.753 at 50, 1.771 → 1.769 at 25, 1.665 → 1.722 at 20 and 1.168 → 1.668
 at 15 (1.814 at 30 fps; designed on 60 and 15, the others scored after).
 
-A camera slower than its file repeats each picture (a 10 fps camera at 30 fps: three times), and where
-the runs are longer than δ spans, δ compares a picture with its own copy: :func:`find_repeats` reads the
-camera's pace and keeps one frame of each picture, segmented at the picture's rate (as a camera at that
-rate is), :func:`from_kept` maps the result back (results/repeated_frames.md).
+A camera slower than its file repeats each picture (a 10 fps camera at 30 fps: three times), and a
+recorder pads the frames it dropped with copies; where the runs are longer than δ spans, δ compares a
+picture with its own copy. :func:`find_repeats` reads the copies. In a live camera's picture (its noise
+changes almost every value from one picture to the next, so an exact copy can only be a held frame),
+:func:`fill_held` blends each held copy from the pictures either side, and every frame is segmented at
+the file's rate. In a picture without noise, where a copy may be a still scene, it keeps one frame of
+each picture where the runs are longer than δ spans, segmented at the picture's rate (as a camera at
+that rate is), and :func:`from_kept` maps the result back (results/repeated_frames.md).
 """
 
 from __future__ import annotations
@@ -165,6 +169,16 @@ def to_input_frames(p: RatePlan, num_frames: int, segments, decided):
 #: Runs of identical frames a stream must have before its typical run is read as its picture's rate.
 MIN_RUNS = 8
 
+#: A picture is a live camera's where, from one fresh picture to the next, more than this share of its
+#: preprocessed values change (the median over the pictures): its sensor noise changes most of them, a
+#: picture without noise only where something moves. Table 3's fixed 2.5 rad/s episode at 40×30: 0.98
+#: at σ = 0.01, 0.95 at σ = 0.003, 0.03 without noise. Read back from files at 160×120 (the fixed
+#: 1.0 rad/s episode): FFV1 0.98, MJPEG 0.87, x264 CRF 18 0.88, mp4v 0.49 (it skips still blocks); x264
+#: CRF 23 0.12 and CRF 28 0.04, x265 CRF 28 0.07, which take the noise out, are read as pictures without
+#: noise, and their exact copies (up to 643 of 3,106 frames: the encoder's skipped frames) as still
+#: scenes. In a live picture an exact copy is a held frame, not a still scene.
+LIVE_CHANGE = 0.25
+
 
 class Repeats(NamedTuple):
     """Frames that repeat the frame before them exactly, and what is done about them
@@ -175,46 +189,96 @@ class Repeats(NamedTuple):
     every: float               # the camera's pace: the picture changes every `every` frames
     span: int                  # input frames δ_t spans (Inc-KSFA's lag × the rate plan's group)
     kept: np.ndarray | None    # (n,) the input frame of each frame segmented; None: every frame is
+    changed: float = 0.0       # median share of values that change from one fresh picture to the next
+    filled: int = 0            # held copies :func:`fill_held` blends (a live camera's picture only)
 
     @property
     def slow(self) -> bool:
-        """The picture changes less often than δ_t spans (what :func:`find_repeats` keeps frames for)."""
+        """The picture changes less often than δ_t spans."""
         return self.runs >= MIN_RUNS and self.every > self.span
+
+    @property
+    def live(self) -> bool:
+        """A live camera's picture (:data:`LIVE_CHANGE`): its copies are held frames."""
+        return self.changed > LIVE_CHANGE
 
     def to_json(self) -> dict:
         return {"repeated": self.repeated, "runs": self.runs, "every": self.every, "span": self.span,
-                "slow": self.slow, "kept": None if self.kept is None else len(self.kept)}
+                "slow": self.slow, "kept": None if self.kept is None else len(self.kept),
+                "changed": round(self.changed, 4), "live": self.live, "filled": self.filled}
 
 
-def find_repeats(xs: np.ndarray, span: int) -> Repeats:
-    """The frames of ``xs`` ``(T, ...)`` that repeat the frame before them exactly, and the frames to
-    segment instead where the picture changes less often than Inc-KSFA's temporal difference spans.
+def _runs(xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The first frame and the length of each run of identical consecutive frames of ``xs`` (T ≥ 1)."""
+    n = len(xs)
+    flat = xs.reshape(n, -1)
+    same = np.all(flat[1:] == flat[:-1], axis=1)
+    firsts = np.concatenate([[0], np.flatnonzero(~same) + 1])
+    return firsts, np.diff(np.concatenate([firsts, [n]]))
 
-    A camera slower than its file (a 10 fps webcam saved at 30 fps, a recorder padding the frames it
-    dropped) repeats each picture: in runs of 3 at 10 fps in 30. δ_t (eq. 16) compares frame t with the
-    frame ``span`` input frames before it (the lag, times the rate plan's group); in runs of k > ``span``
-    it compares a picture with its own copy on k − ``span`` of every k frames, ζ is 0 there and the
-    actions fall apart (results/repeated_frames.md). The camera's pace ``every`` is the mean run, leaving out
-    runs longer than twice the median and one (a picture that stood still: a pause without noise), so
-    runs of 2 and 3 (12 fps in 30) are every 2.5 frames. Where it exceeds ``span`` (and the stream has at
-    least :data:`MIN_RUNS` runs), each run of length L keeps max(1, round(L / every)) of its frames,
-    evenly from its first, and the stream is segmented at the picture's rate, ``fps / every``
-    (:func:`from_kept` maps the result back); otherwise every frame is. A 15 fps camera in a 30 fps file
-    (runs of 2) leaves δ comparing distinct pictures and is segmented as it is."""
+
+def _held_runs(lengths: np.ndarray) -> np.ndarray:
+    """Which runs hold their picture for a camera or a recorder: more than one frame, at most twice the
+    median run and one (a longer one is a picture that stood still), with a picture after it."""
+    held = (lengths > 1) & (lengths <= 2 * np.median(lengths) + 1)
+    held[-1:] = False
+    return held
+
+
+def find_repeats(xs: np.ndarray, span: int, blend: bool = True) -> Repeats:
+    """The frames of ``xs`` ``(T, ...)`` that repeat the frame before them exactly, and what to segment
+    instead.
+
+    A camera slower than its file (a 10 fps webcam saved at 30 fps) repeats each picture: in runs of 3
+    at 10 fps in 30; a recorder that drops frames pads them with copies. δ_t (eq. 16) compares frame t
+    with the frame ``span`` input frames before it (the lag, times the rate plan's group); in runs of
+    k > ``span`` it compares a picture with its own copy on k − ``span`` of every k frames, ζ is 0 there
+    and the actions fall apart, and shorter runs make δ uneven (results/repeated_frames.md). The
+    camera's pace ``every`` is the mean run, leaving out runs longer than twice the median and one (a
+    picture that stood still: a pause without noise), so runs of 2 and 3 (12 fps in 30) are every 2.5
+    frames.
+
+    - In a live camera's picture (:attr:`Repeats.live`), with ``blend``, each held copy
+      (:func:`_held_runs`) is blended from the pictures either side (:func:`fill_held`; ``filled``
+      counts them), whatever the pace, and every frame is segmented.
+    - Otherwise, where the pace exceeds ``span`` (and the stream has at least :data:`MIN_RUNS` runs),
+      each run of length L keeps max(1, round(L / every)) of its frames, evenly from its first, and the
+      stream is segmented at the picture's rate, ``fps / every`` (:func:`from_kept` maps the result
+      back); otherwise every frame is, as it is."""
     xs = np.asarray(xs)
     n = len(xs)
     if n == 0:
         return Repeats(0, 0, 1.0, int(span), None)
-    same = np.all(xs[1:].reshape(n - 1, -1) == xs[:-1].reshape(n - 1, -1), axis=1)
-    firsts = np.concatenate([[0], np.flatnonzero(~same) + 1])
-    lengths = np.diff(np.concatenate([firsts, [n]]))
+    firsts, lengths = _runs(xs)
     every = float(np.mean(lengths[lengths <= 2 * np.median(lengths) + 1]))
-    rep = Repeats(int(same.sum()), int(len(lengths)), every, int(span), None)
+    fresh = xs[firsts].reshape(len(firsts), -1)
+    changed = float(np.median(np.mean(fresh[1:] != fresh[:-1], axis=1))) if len(firsts) > 1 else 0.0
+    rep = Repeats(int(n - len(firsts)), int(len(lengths)), every, int(span), None, changed)
+    if blend and rep.live:
+        held = _held_runs(lengths)
+        return rep._replace(filled=int(np.sum(lengths[held] - 1)))
     if rep.slow:
         keep = np.maximum(1, np.floor(lengths / every + 0.5)).astype(np.int64)  # half up, as _round
         rep = rep._replace(kept=np.concatenate([f + (np.arange(m) * L) // m
                                                 for f, L, m in zip(firsts, lengths, keep)]))
     return rep
+
+
+def fill_held(xs: np.ndarray) -> np.ndarray:
+    """``xs`` ``(T, ...)`` with each held copy blended from the pictures either side: in a run of L
+    frames from picture a to the next picture b, its j-th copy (j = 1 … L − 1) is (1 − j/L)·a + (j/L)·b,
+    as the scene moved between the two; runs :func:`_held_runs` leaves out stay as they are. A float
+    array (float32 unless ``xs`` is float64)."""
+    xs = np.asarray(xs)
+    out = np.array(xs, dtype=np.float64 if xs.dtype == np.float64 else np.float32)
+    if len(xs) < 2:
+        return out
+    firsts, lengths = _runs(xs)
+    held = _held_runs(lengths)
+    for a, L in zip(firsts[held], lengths[held]):
+        w = (np.arange(1, L, dtype=out.dtype) / out.dtype.type(L)).reshape((-1,) + (1,) * (xs.ndim - 1))
+        out[a + 1:a + L] = (1 - w) * out[a] + w * out[a + L]
+    return out
 
 
 def from_kept(kept: np.ndarray, num_frames: int, segments, decided):

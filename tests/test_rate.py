@@ -1,6 +1,7 @@
 """Frame-rate matching (selfimitate_jax.rate): the plan, the scaled counts, grouping and the way back to
 the input's frames, the segment command's --fps / --native-rate, and exactness against 30 fps."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -99,6 +100,20 @@ def two_actions():
     return simulate(EpisodeSpec(("RAR90", "RAL90"), 4.0, "fluid", noise=0.01), progress=False)
 
 
+@pytest.fixture(scope="module")
+def clean_two_actions(two_actions):
+    """The same clip without sensor noise (the cache holds the clean episode: no second rollout), each
+    frame stamped with its number in the top-left 8×8 pixels (as a recorder's counter), so that no frame
+    repeats the one before it as the still ones of a picture without noise do."""
+    from selfimitate_jax.sim import EpisodeSpec, simulate
+
+    ep = simulate(EpisodeSpec(("RAR90", "RAL90"), 4.0, "fluid", noise=0.0), progress=False)
+    frames = np.array(ep.frames)
+    stamp = (np.arange(len(frames)) * 53 % 256).astype(frames.dtype)  # JPEG keeps an 8×8 block's level
+    frames[:, :8, :8] = stamp.reshape((-1,) + (1,) * (frames.ndim - 1))
+    return dataclasses.replace(ep, frames=frames)
+
+
 @pytest.mark.lenient_promotion  # simulates the episode (MJX) when the cache is cold
 def test_a_60_fps_copy_of_30_fps_frames_segments_exactly_as_the_30_fps_frames(two_actions):
     """Each frame shown twice at 60 fps: the pairs average back to the 30 fps frames exactly, so ζ is
@@ -110,7 +125,9 @@ def test_a_60_fps_copy_of_30_fps_frames_segments_exactly_as_the_30_fps_frames(tw
     raw = two_actions.frames
     bp = boundaries.replace_params(boundaries.default_params(), min_gap=1)
     at30 = segment_frames(raw, bparams=bp, progress=False)
-    at60 = segment_frames(np.repeat(raw, 2, axis=0), fps=60, bparams=bp, progress=False)
+    # the copies kept as they are (by default a live camera's copies are blended first: its noise
+    # would make the 60 fps file a 30 fps camera's)
+    at60 = segment_frames(np.repeat(raw, 2, axis=0), fps=60, bparams=bp, progress=False, blend_held=False)
     assert at30["rate"]["group"] == 1 and at60["rate"]["group"] == 2
     np.testing.assert_array_equal(at60["zeta"], at30["zeta"])
     assert len(at30["segments"]) >= 2
@@ -301,26 +318,35 @@ def test_a_video_that_reports_no_frame_rate_is_taken_at_30_fps_and_said(tmp_path
 
 
 def _pictures(n, rng=None):
-    """``n`` distinct noisy 4×3 frames."""
+    """``n`` distinct noisy 4×3 frames: a live camera's, every value changes from one to the next."""
     rng = rng or np.random.default_rng(0)
     return rng.random((n, 12)).astype(np.float32)
 
 
+def _clean_pictures(n):
+    """``n`` distinct 4×3 frames without noise: only one value of twelve changes (something moving)."""
+    xs = np.full((n, 12), 0.5, np.float32)
+    xs[:, 0] = np.arange(n) / n
+    return xs
+
+
 def test_find_repeats_reads_the_cameras_pace():
-    pics = _pictures(40)
+    pics = _clean_pictures(40)
     fresh = rate.find_repeats(pics, span=2)
     assert (fresh.repeated, fresh.runs, fresh.every, fresh.slow, fresh.kept) == (0, 40, 1.0, False, None)
+    assert fresh.changed == pytest.approx(1 / 12) and not fresh.live and fresh.filled == 0
     # a 10 fps camera in a 30 fps file: runs of 3, one frame of each kept
     tri = rate.find_repeats(np.repeat(pics, 3, axis=0), span=2)
     assert (tri.repeated, tri.runs, tri.every, tri.slow) == (80, 40, 3.0, True)
     np.testing.assert_array_equal(tri.kept, np.arange(0, 120, 3))
-    assert tri.to_json() == {"repeated": 80, "runs": 40, "every": 3.0, "span": 2, "slow": True, "kept": 40}
+    assert tri.to_json() == {"repeated": 80, "runs": 40, "every": 3.0, "span": 2, "slow": True, "kept": 40,
+                             "changed": 0.0833, "live": False, "filled": 0}
     # 15 fps in 30: δ over 2 frames still compares distinct pictures; over 1 it would not
     assert not rate.find_repeats(np.repeat(pics, 2, axis=0), span=2).slow
     assert rate.find_repeats(np.repeat(pics, 2, axis=0), span=1).slow
     # 12 fps in 30: runs of 2 and 3, every 2.5 frames, the first frame of each run kept
     idx = (np.floor(np.arange(100) * 12 / 30) * 30 / 12 + 1e-9).astype(int)
-    twelve = rate.find_repeats(_pictures(100)[idx], span=2)
+    twelve = rate.find_repeats(_clean_pictures(100)[idx], span=2)
     assert twelve.every == pytest.approx(2.5) and twelve.slow
     np.testing.assert_array_equal(twelve.kept, np.flatnonzero(np.diff(idx, prepend=-1)))
     # a pause seen without noise is one long run: it neither makes a 30 fps stream slow nor, in a slow
@@ -338,6 +364,66 @@ def test_find_repeats_reads_the_cameras_pace():
         assert not r.slow and r.kept is None
 
 
+def test_a_live_cameras_copies_are_counted_to_be_blended_whatever_the_pace():
+    """In a noisy picture an exact copy is a held frame: none is kept out, each held copy is counted to
+    be filled, at 10 fps in 30 as for a recorder's padding; a long run (a stall) and the last run are
+    not; with ``blend`` off the slow camera is read as a picture without noise is."""
+    pics = _pictures(40)
+    tri = rate.find_repeats(np.repeat(pics, 3, axis=0), span=2)
+    assert tri.live and tri.changed == 1.0 and tri.slow and tri.kept is None
+    assert tri.filled == 78  # 2 copies in each of 39 runs; the last has no picture after it
+    assert tri.to_json()["filled"] == 78 and tri.to_json()["live"] is True
+    kept = rate.find_repeats(np.repeat(pics, 3, axis=0), span=2, blend=False)
+    assert kept.filled == 0 and len(kept.kept) == 40
+    dropped = pics[[0, 1, 1, 2, 3, 3, 3, 4, 5] + list(range(6, 40))]
+    d = rate.find_repeats(dropped, span=2)
+    assert (d.repeated, d.filled, d.slow, d.kept) == (3, 3, False, None)
+    stalled = np.concatenate([pics[:20], np.repeat(pics[20:21], 30, axis=0), pics[21:]])
+    s = rate.find_repeats(stalled, span=2)
+    assert (s.repeated, s.filled) == (29, 0)
+
+
+def test_fill_held_blends_each_copy_from_the_pictures_either_side():
+    pics = _pictures(6).astype(np.float64)
+    xs = pics[[0, 0, 0, 1, 2, 2, 3, 4, 4]]
+    out = rate.fill_held(xs)
+    assert out.dtype == np.float64
+    want = np.stack([pics[0], 2 / 3 * pics[0] + 1 / 3 * pics[1], 1 / 3 * pics[0] + 2 / 3 * pics[1], pics[1],
+                     pics[2], (pics[2] + pics[3]) / 2, pics[3], pics[4], pics[4]])  # the last run stays
+    np.testing.assert_allclose(out, want, rtol=0, atol=1e-15)
+    # a run longer than twice the median run and one stays: a picture that stood still
+    still = pics[[0, 1, 2] + [3] * 6 + [4, 5]]
+    np.testing.assert_array_equal(rate.fill_held(still), still)
+    # frames (T, H, W) and uint8 in, float32 out; nothing to fill leaves the frames as they are
+    img = (np.repeat(_pictures(8).reshape(8, 3, 4), 2, axis=0) * 255).astype(np.uint8)
+    got = rate.fill_held(img)
+    assert got.dtype == np.float32 and got.shape == img.shape
+    np.testing.assert_allclose(got[1], (img[0].astype(np.float32) + img[2]) / 2)
+    np.testing.assert_array_equal(rate.fill_held(pics), pics.astype(np.float64))
+    assert rate.fill_held(pics[:1]).shape == (1, 12)
+
+
+@pytest.mark.lenient_promotion
+def test_blending_a_recorders_padding_brings_the_frames_it_dropped_back_nearer(two_actions):
+    """Every 4th frame dropped from a 30 fps recording and padded with the frame before: the blended
+    copies are nearer the frames that were dropped than the copies were, over the frames of the clip's
+    actions."""
+    from selfimitate_jax import frames as fr
+
+    xs = fr.preprocess(two_actions.frames, ksfa.default_config().frame_size)
+    t = np.arange(len(xs))
+    idx = np.where(t % 4 == 2, t - 1, t)
+    padded = xs[idx]
+    filled = rate.fill_held(padded)
+    held = np.flatnonzero(idx != t)
+    assert rate.find_repeats(padded, span=2).filled == len(held) > 20
+    moving = held[np.any([(held >= a) & (held <= b) for a, b in zip(two_actions.starts, two_actions.ends)], axis=0)]
+    assert len(moving) > 5
+    err_pad = np.sqrt(np.mean((padded[moving] - xs[moving]) ** 2))
+    err_fill = np.sqrt(np.mean((filled[moving] - xs[moving]) ** 2))
+    assert err_fill < err_pad
+
+
 def test_from_kept_maps_the_kept_frames_back():
     segs, dec = rate.from_kept(np.array([0, 3, 6, 9]), 12, [[1, 2], [3, 3]], [[2, -1], [3, 3]])
     assert segs == [[3, 8], [9, 11]]  # a start at its frame, an end at the last frame of its picture
@@ -345,12 +431,13 @@ def test_from_kept_maps_the_kept_frames_back():
 
 
 @pytest.mark.lenient_promotion
-def test_repeated_pictures_are_segmented_at_the_pictures_rate(tmp_path, capsys, two_actions):
-    """Each picture shown three times (a 10 fps camera in a 30 fps file): segmented as the pictures
-    themselves at 10 fps, mapped to the file's frames; with --native-rate every frame, and said."""
+def test_repeated_pictures_are_segmented_at_the_pictures_rate(tmp_path, capsys, clean_two_actions):
+    """Each picture without noise shown three times (a 10 fps camera in a 30 fps file): segmented as the
+    pictures themselves at 10 fps, mapped to the file's frames; with --native-rate every frame, and said."""
     from selfimitate_jax.cli import main
     from selfimitate_jax.commands.segment import segment_frames
 
+    two_actions = clean_two_actions
     raw = two_actions.frames
     n = len(raw)
     at10 = segment_frames(raw, fps=10, progress=False)
@@ -359,7 +446,10 @@ def test_repeated_pictures_are_segmented_at_the_pictures_rate(tmp_path, capsys, 
     assert len(at10["segments"]) >= 1
     assert tri["segments"] == [[3 * a, 3 * b + 2] for a, b in at10["segments"]]
     assert tri["decided"] == [[3 * a if a >= 0 else a, 3 * b if b >= 0 else b] for a, b in at10["decided"]]
-    assert tri["repeats"] == {"repeated": 2 * n, "runs": n, "every": 3.0, "span": 2, "slow": True, "kept": n}
+    rep = {k: v for k, v in tri["repeats"].items() if k != "changed"}
+    assert rep == {"repeated": 2 * n, "runs": n, "every": 3.0, "span": 2, "slow": True, "kept": n,
+                   "live": False, "filled": 0}
+    assert tri["repeats"]["changed"] <= rate.LIVE_CHANGE
     assert tri["num_frames"] == 3 * n
     assert (tri["rate"]["input_fps"], tri["rate"]["picture_fps"], tri["rate"]["seen_fps"]) == (30, 10, 10)
     assert at10["repeats"]["repeated"] == 0 and at10["repeats"]["kept"] is None
@@ -395,24 +485,42 @@ def test_repeated_frames_report_shows_what_each_slow_camera_films(tmp_path):
     dropped = rf.shown(2000, None)
     assert dropped[0] == 0 and np.all(dropped <= np.arange(2000))
     assert np.mean(dropped != np.arange(2000)) == pytest.approx(rf.DROPPED, abs=0.02)
-    base = dict(group="fixed", speed=2.5, err_start=1.0, err_end=2.0, actions=30)
-    rows = [dict(base, pace="10 fps: runs of 3", mode="native", every=3.0, kept=300, acc_start=60.0,
+    assert np.mean(rf.shown(4000, None, seed=3, dropped=0.2) != np.arange(4000)) == pytest.approx(0.2, abs=0.02)
+    base = dict(set="Table 3", group="fixed", speed=2.5, err_start=1.0, err_end=2.0, actions=30)
+    rows = [dict(base, pace="10 fps: runs of 3", mode="native", every=3.0, kept=300, filled=0, acc_start=60.0,
                  acc_end=62.0, f1=0.5, segments=20),
-            dict(base, pace="10 fps: runs of 3", mode="default", every=3.0, kept=100, acc_start=85.0,
-                 acc_end=87.0, f1=0.75, segments=33)]
+            dict(base, pace="10 fps: runs of 3", mode="one per picture", every=3.0, kept=100, filled=0,
+                 acc_start=85.0, acc_end=87.0, f1=0.75, segments=33),
+            dict(base, pace="10 fps: runs of 3", mode="default", every=3.0, kept=300, filled=198,
+                 acc_start=90.0, acc_end=91.0, f1=0.9, segments=31)]
     csv_path, md_path = rf.write(rows, tmp_path, "cmd")
-    assert len(csv_path.read_text().strip().splitlines()) == 3
+    assert len(csv_path.read_text().strip().splitlines()) == 4
     md = md_path.read_text()
-    assert "| 10 fps: runs of 3 | default | 3 | 85.00 | 87.00 | 0.750 | 1.6100 | 33 |" in md
+    assert "| Table 3 | 10 fps: runs of 3 | one per picture | 3 | 0 | 85.00 | 87.00 | 0.750 | 1.6100 | 33 |" in md
+    assert "| Table 3 | 10 fps: runs of 3 | default | 3 | 198 | 90.00 | 91.00 | 0.900 | 1.8050 | 31 |" in md
     assert md.endswith(rf.NOTES)
+    assert rf.read_rows(csv_path) == rows
+
+
+def test_the_committed_repeated_frames_report_is_made_from_its_csv(tmp_path):
+    """results/repeated_frames.md is what :func:`write` makes of results/repeated_frames.csv, to the byte."""
+    from pathlib import Path
+
+    from selfimitate_jax.reproductions import repeated_frames as rf
+
+    results = Path(__file__).resolve().parents[1] / "results"
+    rf.write(rf.read_rows(results / "repeated_frames.csv"), tmp_path, "selfimitate reproduce repeated_frames")
+    assert (tmp_path / "repeated_frames.md").read_text() == (results / "repeated_frames.md").read_text()
 
 
 @pytest.mark.lenient_promotion
-def test_a_slow_cameras_video_is_read_as_its_pictures(tmp_path, two_actions, write_video):
-    """The same pictures in an MJPG file at 10 fps, and each three times in one at 30 fps: the decoder
-    repeats the copies exactly, so the 30 fps file is segmented as the 10 fps one, in its own frames."""
+def test_a_slow_cameras_video_is_read_as_its_pictures(tmp_path, clean_two_actions, write_video):
+    """The same pictures without noise in an MJPG file at 10 fps, and each three times in one at 30 fps:
+    the decoder repeats the copies exactly, so the 30 fps file is segmented as the 10 fps one, in its own
+    frames."""
     from selfimitate_jax.cli import main
 
+    two_actions = clean_two_actions
     out = tmp_path / "seg.json"
     got = {}
     for fps, frames in ((10, two_actions.frames), (30, np.repeat(two_actions.frames, 3, axis=0))):
@@ -423,3 +531,42 @@ def test_a_slow_cameras_video_is_read_as_its_pictures(tmp_path, two_actions, wri
     assert got[10]["repeats"]["kept"] is None and not got[10]["repeats"]["slow"]
     assert got[30]["zeta"] == got[10]["zeta"] and len(got[10]["segments"]) >= 1
     assert got[30]["segments"] == [[3 * a, 3 * b + 2] for a, b in got[10]["segments"]]
+
+
+@pytest.mark.lenient_promotion
+def test_a_live_cameras_held_frames_are_blended_and_said(tmp_path, capsys, two_actions, write_video):
+    """The noisy clip's pictures each three times in a 30 fps file (an .npz, and an MJPG video, whose
+    decoder repeats the copies exactly): every frame is segmented, the held copies blended first, as
+    :func:`rate.fill_held` blends them, and said; --native-rate keeps them as they are."""
+    from selfimitate_jax import frames as fr
+    from selfimitate_jax.cli import main
+    from selfimitate_jax.commands.segment import segment_at_rate, segment_frames
+
+    raw = np.repeat(two_actions.frames, 3, axis=0)
+    n = len(raw)
+    res = segment_frames(raw, progress=False)
+    rep = res["repeats"]
+    assert rep["live"] and rep["slow"] and rep["kept"] is None and rep["repeated"] == 2 * n // 3
+    assert rep["filled"] == 2 * n // 3 - 2  # the last picture's copies have no picture after them
+    assert len(res["zeta"]) == n and res["num_frames"] == n and len(res["segments"]) >= 1
+    blended = segment_at_rate(rate.fill_held(fr.preprocess(raw)), 30.0, progress=False)
+    np.testing.assert_array_equal(res["zeta"], blended["zeta"])
+    assert res["segments"] == blended["segments"] and blended["repeats"]["repeated"] == 2  # the last run
+
+    ep = tmp_path / "ep.npz"
+    np.savez(ep, frames=raw, starts=3 * np.asarray(two_actions.starts), ends=3 * np.asarray(two_actions.ends) + 2)
+    out = tmp_path / "seg.json"
+    assert main(["segment", str(ep), "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert (f"{2 * n // 3} of {n} frames of {ep} repeat the frame before them, in a live camera's picture"
+            in err and f"{2 * n // 3 - 2} held copies are blended from the pictures either side" in err)
+    d = json.loads(out.read_text())
+    assert d["segments"] == res["segments"] and d["repeats"] == rep
+    assert main(["segment", str(ep), "--native-rate", "--out", str(out)]) == 0
+    assert "with --native-rate every frame is kept" in capsys.readouterr().err
+    assert json.loads(out.read_text())["repeats"]["filled"] == 0
+
+    video = write_video(tmp_path / "clip30.avi", raw, 30)
+    assert main(["segment", str(video), "--out", str(out)]) == 0
+    v = json.loads(out.read_text())["repeats"]
+    assert v["live"] and v["filled"] == 2 * n // 3 - 2 and v["kept"] is None

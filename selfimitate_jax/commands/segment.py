@@ -17,11 +17,14 @@ Defaults are the values chosen once for all episodes (see results/segmentation_c
 the third example is the rule for a noisier camera (results/table3.md). They were chosen at 30 fps: frames
 of a faster camera are averaged in groups of round(fps / 30) (a 60 fps video: pairs) and the defaults'
 frame counts scaled to the rate then seen (selfimitate_jax.rate); segments, decision frames and metrics
-stay in the input's frames, ζ has one value per group. A picture that changes only every k > 2 frames (a
-10 fps camera's file at 30 fps repeats each picture three times) is segmented one frame per picture at
-the picture's rate (said on stderr; the JSON's ``repeats`` counts the frames that repeat the one before
-them: results/repeated_frames.md). --native-rate keeps every frame and the counts as stated; --fps
-overrides the rate a video or .npz gives.
+stay in the input's frames, ζ has one value per group. Frames that repeat the one before them exactly (a
+10 fps camera's file at 30 fps repeats each picture three times; a recorder pads the frames it dropped)
+are held frames in a live camera's picture, whose noise changes almost every value between pictures:
+each is blended from the pictures either side. In a picture without noise, one that changes only every
+k > 2 frames is segmented one frame per picture at the picture's rate. Either is said on stderr, and the
+JSON's ``repeats`` counts the frames that repeat the one before them (results/repeated_frames.md).
+--native-rate keeps every frame as it is and the counts as stated; --fps overrides the rate a video or
+.npz gives.
 
 examples:
   selfimitate segment ep.npz --out seg.json
@@ -114,9 +117,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="segment every frame with the frame counts as stated, whatever the frame rate "
                         "(default: frames of a camera at 45 fps or more are averaged in groups of "
                         "round(fps / 30), and the defaults' frame counts, stated at 30 fps, are scaled to "
-                        "the rate seen, and a picture repeated in runs of more than 2 frames, a slower "
-                        "camera's, is segmented once per picture at its rate; counts you give are in the "
-                        "input's frames)")
+                        "the rate seen, and frames that repeat the one before them, held by a slower "
+                        "camera or a recorder, are blended from the pictures either side, or without noise "
+                        "segmented once per picture at its rate; counts you give are in the input's "
+                        "frames)")
     p.add_argument("--crop", default=None, metavar="X,Y,W,H",
                    help="segment only this region of each frame (pixels of the input: left, top, width, "
                         "height), resized to the Inc-KSFA frame size; for a demonstrator that fills "
@@ -212,7 +216,7 @@ def _frame_rate(value, path) -> float:
 def segment_frames(frames: np.ndarray, *, fps: float = 30.0, native_rate: bool = False,
                    sigma: float | None = None, tau: float | None = None, cfg=None, kparams=None,
                    bparams=None, crop: tuple[int, int, int, int] | None = None, stabilize: bool = False,
-                   deflicker: bool = False, progress: bool = True):
+                   deflicker: bool = False, progress: bool = True, blend_held: bool = True):
     """Preprocess ``frames`` (T,H,W[,3]) at ``fps`` (steadied where ``stabilize``: the result then
     holds the stabiliser's report as ``stabilize``; their region ``crop`` = (x, y, width, height) where
     given) to the Inc-KSFA frame size, divided by each frame's brightness gain where ``deflicker``
@@ -223,7 +227,7 @@ def segment_frames(frames: np.ndarray, *, fps: float = 30.0, native_rate: bool =
     stats: dict = {}
     res = segment_at_rate(fr.preprocess(frames, cfg.frame_size, crop, stabilize, stats, deflicker), fps,
                           native=native_rate, sigma=sigma, rule=None if tau is None else {"tau": tau},
-                          cfg=cfg, kparams=kparams, bparams=bparams, progress=progress)
+                          cfg=cfg, kparams=kparams, bparams=bparams, progress=progress, blend_held=blend_held)
     if stabilize:
         res["stabilize"] = stats["stabilize"]
     res["brightness"] = stats["brightness"]
@@ -231,7 +235,8 @@ def segment_frames(frames: np.ndarray, *, fps: float = 30.0, native_rate: bool =
 
 
 def segment_at_rate(xs: np.ndarray, fps: float, *, native: bool = False, sigma: float | None = None,
-                    rule: dict | None = None, cfg=None, kparams=None, bparams=None, progress: bool = True):
+                    rule: dict | None = None, cfg=None, kparams=None, bparams=None, progress: bool = True,
+                    blend_held: bool = True):
     """:func:`segment_features` of preprocessed frames ``xs`` (T, m) recorded at ``fps``, matched to the
     30 fps the defaults were chosen at (:mod:`selfimitate_jax.rate`): frames averaged in groups, the
     lag and the rule's frame counts scaled; ``rule``'s frame counts are in the input's frames.
@@ -240,19 +245,26 @@ def segment_at_rate(xs: np.ndarray, fps: float, *, native: bool = False, sigma: 
     ``num_frames`` the input's, ``zeta`` one value per group, and ``rate`` (:meth:`RatePlan.to_json`
     and ``num_seen``, the frames Inc-KSFA saw; ``counts`` the frame counts used, on the seen frames,
     and ``counts_stated`` those asked for: the defaults' or ``cfg``/``bparams``', and ``rule``'s in the
-    input's frames), and ``repeats`` (:meth:`selfimitate_jax.rate.Repeats.to_json`): where the
-    picture repeats in runs longer than Inc-KSFA's temporal difference spans (a slower camera in a
-    faster file), one frame of each picture is segmented at the picture's rate
-    (:func:`selfimitate_jax.rate.find_repeats`; not with ``native``), and ``rate`` also holds
-    ``picture_fps``.
+    input's frames), and ``repeats`` (:meth:`selfimitate_jax.rate.Repeats.to_json`). Frames that repeat
+    the one before them exactly (a slower camera in a faster file, a recorder padding dropped frames;
+    :func:`selfimitate_jax.rate.find_repeats`; neither with ``native``): in a live camera's picture
+    (its noise changes almost every value between pictures) each held copy is blended from the pictures
+    either side (:func:`selfimitate_jax.rate.fill_held`) and every frame segmented; in a picture without
+    noise (or with ``blend_held`` False), where the picture repeats in runs longer than Inc-KSFA's
+    temporal difference spans, one frame of each picture is segmented at the picture's rate, and
+    ``rate`` also holds ``picture_fps``.
     """
     from selfimitate_jax import ksfa, rate
 
     p = rate.plan(fps, native)
-    rep = rate.find_repeats(xs, rate.match_config(cfg or ksfa.default_config(), p).lag * p.group)
+    rep = rate.find_repeats(xs, rate.match_config(cfg or ksfa.default_config(), p).lag * p.group, blend_held)
     if native or rep.kept is None:
+        if native:
+            rep = rep._replace(kept=None, filled=0)
+        elif rep.filled:
+            xs = rate.fill_held(xs)
         res = _at_rate(xs, fps, native, sigma, rule, cfg, kparams, bparams, progress)
-        res["repeats"] = rep._replace(kept=None).to_json()
+        res["repeats"] = rep.to_json()
         return res
     # the rule's counts given in the input's frames, in the picture's
     seen_rule = {k: rate.scale_count(v, 1.0 / rep.every, rate.RULE_COUNTS[k]) if k in rate.RULE_COUNTS else v
@@ -477,8 +489,16 @@ def _say_upscaled(path, source, crop) -> None:
 
 
 def _say_repeats(path, rep: dict, num_frames: int, rate: dict) -> None:
-    """A stderr line where the picture repeats in runs longer than Inc-KSFA's temporal difference spans:
-    how it was segmented (one frame per picture), or with --native-rate that it was not."""
+    """A stderr line where held copies were blended (a live camera's picture), or where the picture
+    repeats in runs longer than Inc-KSFA's temporal difference spans: how it was segmented (one frame per
+    picture), or with --native-rate that it was not."""
+    if rep["filled"]:
+        print(f"selfimitate segment: {rep['repeated']} of {num_frames} frames of {path} repeat the frame "
+              f"before them, in a live camera's picture (its noise changes {100 * rep['changed']:.0f} % of "
+              f"the values between pictures; the picture changes every {rep['every']:.3g} frames): "
+              f"{rep['filled']} held copies are blended from the pictures either side (a slower camera, or "
+              "frames a recorder dropped; --native-rate keeps them)", file=sys.stderr)
+        return
     if not rep["slow"]:
         return
     what = (f"{rep['repeated']} of {num_frames} frames of {path} repeat the frame before them (the picture "

@@ -1,15 +1,18 @@
-"""Held-out slow cameras: the Table 3 episodes as a camera slower than its 30 fps file records them, each
-picture repeated until the next (a 10 fps webcam saved at 30 fps: every picture three times), segmented
-frame by frame (native) and as ``selfimitate segment`` does by default: one frame of each picture at the
-picture's rate (:func:`selfimitate_jax.rate.find_repeats`).
+"""Held-out slow cameras and dropped frames: the Table 3 episodes as a camera slower than its 30 fps file
+records them, each picture repeated until the next (a 10 fps webcam saved at 30 fps: every picture three
+times), or as a recorder that pads the frames it dropped; segmented frame by frame (native), one frame
+of each picture at the picture's rate (as a picture without noise is), and as ``selfimitate segment``
+does by default: each held copy blended from the pictures either side (:func:`selfimitate_jax.rate.fill_held`).
 
 Each episode is Table 3's (MJX, sensor noise σ = 0.01, seed 0, on every 30 fps frame); a camera at
 30 / k fps shows the frame it took until it takes the next, so its file repeats that frame with its noise.
 The paces: runs of 2 (15 fps), 2 and 3 (12 fps), 3 (10 fps), 4 (7.5 fps), and a 30 fps file missing 10 %
 of its frames at random, each replaced by the frame before (a recorder padding frames it dropped; seed 0).
-Scored as Table 3 in the file's frames, F1 within ±3 frames (±0.1 s).
+Held out: six shuffled episodes no other report uses (seeds 21–26: other paces, pauses and a noisier
+camera), at 15, 10 and 7.5 fps and with 10 % (seed 1) and 20 % (seed 3) of the frames dropped. Scored
+as Table 3 in the file's frames, F1 within ±3 frames (±0.1 s).
 
-Writes results/repeated_frames.csv (one row per pace, mode and episode) and
+Writes results/repeated_frames.csv (one row per episode set, pace, mode and episode) and
 results/repeated_frames.md.
 """
 
@@ -20,24 +23,38 @@ from pathlib import Path
 import numpy as np
 
 NAME = "repeated_frames"
-HELP = "Inc-KSFA on cameras slower than their 30 fps file: every frame, against one per picture"
+HELP = ("Inc-KSFA on cameras slower than their 30 fps file and on dropped frames: every frame, one per "
+        "picture, and the held copies blended")
 
-#: (name, pictures per second or None for the dropped frames)
-PACES = (("every frame its own (Table 3)", 30.0), ("15 fps: runs of 2", 15.0), ("12 fps: runs of 2, 3", 12.0),
-         ("10 fps: runs of 3", 10.0), ("7.5 fps: runs of 4", 7.5), ("30 fps, 10 % dropped", None))
-MODES = ("native", "default")
+#: (name, pictures per second or None for dropped frames, the share dropped, the drop's seed)
+PACES = (("every frame its own (Table 3)", 30.0, 0.0, 0), ("15 fps: runs of 2", 15.0, 0.0, 0),
+         ("12 fps: runs of 2, 3", 12.0, 0.0, 0), ("10 fps: runs of 3", 10.0, 0.0, 0),
+         ("7.5 fps: runs of 4", 7.5, 0.0, 0), ("30 fps, 10 % dropped", None, 0.1, 0))
+#: The held-out set's paces.
+HELDOUT_PACES = (("15 fps: runs of 2", 15.0, 0.0, 0), ("10 fps: runs of 3", 10.0, 0.0, 0),
+                 ("7.5 fps: runs of 4", 7.5, 0.0, 0), ("30 fps, 10 % dropped (seed 1)", None, 0.1, 1),
+                 ("30 fps, 20 % dropped (seed 3)", None, 0.2, 3))
+#: The held-out episodes: shuffled, of these peak joint speeds (rad/s), pauses (s) and sensor noise.
+HELDOUT = (dict(speed=1.0, speed_max=3.0, group="fixed", noise=0.01, seed=21),
+           dict(speed=1.0, speed_max=3.0, group="fluid", noise=0.01, seed=22),
+           dict(speed=2.0, speed_max=4.0, group="fixed", noise=0.01, seed=23, pause=0.5, pause_max=1.5),
+           dict(speed=1.5, speed_max=2.5, group="fluid", noise=0.012, seed=24),
+           dict(speed=0.8, speed_max=1.6, group="fixed", noise=0.01, seed=25),
+           dict(speed=3.0, speed_max=4.5, group="fluid", noise=0.01, seed=26))
+MODES = ("native", "one per picture", "default")
 NOISE, SEED, MARGIN, DROPPED = 0.01, 0, 3, 0.1
-FIELDS = ("pace", "mode", "group", "speed", "every", "kept", "acc_start", "acc_end", "f1", "err_start",
-          "err_end", "segments", "actions")
+FIELDS = ("set", "pace", "mode", "group", "speed", "every", "kept", "filled", "acc_start", "acc_end", "f1",
+          "err_start", "err_end", "segments", "actions")
 
 
-def shown(num_frames: int, pictures_fps: float | None, fps: float = 30.0, seed: int = SEED) -> np.ndarray:
+def shown(num_frames: int, pictures_fps: float | None, fps: float = 30.0, seed: int = SEED,
+          dropped: float = DROPPED) -> np.ndarray:
     """``(num_frames,)`` the frame each frame of a ``fps`` file shows: that of the last picture a camera
     at ``pictures_fps`` took (frame k · fps / pictures_fps, k = 0, 1, ...); None: every frame its own but a
-    random :data:`DROPPED` of them (never the first), each replaced by the frame before."""
+    random ``dropped`` share of them (never the first), each replaced by the frame before."""
     t = np.arange(int(num_frames))
     if pictures_fps is None:
-        drop = np.random.default_rng(seed).random(len(t)) < DROPPED
+        drop = np.random.default_rng(seed).random(len(t)) < dropped
         drop[:1] = False
         return np.maximum.accumulate(np.where(drop, 0, t))
     step = fps / float(pictures_fps)
@@ -45,27 +62,32 @@ def shown(num_frames: int, pictures_fps: float | None, fps: float = 30.0, seed: 
     return first[np.searchsorted(first, t, side="right") - 1]
 
 
-def evaluate(paces=PACES, speeds=(1.0, 2.5, 4.0), groups=("fixed", "fluid"), progress=True) -> list[dict]:
+def evaluate(paces=PACES, speeds=(1.0, 2.5, 4.0), groups=("fixed", "fluid"), heldout=HELDOUT,
+             heldout_paces=HELDOUT_PACES, progress=True) -> list[dict]:
     from selfimitate_jax.commands.segment import segment_frames
     from selfimitate_jax.io import progress as pbar
     from selfimitate_jax.metrics import score_segments
     from selfimitate_jax.sim import ACTION_LABELS, EpisodeSpec, simulate
 
+    todo = [("Table 3", EpisodeSpec(ACTION_LABELS, s, g, noise=NOISE, seed=SEED), paces)
+            for g in groups for s in speeds]
+    todo += [("held out", EpisodeSpec(ACTION_LABELS, shuffle=True, **h), heldout_paces) for h in heldout]
     rows = []
-    eps = [(g, s) for g in groups for s in speeds]
-    with pbar(total=len(eps) * len(paces), enabled=progress, desc="slow cameras", unit="episode") as bar:
-        for group, speed in eps:
-            ep = simulate(EpisodeSpec(ACTION_LABELS, speed, group, noise=NOISE, seed=SEED), progress=False)
-            for name, pics in paces:
-                frames = ep.frames[shown(len(ep.frames), pics)]
+    with pbar(total=sum(len(p) for *_, p in todo), enabled=progress, desc="slow cameras", unit="file") as bar:
+        for which, spec, these in todo:
+            ep = simulate(spec, progress=False)
+            for name, pics, dropped, seed in these:
+                frames = ep.frames[shown(len(ep.frames), pics, seed=seed, dropped=dropped)]
                 for mode in MODES:
-                    res = segment_frames(frames, native_rate=mode == "native", progress=False)
+                    res = segment_frames(frames, native_rate=mode == "native", blend_held=mode == "default",
+                                         progress=False)
                     sc = score_segments(res["segments"], ep.starts, ep.ends, margin=MARGIN)
                     rep = res["repeats"]
-                    rows.append(dict(pace=name, mode=mode, group=group, speed=speed, every=rep["every"],
-                                     kept=rep["kept"] or len(frames), acc_start=sc.acc_start,
-                                     acc_end=sc.acc_end, f1=sc.f1, err_start=sc.err_start, err_end=sc.err_end,
-                                     segments=len(res["segments"]), actions=len(ep.starts)))
+                    rows.append(dict(set=which, pace=name, mode=mode, group=spec.group, speed=spec.speed,
+                                     every=rep["every"], kept=rep["kept"] or len(frames), filled=rep["filled"],
+                                     acc_start=sc.acc_start, acc_end=sc.acc_end, f1=sc.f1,
+                                     err_start=sc.err_start, err_end=sc.err_end, segments=len(res["segments"]),
+                                     actions=len(ep.starts)))
                 bar.update(1)
     return rows
 
@@ -74,45 +96,59 @@ def summary(rows: list[dict]) -> list[dict]:
     """Means over the episodes of each (pace, mode)."""
     from selfimitate_jax.reproductions._heldout import SCORED, mean_by
 
-    return mean_by(rows, ("pace", "mode"), SCORED + ("every",))
+    return mean_by(rows, ("set", "pace", "mode"), SCORED + ("every", "filled"))
 
 
 NOTES = """
 ## Notes
 
-- Why: δ_t (eq. 16) compares frame t with frame t − 2. In runs of k > 2 copies of a picture it compares
-  the picture with itself on k − 2 of every k frames, so ζ is 0 there. Frame by frame, runs of 3 (10 fps)
-  cut every action into pieces shorter than the rule's minimum duration (0.735: 7 and 19 segments for
-  30 in the 1.0 and 2.5 rad/s fixed episodes), and runs of 4 (7.5 fps) give ζ two high frames and two
-  zeros over and over, which the minimum gap of 2 ends before the minimum duration of 6 is reached: no
-  segment at all. Runs of 2 (15 fps in 30) leave every δ comparing two pictures and are segmented as they
-  are (1.737).
-- What `segment` does: where the camera's pace (the mean run, leaving out runs longer than twice the
-  median and one: a pause seen without noise) exceeds the 2 frames δ spans, it keeps one frame of each
-  picture (a long run: one per pace's worth of frames), segments them at the picture's rate with the
-  frame counts scaled as for a camera at that rate (results/frame_rates.md), and maps the segments back
-  to the file's frames. It says so in one line; `--native-rate` keeps every frame, and warns.
-- The rule was written from the failure (δ against its own copy) before this report was first made;
-  nothing was chosen on it. With it a slow camera scores as a slow camera: 1.597 at 12 fps, 1.629 at
-  10, 1.425 at 7.5, against 1.8246 for the 30 fps frames. What is left is in the fast episodes: at 10
-  fps the fixed 4.0 rad/s one has 43 segments for 30 and the fluid one starts 58.7 % (an action of 0.63 s
-  is about 6 pictures); at 7.5 fps the fluid 2.5 and 4.0 rad/s neighbours merge (28 and 24 segments). The slow
-  episodes keep their score (1.0 rad/s at 10 fps: 1.724 fixed, 1.706 fluid; 1.727 and 1.690 at 30).
-- Dropped frames in a 30 fps file (runs of 1 and now and then 2: a pace of 1.11) are segmented as they
-  are; they cost 0.080 (1.8246 → 1.7443), and the JSON's `repeats` counts them. Looked at by hand,
-  not built: each padded frame replaced by the linear blend of the fresh frames either side scores
-  1.7991; marked not valid (Inc-KSFA and the rule skip it) 1.7660. A noise-free picture repeats frames
-  of its own (Table 3's six rendered without noise: 27–140 exact repeats each, in the opening and the
-  pauses; 7 inside actions at fixed 1.0 rad/s), and there a repeat is no dropped frame: a blend would
-  change Table 3's noise-0 row, and telling the two apart wants a rule of its own.
-- Only exact repeats count. An MJPG file decodes each copy exactly (tests/test_rate.py: a slow
-  camera's video is segmented as its pictures). OpenCV's mp4v encodes each copy again, and decoded the
-  copies differ by a fraction of the change between pictures (by hand, a 320×240 clip of a square moving
-  twice, 10 fps in 30: 1.6e-4 RMS at 40×30 against 3.1e-3); such a file is segmented as a 30 fps
-  camera's, and the copies' small δ still cut ζ (one of the two moves found). A threshold on the change
-  was not built: mp4v takes the noise out between its key frames as well (a 1280×720 60 fps clip of the
-  same kind: about 1e-4 from frame to frame, 1.3e-3 at a key frame), so a small change does not tell a
-  copy from a new picture.
+- Why copies hurt: δ_t (eq. 16) compares frame t with frame t − 2. In runs of k > 2 copies of a picture
+  it compares the picture with itself on k − 2 of every k frames, so ζ is 0 there. Frame by frame
+  (native), runs of 3 (10 fps) cut every action into pieces shorter than the rule's minimum duration
+  (0.735: 7 and 19 segments for 30 in the 1.0 and 2.5 rad/s fixed episodes), and runs of 4 (7.5 fps)
+  give ζ two high frames and two zeros over and over, which the minimum gap of 2 ends before the minimum
+  duration of 6 is reached: no segment at all. Runs of 2 (15 fps in 30) and a recorder's padding leave δ
+  comparing distinct pictures, but unevenly: over one picture's change at one frame, two at the next.
+- What `segment` does, by default:
+  - **A live camera's picture** (its noise changes almost every value from one picture to the next:
+    `rate.LIVE_CHANGE`, a median share of more than 0.25; 0.98 for these episodes): an exact copy can
+    only be a held frame, so each is blended from the pictures either side, as the scene moved between
+    them (`rate.fill_held`: the j-th of L − 1 copies is (1 − j/L)·a + (j/L)·b), and every frame is
+    segmented at the file's rate with the defaults as they are. Runs longer than twice the median run
+    and one (a stall) and the last run stay as they are. Said in one line; the JSON's `repeats` has
+    `filled`.
+  - **A picture without noise** (a render: 0.03 here; also the files of encoders that take the noise
+    out, x264 CRF 23 and 28 and x265 CRF 28 at 0.04–0.14, whose skipped frames are exact copies of
+    still scenes): a copy may be a still scene, so where the camera's pace (the mean run, leaving out runs
+    longer than twice the median and one) exceeds the 2 frames δ spans, one frame of each picture is
+    segmented at the picture's rate with the frame counts scaled (results/frame_rates.md), and the
+    segments mapped back to the file's frames (**one per picture** above, for the same noisy files).
+  - `--native-rate` keeps every frame as it is, and warns where the runs are longer than δ spans.
+- **Blending against one per picture**, on the noisy files: at 12, 10 and 7.5 fps +0.139 / +0.146 /
+  +0.264 on Table 3's six (1.736 / 1.774 / 1.689) and +0.171 / +0.204 at 10 and 7.5 fps held out; every
+  episode gains. With frames dropped: +0.043 (1.7443 → 1.7869, every episode), held out +0.036 at 10 %
+  (one episode −0.017) and +0.126 at 20 % (every episode). At 15 fps, which one per picture segments as
+  it is: +0.058 on Table 3's six and +0.019 held out, but not everywhere: fast fluid neighbours merge
+  (Table 3's fluid 2.5 rad/s 33 → 30 segments, −0.107; held out, the fluid 3.0–4.5 rad/s episode
+  −0.078, and the fixed 2.0–4.0 rad/s one −0.006).
+- How the rule was chosen: written from the failure (δ against a copy, and unevenly spaced pictures),
+  with nothing varied on the scores. The live threshold sits between the shares measured on the
+  pictures (renders without noise 0.03, x264 and x265 at CRF 23–28 0.04–0.14 below; mp4v 0.49–0.76,
+  MJPEG 0.87, noisy frames 0.95–0.98 above; the codecs' files of results/codecs.md at 160×120, mp4v
+  also at 640×480). A first draft (threshold 0.5, the same blend) was scored by hand on Table 3's
+  six and the held-out six before it was built, at the paces above and at 20 and 24 fps (runs of 1 and
+  2: +0.048 and +0.021 on Table 3's six) and 5 fps (runs of 6: +0.474 and +0.307).
+- Also by hand: the Table 3 episodes as a 30 fps camera in a 60 fps file (each frame twice, grouped in
+  pairs as 60 fps is, scored in the 30 fps frames): kept as they are the pairs average back to the 30 fps
+  frames (1.8246); blended 1.8335. The same with 10 % of the 60 fps frames dropped: 1.7957 kept, 1.8276
+  blended.
+- Not handled: near copies. OpenCV's mp4v encodes each copy again, and decoded the copies differ by a
+  fraction of the change between pictures (by hand, a 320×240 clip of a square moving twice, 10 fps in
+  30: 1.6e-4 RMS at 40×30 against 3.1e-3); such a file is segmented as a 30 fps camera's, and the copies'
+  small δ still cut ζ. A threshold on the change was not built: mp4v takes the noise out between its key
+  frames as well (a 1280×720 60 fps clip of the same kind: about 1e-4 from frame to frame, 1.3e-3 at a
+  key frame), so a small change does not tell a copy from a new picture. Nor are held frames blended in
+  the live `Segmenter` (it would have to wait for the next picture), in feature streams, or in the sweep.
 - Made on the AVX-512 host of README's "Across machines": its first rows are Table 3's six on that host
   (91.81 / 95.40 / 0.889), not the committed table's 92.20 / 95.08 / 0.890.
 """
@@ -126,33 +162,50 @@ def write(rows: list[dict], out: Path, command: str) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     csv_path, md_path = write_rows_csv(out / "repeated_frames.csv", rows, FIELDS), out / "repeated_frames.md"
     lines = [
-        "# Held-out slow cameras — Inc-KSFA every frame (native) against one frame per picture (default)",
+        "# Held-out slow cameras and dropped frames — Inc-KSFA every frame (native), one frame per picture, "
+        "and the held copies blended (default)",
         "",
         f"Command: `{command}`",
         "",
         "The Table 3 episodes (30 actions × 1.0 / 2.5 / 4.0 rad/s × fixed / fluid, sensor noise "
-        f"σ = {NOISE}, seed {SEED}) as a camera slower than its 30 fps file records them: each picture repeated "
-        "until the next. **native**: every frame (`segment --native-rate`). **default**: `selfimitate "
-        "segment`'s: where the picture changes less often than Inc-KSFA's temporal difference spans (2 "
-        "frames), one frame of each picture at the picture's rate (`selfimitate_jax.rate.find_repeats`). "
-        f"Scored as Table 3 in the file's frames; F1 within ±{MARGIN} frames.",
+        f"σ = {NOISE}, seed {SEED}) as a camera slower than its 30 fps file records them (each picture repeated "
+        "until the next), or as a recorder that pads the frames it dropped with the frame before. Held out: "
+        "six shuffled episodes of other paces (seeds 21–26, `HELDOUT`). **native**: every frame as it is "
+        "(`segment --native-rate`). **one per picture**: where the picture changes less often than "
+        "Inc-KSFA's temporal difference spans (2 frames), one frame of each picture at the picture's rate, "
+        "as `selfimitate segment` segments a picture without noise (`selfimitate_jax.rate.find_repeats`). "
+        "**default**: `selfimitate segment`'s for a live camera's picture (its noise changes almost every "
+        "value between pictures): each held copy blended from the pictures either side "
+        "(`selfimitate_jax.rate.fill_held`), every frame segmented. Scored as Table 3 in the file's frames; "
+        f"F1 within ±{MARGIN} frames. Filled: held copies blended, per episode.",
         "",
-        "| camera | mode | pace (frames per picture) | start % | end % | F1@±3 | score | segments (true 30): "
-        "fixed 1.0, 2.5, 4.0, fluid 1.0, 2.5, 4.0 rad/s |",
-        "|---|---|---|---|---|---|---|---|",
+        "| episodes | camera | mode | pace (frames per picture) | filled | start % | end % | F1@±3 | score | "
+        "segments (true 30 each) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for s in summary(rows):
-        lines.append(f"| {s['pace']} | {s['mode']} | {s['every']:.3g} | {s['acc_start']:.2f} | {s['acc_end']:.2f} | "
-                     f"{s['f1']:.3f} | {s['score']:.4f} | {', '.join(map(str, s['segments']))} |")
-    lines += per_episode_lines(rows, ("camera", "mode"), lambda r: (r["pace"], r["mode"]))
+        lines.append(f"| {s['set']} | {s['pace']} | {s['mode']} | {s['every']:.3g} | {s['filled']:.0f} | "
+                     f"{s['acc_start']:.2f} | {s['acc_end']:.2f} | {s['f1']:.3f} | {s['score']:.4f} | "
+                     f"{', '.join(map(str, s['segments']))} |")
+    lines += per_episode_lines(rows, ("episodes", "camera", "mode"), lambda r: (r["set"], r["pace"], r["mode"]))
     with atomic_path(md_path) as tmp:
         tmp.write_text("\n".join(lines) + "\n" + NOTES)
     return [csv_path, md_path]
 
 
+def read_rows(path: Path) -> list[dict]:
+    """The rows of a repeated_frames CSV, typed as :func:`evaluate` makes them."""
+    import csv
+
+    ints, texts = ("kept", "filled", "segments", "actions"), ("set", "pace", "mode", "group")
+    with open(path, newline="") as f:
+        return [{k: v if k in texts else int(v) if k in ints else float(v) for k, v in r.items()}
+                for r in csv.DictReader(f)]
+
+
 def run(args) -> list[Path]:
     quick = bool(getattr(args, "quick", False))
     rows = evaluate(paces=PACES[3:4] if quick else PACES, speeds=(4.0,) if quick else (1.0, 2.5, 4.0),
-                    groups=("fixed",) if quick else ("fixed", "fluid"))
+                    groups=("fixed",) if quick else ("fixed", "fluid"), heldout=() if quick else HELDOUT)
     command = "selfimitate reproduce repeated_frames" + (" --quick" if quick else "")
     return write(rows, Path(args.out), command)
