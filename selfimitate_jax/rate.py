@@ -30,7 +30,7 @@ recorder pads the frames it dropped with copies; where the runs are longer than 
 picture with its own copy. :func:`find_repeats` reads the copies. In a live camera's picture (its noise
 changes almost every value from one picture to the next, so an exact copy can only be a held frame),
 :func:`fill_held` blends each held copy from the pictures either side, and every frame is segmented at
-the file's rate. In a picture without noise, where a copy may be a still scene, it keeps one frame of
+the file's rate (:class:`HeldFrames` does it online, for a live segmenter). In a picture without noise, where a copy may be a still scene, it keeps one frame of
 each picture where the runs are longer than δ spans, segmented at the picture's rate (as a camera at
 that rate is), and :func:`from_kept` maps the result back (results/repeated_frames.md).
 """
@@ -276,9 +276,74 @@ def fill_held(xs: np.ndarray) -> np.ndarray:
     firsts, lengths = _runs(xs)
     held = _held_runs(lengths)
     for a, L in zip(firsts[held], lengths[held]):
-        w = (np.arange(1, L, dtype=out.dtype) / out.dtype.type(L)).reshape((-1,) + (1,) * (xs.ndim - 1))
-        out[a + 1:a + L] = (1 - w) * out[a] + w * out[a + L]
+        out[a + 1:a + L] = _blend(out[a], out[a + L], int(L))
     return out
+
+
+def _blend(a: np.ndarray, b: np.ndarray, length: int) -> np.ndarray:
+    """The ``length`` − 1 frames between picture ``a`` and the next, ``b``: (1 − j/L)·a + (j/L)·b."""
+    w = np.arange(1, length, dtype=a.dtype) / a.dtype.type(length)
+    w = w.reshape((-1,) + (1,) * a.ndim)
+    return (1 - w) * a + w * b
+
+
+class HeldFrames:
+    """:func:`fill_held` online, for a live camera's frames fed one at a time to
+    :func:`selfimitate_jax.segmenter.update`: :meth:`push` each preprocessed frame and feed the frames it
+    returns, in order (none while a picture is held; the blended copies and the new picture when the
+    next picture comes); :meth:`flush` at the end of the stream.
+
+    A copy is held back only where the picture is a live camera's: more than half of the pairs of
+    consecutive pictures seen so far change more than :data:`LIVE_CHANGE` of their values (the median
+    share of :func:`find_repeats`). A run longer than ``max_hold`` frames is a stall or a still scene: its
+    copies are fed as they are (so a copy waits at most ``max_hold`` − 1 frames), as are the copies after
+    the last picture and those before the first change. Frame indices are unchanged: every frame is fed
+    once. ``filled`` counts the copies blended, ``passed`` those fed as they are. Host-side (NumPy), not
+    jitted."""
+
+    def __init__(self, max_hold: int = 8):
+        if not (isinstance(max_hold, (int, np.integer)) and max_hold >= 1):
+            raise InputError(f"max_hold must be a whole number of frames ≥ 1, got {max_hold!r}")
+        self.max_hold = int(max_hold)
+        self.last: np.ndarray | None = None   # the last new picture
+        self.held = 0                         # its copies held back since
+        self.still = False                    # its copies are being fed as they are
+        self.pairs = self.live_pairs = 0      # consecutive pictures seen, and those that changed most values
+        self.filled = self.passed = 0
+
+    @property
+    def live(self) -> bool:
+        return 2 * self.live_pairs > self.pairs
+
+    def push(self, x) -> list[np.ndarray]:
+        """The frames to feed now, given the next frame ``x`` (an array of one frame's shape)."""
+        x = np.array(x, dtype=np.float64 if np.asarray(x).dtype == np.float64 else np.float32)
+        if self.last is not None and x.shape == self.last.shape and np.array_equal(x, self.last):
+            if self.live and not self.still and self.held + 1 < self.max_hold:
+                self.held += 1
+                return []
+            out = [x] * (self.held + 1)  # a still scene, a stall, or no live picture: as they are
+            self.passed += self.held + 1
+            self.held, self.still = 0, True
+            return out
+        self.still = False
+        out = []
+        if self.last is not None:
+            if self.held:
+                out = list(_blend(self.last, x.astype(self.last.dtype), self.held + 1))
+                self.filled += self.held
+                self.held = 0
+            self.pairs += 1
+            self.live_pairs += bool(np.mean(x != self.last) > LIVE_CHANGE)
+        self.last = x
+        return out + [x]
+
+    def flush(self) -> list[np.ndarray]:
+        """The copies still held at the end of the stream, as they are (no picture after them)."""
+        out = [self.last] * self.held
+        self.passed += self.held
+        self.held = 0
+        return out
 
 
 def from_kept(kept: np.ndarray, num_frames: int, segments, decided):

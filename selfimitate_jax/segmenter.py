@@ -17,6 +17,12 @@ function of a fixed-size :class:`SegmenterState` (memory constant in the stream'
         if info.decision.ended: ...     # the open action ended at frame info.decision.end
     last = segmenter.finish(state)      # an action still open at the end of the stream
 
+A camera that holds frames (one slower than its stream, or a recorder that pads the frames it dropped)
+repeats pictures exactly; feed its frames through :class:`selfimitate_jax.rate.HeldFrames` as
+``selfimitate segment`` blends them (results/repeated_frames.md), at a latency of the copies held:
+``held = rate.HeldFrames()``, then ``for x in held.push(x): state, info = step(kparams, bparams, state, x)``
+for each frame, and ``held.flush()`` at the end.
+
 Under flickering light, divide each frame by its brightness gain first, carrying the normaliser's state
 as the segmenter's: ``x, _, gstate = frames.normalize_gain(x[None], gstate); x = x[0]`` (``gstate = None``
 before the first frame; what ``selfimitate segment --deflicker`` does).

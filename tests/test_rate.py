@@ -570,3 +570,76 @@ def test_a_live_cameras_held_frames_are_blended_and_said(tmp_path, capsys, two_a
     assert main(["segment", str(video), "--out", str(out)]) == 0
     v = json.loads(out.read_text())["repeats"]
     assert v["live"] and v["filled"] == 2 * n // 3 - 2 and v["kept"] is None
+
+
+def _fed(held, xs):
+    out = [y for x in xs for y in held.push(x)] + held.flush()
+    return np.stack(out)
+
+
+def test_held_frames_online_feed_what_fill_held_makes():
+    """Pushed frame by frame, a live camera's stream comes out as :func:`rate.fill_held` makes it, each
+    frame once and in order: a recorder's padding, and a 10 fps camera in a 30 fps file, whose first
+    picture's copies come before any change and are fed as they are."""
+    pics = _pictures(30)
+    padded = pics[[0, 1, 2, 2, 3, 4, 4, 4, 5] + list(range(6, 30))]
+    held = rate.HeldFrames()
+    np.testing.assert_array_equal(_fed(held, padded), rate.fill_held(padded))
+    assert (held.filled, held.passed) == (3, 0)
+    tri = pics[np.repeat(np.arange(30), 3)]
+    held = rate.HeldFrames()
+    fed = _fed(held, tri)
+    assert len(fed) == len(tri)
+    np.testing.assert_array_equal(fed[:3], tri[:3])
+    np.testing.assert_array_equal(fed[3:], rate.fill_held(tri)[3:])  # the last picture's copies as they are
+    assert (held.filled, held.passed) == (2 * 28, 4)
+
+
+def test_held_frames_pass_still_scenes_stalls_and_pictures_without_noise():
+    pics = _pictures(20)
+    # a stall of 12 frames: held back up to max_hold − 1 = 7 copies, then all fed as they are, at once
+    xs = np.concatenate([pics[:10], np.repeat(pics[10:11], 12, axis=0), pics[11:]])
+    held = rate.HeldFrames()
+    got = [held.push(x) for x in xs]
+    assert [len(g) for g in got[10:22]] == [1] + [0] * 7 + [8, 1, 1, 1]
+    assert held.passed == 11 and held.filled == 0
+    np.testing.assert_array_equal(_fed(rate.HeldFrames(), xs), xs)
+    # a picture without noise: copies fed at once, as they are
+    clean = _clean_pictures(20)[np.repeat(np.arange(20), 3)]
+    held = rate.HeldFrames()
+    assert all(len(held.push(x)) == 1 for x in clean)
+    assert held.filled == 0 and held.passed == 40 and not held.live
+    with pytest.raises(InputError, match="max_hold must be a whole number of frames ≥ 1, got 0"):
+        rate.HeldFrames(0)
+
+
+@pytest.mark.lenient_promotion
+def test_a_live_segmenter_fed_through_held_frames_sees_what_segment_does(two_actions):
+    """The noisy clip as a 10 fps camera in a 30 fps file (its first three frames its own, so that the
+    picture has changed before the first copy), segmented live: frame by frame through
+    :class:`rate.HeldFrames` into :func:`segmenter.update`. It is fed what ``segment`` segments, and
+    gives the same ζ and the same segments."""
+    import functools
+
+    import jax
+
+    from selfimitate_jax import frames as fr, segmenter
+    from selfimitate_jax.commands.segment import segment_at_rate
+
+    clip = fr.preprocess(two_actions.frames, ksfa.default_config().frame_size)
+    xs = np.concatenate([clip[:3], np.repeat(clip[3:], 3, axis=0)])
+    cfg, kp, bp = ksfa.default_config(), ksfa.default_params(), boundaries.default_params()
+    off = segment_at_rate(xs, 30.0, progress=False)
+    step = jax.jit(functools.partial(segmenter.update, cfg))
+    state, held, fed, zeta, decisions = segmenter.init(cfg, kp, bp), rate.HeldFrames(), [], [], []
+    for x in [y for x in xs for y in held.push(x)] + held.flush():
+        state, info = step(kp, bp, state, x)
+        fed.append(x)
+        zeta.append(float(info.ksfa.zeta))
+        decisions.append(info.decision)
+    np.testing.assert_array_equal(np.stack(fed), rate.fill_held(xs))
+    assert held.filled == off["repeats"]["filled"] > 0 and held.passed == 2  # the last picture's copies
+    np.testing.assert_array_equal(np.float32(zeta), np.float32(off["zeta"]))
+    decs = jax.tree.map(lambda *a: np.stack(a), *decisions)
+    assert [list(s) for s in segmenter.segments(decs, segmenter.finish(state))] == off["segments"]
+    assert len(off["segments"]) >= 1

@@ -148,7 +148,10 @@ NOTES = """
   small δ still cut ζ. A threshold on the change was not built: mp4v takes the noise out between its key
   frames as well (a 1280×720 60 fps clip of the same kind: about 1e-4 from frame to frame, 1.3e-3 at a
   key frame), so a small change does not tell a copy from a new picture. Nor are held frames blended in
-  the live `Segmenter` (it would have to wait for the next picture), in feature streams, or in the sweep.
+  feature streams (a joint log's copies may be a servo standing still) or in the sweep. A live
+  segmenter (`selfimitate_jax.segmenter`) can feed its frames through `rate.HeldFrames`, which holds
+  each copy back until the next picture (a run longer than 8 frames is fed as it is) and is fed then
+  what `segment` segments (tests/test_rate.py).
 - Made on the AVX-512 host of README's "Across machines": its first rows are Table 3's six on that host
   (91.81 / 95.40 / 0.889), not the committed table's 92.20 / 95.08 / 0.890.
 """
