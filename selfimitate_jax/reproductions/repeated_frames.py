@@ -138,6 +138,15 @@ NOTES = """
   also at 640×480). A first draft (threshold 0.5, the same blend) was scored by hand on Table 3's
   six and the held-out six before it was built, at the paces above and at 20 and 24 fps (runs of 1 and
   2: +0.048 and +0.021 on Table 3's six) and 5 fps (runs of 6: +0.474 and +0.307).
+- Why not blend every picture's copies (by hand, copies blended whatever the picture): on renders without
+  noise blending costs where a copy is a still scene, at 30 fps −0.033 / −0.018 / −0.036 on Table 3's
+  fixed 1.0 / 2.5 / 4.0 rad/s episodes (the fluid ones unchanged), though it would gain on their slow
+  cameras and dropped frames (10 % dropped 1.7287 → 1.7812, 10 fps 1.6239 → 1.7376). On files whose
+  encoder took the noise out it would gain too: x264 CRF 23, x264 CRF 28 and x265 CRF 28 (the 160×120
+  files of results/codecs.md) with 10 % dropped +0.058 / +0.034 / +0.056, at 10 fps +0.091 / +0.102 /
+  +0.066, and on their own skipped frames at 30 fps 0 / −0.003 / +0.015. But the share of values that
+  changes does not tell those files (x264 CRF 28: 0.04–0.06) from a render (0.03), so they are read as
+  pictures without noise, and a slow camera or a recorder's padding in such a file is not blended.
 - Also by hand: the Table 3 episodes as a 30 fps camera in a 60 fps file (each frame twice, grouped in
   pairs as 60 fps is, scored in the 30 fps frames): kept as they are the pairs average back to the 30 fps
   frames (1.8246); blended 1.8335. The same with 10 % of the 60 fps frames dropped: 1.7957 kept, 1.8276
