@@ -314,6 +314,8 @@ NOTES = """
 - **The defaults stay, for now.** The candidate that the report's rule names fails a held-out set. Onset
   gate 2 gains almost everywhere, but by less than the margin on each held-out set, and it was found with
   them in view. Adopting it would re-make every report, so it is left for a calibration on fresh sets.
+  Judged since on 24 fresh episodes by a rule stated first (results/fresh_episodes.md): +0.0025, and
+  −0.021 on the faster fixed episodes, whose starts it traces back into short pauses; the defaults stay.
   The one mechanism found, a pending start's dip, costs the centre-sampled picture about what it gives the
   area one. Table 3 and every other report keep Table 3's renderer, one sample a pixel.
 - Made on the AVX-512 host of README's "Across machines" (Table 3's frames score 1.8246 there, against
