@@ -119,6 +119,8 @@ class StabilizeState(NamedTuple):
     num_frames: int               # frames seen
     num_failed: int               # frames not registered (each kept the previous shift)
     num_renewed: int              # times the reference was renewed
+    last: np.ndarray | None = None  # (H, W) float32: the last frame as given (a copy of it keeps its shift)
+    last_failed: bool = False       # whether that frame was not registered (nor then is its copy)
 
 
 def stabilize_init() -> StabilizeState:
@@ -194,7 +196,9 @@ def stabilize_frames(gray: np.ndarray, state: StabilizeState | None = None
       ``(T,)`` bool, frames not registered (fewer than :data:`MIN_AGREE` tracks agree, a flat frame,
       a shift beyond :data:`MAX_SHIFT_FRACTION` of the width), which keep the previous frame's shift
       and are counted in ``state.num_failed``. After :data:`RENEW_AFTER` failures in a row the current
-      steadied frame becomes the reference (``state.num_renewed``).
+      steadied frame becomes the reference (``state.num_renewed``). A frame identical to the one before
+      it (a slower camera's or a recorder's copy) keeps that frame's shift and its failure, so that its
+      copy stays a copy (:func:`selfimitate_jax.rate.find_repeats`).
     """
     gray = np.asarray(gray, np.float32)
     st = state or stabilize_init()
@@ -203,6 +207,12 @@ def stabilize_frames(gray: np.ndarray, state: StabilizeState | None = None
     failed = np.zeros(len(gray), bool)
     width = gray.shape[2]
     for t, frame in enumerate(gray):
+        if st.last is not None and np.array_equal(frame, st.last):  # a held frame has not moved: its copy
+            out[t], shifts[t], failed[t] = _warp_back(frame, st.shift), st.shift, st.last_failed  # stays one
+            if st.last_failed:
+                st = st._replace(run_failed=st.run_failed + (st.reference is not None),
+                                 num_failed=st.num_failed + 1)
+            continue
         image, scale = _register_image(frame)
         if st.reference is None:
             found = None  # no reference yet: this frame may become it, at the shift it keeps
@@ -228,6 +238,7 @@ def stabilize_frames(gray: np.ndarray, state: StabilizeState | None = None
             elif st.reference is None:
                 failed[t] = True
                 st = st._replace(num_failed=st.num_failed + 1)
+        st = st._replace(last=frame, last_failed=bool(failed[t]))
     st = st._replace(num_frames=st.num_frames + len(gray))
     return out, shifts, failed, st
 

@@ -264,3 +264,27 @@ def test_camera_shake_report(tmp_path):
     assert "| textured | sway 0.5° | off | 30.00 | 20.00 | 0.100 | 0.3500 | – | – | – | 20 |" in text
     assert "| textured | sway 0.5° | on | 90.00 | 92.00 | 0.800 | 1.7100 | 0.040 | 2.5 | 1.3 | 31 |" in text
     assert csv_path.read_text().splitlines()[0] == ",".join(cs.FIELDS)
+
+
+def test_a_held_frame_stays_a_copy_when_steadied():
+    """A shaking camera's pictures each three times (a 10 fps camera in a 30 fps file): each copy keeps
+    its picture's shift, so the steadied copies are copies (what rate.find_repeats reads), the pictures
+    steadied as the 10 fps stream's are, in chunks or whole; a copy of a frame that was not registered
+    is not either, and counts."""
+    from selfimitate_jax import rate
+
+    frames, _ = _world(np.random.default_rng(5), num=40)
+    frames[20] = 1.0  # saturated: not registered
+    tri = np.repeat(frames, 3, axis=0)
+    out, shifts, failed, state = fr.stabilize_frames(tri)
+    pics, pic_shifts, pic_failed, _ = fr.stabilize_frames(frames)
+    np.testing.assert_array_equal(out[::3], pics)
+    np.testing.assert_array_equal(out[1::3], pics)
+    np.testing.assert_array_equal(shifts[2::3], pic_shifts)
+    np.testing.assert_array_equal(failed, np.repeat(pic_failed, 3))
+    assert failed[60:63].all() and state.num_failed == failed.sum()
+    a, b, _, st = fr.stabilize_frames(tri[:50])
+    c, _, _, _ = fr.stabilize_frames(tri[50:], st)
+    np.testing.assert_array_equal(np.concatenate([a, c]), out)
+    xs = fr.preprocess(tri, (40, 30), stabilize=True)
+    assert rate.find_repeats(xs, span=2).repeated == 80

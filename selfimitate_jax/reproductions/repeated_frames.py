@@ -124,6 +124,9 @@ NOTES = """
     segmented at the picture's rate with the frame counts scaled (results/frame_rates.md), and the
     segments mapped back to the file's frames (**one per picture** above, for the same noisy files).
   - `--native-rate` keeps every frame as it is, and warns where the runs are longer than δ spans.
+  - With `--stabilize`, a copy keeps its picture's shift, so it is still a copy when steadied (before,
+    the tracker registered each copy anew from the last shift, and of a 10 fps clip's 228 copies 4
+    stayed exact, by hand).
 - **Blending against one per picture**, on the noisy files: at 12, 10 and 7.5 fps +0.139 / +0.146 /
   +0.264 on Table 3's six (1.736 / 1.774 / 1.689) and +0.171 / +0.204 at 10 and 7.5 fps held out; every
   episode gains. With frames dropped: +0.043 (1.7443 → 1.7869, every episode), held out +0.036 at 10 %
