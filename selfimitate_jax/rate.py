@@ -313,6 +313,7 @@ class HeldFrames:
 
     @property
     def live(self) -> bool:
+        """More than half of the pairs of pictures so far changed more than :data:`LIVE_CHANGE`."""
         return 2 * self.live_pairs > self.pairs
 
     def push(self, x) -> list[np.ndarray]:
