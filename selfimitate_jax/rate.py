@@ -27,12 +27,15 @@ at 15 (1.814 at 30 fps; designed on 60 and 15, the others scored after).
 
 A camera slower than its file repeats each picture (a 10 fps camera at 30 fps: three times), and a
 recorder pads the frames it dropped with copies; where the runs are longer than δ spans, δ compares a
-picture with its own copy. :func:`find_repeats` reads the copies. In a live camera's picture (its noise
-changes almost every value from one picture to the next, so an exact copy can only be a held frame),
-:func:`fill_held` blends each held copy from the pictures either side, and every frame is segmented at
-the file's rate (:class:`HeldFrames` does it online, for a live segmenter). In a picture without noise, where a copy may be a still scene, it keeps one frame of
-each picture where the runs are longer than δ spans, segmented at the picture's rate (as a camera at
-that rate is), and :func:`from_kept` maps the result back (results/repeated_frames.md).
+picture with its own copy. :func:`find_repeats` reads the copies. Where they are held frames,
+:func:`fill_held` blends each from the pictures either side, and every frame is segmented at the file's
+rate: in a live camera's picture (its noise changes almost every value from one picture to the next,
+so an exact copy can only be a held frame), and in any picture whose copies come in a slower camera's
+rhythm (the runs longer than δ spans). A picture without noise at the file's own pace is segmented as
+it is: there a copy is a still scene. :class:`HeldFrames` does it online for a live camera, for a live
+segmenter. With ``blend`` off, a slower camera's stream keeps one frame of each picture instead,
+segmented at the picture's rate (as a camera at that rate is), and :func:`from_kept` maps the result
+back (results/repeated_frames.md).
 """
 
 from __future__ import annotations
@@ -190,7 +193,7 @@ class Repeats(NamedTuple):
     span: int                  # input frames δ_t spans (Inc-KSFA's lag × the rate plan's group)
     kept: np.ndarray | None    # (n,) the input frame of each frame segmented; None: every frame is
     changed: float = 0.0       # median share of values that change from one fresh picture to the next
-    filled: int = 0            # held copies :func:`fill_held` blends (a live camera's picture only)
+    filled: int = 0            # held copies :func:`fill_held` blends (a live or a slow picture's)
 
     @property
     def slow(self) -> bool:
@@ -238,13 +241,15 @@ def find_repeats(xs: np.ndarray, span: int, blend: bool = True) -> Repeats:
     picture that stood still: a pause without noise), so runs of 2 and 3 (12 fps in 30) are every 2.5
     frames.
 
-    - In a live camera's picture (:attr:`Repeats.live`), with ``blend``, each held copy
-      (:func:`_held_runs`) is blended from the pictures either side (:func:`fill_held`; ``filled``
-      counts them), whatever the pace, and every frame is segmented.
-    - Otherwise, where the pace exceeds ``span`` (and the stream has at least :data:`MIN_RUNS` runs),
-      each run of length L keeps max(1, round(L / every)) of its frames, evenly from its first, and the
-      stream is segmented at the picture's rate, ``fps / every`` (:func:`from_kept` maps the result
-      back); otherwise every frame is, as it is."""
+    - With ``blend``, in a live camera's picture (:attr:`Repeats.live`), whatever the pace, and in any
+      picture whose pace exceeds ``span`` (:attr:`Repeats.slow`: a slower camera's rhythm), each held
+      copy (:func:`_held_runs`) is blended from the pictures either side (:func:`fill_held`; ``filled``
+      counts them), and every frame is segmented.
+    - Without ``blend``, where the pace exceeds ``span``, each run of length L keeps
+      max(1, round(L / every)) of its frames, evenly from its first, and the stream is segmented at the
+      picture's rate, ``fps / every`` (:func:`from_kept` maps the result back).
+    - Otherwise every frame is segmented as it is (a picture without noise at the file's pace, whose
+      copies are still scenes)."""
     xs = np.asarray(xs)
     n = len(xs)
     if n == 0:
@@ -254,7 +259,7 @@ def find_repeats(xs: np.ndarray, span: int, blend: bool = True) -> Repeats:
     fresh = xs[firsts].reshape(len(firsts), -1)
     changed = float(np.median(np.mean(fresh[1:] != fresh[:-1], axis=1))) if len(firsts) > 1 else 0.0
     rep = Repeats(int(n - len(firsts)), int(len(lengths)), every, int(span), None, changed)
-    if blend and rep.live:
+    if blend and (rep.live or rep.slow):
         held = _held_runs(lengths)
         return rep._replace(filled=int(np.sum(lengths[held] - 1)))
     if rep.slow:
@@ -293,7 +298,8 @@ class HeldFrames:
     returns, in order (none while a picture is held; the blended copies and the new picture when the
     next picture comes); :meth:`flush` at the end of the stream.
 
-    A copy is held back only where the picture is a live camera's: more than half of the pairs of
+    A copy is held back only where the picture is a live camera's (a slower camera's copies in a
+    picture without noise are fed as they are: its pace is not known online): more than half of the pairs of
     consecutive pictures seen so far change more than :data:`LIVE_CHANGE` of their values (the median
     share of :func:`find_repeats`). A run longer than ``max_hold`` frames is a stall or a still scene: its
     copies are fed as they are (so a copy waits at most ``max_hold`` − 1 frames), as are the copies after

@@ -335,8 +335,11 @@ def test_find_repeats_reads_the_cameras_pace():
     fresh = rate.find_repeats(pics, span=2)
     assert (fresh.repeated, fresh.runs, fresh.every, fresh.slow, fresh.kept) == (0, 40, 1.0, False, None)
     assert fresh.changed == pytest.approx(1 / 12) and not fresh.live and fresh.filled == 0
-    # a 10 fps camera in a 30 fps file: runs of 3, one frame of each kept
-    tri = rate.find_repeats(np.repeat(pics, 3, axis=0), span=2)
+    # a 10 fps camera in a 30 fps file: runs of 3, its copies blended; without the blend one frame of
+    # each picture kept
+    blended = rate.find_repeats(np.repeat(pics, 3, axis=0), span=2)
+    assert blended.slow and not blended.live and blended.kept is None and blended.filled == 78
+    tri = rate.find_repeats(np.repeat(pics, 3, axis=0), span=2, blend=False)
     assert (tri.repeated, tri.runs, tri.every, tri.slow) == (80, 40, 3.0, True)
     np.testing.assert_array_equal(tri.kept, np.arange(0, 120, 3))
     assert tri.to_json() == {"repeated": 80, "runs": 40, "every": 3.0, "span": 2, "slow": True, "kept": 40,
@@ -346,7 +349,7 @@ def test_find_repeats_reads_the_cameras_pace():
     assert rate.find_repeats(np.repeat(pics, 2, axis=0), span=1).slow
     # 12 fps in 30: runs of 2 and 3, every 2.5 frames, the first frame of each run kept
     idx = (np.floor(np.arange(100) * 12 / 30) * 30 / 12 + 1e-9).astype(int)
-    twelve = rate.find_repeats(_clean_pictures(100)[idx], span=2)
+    twelve = rate.find_repeats(_clean_pictures(100)[idx], span=2, blend=False)
     assert twelve.every == pytest.approx(2.5) and twelve.slow
     np.testing.assert_array_equal(twelve.kept, np.flatnonzero(np.diff(idx, prepend=-1)))
     # a pause seen without noise is one long run: it neither makes a 30 fps stream slow nor, in a slow
@@ -355,7 +358,7 @@ def test_find_repeats_reads_the_cameras_pace():
     p = rate.find_repeats(paused, span=2)
     assert (p.repeated, p.every, p.slow) == (39, 1.0, False)
     slow = rate.find_repeats(np.concatenate([np.repeat(pics[:20], 3, axis=0), np.repeat(pics[20:21], 30, axis=0),
-                                             np.repeat(pics[21:], 3, axis=0)]), span=2)
+                                             np.repeat(pics[21:], 3, axis=0)]), span=2, blend=False)
     assert slow.every == 3.0 and len(slow.kept) == 20 + 10 + 19
     np.testing.assert_array_equal(slow.kept[20:30], 60 + np.arange(0, 30, 3))
     # too few runs to read a pace from: a still picture, a short clip
@@ -432,16 +435,19 @@ def test_from_kept_maps_the_kept_frames_back():
 
 @pytest.mark.lenient_promotion
 def test_repeated_pictures_are_segmented_at_the_pictures_rate(tmp_path, capsys, clean_two_actions):
-    """Each picture without noise shown three times (a 10 fps camera in a 30 fps file): segmented as the
-    pictures themselves at 10 fps, mapped to the file's frames; with --native-rate every frame, and said."""
+    """Each picture without noise shown three times (a 10 fps camera in a 30 fps file). Without the
+    blend: segmented as the pictures themselves at 10 fps, mapped to the file's frames, the counts given
+    in the file's frames. By default (and in the CLI) its copies are blended, and said; with
+    --native-rate every frame is kept, and said."""
+    from selfimitate_jax import frames as fr
     from selfimitate_jax.cli import main
-    from selfimitate_jax.commands.segment import segment_frames
+    from selfimitate_jax.commands.segment import segment_at_rate, segment_frames
 
     two_actions = clean_two_actions
     raw = two_actions.frames
     n = len(raw)
     at10 = segment_frames(raw, fps=10, progress=False)
-    tri = segment_frames(np.repeat(raw, 3, axis=0), fps=30, progress=False)
+    tri = segment_frames(np.repeat(raw, 3, axis=0), fps=30, progress=False, blend_held=False)
     np.testing.assert_array_equal(tri["zeta"], at10["zeta"])
     assert len(at10["segments"]) >= 1
     assert tri["segments"] == [[3 * a, 3 * b + 2] for a, b in at10["segments"]]
@@ -452,7 +458,12 @@ def test_repeated_pictures_are_segmented_at_the_pictures_rate(tmp_path, capsys, 
     assert tri["repeats"]["changed"] <= rate.LIVE_CHANGE
     assert tri["num_frames"] == 3 * n
     assert (tri["rate"]["input_fps"], tri["rate"]["picture_fps"], tri["rate"]["seen_fps"]) == (30, 10, 10)
+    assert tri["rate"]["counts_stated"]["min_duration"] == 6 and tri["rate"]["counts"]["min_duration"] == 2
     assert at10["repeats"]["repeated"] == 0 and at10["repeats"]["kept"] is None
+    # a count given is in the file's frames: 9 of them are 3 pictures
+    xs = np.repeat(fr.preprocess(raw), 3, axis=0)
+    r9 = segment_at_rate(xs, 30.0, rule={"min_duration": 9}, progress=False, blend_held=False)["rate"]
+    assert (r9["counts_stated"]["min_duration"], r9["counts"]["min_duration"]) == (9, 3)
 
     ep = tmp_path / "ep.npz"
     np.savez(ep, frames=np.repeat(raw, 3, axis=0), starts=3 * np.asarray(two_actions.starts),
@@ -460,20 +471,19 @@ def test_repeated_pictures_are_segmented_at_the_pictures_rate(tmp_path, capsys, 
     out = tmp_path / "seg.json"
     assert main(["segment", str(ep), "--out", str(out)]) == 0
     assert (f"{2 * n} of {3 * n} frames of {ep} repeat the frame before them (the picture changes every 3 "
-            f"frames, at 10 fps): {n} frames, one of each picture, are segmented at that rate"
+            f"frames, a slower camera's): {2 * n - 2} held copies are blended from the pictures either side"
             in capsys.readouterr().err)
     d = json.loads(out.read_text())
-    assert d["segments"] == tri["segments"] and d["repeats"] == tri["repeats"] and len(d["zeta"]) == n
-    assert d["rate"]["counts_stated"]["min_duration"] == 6 and d["rate"]["counts"]["min_duration"] == 2
-    # a count given is in the file's frames: 9 of them are 3 pictures
-    assert main(["segment", str(ep), "--min-duration", "9", "--out", str(out)]) == 0
-    d = json.loads(out.read_text())["rate"]
-    assert (d["counts_stated"]["min_duration"], d["counts"]["min_duration"]) == (9, 3)
+    blended = segment_at_rate(rate.fill_held(xs), 30.0, progress=False)
+    assert d["segments"] == blended["segments"] and d["zeta"] == [float(z) for z in blended["zeta"]]
+    assert d["repeats"]["filled"] == 2 * n - 2 and d["repeats"]["kept"] is None and len(d["zeta"]) == 3 * n
+    assert d["rate"]["counts"] == d["rate"]["counts_stated"]  # every frame, at the file's rate
     assert main(["segment", str(ep), "--native-rate", "--out", str(out)]) == 0
     assert ("more than the 2 Inc-KSFA's temporal difference spans): with --native-rate every frame is kept"
             in capsys.readouterr().err)
     d = json.loads(out.read_text())
     assert d["repeats"]["kept"] is None and d["repeats"]["slow"] and len(d["zeta"]) == 3 * n
+    assert d["repeats"]["filled"] == 0
 
 
 def test_repeated_frames_report_shows_what_each_slow_camera_films(tmp_path):
@@ -516,21 +526,27 @@ def test_the_committed_repeated_frames_report_is_made_from_its_csv(tmp_path):
 @pytest.mark.lenient_promotion
 def test_a_slow_cameras_video_is_read_as_its_pictures(tmp_path, clean_two_actions, write_video):
     """The same pictures without noise in an MJPG file at 10 fps, and each three times in one at 30 fps:
-    the decoder repeats the copies exactly, so the 30 fps file is segmented as the 10 fps one, in its own
-    frames."""
+    the decoder repeats the copies exactly (each picture decodes as in the 10 fps file), so the 30 fps
+    file is segmented as the 10 fps file's pictures, each copy blended, in its own frames."""
+    from selfimitate_jax import frames as fr
     from selfimitate_jax.cli import main
+    from selfimitate_jax.commands.segment import segment_at_rate
 
     two_actions = clean_two_actions
     out = tmp_path / "seg.json"
-    got = {}
+    got, xs = {}, {}
     for fps, frames in ((10, two_actions.frames), (30, np.repeat(two_actions.frames, 3, axis=0))):
-        assert main(["segment", str(write_video(tmp_path / f"clip{fps}.avi", frames, fps)), "--out", str(out)]) == 0
+        video = write_video(tmp_path / f"clip{fps}.avi", frames, fps)
+        xs[fps] = fr.preprocess_video(video)
+        assert main(["segment", str(video), "--out", str(out)]) == 0
         got[fps] = json.loads(out.read_text())
     n = len(two_actions.frames)
-    assert got[30]["repeats"]["kept"] == n and got[30]["repeats"]["every"] == 3.0
-    assert got[10]["repeats"]["kept"] is None and not got[10]["repeats"]["slow"]
-    assert got[30]["zeta"] == got[10]["zeta"] and len(got[10]["segments"]) >= 1
-    assert got[30]["segments"] == [[3 * a, 3 * b + 2] for a, b in got[10]["segments"]]
+    np.testing.assert_array_equal(xs[30], np.repeat(xs[10], 3, axis=0))
+    assert got[30]["repeats"]["filled"] == 2 * n - 2 and got[30]["repeats"]["every"] == 3.0
+    assert got[10]["repeats"]["filled"] == 0 and not got[10]["repeats"]["slow"]
+    want = segment_at_rate(rate.fill_held(np.repeat(xs[10], 3, axis=0)), 30.0, progress=False)
+    assert got[30]["zeta"] == [float(z) for z in want["zeta"]] and got[30]["segments"] == want["segments"]
+    assert len(got[30]["segments"]) >= 1
 
 
 @pytest.mark.lenient_promotion

@@ -19,12 +19,11 @@ of a faster camera are averaged in groups of round(fps / 30) (a 60 fps video: pa
 frame counts scaled to the rate then seen (selfimitate_jax.rate); segments, decision frames and metrics
 stay in the input's frames, ζ has one value per group. Frames that repeat the one before them exactly (a
 10 fps camera's file at 30 fps repeats each picture three times; a recorder pads the frames it dropped)
-are held frames in a live camera's picture, whose noise changes almost every value between pictures:
-each is blended from the pictures either side. In a picture without noise, one that changes only every
-k > 2 frames is segmented one frame per picture at the picture's rate. Either is said on stderr, and the
-JSON's ``repeats`` counts the frames that repeat the one before them (results/repeated_frames.md).
---native-rate keeps every frame as it is and the counts as stated; --fps overrides the rate a video or
-.npz gives.
+are held frames in a live camera's picture, whose noise changes almost every value between pictures,
+and in any picture that changes only every k > 2 frames: each is blended from the pictures either side
+(said on stderr; the JSON's ``repeats`` counts them: results/repeated_frames.md). In a picture without
+noise at the file's pace a copy is a still scene, and stays. --native-rate keeps every frame as it is
+and the counts as stated; --fps overrides the rate a video or .npz gives.
 
 examples:
   selfimitate segment ep.npz --out seg.json
@@ -118,9 +117,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(default: frames of a camera at 45 fps or more are averaged in groups of "
                         "round(fps / 30), and the defaults' frame counts, stated at 30 fps, are scaled to "
                         "the rate seen, and frames that repeat the one before them, held by a slower "
-                        "camera or a recorder, are blended from the pictures either side, or without noise "
-                        "segmented once per picture at its rate; counts you give are in the input's "
-                        "frames)")
+                        "camera or a recorder, are blended from the pictures either side; counts you give "
+                        "are in the input's frames)")
     p.add_argument("--crop", default=None, metavar="X,Y,W,H",
                    help="segment only this region of each frame (pixels of the input: left, top, width, "
                         "height), resized to the Inc-KSFA frame size; for a demonstrator that fills "
@@ -248,11 +246,11 @@ def segment_at_rate(xs: np.ndarray, fps: float, *, native: bool = False, sigma: 
     input's frames), and ``repeats`` (:meth:`selfimitate_jax.rate.Repeats.to_json`). Frames that repeat
     the one before them exactly (a slower camera in a faster file, a recorder padding dropped frames;
     :func:`selfimitate_jax.rate.find_repeats`; neither with ``native``): in a live camera's picture
-    (its noise changes almost every value between pictures) each held copy is blended from the pictures
-    either side (:func:`selfimitate_jax.rate.fill_held`) and every frame segmented; in a picture without
-    noise (or with ``blend_held`` False), where the picture repeats in runs longer than Inc-KSFA's
-    temporal difference spans, one frame of each picture is segmented at the picture's rate, and
-    ``rate`` also holds ``picture_fps``.
+    (its noise changes almost every value between pictures), and where the picture repeats in runs
+    longer than Inc-KSFA's temporal difference spans, each held copy is blended from the pictures either
+    side (:func:`selfimitate_jax.rate.fill_held`) and every frame segmented. With ``blend_held`` False,
+    where the runs are longer than δ spans, one frame of each picture is segmented at the picture's rate
+    instead, and ``rate`` also holds ``picture_fps``.
     """
     from selfimitate_jax import ksfa, rate
 
@@ -493,11 +491,12 @@ def _say_repeats(path, rep: dict, num_frames: int, rate: dict) -> None:
     repeats in runs longer than Inc-KSFA's temporal difference spans: how it was segmented (one frame per
     picture), or with --native-rate that it was not."""
     if rep["filled"]:
+        why = (f", in a live camera's picture (its noise changes {100 * rep['changed']:.0f} % of the values "
+               f"between pictures; the picture changes every {rep['every']:.3g} frames)" if rep["live"] else
+               f" (the picture changes every {rep['every']:.3g} frames, a slower camera's)")
         print(f"selfimitate segment: {rep['repeated']} of {num_frames} frames of {path} repeat the frame "
-              f"before them, in a live camera's picture (its noise changes {100 * rep['changed']:.0f} % of "
-              f"the values between pictures; the picture changes every {rep['every']:.3g} frames): "
-              f"{rep['filled']} held copies are blended from the pictures either side (a slower camera, or "
-              "frames a recorder dropped; --native-rate keeps them)", file=sys.stderr)
+              f"before them{why}: {rep['filled']} held copies are blended from the pictures either side "
+              "(a slower camera, or frames a recorder dropped; --native-rate keeps them)", file=sys.stderr)
         return
     if not rep["slow"]:
         return

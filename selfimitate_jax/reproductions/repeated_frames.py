@@ -119,10 +119,12 @@ NOTES = """
     `filled`.
   - **A picture without noise** (a render: 0.03 here; also the files of encoders that take the noise
     out, x264 CRF 23 and 28 and x265 CRF 28 at 0.04–0.14, whose skipped frames are exact copies of
-    still scenes): a copy may be a still scene, so where the camera's pace (the mean run, leaving out runs
-    longer than twice the median and one) exceeds the 2 frames δ spans, one frame of each picture is
-    segmented at the picture's rate with the frame counts scaled (results/frame_rates.md), and the
-    segments mapped back to the file's frames (**one per picture** above, for the same noisy files).
+    still scenes): where the camera's pace (the mean run, leaving out runs longer than twice the median
+    and one) exceeds the 2 frames δ spans, the copies come in a slower camera's rhythm and are blended
+    as well; at the file's own pace a copy may be a still scene, and the frames are segmented as they
+    are. **One per picture** above (segmented at the picture's rate with the frame counts scaled,
+    results/frame_rates.md, the segments mapped back) was the default for slow pictures before the
+    blend; `blend_held=False` keeps it.
   - `--native-rate` keeps every frame as it is, and warns where the runs are longer than δ spans.
   - With `--stabilize`, a copy keeps its picture's shift, so it is still a copy when steadied (before,
     the tracker registered each copy anew from the last shift, and of a 10 fps clip's 228 copies 4
@@ -141,15 +143,19 @@ NOTES = """
   also at 640×480). A first draft (threshold 0.5, the same blend) was scored by hand on Table 3's
   six and the held-out six before it was built, at the paces above and at 20 and 24 fps (runs of 1 and
   2: +0.048 and +0.021 on Table 3's six) and 5 fps (runs of 6: +0.474 and +0.307).
-- Why not blend every picture's copies (by hand, copies blended whatever the picture): on renders without
-  noise blending costs where a copy is a still scene, at 30 fps −0.033 / −0.018 / −0.036 on Table 3's
-  fixed 1.0 / 2.5 / 4.0 rad/s episodes (the fluid ones unchanged), though it would gain on their slow
-  cameras and dropped frames (10 % dropped 1.7287 → 1.7812, 10 fps 1.6239 → 1.7376). On files whose
-  encoder took the noise out it would gain too: x264 CRF 23, x264 CRF 28 and x265 CRF 28 (the 160×120
-  files of results/codecs.md) with 10 % dropped +0.058 / +0.034 / +0.056, at 10 fps +0.091 / +0.102 /
-  +0.066, and on their own skipped frames at 30 fps 0 / −0.003 / +0.015. But the share of values that
-  changes does not tell those files (x264 CRF 28: 0.04–0.06) from a render (0.03), so they are read as
-  pictures without noise, and a slow camera or a recorder's padding in such a file is not blended.
+- Pictures without noise, by hand (copies blended against the default before the blend):
+  - **slow cameras gain**, so their copies are blended whatever the picture: Table 3's six rendered
+    without noise at 10 fps 1.6239 → 1.7376; held out (the six shuffled episodes without noise) +0.061 /
+    +0.159 / +0.164 at 12 / 10 / 7.5 fps, 3 of the 18 losing (−0.051, −0.049, −0.008); x264 CRF 23,
+    x264 CRF 28 and x265 CRF 28 files (the 160×120 files of results/codecs.md) at 10 fps +0.091 /
+    +0.102 / +0.066. Table 3's fixed 1.0 rad/s episode loses on the render and on all three files
+    (−0.052; −0.041 / −0.058 / −0.008).
+  - **copies at the file's pace are not blended:** on renders blending their still copies costs, at 30
+    fps −0.033 / −0.018 / −0.036 on Table 3's fixed 1.0 / 2.5 / 4.0 rad/s episodes (the fluid ones
+    unchanged). On the encoded files blending would gain with 10 % dropped (+0.058 / +0.034 / +0.056)
+    and on their own skipped frames it moves little (0 / −0.003 / +0.015), but the share of values that
+    changes does not tell those files (x264 CRF 28: 0.04–0.06) from a render (0.03), so a recorder's
+    padding in such a file is not blended.
 - Also by hand: the Table 3 episodes as a 30 fps camera in a 60 fps file (each frame twice, grouped in
   pairs as 60 fps is, scored in the 30 fps frames): kept as they are the pairs average back to the 30 fps
   frames (1.8246); blended 1.8335. The same with 10 % of the 60 fps frames dropped: 1.7957 kept, 1.8276
@@ -162,8 +168,9 @@ NOTES = """
   key frame), so a small change does not tell a copy from a new picture. Nor are held frames blended in
   feature streams (a joint log's copies may be a servo standing still) or in the sweep. A live
   segmenter (`selfimitate_jax.segmenter`) can feed its frames through `rate.HeldFrames`, which holds
-  each copy back until the next picture (a run longer than 8 frames is fed as it is) and is fed then
-  what `segment` segments (tests/test_rate.py).
+  each copy of a live camera's picture back until the next picture (a run longer than 8 frames is fed
+  as it is) and is fed then what `segment` segments (tests/test_rate.py); a slower camera's copies in a
+  picture without noise it feeds as they are (the pace is not known online).
 - Made on the AVX-512 host of README's "Across machines": its first rows are Table 3's six on that host
   (91.81 / 95.40 / 0.889), not the committed table's 92.20 / 95.08 / 0.890.
 """
@@ -187,11 +194,12 @@ def write(rows: list[dict], out: Path, command: str) -> list[Path]:
         "until the next), or as a recorder that pads the frames it dropped with the frame before. Held out: "
         "six shuffled episodes of other paces (seeds 21–26, `HELDOUT`). **native**: every frame as it is "
         "(`segment --native-rate`). **one per picture**: where the picture changes less often than "
-        "Inc-KSFA's temporal difference spans (2 frames), one frame of each picture at the picture's rate, "
-        "as `selfimitate segment` segments a picture without noise (`selfimitate_jax.rate.find_repeats`). "
-        "**default**: `selfimitate segment`'s for a live camera's picture (its noise changes almost every "
-        "value between pictures): each held copy blended from the pictures either side "
-        "(`selfimitate_jax.rate.fill_held`), every frame segmented. Scored as Table 3 in the file's frames; "
+        "Inc-KSFA's temporal difference spans (2 frames), one frame of each picture at the picture's rate "
+        "(`selfimitate_jax.rate.find_repeats` without the blend; `segment`'s default before the blend). "
+        "**default**: `selfimitate segment`'s: in a live camera's picture (its noise changes almost every "
+        "value between pictures), and wherever the picture changes less often than δ spans, each held copy "
+        "blended from the pictures either side (`selfimitate_jax.rate.fill_held`), every frame segmented. "
+        "Scored as Table 3 in the file's frames; "
         f"F1 within ±{MARGIN} frames. Filled: held copies blended, per episode.",
         "",
         "| episodes | camera | mode | pace (frames per picture) | filled | start % | end % | F1@±3 | score | "
