@@ -50,6 +50,20 @@ def write_rows_csv(path: str | os.PathLike, rows: Iterable[dict], fields: tuple[
     return path
 
 
+def read_rows_csv(path: str | os.PathLike, texts: tuple[str, ...] = (), ints: tuple[str, ...] = ()) -> list[dict]:
+    """The rows of a CSV that :func:`write_rows_csv` wrote, typed: the columns ``texts`` as strings,
+    ``ints`` as ints, the others as floats; an empty cell (a None written) is None."""
+    import csv
+
+    def typed(k, v):
+        if k in texts:
+            return v
+        return None if v == "" else int(v) if k in ints else float(v)
+
+    with open(path, newline="") as f:
+        return [{k: typed(k, v) for k, v in r.items()} for r in csv.DictReader(f)]
+
+
 def _writable_folder(path: Path) -> Path:
     """The folder ``path`` would be written into; InputError if it is missing or read-only."""
     folder = path.parent if str(path.parent) else Path(".")

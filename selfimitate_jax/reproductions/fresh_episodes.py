@@ -108,12 +108,9 @@ def verdict(rows: list[dict], margin: float = MARGIN) -> dict:
 
 def read_rows(path) -> list[dict]:
     """The rows of a fresh_episodes CSV, typed as :func:`evaluate` makes them."""
-    import csv
+    from selfimitate_jax.io import read_rows_csv
 
-    texts, ints = ("group", "quarter", "point"), ("episode", "seed", "segments", "actions")
-    with open(path, newline="") as f:
-        return [{k: v if k in texts else None if v == "" else int(v) if k in ints else float(v)
-                 for k, v in r.items()} for r in csv.DictReader(f)]
+    return read_rows_csv(path, texts=("group", "quarter", "point"), ints=("episode", "seed", "segments", "actions"))
 
 
 def _range(lo, hi, unit: str) -> str:

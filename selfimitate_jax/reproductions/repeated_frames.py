@@ -218,12 +218,9 @@ def write(rows: list[dict], out: Path, command: str) -> list[Path]:
 
 def read_rows(path: Path) -> list[dict]:
     """The rows of a repeated_frames CSV, typed as :func:`evaluate` makes them."""
-    import csv
+    from selfimitate_jax.io import read_rows_csv
 
-    ints, texts = ("kept", "filled", "segments", "actions"), ("set", "pace", "mode", "group")
-    with open(path, newline="") as f:
-        return [{k: v if k in texts else int(v) if k in ints else float(v) for k, v in r.items()}
-                for r in csv.DictReader(f)]
+    return read_rows_csv(path, texts=("set", "pace", "mode", "group"), ints=("kept", "filled", "segments", "actions"))
 
 
 def run(args) -> list[Path]:
