@@ -220,10 +220,16 @@ def _runs(xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return firsts, np.diff(np.concatenate([firsts, [n]]))
 
 
+def _paced_runs(lengths: np.ndarray) -> np.ndarray:
+    """Which runs are at most twice the median run and one: the camera's pace (a longer one is a picture
+    that stood still: a pause without noise, or a stall)."""
+    return lengths <= 2 * np.median(lengths) + 1
+
+
 def _held_runs(lengths: np.ndarray) -> np.ndarray:
-    """Which runs hold their picture for a camera or a recorder: more than one frame, at most twice the
-    median run and one (a longer one is a picture that stood still), with a picture after it."""
-    held = (lengths > 1) & (lengths <= 2 * np.median(lengths) + 1)
+    """Which runs hold their picture for a camera or a recorder: more than one frame, at the camera's pace
+    (:func:`_paced_runs`), with a picture after it."""
+    held = (lengths > 1) & _paced_runs(lengths)
     held[-1:] = False
     return held
 
@@ -255,7 +261,7 @@ def find_repeats(xs: np.ndarray, span: int, blend: bool = True) -> Repeats:
     if n == 0:
         return Repeats(0, 0, 1.0, int(span), None)
     firsts, lengths = _runs(xs)
-    every = float(np.mean(lengths[lengths <= 2 * np.median(lengths) + 1]))
+    every = float(np.mean(lengths[_paced_runs(lengths)]))
     fresh = xs[firsts].reshape(len(firsts), -1)
     changed = float(np.median(np.mean(fresh[1:] != fresh[:-1], axis=1))) if len(firsts) > 1 else 0.0
     rep = Repeats(int(n - len(firsts)), int(len(lengths)), every, int(span), None, changed)
