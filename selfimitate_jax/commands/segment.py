@@ -438,7 +438,7 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr)
     if rate["group"] > 1 or rate["counts"] != rate["counts_stated"]:
         _say_rate(fps, rate)
-    _say_repeats(args.input, result["repeats"], result["num_frames"], rate)
+    _say_repeats(args.input, result["repeats"], result["num_frames"])
     _say_bridge_gaps(result["settings"]["boundary_params"], rate["counts"])
     out = {"input": str(args.input), "fps": fps, "num_frames": result["num_frames"],
            "segments": result["segments"], "decided": result["decided"], "rate": rate,
@@ -486,10 +486,10 @@ def _say_upscaled(path, source, crop) -> None:
               f"chosen on 160×120 pictures", file=sys.stderr)
 
 
-def _say_repeats(path, rep: dict, num_frames: int, rate: dict) -> None:
-    """A stderr line where held copies were blended (a live camera's picture), or where the picture
-    repeats in runs longer than Inc-KSFA's temporal difference spans: how it was segmented (one frame per
-    picture), or with --native-rate that it was not."""
+def _say_repeats(path, rep: dict, num_frames: int) -> None:
+    """A stderr line where held copies were blended (a live camera's picture, or a slower camera's), or,
+    with --native-rate, where the picture repeats in runs longer than Inc-KSFA's temporal difference
+    spans and was kept as it is."""
     if rep["filled"]:
         why = (f", in a live camera's picture (its noise changes {100 * rep['changed']:.0f} % of the values "
                f"between pictures; the picture changes every {rep['every']:.3g} frames)" if rep["live"] else
@@ -497,18 +497,11 @@ def _say_repeats(path, rep: dict, num_frames: int, rate: dict) -> None:
         print(f"selfimitate segment: {rep['repeated']} of {num_frames} frames of {path} repeat the frame "
               f"before them{why}: {rep['filled']} held copies are blended from the pictures either side "
               "(a slower camera, or frames a recorder dropped; --native-rate keeps them)", file=sys.stderr)
-        return
-    if not rep["slow"]:
-        return
-    what = (f"{rep['repeated']} of {num_frames} frames of {path} repeat the frame before them (the picture "
-            f"changes every {rep['every']:.3g} frames")
-    if rep["kept"] is None:
-        print(f"selfimitate segment: warning: {what}, more than the {rep['span']} Inc-KSFA's temporal "
-              "difference spans): with --native-rate every frame is kept, and ζ is 0 where it compares a "
-              "picture with its own copy", file=sys.stderr)
-    else:
-        print(f"selfimitate segment: {what}, at {rate['picture_fps']:.3g} fps): {rep['kept']} frames, one "
-              "of each picture, are segmented at that rate (--native-rate keeps every frame)", file=sys.stderr)
+    elif rep["slow"]:  # the CLI blends a slow picture's copies: kept, they are --native-rate's
+        print(f"selfimitate segment: warning: {rep['repeated']} of {num_frames} frames of {path} repeat the "
+              f"frame before them (the picture changes every {rep['every']:.3g} frames, more than the "
+              f"{rep['span']} Inc-KSFA's temporal difference spans): with --native-rate every frame is kept, "
+              "and ζ is 0 where it compares a picture with its own copy", file=sys.stderr)
 
 
 def _say_brightness(light: dict) -> None:
