@@ -3,12 +3,13 @@ its writer; the committed report is made from its CSV."""
 
 from __future__ import annotations
 
-import csv
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from selfimitate_jax.io import read_rows_csv
 
 RESULTS = Path(__file__).resolve().parents[1] / "results"
 
@@ -92,9 +93,7 @@ def test_committed_codecs_report_is_made_from_its_csv(tmp_path):
     from selfimitate_jax.reproductions import codecs
 
     texts, ints = ("picture", "codec", "writer", "group"), ("starts_early", "segments", "actions")
-    with open(RESULTS / "codecs.csv", newline="") as f:
-        rows = [{k: v if k in texts else int(v) if k in ints else float(v) for k, v in r.items()}
-                for r in csv.DictReader(f)]
+    rows = read_rows_csv(RESULTS / "codecs.csv", texts, ints)
     n, m = len(codecs.CODECS), len(codecs.CODECS) - len(codecs.SMALL_ONLY)  # encoders at 160×120, at 640×480
     assert len(rows) == 6 * (n + m)
     firsts = [rows[i * (n + m)] for i in range(6)] + [rows[i * (n + m) + n] for i in range(6)]

@@ -213,16 +213,15 @@ def test_flicker_conditions_and_report(tmp_path):
 
 def test_committed_flicker_report_is_made_from_its_csv(tmp_path):
     """results/flicker.md is what the report writer makes of results/flicker.csv, to the byte."""
-    import csv
     from pathlib import Path
 
+    from selfimitate_jax.io import read_rows_csv
     from selfimitate_jax.reproductions import flicker
 
     results = Path(__file__).resolve().parents[1] / "results"
     ints, texts = ("segments", "actions", "frames"), ("codec", "condition", "group")
-    with open(results / "flicker.csv", newline="") as f:
-        rows = [{k: v if k in texts else v == "True" if k == "deflicker" else int(v) if k in ints else float(v)
-                 for k, v in r.items()} for r in csv.DictReader(f)]
+    rows = [{**r, "deflicker": r["deflicker"] == "True"}
+            for r in read_rows_csv(results / "flicker.csv", texts + ("deflicker",), ints)]
     codec = 2 * 2 * len(flicker.CODEC_SPEEDS) * len(flicker.CODEC_CONDITIONS)
     assert len(rows) == 2 * 6 * len(flicker.CONDITIONS) + codec and sum(r["codec"] == "mp4v" for r in rows) == codec
     flicker.write(rows, tmp_path, "selfimitate reproduce flicker")

@@ -3,21 +3,19 @@ report against its CSVs."""
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from selfimitate_jax.io import read_rows_csv
 from selfimitate_jax.reproductions import mixed_speeds
 
 RESULTS = Path(__file__).resolve().parents[1] / "results"
 
 
 def _read(name, texts, ints):
-    with open(RESULTS / name, newline="") as f:
-        return [{k: v if k in texts else int(v) if k in ints else float(v) for k, v in r.items()}
-                for r in csv.DictReader(f)]
+    return read_rows_csv(RESULTS / name, texts, ints)
 
 
 def test_bins_split_by_own_speed_and_the_one_before():

@@ -3,13 +3,13 @@ report's counts and writer, and the committed report against its CSV."""
 
 from __future__ import annotations
 
-import csv
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from selfimitate_jax.io import read_rows_csv
 from selfimitate_jax.reproductions import pauses
 
 RESULTS = Path(__file__).resolve().parents[1] / "results"
@@ -88,9 +88,7 @@ def test_committed_pauses_report_is_made_from_its_csv(tmp_path):
     """results/pauses.md is what the report writer makes of results/pauses.csv, to the byte, and it
     covers every condition × rule × speed."""
     ints, texts = ("segments", "actions", "merged", "spurious", "frames"), ("condition", "rule", "group")
-    with open(RESULTS / "pauses.csv", newline="") as f:
-        rows = [{k: v if k in texts else int(v) if k in ints else float(v) for k, v in r.items()}
-                for r in csv.DictReader(f)]
+    rows = read_rows_csv(RESULTS / "pauses.csv", texts, ints)
     assert len(rows) == len(pauses.CONDITIONS) * len(pauses.RULES) * len(pauses.SPEEDS)
     assert {(r["condition"], r["rule"]) for r in rows} == {(c[0], r[0]) for c in pauses.CONDITIONS
                                                            for r in pauses.RULES}

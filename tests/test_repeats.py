@@ -3,11 +3,11 @@ writer, and the committed report against its CSV."""
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
 
+from selfimitate_jax.io import read_rows_csv
 from selfimitate_jax.reproductions import repeats
 
 RESULTS = Path(__file__).resolve().parents[1] / "results"
@@ -31,9 +31,7 @@ def test_report_table_per_pass(tmp_path):
 
 
 def _committed_rows():
-    with open(RESULTS / "repeats.csv", newline="") as f:
-        return [{k: v if k in TEXTS else int(v) if k in INTS else float(v) for k, v in r.items()}
-                for r in csv.DictReader(f)]
+    return read_rows_csv(RESULTS / "repeats.csv", TEXTS, INTS)
 
 
 def test_committed_repeats_report_is_made_from_its_csv(tmp_path):
