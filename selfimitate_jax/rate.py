@@ -2,10 +2,10 @@
 
 The defaults were chosen on 30 fps episodes, and several of them are frame counts: the temporal
 difference of Inc-KSFA over ``lag`` = 2 frames (67 ms), and the rule's minimum duration (6 frames,
-0.2 s), join gap (12, 0.4 s), start lead (3, 0.1 s), minimum gap and ζ smoothing. Read at another rate they mean other times, and
-per-frame changes are another size against the sensor noise. Held out (results/frame_rates.md), the
-Table 3 episodes recorded at 60 fps and segmented frame by frame fragment (F1 0.713 against 0.887 at 30
-fps), and at 15 fps fluid actions merge. So before Inc-KSFA a frame input is matched:
+0.2 s), join gap (12, 0.4 s), start lead (3, 0.1 s), minimum gap and ζ smoothing. Read at another
+rate they mean other times, and per-frame changes are another size against the sensor noise. Held out
+(results/frame_rates.md), the Table 3 episodes recorded at 60 fps and segmented frame by frame fragment
+(F1 0.713 against 0.887 at 30 fps), and at 15 fps fluid actions merge. So before Inc-KSFA a frame input is matched:
 
 - a faster camera (``fps`` ≥ 45) has its frames averaged in consecutive groups of ``k = round(fps / 30)``
   (area resampling in time, as :func:`selfimitate_jax.frames.preprocess` resamples in space; a trailing
@@ -194,6 +194,7 @@ class Repeats(NamedTuple):
     kept: np.ndarray | None    # (n,) the input frame of each frame segmented; None: every frame is
     changed: float = 0.0       # median share of values that change from one fresh picture to the next
     filled: int = 0            # held copies :func:`fill_held` blends (a live or a slow picture's)
+    near: int = 0              # near copies :func:`fill_near` blends (a lossy file's; off by default)
 
     @property
     def slow(self) -> bool:
@@ -208,7 +209,7 @@ class Repeats(NamedTuple):
     def to_json(self) -> dict:
         return {"repeated": self.repeated, "runs": self.runs, "every": self.every, "span": self.span,
                 "slow": self.slow, "kept": None if self.kept is None else len(self.kept),
-                "changed": round(self.changed, 4), "live": self.live, "filled": self.filled}
+                "changed": round(self.changed, 4), "live": self.live, "filled": self.filled, "near": self.near}
 
 
 def _runs(xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -288,6 +289,65 @@ def fill_held(xs: np.ndarray) -> np.ndarray:
     held = _held_runs(lengths)
     for a, L in zip(firsts[held], lengths[held]):
         out[a + 1:a + L] = _blend(out[a], out[a + L], int(L))
+    return out
+
+
+#: A lossy encoder re-codes a copy it is given: a recorder's padding (or a slower camera's picture) in an
+#: H.264 or H.265 file is mostly a near copy, not an exact one (Table 3's and six held-out episodes with
+#: 10 % of their 30 fps frames padded, 2,064 copies: 18 read back exact from x264 CRF 23, 207 from CRF 28,
+#: 673 from x265 CRF 28). Frame t nearly
+#: repeats the picture before it where the step into it (the mean absolute difference from frame t − 1,
+#: on the preprocessed frames) is under this share of the jump out of it: a padded frame in motion steps
+#: 0.02–0.04 of the two steps around it (the median of r = into / (into + out); x264 CRF 23 and 28,
+#: x265 CRF 28, renders), a fresh one 0.49 (its 5th percentile 0.23–0.32), so r < 0.1: into < out / 9.
+NEAR_STEP = 1.0 / 9.0
+
+#: … and where the scene is moving on both sides: the jump after the copies and the step into their
+#: picture each exceed this many times the median step of the stream (its stillness: the encoder's or
+#: the sensor's floor). Without the step before, a still frame before an onset reads as a copy (on those
+#: files 8 to 80 times as many frames not padded are flagged: 154–712 against 2–88).
+NEAR_MOVING = 3.0
+
+#: The longest run of near copies blended (as :class:`HeldFrames`' ``max_hold``).
+NEAR_HOLD = 8
+
+
+def find_near_copies(xs: np.ndarray, max_hold: int = NEAR_HOLD) -> tuple[np.ndarray, np.ndarray]:
+    """The runs of near copies in ``xs`` ``(T, ...)``: ``(firsts, lengths)``, each run's picture a and
+    its length L (frames a … a + L − 1), where frames a + 1 … a + L − 1 each step less than
+    :data:`NEAR_STEP` of the jump from frame a + L − 1 to the next picture b = a + L, both that jump and
+    the step into a are larger than :data:`NEAR_MOVING` times the stream's median step, and L ≤
+    ``max_hold``. Exact copies in motion are near copies too; a still scene, a stall and a copy at a
+    motion's onset are not (the scene does not move on both sides)."""
+    xs = np.asarray(xs)
+    n = len(xs)
+    empty = np.zeros(0, np.int64)
+    if n < 4:
+        return empty, empty
+    d = np.mean(np.abs(np.diff(xs.reshape(n, -1).astype(np.float64), axis=0)), axis=1)  # d[s]: s → s + 1
+    moving = d > NEAR_MOVING * np.median(d)
+    firsts, lengths = [], []
+    for t in np.flatnonzero(moving[1:]) + 1:  # a jump out of frame t; the step into it
+        k = 0
+        while k + 1 < max_hold and t - k - 1 >= 0 and d[t - k - 1] < NEAR_STEP * d[t]:
+            k += 1
+        a = t - k
+        if k and a >= 1 and moving[a - 1]:
+            firsts.append(a)
+            lengths.append(k + 1)
+    return np.asarray(firsts, np.int64), np.asarray(lengths, np.int64)
+
+
+def fill_near(xs: np.ndarray, runs: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """``xs`` with each run of near copies (``runs``, default :func:`find_near_copies`) blended as
+    :func:`fill_held` blends exact copies: in a run of L frames from picture a to the next picture b,
+    its j-th copy is (1 − j/L)·a + (j/L)·b. A float array (float32 unless ``xs`` is float64)."""
+    xs = np.asarray(xs)
+    out = np.array(xs, dtype=np.float64 if xs.dtype == np.float64 else np.float32)
+    firsts, lengths = find_near_copies(xs) if runs is None else runs
+    src = out.copy()  # each run from the frames as they came (a later run's picture may be a blended copy)
+    for a, L in zip(firsts, lengths):
+        out[a + 1:a + L] = _blend(src[a], src[a + L], int(L))
     return out
 
 

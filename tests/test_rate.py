@@ -343,7 +343,7 @@ def test_find_repeats_reads_the_cameras_pace():
     assert (tri.repeated, tri.runs, tri.every, tri.slow) == (80, 40, 3.0, True)
     np.testing.assert_array_equal(tri.kept, np.arange(0, 120, 3))
     assert tri.to_json() == {"repeated": 80, "runs": 40, "every": 3.0, "span": 2, "slow": True, "kept": 40,
-                             "changed": 0.0833, "live": False, "filled": 0}
+                             "changed": 0.0833, "live": False, "filled": 0, "near": 0}
     # 15 fps in 30: δ over 2 frames still compares distinct pictures; over 1 it would not
     assert not rate.find_repeats(np.repeat(pics, 2, axis=0), span=2).slow
     assert rate.find_repeats(np.repeat(pics, 2, axis=0), span=1).slow
@@ -427,6 +427,77 @@ def test_blending_a_recorders_padding_brings_the_frames_it_dropped_back_nearer(t
     assert err_fill < err_pad
 
 
+def _moving_clip(seed=0):
+    """``(110, 12)`` frames: 40 still, one value ramping over 30 frames, 40 still; an encoder's jitter
+    of 1e-4 on every value (a lossy file's picture: a still step is about a seventh of a moving one)."""
+    xs = np.full((110, 12), 0.5)
+    xs[40:70, 0] = 0.5 + 0.01 * np.arange(1, 31)
+    xs[70:, 0] = 0.8
+    return xs + np.random.default_rng(seed).normal(0, 1e-4, xs.shape)
+
+
+def test_find_near_copies_reads_a_lossy_files_copies_in_motion():
+    """A padded frame re-coded (the frame before and the encoder's jitter), an exact copy, and two in a
+    row, each in the ramp, are near copies; a copy at the ramp's onset and the still frames are not; a
+    live camera's frames have none. fill_near blends each as fill_held blends an exact copy."""
+    clean = _moving_clip()
+    xs = clean.copy()
+    jitter = np.random.default_rng(1).normal(0, 1e-4, (4, 12))
+    xs[50] = xs[49] + jitter[0]            # a padded frame, re-coded
+    xs[58] = xs[57]                         # an exact copy
+    xs[64:66] = xs[63] + jitter[1:3]        # two dropped in a row
+    xs[40] = xs[39] + jitter[3]             # the onset's first moving frame padded: the scene was still
+    firsts, lengths = rate.find_near_copies(xs)
+    assert list(zip(firsts.tolist(), lengths.tolist())) == [(49, 2), (57, 2), (63, 3)]
+    assert rate.find_near_copies(clean)[0].size == 0
+    out = rate.fill_near(xs)
+    assert out.dtype == np.float64
+    np.testing.assert_allclose(out[50], (xs[49] + xs[51]) / 2)
+    np.testing.assert_allclose(out[64:66], [(2 * xs[63] + xs[66]) / 3, (xs[63] + 2 * xs[66]) / 3])
+    np.testing.assert_array_equal(np.delete(out, [50, 58, 64, 65], axis=0), np.delete(xs, [50, 58, 64, 65], axis=0))
+    moved = [50, 58, 64, 65]
+    assert np.abs(out[moved, 0] - clean[moved, 0]).max() < 2e-3 < np.abs(xs[moved, 0] - clean[moved, 0]).min()
+    # the longest run blended: more copies than NEAR_HOLD − 1 are a stall, not a recorder's padding
+    assert rate.find_near_copies(xs, max_hold=2)[1].tolist() == [2, 2]
+    # a live camera's frames (sensor noise on every value): its steps never fall under a ninth of the next
+    live = xs + np.random.default_rng(2).normal(0, 0.01, xs.shape)
+    live[58] = live[57]
+    assert rate.find_near_copies(live)[0].size == 0
+    assert rate.find_near_copies(xs[:3])[0].size == 0 and rate.fill_near(xs[:3].astype(np.float32)).dtype == np.float32
+
+
+@pytest.mark.lenient_promotion
+def test_a_video_files_near_copies_are_blended_and_said(tmp_path, capsys, clean_two_actions, write_video):
+    """The clip without noise, every 4th frame padded with the one before, in an MJPG file (its decoder
+    repeats a copy exactly) and in an .npz: segment blends the copies in motion of the video
+    (rate.fill_near), says so and counts them; the .npz's frames, which no encoder re-coded, and
+    --native-rate are segmented as they are."""
+    from selfimitate_jax import frames as fr
+    from selfimitate_jax.cli import main
+    from selfimitate_jax.commands.segment import segment_at_rate
+
+    t = np.arange(len(clean_two_actions.frames))
+    raw = clean_two_actions.frames[np.where(t % 4 == 2, t - 1, t)]
+    video = write_video(tmp_path / "padded.avi", raw, 30)
+    xs = fr.preprocess_video(video)
+    runs = rate.find_near_copies(xs)
+    n = int(np.sum(runs[1] - 1))
+    assert n > 5
+    out = tmp_path / "seg.json"
+    assert main(["segment", str(video), "--out", str(out)]) == 0
+    assert f"{n} frames of {video} nearly repeat the picture before them" in capsys.readouterr().err
+    d = json.loads(out.read_text())
+    assert d["repeats"]["near"] == n and not d["repeats"]["live"] and d["repeats"]["filled"] == 0
+    want = segment_at_rate(rate.fill_near(xs, runs), 30.0, progress=False)
+    assert d["zeta"] == [float(z) for z in want["zeta"]] and d["segments"] == want["segments"]
+    assert main(["segment", str(video), "--native-rate", "--out", str(out)]) == 0
+    assert "nearly repeat" not in capsys.readouterr().err and json.loads(out.read_text())["repeats"]["near"] == 0
+    ep = tmp_path / "padded.npz"
+    np.savez(ep, frames=raw)
+    assert main(["segment", str(ep), "--out", str(out)]) == 0
+    assert "nearly repeat" not in capsys.readouterr().err and json.loads(out.read_text())["repeats"]["near"] == 0
+
+
 def test_from_kept_maps_the_kept_frames_back():
     segs, dec = rate.from_kept(np.array([0, 3, 6, 9]), 12, [[1, 2], [3, 3]], [[2, -1], [3, 3]])
     assert segs == [[3, 8], [9, 11]]  # a start at its frame, an end at the last frame of its picture
@@ -454,7 +525,7 @@ def test_repeated_pictures_are_segmented_at_the_pictures_rate(tmp_path, capsys, 
     assert tri["decided"] == [[3 * a if a >= 0 else a, 3 * b if b >= 0 else b] for a, b in at10["decided"]]
     rep = {k: v for k, v in tri["repeats"].items() if k != "changed"}
     assert rep == {"repeated": 2 * n, "runs": n, "every": 3.0, "span": 2, "slow": True, "kept": n,
-                   "live": False, "filled": 0}
+                   "live": False, "filled": 0, "near": 0}
     assert tri["repeats"]["changed"] <= rate.LIVE_CHANGE
     assert tri["num_frames"] == 3 * n
     assert (tri["rate"]["input_fps"], tri["rate"]["picture_fps"], tri["rate"]["seen_fps"]) == (30, 10, 10)

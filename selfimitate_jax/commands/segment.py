@@ -165,9 +165,10 @@ def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | No
                deflicker: bool = False) -> tuple[np.ndarray, dict | None, float]:
     """Inc-KSFA's input ``(T, height·width)`` (:func:`selfimitate_jax.frames.preprocess` to ``size``,
     default the Inc-KSFA frame size, steadied where ``stabilize``, of the region ``crop`` = (x, y,
-    width, height) where given, brightness-normalised where ``deflicker``), the ground truth dict (starts, ends, labels) or None, and the frame
-    rate. A video is converted chunk by chunk as it is read (never held at its own size); its frame
-    counts go to ``stats`` (:func:`selfimitate_jax.frames.iter_video`), and ``fps_reported``: whether
+    width, height) where given, brightness-normalised where ``deflicker``), the ground truth dict
+    (starts, ends, labels) or None, and the frame rate. A video is converted chunk by chunk as it is
+    read (never held at its own size); its frame counts go to ``stats``
+    (:func:`selfimitate_jax.frames.iter_video`), and ``fps_reported``: whether
     its container gives a frame rate (where it does not, 30 is returned); the stabiliser's report to
     ``stats["stabilize"]``, the gains measured (:func:`selfimitate_jax.frames.gain_report`) to
     ``stats["brightness"]``, the input's frame size (width, height) to ``stats["source_size"]``."""
@@ -214,7 +215,8 @@ def _frame_rate(value, path) -> float:
 def segment_frames(frames: np.ndarray, *, fps: float = 30.0, native_rate: bool = False,
                    sigma: float | None = None, tau: float | None = None, cfg=None, kparams=None,
                    bparams=None, crop: tuple[int, int, int, int] | None = None, stabilize: bool = False,
-                   deflicker: bool = False, progress: bool = True, blend_held: bool = True):
+                   deflicker: bool = False, progress: bool = True, blend_held: bool = True,
+                   near_copies: bool = False):
     """Preprocess ``frames`` (T,H,W[,3]) at ``fps`` (steadied where ``stabilize``: the result then
     holds the stabiliser's report as ``stabilize``; their region ``crop`` = (x, y, width, height) where
     given) to the Inc-KSFA frame size, divided by each frame's brightness gain where ``deflicker``
@@ -225,7 +227,8 @@ def segment_frames(frames: np.ndarray, *, fps: float = 30.0, native_rate: bool =
     stats: dict = {}
     res = segment_at_rate(fr.preprocess(frames, cfg.frame_size, crop, stabilize, stats, deflicker), fps,
                           native=native_rate, sigma=sigma, rule=None if tau is None else {"tau": tau},
-                          cfg=cfg, kparams=kparams, bparams=bparams, progress=progress, blend_held=blend_held)
+                          cfg=cfg, kparams=kparams, bparams=bparams, progress=progress, blend_held=blend_held,
+                          near_copies=near_copies)
     if stabilize:
         res["stabilize"] = stats["stabilize"]
     res["brightness"] = stats["brightness"]
@@ -234,7 +237,7 @@ def segment_frames(frames: np.ndarray, *, fps: float = 30.0, native_rate: bool =
 
 def segment_at_rate(xs: np.ndarray, fps: float, *, native: bool = False, sigma: float | None = None,
                     rule: dict | None = None, cfg=None, kparams=None, bparams=None, progress: bool = True,
-                    blend_held: bool = True):
+                    blend_held: bool = True, near_copies: bool = False):
     """:func:`segment_features` of preprocessed frames ``xs`` (T, m) recorded at ``fps``, matched to the
     30 fps the defaults were chosen at (:mod:`selfimitate_jax.rate`): frames averaged in groups, the
     lag and the rule's frame counts scaled; ``rule``'s frame counts are in the input's frames.
@@ -250,7 +253,10 @@ def segment_at_rate(xs: np.ndarray, fps: float, *, native: bool = False, sigma: 
     longer than Inc-KSFA's temporal difference spans, each held copy is blended from the pictures either
     side (:func:`selfimitate_jax.rate.fill_held`) and every frame segmented. With ``blend_held`` False,
     where the runs are longer than δ spans, one frame of each picture is segmented at the picture's rate
-    instead, and ``rate`` also holds ``picture_fps``.
+    instead, and ``rate`` also holds ``picture_fps``. With ``near_copies`` (``segment`` sets it for a
+    video file; not with ``native`` nor without ``blend_held``), the near copies a lossy encoder makes of
+    a recorder's padding or a slower camera's pictures are blended too, as exact ones
+    (:func:`selfimitate_jax.rate.fill_near`; ``repeats["near"]`` counts them).
     """
     from selfimitate_jax import ksfa, rate
 
@@ -259,8 +265,14 @@ def segment_at_rate(xs: np.ndarray, fps: float, *, native: bool = False, sigma: 
     if native or rep.kept is None:
         if native:
             rep = rep._replace(kept=None, filled=0)
-        elif rep.filled:
-            xs = rate.fill_held(xs)
+        else:
+            if rep.filled:
+                xs = rate.fill_held(xs)
+            if near_copies and blend_held:
+                runs = rate.find_near_copies(xs)
+                if len(runs[0]):
+                    xs = rate.fill_near(xs, runs)
+                    rep = rep._replace(near=int(np.sum(runs[1] - 1)))
         res = _at_rate(xs, fps, native, sigma, rule, cfg, kparams, bparams, progress)
         res["repeats"] = rep.to_json()
         return res
@@ -413,7 +425,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"selfimitate segment: warning: {args.input} reports no frame rate; taking {fps:g} fps "
               "(--fps sets it)", file=sys.stderr)
     rule = {k: v for k in RULE_FLAGS if (v := getattr(args, k)) is not None}
-    result = segment_at_rate(xs, fps, native=args.native_rate, sigma=args.sigma, rule=rule)
+    result = segment_at_rate(xs, fps, native=args.native_rate, sigma=args.sigma, rule=rule,
+                             near_copies=args.input.suffix.lower() != ".npz")  # a file an encoder wrote
     flags = (*FLAG_RULES, "fps", "native_rate", "crop", "stabilize", "deflicker")
     result["settings"]["given"] = sorted("--" + k.replace("_", "-") for k in flags
                                          if getattr(args, k) not in (None, False))
@@ -487,9 +500,9 @@ def _say_upscaled(path, source, crop) -> None:
 
 
 def _say_repeats(path, rep: dict, num_frames: int) -> None:
-    """A stderr line where held copies were blended (a live camera's picture, or a slower camera's), or,
-    with --native-rate, where the picture repeats in runs longer than Inc-KSFA's temporal difference
-    spans and was kept as it is."""
+    """A stderr line where held copies were blended (a live camera's picture, or a slower camera's), one
+    where a lossy file's near copies were, or, with --native-rate, where the picture repeats in runs
+    longer than Inc-KSFA's temporal difference spans and was kept as it is."""
     if rep["filled"]:
         why = (f", in a live camera's picture (its noise changes {100 * rep['changed']:.0f} % of the values "
                f"between pictures; the picture changes every {rep['every']:.3g} frames)" if rep["live"] else
@@ -497,7 +510,14 @@ def _say_repeats(path, rep: dict, num_frames: int) -> None:
         print(f"selfimitate segment: {rep['repeated']} of {num_frames} frames of {path} repeat the frame "
               f"before them{why}: {rep['filled']} held copies are blended from the pictures either side "
               "(a slower camera, or frames a recorder dropped; --native-rate keeps them)", file=sys.stderr)
-    elif rep["slow"]:  # the CLI blends a slow picture's copies: kept, they are --native-rate's
+    if rep["near"]:
+        print(f"selfimitate segment: {rep['near']} frames of {path} nearly repeat the picture before them "
+              "while the scene moves on both sides (a lossy encoder's copies of frames a recorder dropped or "
+              "of a slower camera's pictures): blended from the pictures either side (--native-rate keeps "
+              "them)", file=sys.stderr)
+    if rep["filled"] or rep["near"]:
+        return
+    if rep["slow"]:  # the CLI blends a slow picture's copies: kept, they are --native-rate's
         print(f"selfimitate segment: warning: {rep['repeated']} of {num_frames} frames of {path} repeat the "
               f"frame before them (the picture changes every {rep['every']:.3g} frames, more than the "
               f"{rep['span']} Inc-KSFA's temporal difference spans): with --native-rate every frame is kept, "
