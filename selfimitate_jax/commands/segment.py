@@ -22,8 +22,10 @@ stay in the input's frames, ζ has one value per group. Frames that repeat the o
 are held frames in a live camera's picture, whose noise changes almost every value between pictures,
 and in any picture that changes only every k > 2 frames: each is blended from the pictures either side
 (said on stderr; the JSON's ``repeats`` counts them: results/repeated_frames.md). In a picture without
-noise at the file's pace a copy is a still scene, and stays. --native-rate keeps every frame as it is
-and the counts as stated; --fps overrides the rate a video or .npz gives.
+noise at the file's pace a copy is a still scene, and stays. In a video file, whose lossy encoder codes
+such copies again, a frame that nearly repeats the one before while the scene moves on both sides is
+blended too (results/lossy_copies.md). --native-rate keeps every frame as it is and the counts as
+stated; --fps overrides the rate a video or .npz gives.
 
 examples:
   selfimitate segment ep.npz --out seg.json
@@ -117,7 +119,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(default: frames of a camera at 45 fps or more are averaged in groups of "
                         "round(fps / 30), and the defaults' frame counts, stated at 30 fps, are scaled to "
                         "the rate seen, and frames that repeat the one before them, held by a slower "
-                        "camera or a recorder, are blended from the pictures either side; counts you give "
+                        "camera or a recorder (in a video also those its encoder coded again), are blended "
+                        "from the pictures either side; counts you give "
                         "are in the input's frames)")
     p.add_argument("--crop", default=None, metavar="X,Y,W,H",
                    help="segment only this region of each frame (pixels of the input: left, top, width, "

@@ -189,7 +189,7 @@ def evaluate(codecs=CODECS, sizes=SIZES, speeds=(1.0, 2.5, 4.0), groups=("fixed"
                     path.unlink()
                 if len(xs) != len(ep.frames):
                     raise RuntimeError(f"{codec[0]}: {len(xs)} frames read back of {len(ep.frames)}")
-                res = segment_at_rate(xs, fps, progress=False)
+                res = segment_at_rate(xs, fps, progress=False, near_copies=False)  # the rows before it
                 sc = score_segments(res["segments"], ep.starts, ep.ends, margin=MARGIN)
                 pred = np.asarray(res["segments"], np.int64).reshape(-1, 2)
                 true = np.stack([ep.starts, ep.ends], axis=1)
@@ -229,6 +229,11 @@ NOTES = """
   with AVX-512, where Table 3's frames score 1.8246 (91.81 / 95.40 / 0.889; the committed table3.md, made on
   the other host: 92.20 / 95.08 / 0.890). About 25 minutes on this 2-core host, most of it the 640×480
   files.
+- The files are segmented as `selfimitate segment` read a video when this report was made: exact copies
+  only (`segment_at_rate`'s `near_copies` off). `segment` now also blends a video's near copies, the
+  copies a lossy encoder coded again (results/lossy_copies.md); in these files, every frame its own,
+  it finds 2 – 8 frames an episode in x264 CRF 28 and x265 CRF 28 and none in x264 CRF 23 or mp4v,
+  moving their 160×120 rows by at most 0.001 there (the host without AVX-512, ffmpeg 5.1.9).
 - **The file path itself changes nothing.** FFV1 is lossless, and its rows are the frames' own to the digit
   at both sizes: OpenCV's reader, the grey conversion and the resize to 40×30 give Inc-KSFA the same input
   from a file as from the frames. Every other row's difference is its encoder's.

@@ -84,7 +84,8 @@ def _through_codec(frames: np.ndarray, on: bool, tmp: Path) -> dict:
 
     path = write_preview(frames, tmp / "flicker.mp4", FPS)
     stats: dict = {}
-    res = segment_at_rate(fr.preprocess_video(path, deflicker=on, stats=stats), FPS, progress=False)
+    res = segment_at_rate(fr.preprocess_video(path, deflicker=on, stats=stats), FPS, progress=False,
+                          near_copies=False)  # as its rows were made (results/lossy_copies.md has the blend)
     res["brightness"] = stats["brightness"]
     return res
 

@@ -160,13 +160,13 @@ NOTES = """
   pairs as 60 fps is, scored in the 30 fps frames): kept as they are the pairs average back to the 30 fps
   frames (1.8246); blended 1.8335. The same with 10 % of the 60 fps frames dropped: 1.7957 kept, 1.8276
   blended.
-- Not handled: near copies. OpenCV's mp4v encodes each copy again, and decoded the copies differ by a
-  fraction of the change between pictures (by hand, a 320×240 clip of a square moving twice, 10 fps in
-  30: 1.6e-4 RMS at 40×30 against 3.1e-3); such a file is segmented as a 30 fps camera's, and the copies'
-  small δ still cut ζ. A threshold on the change was not built: mp4v takes the noise out between its key
-  frames as well (a 1280×720 60 fps clip of the same kind: about 1e-4 from frame to frame, 1.3e-3 at a
-  key frame), so a small change does not tell a copy from a new picture. Nor are held frames blended in
-  feature streams (a joint log's copies may be a servo standing still) or in the sweep. A live
+- Near copies, a lossy encoder's re-coded copies (H.264 and H.265 code each copy again), are
+  results/lossy_copies.md's: `segment` blends a video file's where the scene moves on both sides
+  (`rate.fill_near`: each step into the copies under a ninth of the jump out of them). The step is
+  judged against that jump, not against a threshold on the change: mp4v takes the noise out between its
+  key frames as well (by hand, a 1280×720 60 fps clip of a square moving: about 1e-4 from frame to
+  frame, 1.3e-3 at a key frame), so a small change alone does not tell a copy from a new picture. Nor
+  are held frames blended in feature streams (a joint log's copies may be a servo standing still) or in the sweep. A live
   segmenter (`selfimitate_jax.segmenter`) can feed its frames through `rate.HeldFrames`, which holds
   each copy of a live camera's picture back until the next picture (a run longer than 8 frames is fed
   as it is) and is fed then what `segment` segments (tests/test_rate.py); a slower camera's copies in a
