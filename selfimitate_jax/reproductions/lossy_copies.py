@@ -152,6 +152,11 @@ NOTES = """
   gaining. mp4v keeps much of the noise and few of its padded frames read as near copies (−0.009 and
   −0.0003 at 10 %, +0.010 and +0.016 at 20 %), but its 10 fps camera's copies do (0.82 → 1.71 and
   0.78 → 1.69).
+- **Held out further**, by hand, after the rule was built: eight of results/fresh_episodes.md's
+  episodes (seeds 31, 34, … 52: other paces, pauses and noise levels) through ffmpeg n9.0.2's x264 CRF
+  23 and x265 CRF 28. With 10 % dropped +0.008 (4 episodes gain, 3 lose) and −0.001 (3 gain, 5 lose):
+  at 10 % the blend is about even there; with 20 % +0.044 (7 / 0) and +0.053 (7 / 1); a 10 fps camera
+  0.83 → 1.48 and 0.92 → 1.61, all eight gaining.
 - **What it leaves**, by hand: blending every padded frame, with the frames known to be padded (an
   oracle), scores 1.7786 / 1.7460 with x264 CRF 23 at 10 % (Table 3's six / held out), against 1.7575 /
   1.7317 with the rule, 1.7366 / 1.7189 without, and 1.7976 / 1.7614 with no frame dropped: the rule
