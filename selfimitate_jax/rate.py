@@ -324,7 +324,10 @@ def find_near_copies(xs: np.ndarray, max_hold: int = NEAR_HOLD) -> tuple[np.ndar
     empty = np.zeros(0, np.int64)
     if n < 4:
         return empty, empty
-    d = np.mean(np.abs(np.diff(xs.reshape(n, -1).astype(np.float64), axis=0)), axis=1)  # d[s]: s → s + 1
+    flat, d = xs.reshape(n, -1), np.empty(n - 1)  # d[s]: the step s → s + 1
+    for i in range(0, n - 1, 4096):  # in chunks: an hour at 30 fps is 108,000 frames
+        j = min(n - 1, i + 4096)
+        d[i:j] = np.mean(np.abs(flat[i + 1:j + 1].astype(np.float64) - flat[i:j]), axis=1)
     moving = d > NEAR_MOVING * np.median(d)
     firsts, lengths = [], []
     for t in np.flatnonzero(moving[1:]) + 1:  # a jump out of frame t; the step into it
@@ -345,9 +348,10 @@ def fill_near(xs: np.ndarray, runs: tuple[np.ndarray, np.ndarray] | None = None)
     xs = np.asarray(xs)
     out = np.array(xs, dtype=np.float64 if xs.dtype == np.float64 else np.float32)
     firsts, lengths = find_near_copies(xs) if runs is None else runs
-    src = out.copy()  # each run from the frames as they came (a later run's picture may be a blended copy)
-    for a, L in zip(firsts, lengths):
-        out[a + 1:a + L] = _blend(src[a], src[a + L], int(L))
+    # every run from the frames as they came (a later run's picture may be an earlier run's copy)
+    blends = [_blend(out[a], out[a + L], int(L)) for a, L in zip(firsts, lengths)]
+    for a, L, b in zip(firsts, lengths, blends):
+        out[a + 1:a + L] = b
     return out
 
 
