@@ -450,6 +450,10 @@ def test_find_near_copies_reads_a_lossy_files_copies_in_motion():
     firsts, lengths = rate.find_near_copies(xs)
     assert list(zip(firsts.tolist(), lengths.tolist())) == [(49, 2), (57, 2), (63, 3)]
     assert rate.find_near_copies(clean)[0].size == 0
+    # 40 clips end to end (4,400 frames: the steps are measured in chunks of 4,096): each clip's runs
+    firsts40, lengths40 = rate.find_near_copies(np.concatenate([xs] * 40))
+    assert firsts40.tolist() == [a + 110 * k for k in range(40) for a in (49, 57, 63)]
+    assert lengths40.tolist() == [2, 2, 3] * 40
     out = rate.fill_near(xs)
     assert out.dtype == np.float64
     np.testing.assert_allclose(out[50], (xs[49] + xs[51]) / 2)
