@@ -58,6 +58,7 @@ def test_the_committed_report_is_made_from_its_csv():
 
 
 @pytest.mark.slow
+@pytest.mark.lenient_promotion  # it simulates its episodes where the cache has none: MJX
 def test_a_quick_run_end_to_end(tmp_path):
     """Two episodes of two actions: every point scored on each, the md made from what the CSV holds."""
     csv_path, md_path = fe.run(SimpleNamespace(quick=True, out=tmp_path))
