@@ -155,7 +155,10 @@ NOTES = """
     unchanged). On the encoded files blending would gain with 10 % dropped (+0.058 / +0.034 / +0.056)
     and on their own skipped frames it moves little (0 / −0.003 / +0.015), but the share of values that
     changes does not tell those files (x264 CRF 28: 0.04–0.06) from a render (0.03), so a recorder's
-    padding in such a file is not blended.
+    padding in such a file is not blended. Those files' copies were exact; padded before the encoder,
+    as a recorder pads, most copies read back near, not exact (of 2,064, 18 exact from x264 CRF 23),
+    and blending every exact copy gives −0.004 / −0.008 (x264 CRF 28, Table 3's six / held out) and
+    +0.024 / +0.039 (x265); `segment` blends a video's near copies instead (results/lossy_copies.md).
 - Also by hand: the Table 3 episodes as a 30 fps camera in a 60 fps file (each frame twice, grouped in
   pairs as 60 fps is, scored in the 30 fps frames): kept as they are the pairs average back to the 30 fps
   frames (1.8246); blended 1.8335. The same with 10 % of the 60 fps frames dropped: 1.7957 kept, 1.8276
@@ -166,11 +169,12 @@ NOTES = """
   judged against that jump, not against a threshold on the change: mp4v takes the noise out between its
   key frames as well (by hand, a 1280×720 60 fps clip of a square moving: about 1e-4 from frame to
   frame, 1.3e-3 at a key frame), so a small change alone does not tell a copy from a new picture. Nor
-  are held frames blended in feature streams (a joint log's copies may be a servo standing still) or in the sweep. A live
-  segmenter (`selfimitate_jax.segmenter`) can feed its frames through `rate.HeldFrames`, which holds
-  each copy of a live camera's picture back until the next picture (a run longer than 8 frames is fed
-  as it is) and is fed then what `segment` segments (tests/test_rate.py); a slower camera's copies in a
-  picture without noise it feeds as they are (the pace is not known online).
+  are held frames blended in feature streams (a joint log's copies may be a servo standing still) or in
+  the sweep. A live segmenter (`selfimitate_jax.segmenter`) can feed its frames through
+  `rate.HeldFrames`, which holds each copy of a live camera's picture back until the next picture (a
+  run longer than 8 frames is fed as it is) and is fed then what `segment` segments
+  (tests/test_rate.py); a slower camera's copies in a picture without noise, and near copies, it feeds
+  as they are (the pace is not known online; a near copy needs the step after it).
 - Made on the AVX-512 host of README's "Across machines": its first rows are Table 3's six on that host
   (91.81 / 95.40 / 0.889), not the committed table's 92.20 / 95.08 / 0.890.
 """
