@@ -282,24 +282,31 @@ def fill_held(xs: np.ndarray) -> np.ndarray:
     as the scene moved between the two; runs :func:`_held_runs` leaves out stay as they are. A float
     array (float32 unless ``xs`` is float64)."""
     xs = np.asarray(xs)
-    out = np.array(xs, dtype=np.float64 if xs.dtype == np.float64 else np.float32)
     if len(xs) < 2:
-        return out
+        return _fill_runs(xs, (), ())
     firsts, lengths = _runs(xs)
     held = _held_runs(lengths)
-    for a, L in zip(firsts[held], lengths[held]):
-        out[a + 1:a + L] = _blend(out[a], out[a + L], int(L))
+    return _fill_runs(xs, firsts[held], lengths[held])
+
+
+def _fill_runs(xs: np.ndarray, firsts, lengths) -> np.ndarray:
+    """``xs`` as a float array (float32 unless ``xs`` is float64) with the copies a + 1 … a + L − 1 of
+    each run (``firsts`` a, ``lengths`` L) blended (:func:`_blend`) from its picture a and the next
+    picture b = a + L, both as they came in ``xs`` (a picture of one run may be a copy of another)."""
+    out = np.array(xs, dtype=np.float64 if xs.dtype == np.float64 else np.float32)
+    for a, L in zip(firsts, lengths):
+        out[a + 1:a + L] = _blend(xs[a].astype(out.dtype), xs[a + L].astype(out.dtype), int(L))
     return out
 
 
 #: A lossy encoder re-codes a copy it is given: a recorder's padding (or a slower camera's picture) in an
 #: H.264 or H.265 file is mostly a near copy, not an exact one (Table 3's and six held-out episodes with
 #: 10 % of their 30 fps frames padded, 2,064 copies: 18 read back exact from x264 CRF 23, 207 from CRF 28,
-#: 673 from x265 CRF 28). Frame t nearly
-#: repeats the picture before it where the step into it (the mean absolute difference from frame t − 1,
-#: on the preprocessed frames) is under this share of the jump out of it: a padded frame in motion steps
-#: 0.02–0.04 of the two steps around it (the median of r = into / (into + out); x264 CRF 23 and 28,
-#: x265 CRF 28, renders), a fresh one 0.49 (its 5th percentile 0.23–0.32), so r < 0.1: into < out / 9.
+#: 673 from x265 CRF 28). Frame t nearly repeats the picture before it where the step into it (the mean
+#: absolute difference from frame t − 1, on the preprocessed frames) is under this share of the jump out
+#: of it: a padded frame in motion steps 0.02–0.04 of the two steps around it (the median of r = into /
+#: (into + out); x264 CRF 23 and 28, x265 CRF 28, renders), a fresh one 0.49 (its 5th percentile
+#: 0.23–0.32), so r < 0.1: into < out / 9.
 NEAR_STEP = 1.0 / 9.0
 
 #: … and where the scene is moving on both sides: the jump after the copies and the step into their
@@ -346,13 +353,7 @@ def fill_near(xs: np.ndarray, runs: tuple[np.ndarray, np.ndarray] | None = None)
     :func:`fill_held` blends exact copies: in a run of L frames from picture a to the next picture b,
     its j-th copy is (1 − j/L)·a + (j/L)·b. A float array (float32 unless ``xs`` is float64)."""
     xs = np.asarray(xs)
-    out = np.array(xs, dtype=np.float64 if xs.dtype == np.float64 else np.float32)
-    firsts, lengths = find_near_copies(xs) if runs is None else runs
-    # every run from the frames as they came (a later run's picture may be an earlier run's copy)
-    blends = [_blend(out[a], out[a + L], int(L)) for a, L in zip(firsts, lengths)]
-    for a, L, b in zip(firsts, lengths, blends):
-        out[a + 1:a + L] = b
-    return out
+    return _fill_runs(xs, *(find_near_copies(xs) if runs is None else runs))
 
 
 def _blend(a: np.ndarray, b: np.ndarray, length: int) -> np.ndarray:
