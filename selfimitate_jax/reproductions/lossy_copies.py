@@ -180,17 +180,11 @@ NOTES = """
 def write(rows: list[dict], out: Path, command: str) -> list[Path]:
     from selfimitate_jax.io import atomic_path, write_rows_csv
     from selfimitate_jax.reproductions._heldout import per_episode_lines, rounded
+    from selfimitate_jax.reproductions.codecs import written_by
 
     rows = rounded(rows)  # as the CSV holds them: the report is the same made from a run or from its CSV
     out.mkdir(parents=True, exist_ok=True)
     csv_path, md_path = write_rows_csv(out / "lossy_copies.csv", rows, FIELDS), out / "lossy_copies.md"
-    writers = {}
-    for r in rows:
-        writers.setdefault(r["writer"], []).append(r["encoder"])
-    written = "; ".join(f"{w} ({', '.join(dict.fromkeys(e))})" for w, e in writers.items())
-    if not any(r["encoder"].startswith(("H.264", "H.265")) for r in rows):
-        written += (". No H.264 or H.265 rows: they need an ffmpeg program (`$FFMPEG`, `ffmpeg` on the PATH, "
-                    "or `pip install imageio-ffmpeg`), and none was found")
     lines = [
         "# Held-out lossy files with copies — Inc-KSFA with the exact copies handled, and with the encoder's "
         "near copies blended (`segment`'s default for a video)",
@@ -206,7 +200,8 @@ def write(rows: list[dict], out: Path, command: str) -> list[Path]:
         "frame that nearly repeats the picture before it while the scene moves on both sides "
         "(`rate.fill_near`). Scored as Table 3 in the file's frames; F1 within "
         f"±{MARGIN} frames. near / filled: frames blended as near / exact copies, per episode; gain: the "
-        f"score's change from exact copies (episodes gaining, losing more than 0.001). Written by {written}.",
+        "score's change from exact copies (episodes gaining, losing more than 0.001). "
+        + written_by([dict(r, codec=r["encoder"]) for r in rows]),
         "",
         "| episodes | encoder | camera | mode | near | filled | start % | end % | F1@±3 | score | gain | "
         "episodes +/− | segments (true 30 each) |",
