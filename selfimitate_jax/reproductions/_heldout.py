@@ -30,6 +30,23 @@ def mean_by(rows: list[dict], key: tuple[str, ...], means: tuple[str, ...] = SCO
     return out
 
 
+def gains_over(rows: list[dict], means: list[dict], base: str, key: tuple[str, ...]) -> list[dict]:
+    """``means`` (:func:`mean_by` of ``rows`` over ``key`` + ``("mode",)``) with ``gain``: each one's score
+    less that of the mode ``base`` of the same ``key``, and ``gains``: how many of its episodes gain, and
+    lose, more than 0.001 against theirs."""
+    score: dict = {}
+    for r in rows:
+        episode = tuple(r[f] for f in key) + (r["group"], r["speed"])
+        score.setdefault(episode, {})[r["mode"]] = (r["acc_start"] + r["acc_end"]) / 200 + r["f1"]
+    first = {tuple(m[f] for f in key): m["score"] for m in means if m["mode"] == base}
+    for m in means:
+        at = tuple(m[f] for f in key)
+        m["gain"] = m["score"] - first[at]
+        d = [v[m["mode"]] - v[base] for k, v in score.items() if k[:len(key)] == at]
+        m["gains"] = (sum(x > 0.001 for x in d), sum(x < -0.001 for x in d))
+    return means
+
+
 def per_episode_lines(rows: list[dict], heads: tuple[str, ...], lead) -> list[str]:
     """The per-episode table under a report's summary: the columns ``heads`` (cells ``lead(row)``), then
     group, speed, start %, end %, F1 and segments."""

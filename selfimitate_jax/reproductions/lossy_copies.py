@@ -101,19 +101,10 @@ def evaluate(todo=None, paces=PACES, encoders=ENCODERS, ffmpeg: str | None = Non
 def summary(rows: list[dict]) -> list[dict]:
     """Means over the episodes of each (set, encoder, pace, mode), with ``gain``: the score's change
     from the exact-copies row, and ``gains``: how many of its episodes gain, and lose, more than 0.001."""
-    from selfimitate_jax.reproductions._heldout import SCORED, mean_by
+    from selfimitate_jax.reproductions._heldout import SCORED, gains_over, mean_by
 
-    out = mean_by(rows, ("set", "encoder", "pace", "mode"), SCORED + ("near", "filled"))
-    score = {}
-    for r in rows:
-        key = (r["set"], r["encoder"], r["pace"], r["group"], r["speed"])
-        score.setdefault(key, {})[r["mode"]] = (r["acc_start"] + r["acc_end"]) / 200 + r["f1"]
-    base = {(s["set"], s["encoder"], s["pace"]): s["score"] for s in out if s["mode"] == MODES[0][0]}
-    for s in out:
-        s["gain"] = s["score"] - base[(s["set"], s["encoder"], s["pace"])]
-        d = [v[s["mode"]] - v[MODES[0][0]] for k, v in score.items() if k[:3] == (s["set"], s["encoder"], s["pace"])]
-        s["gains"] = (sum(x > 0.001 for x in d), sum(x < -0.001 for x in d))
-    return out
+    key = ("set", "encoder", "pace")
+    return gains_over(rows, mean_by(rows, key + ("mode",), SCORED + ("near", "filled")), MODES[0][0], key)
 
 
 NOTES = """
