@@ -181,10 +181,10 @@ def stabilize_frames(gray: np.ndarray, state: StabilizeState | None = None
     (``calcOpticalFlowPyrLK``, from the previous frame's shift), the tracks within :data:`AGREE_PX`
     of their median displacement agree (those that moved with the demonstrator do not), and their mean
     is the frame's shift, which is warped back (bilinear, edges replicated). The reference stays fixed,
-    so errors do not add up over the stream. It works on what stands still: in a room with texture the walls and floor; in a
-    bare room only the demonstrator has corners, and while it moves as a whole (a squat, a kick) the
-    tracks that agree follow its body, not the camera (shifts of up to 16 pixels with the camera still,
-    results/camera_shake.md).
+    so errors do not add up over the stream. It works on what stands still: in a room with texture the
+    walls and floor; in a bare room only the demonstrator has corners, and while it moves as a whole (a
+    squat, a kick) the tracks that agree follow its body, not the camera (shifts of up to 16 pixels with
+    the camera still, results/camera_shake.md).
 
     Args:
       gray: ``(T, H, W)`` float32 grayscale in [0, 1] (:func:`preprocess` converts first).
@@ -486,7 +486,9 @@ def iter_video(path: str | Path, max_frames: int | None = None, chunk_bytes: int
     Each chunk holds as many frames as fit ``chunk_bytes`` once converted to float32 (at least one), so
     a long or large video is never held whole. ``stats``, if given, receives ``frames_read`` and
     ``frames_reported`` (the container's frame count, −1 where it gives none): decoding that stops
-    early (a damaged file) shows as fewer read than reported; and the frames' ``height`` and ``width``.
+    early (a damaged file) shows as fewer read than reported; the frames' ``height`` and ``width``; and
+    ``times_ms``, each frame's time in milliseconds as the file gives it (``CAP_PROP_POS_MSEC``; a
+    variable frame rate: :func:`selfimitate_jax.rate.clock`).
 
     Raises:
       InputError: the file is missing, unreadable as video, holds no frame, or its frames change size.
@@ -504,10 +506,12 @@ def iter_video(path: str | Path, max_frames: int | None = None, chunk_bytes: int
         chunk: list[np.ndarray] = []
         shape = None
         count = 0
+        times: list[float] = []
         while max_frames is None or count < max_frames:
             ok, frame = cap.read()
             if not ok:
                 break
+            times.append(float(cap.get(cv2.CAP_PROP_POS_MSEC)))
             if frame.ndim == 3:
                 frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
             if shape is None:
@@ -526,7 +530,8 @@ def iter_video(path: str | Path, max_frames: int | None = None, chunk_bytes: int
     finally:
         cap.release()
     if stats is not None:
-        stats.update(frames_read=count, frames_reported=reported if reported > 0 else -1)
+        stats.update(frames_read=count, frames_reported=reported if reported > 0 else -1,
+                     times_ms=np.asarray(times, np.float64))
         if shape is not None:
             stats.update(height=int(shape[0]), width=int(shape[1]))
     if count == 0:

@@ -424,6 +424,198 @@ class HeldFrames:
         return out
 
 
+# --- a variable frame rate --------------------------------------------------------------------------
+
+#: Frames a gap on the clock may lack and be blended (as :data:`NEAR_HOLD` bounds a run of near copies):
+#: a longer gap is a stall, and its empty slots hold the frame before it, as a recorder pads a stall.
+CLOCK_BLEND = NEAR_HOLD - 1
+
+#: Intervals within this share of the median interval are one frame period (the others span gaps).
+CLOCK_SINGLE = 0.25
+
+
+class Clock(NamedTuple):
+    """The frames of a video placed on its camera's clock (:func:`clock`)."""
+
+    slots: np.ndarray | None   # (n,) each frame's slot (frame period) from the first; None: evenly spaced
+    period_ms: float           # the camera's frame period (NaN: no usable times)
+    filled: int = 0            # empty slots in gaps of at most CLOCK_BLEND: blended from the frames either side
+    held: int = 0              # empty slots in longer gaps (stalls): copies of the frame before
+    late: int = 0              # frames a slot after their time's, because a frame before them took theirs
+    times: str = "used"        # "used", or why not: "none" (fewer than 2 frames), "not increasing"
+
+    @property
+    def num_slots(self) -> int | None:
+        """The frames of the clock (None: the frames as they come)."""
+        return None if self.slots is None else int(self.slots[-1]) + 1
+
+    @property
+    def fps(self) -> float:
+        return 1000.0 / self.period_ms
+
+    def to_json(self) -> dict:
+        ok = np.isfinite(self.period_ms)
+        return {"variable": self.slots is not None, "times": self.times,
+                "period_ms": round(float(self.period_ms), 6) if ok else None,
+                "fps": round(self.fps, 6) if ok else None, "num_slots": self.num_slots, "filled": self.filled,
+                "held": self.held, "late": self.late,
+                "slots": None if self.slots is None else self.slots.tolist()}
+
+
+def clock(times_ms, fps: float | None = None) -> Clock:
+    """Where each frame of a video lies on its camera's clock, from the frames' times ``times_ms``
+    (``(n,)`` milliseconds, as OpenCV's ``CAP_PROP_POS_MSEC`` gives them): a phone or a recorder that
+    drops frames writes the frames it kept with their own times, a variable frame rate, and the file's
+    frames then come unevenly in time.
+
+    The period is ``1000 / fps`` where ``fps`` is given; else the mean of the intervals within
+    :data:`CLOCK_SINGLE` of the median interval, refined to the whole span over the slots it then spans.
+    Frame i's slot is the slot of the last frame that came on time plus the periods since, rounded (not
+    its time since the first frame over the period: times rounded to whole milliseconds put the mean
+    interval off by about 1e-5, a slot in an hour), and at least one after the slot of the frame before
+    (``late`` counts the frames so moved: a burst faster than the clock). Where no slot is empty the
+    frames are evenly spaced and ``slots`` is None (also where there are no usable times: ``times`` says
+    why).
+    """
+    t = np.asarray(times_ms, np.float64).reshape(-1)
+    given = None if fps is None else 1000.0 / float(fps)
+    if len(t) < 2:
+        return Clock(None, given or math.nan, times="none")
+    d = np.diff(t)
+    if not (np.all(np.isfinite(t)) and np.all(d > 0)):
+        return Clock(None, given or math.nan, times="not increasing")
+    t = t - t[0]
+
+    def place(period):
+        # from the last frame that came on time, not from the first: a period off by 1e-5 (times rounded
+        # to whole milliseconds) would put a frame a slot off after 50,000 frames
+        slots, late, anchor = np.zeros(len(t), np.int64), 0, 0
+        for i in range(1, len(t)):
+            at = int(slots[anchor]) + math.floor((t[i] - t[anchor]) / period + 0.5)
+            if at > slots[i - 1]:
+                slots[i], anchor = at, i
+            else:
+                slots[i] = slots[i - 1] + 1
+                late += 1
+        return slots, late
+
+    if given is None:
+        med = float(np.median(d))
+        period = float(np.mean(d[np.abs(d - med) <= CLOCK_SINGLE * med]))
+        slots, _ = place(period)
+        period = float(t[-1] / slots[-1])
+    else:
+        period = given
+    slots, late = place(period)
+    if slots[-1] == len(t) - 1:
+        return Clock(None, period, late=late)
+    gaps = np.diff(slots) - 1
+    short = gaps <= CLOCK_BLEND
+    return Clock(slots, period, filled=int(np.sum(gaps[short])), held=int(np.sum(gaps[~short])), late=late)
+
+
+def on_clock(xs: np.ndarray, clk: Clock) -> np.ndarray:
+    """``xs`` ``(n, ...)`` on the clock ``clk`` (:func:`clock`): ``(num_slots, ...)``, each frame at its slot,
+    each empty slot of a gap of at most :data:`CLOCK_BLEND` blended from the frames either side as
+    :func:`fill_held` blends a held copy, those of a longer gap a copy of the frame before it. A float
+    array (float32 unless ``xs`` is float64); ``xs`` itself where ``clk.slots`` is None."""
+    xs = np.asarray(xs)
+    if clk.slots is None:
+        return xs
+    if len(clk.slots) != len(xs):
+        raise InputError(f"the clock places {len(clk.slots)} frames, and there are {len(xs)}")
+    slots = clk.slots
+    full = np.empty((clk.num_slots,) + xs.shape[1:], xs.dtype)
+    full[slots] = xs
+    lengths = np.diff(slots)
+    firsts = slots[:-1][lengths > 1]
+    lengths = lengths[lengths > 1]
+    for a, L in zip(firsts, lengths):
+        full[a + 1:a + L] = full[a]
+    short = lengths <= CLOCK_BLEND + 1
+    return _fill_runs(full, firsts[short], lengths[short])
+
+
+def from_clock(clk: Clock, segments, decided):
+    """Segments and their decision frames on the clock's slots, in the video's frames: a start at the
+    first frame at or after its slot, an end at the last frame at or before its slot (its picture lasts
+    until the next frame), a decision at the first frame at or after its slot (a blended slot is known
+    once the frame after it has come). A segment whose slots hold no frame of the video keeps one frame."""
+    slots = clk.slots
+    if slots is None:
+        return [list(map(int, s)) for s in segments], [list(map(int, d)) for d in decided]
+    last = len(slots) - 1
+    segs = []
+    for a, b in segments:
+        first = min(last, int(np.searchsorted(slots, int(a), "left")))
+        segs.append([first, max(first, int(np.searchsorted(slots, int(b), "right")) - 1)])
+    dec = [[int(x) if int(x) < 0 else min(last, int(np.searchsorted(slots, int(x), "left"))) for x in d]
+           for d in decided]  # −1: none
+    return segs, dec
+
+
+def segment_times(times_ms, segments, period_ms: float) -> list[list[float]]:
+    """``[[start_s, end_s], ...]`` of segments in the frames whose times are ``times_ms``: a start at its
+    frame's time, an end when the frame after the end comes (the last frame's picture lasts one
+    ``period_ms``), in seconds from the first frame."""
+    t = (np.asarray(times_ms, np.float64) - float(times_ms[0])) / 1000.0
+    after = np.concatenate([t[1:], [t[-1] + float(period_ms) / 1000.0]])
+    return [[round(float(t[a]), 6), round(float(after[b]), 6)] for a, b in segments]
+
+
+class ClockFrames:
+    """:func:`on_clock` online, for a live camera whose frames come with their times (a driver that drops
+    frames while the caller is busy; OpenCV's ``CAP_PROP_POS_MSEC`` of each): :meth:`push` each
+    preprocessed frame with its time and feed :func:`selfimitate_jax.segmenter.update` the frames it
+    returns, in order: first those of the slots missed since the frame before (a gap of at most
+    :data:`CLOCK_BLEND` blended from the two frames, a longer one, a stall, the frame before held), then
+    the frame itself. Online the period cannot be measured before it is needed, so the camera's ``fps``
+    is given; the slots are :func:`clock`'s with that ``fps`` (from the last frame that came on time; a
+    frame that comes no later than a slot after the one before takes the next slot, and ``late`` counts
+    it). ``filled`` and ``held`` count the frames made. Host-side (NumPy), not jitted."""
+
+    def __init__(self, fps: float):
+        try:
+            ok = math.isfinite(float(fps)) and float(fps) > 0
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise InputError(f"the camera's frame rate must be a positive number of frames per second, "
+                             f"got {fps!r}")
+        self.period = 1000.0 / float(fps)
+        self.last: np.ndarray | None = None  # the last frame
+        self.slot = 0                         # its slot
+        self.anchor = (0.0, 0)                # the time and slot of the last frame that came on time
+        self.prev_time = -math.inf
+        self.filled = self.held = self.late = 0
+
+    def push(self, x, time_ms: float) -> list[np.ndarray]:
+        """The frames to feed now, given the next frame ``x`` and its time ``time_ms`` (milliseconds)."""
+        t = float(time_ms)
+        if not math.isfinite(t):
+            raise InputError(f"a frame's time must be a finite number of milliseconds, got {time_ms!r}")
+        x = np.array(x, dtype=np.float64 if np.asarray(x).dtype == np.float64 else np.float32)
+        if self.last is None:
+            self.last, self.anchor, self.prev_time = x, (t, 0), t
+            return [x]
+        at = self.anchor[1] + math.floor((t - self.anchor[0]) / self.period + 0.5)
+        if at > self.slot and t > self.prev_time:
+            slot, self.anchor = at, (t, at)
+        else:
+            slot = self.slot + 1
+            self.late += 1
+        gap = slot - self.slot - 1
+        out: list[np.ndarray] = []
+        if 0 < gap <= CLOCK_BLEND:
+            out = list(_blend(self.last, x.astype(self.last.dtype), gap + 1))
+            self.filled += gap
+        elif gap:
+            out = [self.last] * gap
+            self.held += gap
+        self.last, self.slot, self.prev_time = x, slot, t
+        return out + [x]
+
+
 def from_kept(kept: np.ndarray, num_frames: int, segments, decided):
     """Segments and their decision frames on the kept frames of :func:`find_repeats`, in the input's
     ``num_frames`` frames: a start at its kept frame, an end at the last frame before the next kept one

@@ -21,7 +21,11 @@ A camera that holds frames (one slower than its stream, or a recorder that pads 
 repeats pictures exactly; feed its frames through :class:`selfimitate_jax.rate.HeldFrames` as
 ``selfimitate segment`` blends them (results/repeated_frames.md), at a latency of the copies held:
 ``held = rate.HeldFrames()``, then ``for x in held.push(x): state, info = step(kparams, bparams, state, x)``
-for each frame, and ``held.flush()`` at the end.
+for each frame, and ``held.flush()`` at the end. A camera whose driver drops frames while the caller is
+busy gives each frame's time (OpenCV's ``CAP_PROP_POS_MSEC``); feed its frames through
+:class:`selfimitate_jax.rate.ClockFrames` as ``selfimitate segment`` places a variable-rate video on its
+clock (results/variable_rate.md): ``clock = rate.ClockFrames(fps)``, then
+``for x in clock.push(x, time_ms): ...``, each missing frame blended from the frames either side.
 
 Under flickering light, divide each frame by its brightness gain first, carrying the normaliser's state
 as the segmenter's: ``x, _, gstate = frames.normalize_gain(x[None], gstate); x = x[0]`` (``gstate = None``

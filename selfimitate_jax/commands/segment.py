@@ -24,8 +24,12 @@ and in any picture that changes only every k > 2 frames: each is blended from th
 (said on stderr; the JSON's ``repeats`` counts them: results/repeated_frames.md). In a picture without
 noise at the file's pace a copy is a still scene, and stays. In a video file, whose lossy encoder codes
 such copies again, a frame that nearly repeats the one before while the scene moves on both sides is
-blended too (results/lossy_copies.md). --native-rate keeps every frame as it is and the counts as
-stated; --fps overrides the rate a video or .npz gives.
+blended too (results/lossy_copies.md). A video whose frames come unevenly in time (a variable frame
+rate: a phone or a recorder that dropped frames and wrote the others with their own times) is placed on
+its camera's clock, the missing frames blended from the frames either side, and segmented at the
+clock's rate (said on stderr; the JSON's ``clock`` says what was done: results/variable_rate.md); for
+every video the JSON's ``segment_times`` gives each segment in seconds. --native-rate keeps every frame
+as it is and the counts as stated; --fps overrides the rate a video or .npz gives.
 
 examples:
   selfimitate segment ep.npz --out seg.json
@@ -120,8 +124,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "round(fps / 30), and the defaults' frame counts, stated at 30 fps, are scaled to "
                         "the rate seen, and frames that repeat the one before them, held by a slower "
                         "camera or a recorder (in a video also those its encoder coded again), are blended "
-                        "from the pictures either side; counts you give "
-                        "are in the input's frames)")
+                        "from the pictures either side, and a video of a variable frame rate is placed on its "
+                        "camera's clock; counts you give are in the input's frames)")
     p.add_argument("--crop", default=None, metavar="X,Y,W,H",
                    help="segment only this region of each frame (pixels of the input: left, top, width, "
                         "height), resized to the Inc-KSFA frame size; for a demonstrator that fills "
@@ -293,6 +297,41 @@ def segment_at_rate(xs: np.ndarray, fps: float, *, native: bool = False, sigma: 
     return res
 
 
+def segment_on_clock(xs: np.ndarray, times_ms, fps: float, *, fps_given: bool = False, native: bool = False,
+                     **kw):
+    """:func:`segment_at_rate` of a video's preprocessed frames ``xs`` (n, m) whose times are ``times_ms``
+    (:func:`selfimitate_jax.frames.iter_video`'s ``stats["times_ms"]``), at ``fps`` (the file's or the
+    user's, ``fps_given``). Where the times say the frame rate varies (:func:`selfimitate_jax.rate.clock`: a
+    phone or a recorder that dropped frames and wrote the others with their own times), the frames are
+    placed on the camera's clock, its empty slots blended from the frames either side
+    (:func:`selfimitate_jax.rate.on_clock`), the clock segmented at its own rate (the period the times
+    show, or ``1000 / fps`` where ``fps_given``) and segments and decisions mapped back to the video's
+    frames (:func:`selfimitate_jax.rate.from_clock`); ``zeta`` is then on the clock's slots. Not with
+    ``native``, which takes every frame as it comes. ``kw``: :func:`segment_at_rate`'s.
+
+    The result also holds ``clock`` (:meth:`selfimitate_jax.rate.Clock.to_json` and ``placed``) and
+    ``segment_times``, each segment's start and end in seconds from the first frame
+    (:func:`selfimitate_jax.rate.segment_times`; at ``fps`` where the file gives no usable times).
+    """
+    from selfimitate_jax import rate
+
+    clk = rate.clock(times_ms, fps if fps_given else None)
+    placed = clk.slots is not None and not native
+    if placed:
+        res = segment_at_rate(rate.on_clock(xs, clk), fps if fps_given else round(clk.fps, 6), **kw)
+        res["segments"], res["decided"] = rate.from_clock(clk, res["segments"], res["decided"])
+        res["num_frames"] = len(xs)
+    else:
+        res = segment_at_rate(xs, fps, native=native, **kw)
+    if clk.times == "used":
+        times, period = np.asarray(times_ms, np.float64), clk.period_ms
+    else:
+        times, period = np.arange(len(xs)) * 1000.0 / fps, 1000.0 / fps
+    res["segment_times"] = rate.segment_times(times, res["segments"], period) if len(xs) else []
+    res["clock"] = {**clk.to_json(), "placed": placed}
+    return res
+
+
 def _at_rate(xs, fps, native, sigma, rule, cfg, kparams, bparams, progress):
     """:func:`segment_at_rate` of every frame of ``xs``."""
     from selfimitate_jax import boundaries, ksfa, rate
@@ -417,19 +456,32 @@ def run(args: argparse.Namespace) -> int:
     steady = video.pop("stabilize", None)
     light = video.pop("brightness")
     _say_upscaled(args.input, video.pop("source_size", None), crop)
-    short = video.get("frames_reported", -1) > video.get("frames_read", 0)
-    if short:
-        print(f"selfimitate segment: warning: read {video['frames_read']} of the "
-              f"{video['frames_reported']} frames {args.input} reports (decoding stopped early); "
-              f"segmenting those", file=sys.stderr)
     if args.fps is not None:
         fps = args.fps
     elif video and not video["fps_reported"]:
         print(f"selfimitate segment: warning: {args.input} reports no frame rate; taking {fps:g} fps "
               "(--fps sets it)", file=sys.stderr)
     rule = {k: v for k in RULE_FLAGS if (v := getattr(args, k)) is not None}
-    result = segment_at_rate(xs, fps, native=args.native_rate, sigma=args.sigma, rule=rule,
-                             near_copies=args.input.suffix.lower() != ".npz")  # a file an encoder wrote
+    times = video.pop("times_ms", None)
+    if video:  # a video file: its frames' times place them on the camera's clock; an encoder wrote it
+        result = segment_on_clock(xs, times, fps, fps_given=args.fps is not None, native=args.native_rate,
+                                  sigma=args.sigma, rule=rule, near_copies=True)
+        clk = result["clock"]
+        if clk["placed"]:
+            video["fps_file"] = fps
+            fps = result["rate"]["input_fps"]
+    else:
+        result = segment_at_rate(xs, fps, native=args.native_rate, sigma=args.sigma, rule=rule)
+        clk = None
+    # fewer frames read than the container reports: decoding stopped early, unless the frames the file
+    # lacks are those of a variable frame rate (a container that reports its duration at a nominal rate)
+    read = video.get("frames_read", 0)
+    if video.get("frames_reported", -1) > (clk["num_slots"] + 1 if clk is not None and clk["variable"] else read):
+        print(f"selfimitate segment: warning: read {video['frames_read']} of the "
+              f"{video['frames_reported']} frames {args.input} reports (decoding stopped early); "
+              f"segmenting those", file=sys.stderr)
+    if clk is not None:
+        _say_clock(args.input, clk, video["frames_read"], args.native_rate)
     flags = (*FLAG_RULES, "fps", "native_rate", "crop", "stabilize", "deflicker")
     result["settings"]["given"] = sorted("--" + k.replace("_", "-") for k in flags
                                          if getattr(args, k) not in (None, False))
@@ -459,6 +511,7 @@ def run(args: argparse.Namespace) -> int:
     out = {"input": str(args.input), "fps": fps, "num_frames": result["num_frames"],
            "segments": result["segments"], "decided": result["decided"], "rate": rate,
            "repeats": result["repeats"],
+           **({"segment_times": result["segment_times"], "clock": clk} if clk is not None else {}),
            "zeta": [float(z) for z in result["zeta"]], "zeta_fps": rate["seen_fps"],
            "settings": result["settings"], "dictionary": result["dictionary"]}
     if video:
@@ -525,6 +578,31 @@ def _say_repeats(path, rep: dict, num_frames: int) -> None:
               f"frame before them (the picture changes every {rep['every']:.3g} frames, more than the "
               f"{rep['span']} Inc-KSFA's temporal difference spans): with --native-rate every frame is kept, "
               "and ζ is 0 where it compares a picture with its own copy", file=sys.stderr)
+
+
+def _say_clock(path, clk: dict, num_frames: int, native: bool) -> None:
+    """A stderr line where a video's frames come unevenly in time (a variable frame rate): how they were
+    placed on the camera's clock, or, with --native-rate, that they were not."""
+    from selfimitate_jax.rate import CLOCK_BLEND
+
+    if not clk["variable"]:
+        return
+    gaps = clk["num_slots"] - num_frames
+    head = (f"selfimitate segment: {path} has a variable frame rate: its {num_frames} frames span "
+            f"{clk['num_slots']} frame periods of {clk['period_ms']:.4g} ms ({clk['fps']:.4g} fps), {gaps} "
+            "frames missing (a camera that dropped them)")
+    if native:
+        print(f"{head}; with --native-rate its frames are segmented as they come, as if evenly spaced",
+              file=sys.stderr)
+        return
+    what = [f"{clk['filled']} blended from the frames either side"] if clk["filled"] else []
+    if clk["held"]:
+        what.append(f"{clk['held']} in gaps longer than {CLOCK_BLEND} frames held as the frame before "
+                    "(a stall)")
+    if clk["late"]:
+        what.append(f"{clk['late']} frames placed after their time (they came faster than the clock)")
+    print(f"{head}: segmented on that clock, {'; '.join(what)}; segments are in the file's frames "
+          "(segment_times: in seconds; --native-rate takes the frames as they come)", file=sys.stderr)
 
 
 def _say_brightness(light: dict) -> None:
