@@ -164,7 +164,8 @@ def test_segment_places_a_variable_rate_file_on_its_clock(tmp_path, capsys, made
 
 def test_segment_leaves_a_constant_rate_video_as_it_was(tmp_path, capsys, write_video):
     """An MJPEG file (OpenCV's writer, a constant rate): its times are evenly spaced, nothing is placed or
-    said, and ``segment_times`` are its frames at its rate."""
+    said, and ``segment_times`` are its frames at its rate. ``--fps`` 10 is said to be slower
+    than the frames' times."""
     from selfimitate_jax.cli import main
 
     rng = np.random.default_rng(0)
@@ -178,6 +179,11 @@ def test_segment_leaves_a_constant_rate_video_as_it_was(tmp_path, capsys, write_
     assert d["fps"] == 25 and "fps_file" not in d["video"]
     for (a, b), (s, e) in zip(d["segments"], d["segment_times"]):
         assert s == pytest.approx(a / 25) and e == pytest.approx((b + 1) / 25)
+    # --fps slower than the times say (40 ms apart, a period of 100): every frame but the first is late
+    assert main(["segment", str(video), "--fps", "10", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert f"39 of the 40 frames of {video} come less than a frame period of --fps 10" in err
+    assert json.loads(out.read_text())["clock"]["late"] == 39
 
 
 def test_write_vfr_leaves_the_dropped_frames_out_at_their_times(tmp_path):

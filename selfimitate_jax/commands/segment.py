@@ -481,7 +481,7 @@ def run(args: argparse.Namespace) -> int:
               f"{video['frames_reported']} frames {args.input} reports (decoding stopped early); "
               f"segmenting those", file=sys.stderr)
     if clk is not None:
-        _say_clock(args.input, clk, video["frames_read"], args.native_rate)
+        _say_clock(args.input, clk, video["frames_read"], args.native_rate, args.fps is not None)
     flags = (*FLAG_RULES, "fps", "native_rate", "crop", "stabilize", "deflicker")
     result["settings"]["given"] = sorted("--" + k.replace("_", "-") for k in flags
                                          if getattr(args, k) not in (None, False))
@@ -580,12 +580,17 @@ def _say_repeats(path, rep: dict, num_frames: int) -> None:
               "and ζ is 0 where it compares a picture with its own copy", file=sys.stderr)
 
 
-def _say_clock(path, clk: dict, num_frames: int, native: bool) -> None:
+def _say_clock(path, clk: dict, num_frames: int, native: bool, fps_given: bool = False) -> None:
     """A stderr line where a video's frames come unevenly in time (a variable frame rate): how they were
-    placed on the camera's clock, or, with --native-rate, that they were not."""
+    placed on the camera's clock, or, with --native-rate, that they were not; one where the rate given
+    (--fps) is slower than the frames' times say."""
     from selfimitate_jax.rate import CLOCK_BLEND
 
     if not clk["variable"]:
+        if fps_given and clk["late"]:
+            print(f"selfimitate segment: warning: {clk['late']} of the {num_frames} frames of {path} come less "
+                  f"than a frame period of --fps {clk['fps']:g} after the frame before (their times say a "
+                  "faster camera); its frames are segmented as they come, at that rate", file=sys.stderr)
         return
     gaps = clk["num_slots"] - num_frames
     head = (f"selfimitate segment: {path} has a variable frame rate: its {num_frames} frames span "
