@@ -202,6 +202,10 @@ NOTES = """
   every frame: results/codecs.md, 40 and 41 segments at 1.0 rad/s), and where the clock loses there, in
   six of the eight episodes it adds segments (0.8 rad/s, 20 fps: 36 → 40). filled is one short of
   missing where the camera's last frame was dropped: past the file's last frame the clock has no slot.
+- **Held out further**, by hand, after the report was made: eight of results/fresh_episodes.md's
+  episodes (seeds 31, 34, … 52: other paces, pauses and noise levels), the same cameras and encoders.
+  x264 CRF 23 +0.059 / +0.068 / +0.033 (10 % / 20 % dropped / the camera that slows; 7, 7 and 5 of the
+  8 gaining), x265 CRF 28 +0.022 / +0.037 / +0.041 (6 of 8 gaining each).
 - **What was in view**: the rule has no threshold chosen on a score (the gap it blends is the near
   copies' 7, `rate.NEAR_HOLD` − 1). Before it was built it was tried by hand on Table 3's six with 10 % and
   20 % dropped (x264 CRF 23, ffmpeg n9.0.2): as the frames come 1.7290 / 1.6999, on the clock 1.7723 /
