@@ -4,6 +4,8 @@ are one episode each, with ``group``, ``speed``, ``acc_start``, ``acc_end``, ``f
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 SCORED = ("acc_start", "acc_end", "f1")
@@ -57,3 +59,17 @@ def per_episode_lines(rows: list[dict], heads: tuple[str, ...], lead) -> list[st
         lines.append("| " + " | ".join(lead(r)) + f" | {r['group']} | {r['speed']:g} | {r['acc_start']:.2f} | "
                      f"{r['acc_end']:.2f} | {r['f1']:.3f} | {r['segments']} |")
     return lines
+
+
+def run_encoded(args, report) -> list[Path]:
+    """``run`` of a report over episodes × cameras × encoders (lossy_copies, variable_rate: ``report`` is
+    the module, with ``NAME``, ``PACES``, ``episodes``, ``evaluate`` and ``write``): every episode and
+    camera, or with ``--quick`` Table 3's fixed 4.0 rad/s episode and the second camera, its ffmpeg
+    rows written by the ffmpeg :func:`selfimitate_jax.reproductions.codecs.find_ffmpeg` finds."""
+    from selfimitate_jax.reproductions.codecs import find_ffmpeg
+
+    quick = bool(getattr(args, "quick", False))
+    todo = report.episodes(heldout=False, speeds=(4.0,), groups=("fixed",)) if quick else report.episodes()
+    rows = report.evaluate(todo, paces=report.PACES[1:2] if quick else report.PACES, ffmpeg=find_ffmpeg())
+    command = f"selfimitate reproduce {report.NAME}" + (" --quick" if quick else "")
+    return report.write(rows, Path(args.out), command)

@@ -269,10 +269,8 @@ def read_rows(path: Path) -> list[dict]:
 
 
 def run(args) -> list[Path]:
-    from selfimitate_jax.reproductions.codecs import find_ffmpeg
+    import sys
 
-    quick = bool(getattr(args, "quick", False))
-    todo = episodes(heldout=False, speeds=(4.0,), groups=("fixed",)) if quick else episodes()
-    rows = evaluate(todo, paces=PACES[1:2] if quick else PACES, ffmpeg=find_ffmpeg())
-    command = "selfimitate reproduce variable_rate" + (" --quick" if quick else "")
-    return write(rows, Path(args.out), command)
+    from selfimitate_jax.reproductions._heldout import run_encoded
+
+    return run_encoded(args, sys.modules[__name__])
