@@ -430,8 +430,12 @@ class HeldFrames:
 #: a longer gap is a stall, and its empty slots hold the frame before it, as a recorder pads a stall.
 CLOCK_BLEND = NEAR_HOLD - 1
 
-#: Intervals within this share of the median interval are one frame period (the others span gaps).
+#: Intervals within this share of the typical single interval are one frame period (the others span gaps).
 CLOCK_SINGLE = 0.25
+
+#: The percentile of the intervals that finds the single ones: at most this share of the intervals are
+#: shorter than one period (a burst).
+CLOCK_LOW = 10.0
 
 
 class Clock(NamedTuple):
@@ -469,7 +473,9 @@ def clock(times_ms, fps: float | None = None) -> Clock:
     frames then come unevenly in time.
 
     The period is ``1000 / fps`` where ``fps`` is given; else the mean of the intervals within
-    :data:`CLOCK_SINGLE` of the median interval, refined to the whole span over the slots it then spans.
+    :data:`CLOCK_SINGLE` of the single interval (the median of those up to 1.5 times the
+    :data:`CLOCK_LOW` th percentile: a camera may drop more than half its frames), refined to the whole
+    span over the slots it then spans.
     Frame i's slot is the slot of the last frame that came on time plus the periods since, rounded (not
     its time since the first frame over the period: times rounded to whole milliseconds put the mean
     interval off by about 1e-5, a slot in an hour), and at least one after the slot of the frame before
@@ -500,8 +506,11 @@ def clock(times_ms, fps: float | None = None) -> Clock:
         return slots, late
 
     if given is None:
-        med = float(np.median(d))
-        period = float(np.mean(d[np.abs(d - med) <= CLOCK_SINGLE * med]))
+        # the frames one period apart: those near the 10th-percentile interval (not the median one, which
+        # is two periods where a camera drops more than half its frames, or slows for most of the stream)
+        low = float(np.percentile(d, CLOCK_LOW))
+        one = float(np.median(d[d <= 1.5 * low]))
+        period = float(np.mean(d[np.abs(d - one) <= CLOCK_SINGLE * one]))
         slots, _ = place(period)
         period = float(t[-1] / slots[-1])
     else:

@@ -264,3 +264,22 @@ def test_clock_frames_online_feed_what_on_clock_makes(dtype):
         rate.ClockFrames(0)
     with pytest.raises(Exception, match="finite number of milliseconds, got nan"):
         live.push(xs[0], float("nan"))
+
+
+@pytest.mark.parametrize("case", ["60 % dropped", "15 fps but for a 30 fps stretch", "60 % dropped, jittered"])
+def test_clock_finds_the_period_where_most_intervals_span_gaps(case):
+    """The median interval is two periods where a camera drops more than half its frames, or runs at
+    15 fps for most of the stream: the clock still finds the 30 fps period from the single intervals,
+    and every frame lands on its slot."""
+    num = 6000
+    if case.startswith("60 %"):
+        kept = _kept(num, vr.dropped(num, 0.6, seed=7))
+    else:
+        kept = np.r_[np.arange(0, 4000, 2), np.arange(4000, 5000), np.arange(5000, num, 2)]
+    t = kept * PERIOD
+    if case.endswith("jittered"):
+        t = t + np.random.default_rng(2).uniform(-4, 4, len(t))
+    assert np.median(np.diff(t)) > 1.5 * PERIOD
+    clk = rate.clock(t)
+    np.testing.assert_array_equal(clk.slots, kept)
+    assert abs(clk.period_ms - PERIOD) < 0.01 and clk.late == 0

@@ -179,10 +179,12 @@ NOTES = """
   dropped at 30) or the nominal one (Matroska), and a Matroska file's frame count is its duration at
   the nominal rate, so `segment` also said decoding had stopped early.
 - **The clock** (`rate.clock`): each frame's time as OpenCV gives it (`CAP_PROP_POS_MSEC`); the period is
-  the mean of the intervals within a quarter of the median one, refined to the whole span over the
-  periods it then spans (times rounded to milliseconds do not drift over a long stream), or 1000 / `--fps`
-  where it is given. A frame's slot is its time over the period, rounded, and at least one after the
-  frame before's. Where no slot is empty nothing changes: every constant-rate file (OpenCV's MJPEG, mp4v,
+  the mean of the intervals within a quarter of the single one (the median of those up to 1.5 times the
+  10th-percentile interval, so that a camera that drops more than half its frames, whose median interval
+  is two periods, is read at its own period), refined to the whole span over the periods it then spans,
+  or 1000 / `--fps` where it is given. A frame's slot is the slot of the last frame that came on time
+  plus the periods since, rounded (from the first frame, times rounded to whole milliseconds drift by a
+  slot in an hour), and at least one after the frame before's. Where no slot is empty nothing changes: every constant-rate file (OpenCV's MJPEG, mp4v,
   FFV1 and VP8 writers, x264 and x265 through ffmpeg) reads as evenly spaced, as does a file without usable
   times (a raw H.264 stream: every time 0). Where slots are empty, the frames are placed on the clock,
   each empty slot of a gap of up to 7 blended from the frames either side as a held copy is (`rate.on_clock`),
