@@ -306,7 +306,8 @@ def segment_on_clock(xs: np.ndarray, times_ms, fps: float, *, fps_given: bool = 
     placed on the camera's clock, its empty slots blended from the frames either side
     (:func:`selfimitate_jax.rate.on_clock`), the clock segmented at its own rate (the period the times
     show, or ``1000 / fps`` where ``fps_given``) and segments and decisions mapped back to the video's
-    frames (:func:`selfimitate_jax.rate.from_clock`); ``zeta`` is then on the clock's slots. Not with
+    frames (:func:`selfimitate_jax.rate.from_clock`); ``zeta``, ``rate``'s counts and ``repeats`` (the
+    copies found and blended after) are then the clock's, one frame a slot. Not with
     ``native``, which takes every frame as it comes. ``kw``: :func:`segment_at_rate`'s.
 
     The result also holds ``clock`` (:meth:`selfimitate_jax.rate.Clock.to_json` and ``placed``) and
