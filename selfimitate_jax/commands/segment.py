@@ -507,7 +507,10 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr)
     if rate["group"] > 1 or rate["counts"] != rate["counts_stated"]:
         _say_rate(fps, rate)
-    _say_repeats(args.input, result["repeats"], result["num_frames"])
+    if clk is not None and clk["placed"]:  # the copies were looked for on the clock's frames
+        _say_repeats(f"the clock of {args.input}", result["repeats"], clk["num_slots"])
+    else:
+        _say_repeats(args.input, result["repeats"], result["num_frames"])
     _say_bridge_gaps(result["settings"]["boundary_params"], rate["counts"])
     out = {"input": str(args.input), "fps": fps, "num_frames": result["num_frames"],
            "segments": result["segments"], "decided": result["decided"], "rate": rate,
