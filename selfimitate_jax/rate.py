@@ -77,15 +77,20 @@ class RatePlan(NamedTuple):
                 "count_scale": self.scale, "native": self.native}
 
 
-def plan(fps: float, native: bool = False) -> RatePlan:
-    """The :class:`RatePlan` of a frame input at ``fps`` frames per second (InputError if not > 0)."""
+def _positive_fps(fps, what: str = "the frame rate") -> float:
+    """``fps`` as a float (InputError naming ``what`` and the value if it is not a finite number > 0)."""
     try:
         ok = math.isfinite(float(fps)) and float(fps) > 0
     except (TypeError, ValueError):
         ok = False
     if not ok:
-        raise InputError(f"the frame rate must be a positive number of frames per second, got {fps!r}")
-    fps = float(fps)
+        raise InputError(f"{what} must be a positive number of frames per second, got {fps!r}")
+    return float(fps)
+
+
+def plan(fps: float, native: bool = False) -> RatePlan:
+    """The :class:`RatePlan` of a frame input at ``fps`` frames per second (InputError if not > 0)."""
+    fps = _positive_fps(fps)
     group = 1 if native else max(1, _round(fps / REFERENCE_FPS))
     return RatePlan(fps=fps, group=group, native=bool(native))
 
@@ -493,15 +498,12 @@ def clock(times_ms, fps: float | None = None) -> Clock:
     t = t - t[0]
 
     def place(period):
-        # from the last frame that came on time, not from the first: a period off by 1e-5 (times rounded
-        # to whole milliseconds) would put a frame a slot off after 50,000 frames
-        slots, late, anchor = np.zeros(len(t), np.int64), 0, 0
+        slots, late, anchor = np.zeros(len(t), np.int64), 0, (0.0, 0)
         for i in range(1, len(t)):
-            at = int(slots[anchor]) + math.floor((t[i] - t[anchor]) / period + 0.5)
-            if at > slots[i - 1]:
-                slots[i], anchor = at, i
+            slots[i], on_time = _next_slot(anchor, int(slots[i - 1]), t[i], period)
+            if on_time:
+                anchor = (t[i], int(slots[i]))
             else:
-                slots[i] = slots[i - 1] + 1
                 late += 1
         return slots, late
 
@@ -523,6 +525,16 @@ def clock(times_ms, fps: float | None = None) -> Clock:
     return Clock(slots, period, filled=int(np.sum(gaps[short])), held=int(np.sum(gaps[~short])), late=late)
 
 
+def _next_slot(anchor: tuple[float, int], last: int, t: float, period: float) -> tuple[int, bool]:
+    """The slot of a frame at time ``t`` after a frame at slot ``last``, and whether it came on time: the
+    slot of the last frame that came on time (``anchor``: its time and slot) plus the periods since,
+    rounded, where that is after ``last``; else ``last`` + 1 (a burst faster than the clock). Counted
+    from the anchor, not from the first frame: a period off by 1e-5 (times rounded to whole
+    milliseconds) would put a frame a slot off after 50,000 frames."""
+    at = anchor[1] + math.floor((t - anchor[0]) / period + 0.5)
+    return (at, True) if at > last else (last + 1, False)
+
+
 def on_clock(xs: np.ndarray, clk: Clock) -> np.ndarray:
     """``xs`` ``(n, ...)`` on the clock ``clk`` (:func:`clock`): ``(num_slots, ...)``, each frame at its slot,
     each empty slot of a gap of at most :data:`CLOCK_BLEND` blended from the frames either side as
@@ -534,14 +546,14 @@ def on_clock(xs: np.ndarray, clk: Clock) -> np.ndarray:
     if len(clk.slots) != len(xs):
         raise InputError(f"the clock places {len(clk.slots)} frames, and there are {len(xs)}")
     slots = clk.slots
-    full = np.empty((clk.num_slots,) + xs.shape[1:], xs.dtype)
+    full = np.zeros((clk.num_slots,) + xs.shape[1:], xs.dtype)
     full[slots] = xs
     lengths = np.diff(slots)
     firsts = slots[:-1][lengths > 1]
     lengths = lengths[lengths > 1]
-    for a, L in zip(firsts, lengths):
-        full[a + 1:a + L] = full[a]
     short = lengths <= CLOCK_BLEND + 1
+    for a, L in zip(firsts[~short], lengths[~short]):  # a stall: the frame before held
+        full[a + 1:a + L] = full[a]
     return _fill_runs(full, firsts[short], lengths[short])
 
 
@@ -584,14 +596,7 @@ class ClockFrames:
     it). ``filled`` and ``held`` count the frames made. Host-side (NumPy), not jitted."""
 
     def __init__(self, fps: float):
-        try:
-            ok = math.isfinite(float(fps)) and float(fps) > 0
-        except (TypeError, ValueError):
-            ok = False
-        if not ok:
-            raise InputError(f"the camera's frame rate must be a positive number of frames per second, "
-                             f"got {fps!r}")
-        self.period = 1000.0 / float(fps)
+        self.period = 1000.0 / _positive_fps(fps, "the camera's frame rate")
         self.last: np.ndarray | None = None  # the last frame
         self.slot = 0                         # its slot
         self.anchor = (0.0, 0)                # the time and slot of the last frame that came on time
@@ -607,9 +612,9 @@ class ClockFrames:
         if self.last is None:
             self.last, self.anchor, self.prev_time = x, (t, 0), t
             return [x]
-        at = self.anchor[1] + math.floor((t - self.anchor[0]) / self.period + 0.5)
-        if at > self.slot and t > self.prev_time:
-            slot, self.anchor = at, (t, at)
+        slot, on_time = _next_slot(self.anchor, self.slot, t, self.period)
+        if on_time and t > self.prev_time:
+            self.anchor = (t, slot)
         else:
             slot = self.slot + 1
             self.late += 1

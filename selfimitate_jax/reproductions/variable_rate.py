@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from selfimitate_jax.reproductions.lossy_copies import episodes  # Table 3's six and six held out
+
 NAME = "variable_rate"
 HELP = ("Inc-KSFA on H.264 / H.265 files of a variable frame rate (a camera that drops frames and writes the "
         "rest with their own times): the frames as they come against placed on the camera's clock")
@@ -92,13 +94,6 @@ def in_camera_frames(times: list[list[float]], fps: float = FPS) -> list[list[in
     """Segments given in seconds (:func:`selfimitate_jax.rate.segment_times`) in the frames of a camera at
     ``fps``: a start at the frame of its time, an end at the frame before the one its end's time is."""
     return [[int(round(a * fps)), int(round(b * fps)) - 1] for a, b in times]
-
-
-def episodes(heldout=True, speeds=(1.0, 2.5, 4.0), groups=("fixed", "fluid")) -> list[tuple[str, object]]:
-    """``(set, EpisodeSpec)``: Table 3's six, then, with ``heldout``, results/repeated_frames.md's six."""
-    from selfimitate_jax.reproductions.lossy_copies import episodes as lossy_episodes
-
-    return lossy_episodes(heldout, speeds, groups)
 
 
 def evaluate(todo=None, paces=PACES, encoders=ENCODERS, ffmpeg: str | None = None, progress=True) -> list[dict]:
