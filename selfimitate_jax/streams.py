@@ -19,6 +19,13 @@ rate has no default: a stream whose rate is unknown is an :class:`InputError` (d
 e.g. a minimum action length, mean nothing without it). Missing names become ``ch0, ch1, …``; missing
 units ``"?"``.
 
+A column of the frames' times (a logger's or ``rostopic echo -p``'s timestamps: named ``t``, ``time``,
+``timestamp``, ``stamp`` or ``%time``, or the one ``time_column`` names) is not a channel: it is taken out
+into :attr:`Stream.times_s`, in its stated unit (``time [ms]``, ``time_ns``; else seconds, checked against
+a plausible rate). Where no rate is given the times give it (the period :func:`selfimitate_jax.rate.clock`
+finds), and where a recorder dropped frames, :func:`segment_on_clock` places the rest on its clock as a
+variable-rate video's are placed (results/variable_rate.md).
+
 Non-finite values are an :class:`InputError` naming the first one, unless ``nonfinite="hold"``: then
 each is replaced by the channel's previous finite value (the first finite value for a leading run) and
 the number replaced is kept in :attr:`Stream.num_filled`, so nothing is silently altered.
@@ -46,8 +53,18 @@ SUFFIXES = (".dat", ".txt", ".csv", ".npy")
 _DEG_UNITS = ("deg", "degree", "degrees", "°")
 _RAD_UNITS = ("rad", "radian", "radians")
 _HEADER_UNIT = re.compile(r"^\s*(?P<name>.*?)\s*[\[(]\s*(?P<unit>[^\])]*?)\s*[\])]\s*$")
-_COMMENT_META = re.compile(r"^#\s*(?P<key>fps|units|channels|channel_names)\s*[:=]\s*(?P<val>.+?)\s*$",
-                           re.IGNORECASE)
+_COMMENT_META = re.compile(
+    r"^#\s*(?P<key>fps|units|channels|channel_names|time_column)\s*[:=]\s*(?P<val>.+?)\s*$", re.IGNORECASE)
+#: Column names read as the frames' times (case-insensitive; a unit after ``_`` as in ``time_ms``):
+#: ``t``, ``time``, ``timestamp``, ``stamp``, ``%time`` (``rostopic echo -p``'s, in nanoseconds).
+_TIME_NAME = re.compile(r"^(?P<ros>%)?(?:t|time|times|timestamp|time_stamp|stamp)(?:_(?P<unit>s|ms|us|ns))?$",
+                        re.IGNORECASE)
+#: A time column's units, in seconds.
+TIME_UNITS = {"s": 1.0, "sec": 1.0, "secs": 1.0, "second": 1.0, "seconds": 1.0, "ms": 1e-3, "msec": 1e-3,
+              "us": 1e-6, "µs": 1e-6, "usec": 1e-6, "ns": 1e-9, "nsec": 1e-9}
+#: The frame rates (Hz) a time column of no stated unit may show when read as seconds; outside them its
+#: unit must be named (milliseconds read as seconds show a rate 1000 times too slow).
+TIME_RATES = (1.0, 10000.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,6 +78,12 @@ class Stream:
       units: ``C`` unit strings ("deg", "rad", "m", "?" …).
       source: where it came from (a path or a description).
       num_filled: non-finite values replaced under ``nonfinite="hold"`` (0 otherwise).
+      times_s: ``(T,)`` float64 seconds, each frame's time as the file's time column gives it (None: the
+        file has none, the frames are ``1 / fps`` apart).
+      time_column: the name of the column the times were read from (None: none), and ``time_unit`` the
+        unit they were read in (``"s"``, ``"ms"``, ``"us"``, ``"ns"``).
+      fps_from: where ``fps`` came from: ``"given"`` (the caller, a sidecar, a comment, the header or a
+        known layout) or ``"times"`` (the period the times show, :func:`selfimitate_jax.rate.clock`).
     """
 
     data: np.ndarray
@@ -69,6 +92,10 @@ class Stream:
     units: tuple[str, ...]
     source: str = ""
     num_filled: int = 0
+    times_s: np.ndarray | None = None
+    time_column: str | None = None
+    time_unit: str | None = None
+    fps_from: str = "given"
 
     def __post_init__(self):
         data = np.asarray(self.data)
@@ -86,6 +113,11 @@ class Stream:
         if len(set(self.channel_names)) != len(self.channel_names):
             dup = sorted({n for n in self.channel_names if self.channel_names.count(n) > 1})
             raise InputError(f"stream {self.source or ''}: duplicate channel names {dup}")
+        if self.times_s is not None:
+            times = np.asarray(self.times_s, np.float64).reshape(-1)
+            if len(times) != data.shape[0]:
+                raise InputError(f"stream {self.source or ''}: {len(times)} frame times for {data.shape[0]} frames")
+            object.__setattr__(self, "times_s", times)
         object.__setattr__(self, "data", np.ascontiguousarray(data, dtype=np.float32))
         object.__setattr__(self, "fps", float(self.fps))
         object.__setattr__(self, "channel_names", tuple(str(n) for n in self.channel_names))
@@ -101,7 +133,19 @@ class Stream:
 
     @property
     def duration_s(self) -> float:
-        return self.num_frames / self.fps
+        """The frames' span: the last frame lasts one period (``1 / fps``)."""
+        if self.times_s is None:
+            return self.num_frames / self.fps
+        return float(self.times_s[-1] - self.times_s[0]) + 1.0 / self.fps
+
+    def clock(self):
+        """Where the frames lie on the recorder's clock (:func:`selfimitate_jax.rate.clock` of the times, at
+        ``fps`` unless it came from the times); None where the stream has no times."""
+        from selfimitate_jax import rate
+
+        if self.times_s is None:
+            return None
+        return rate.clock(self.times_s * 1000.0, None if self.fps_from == "times" else self.fps)
 
     def frames(self, seconds: float) -> int:
         """A duration in seconds as a whole number of frames at this stream's rate (at least 1)."""
@@ -130,7 +174,8 @@ class Stream:
         """Metadata as a JSON-able dict (what results files record beside the numbers)."""
         return {"source": self.source, "num_frames": self.num_frames, "fps": self.fps,
                 "duration_s": round(self.duration_s, 6), "channel_names": list(self.channel_names),
-                "units": list(self.units), "num_filled": int(self.num_filled)}
+                "units": list(self.units), "num_filled": int(self.num_filled), "fps_from": self.fps_from,
+                "time_column": self.time_column, "time_unit": self.time_unit}
 
 
 # ----------------------------------------------------------------------------------------- loading
@@ -149,10 +194,10 @@ def _sidecar(path: Path) -> dict:
                 raise InputError(f"metadata file {cand} is not readable JSON: {err}") from None
             if not isinstance(meta, dict):
                 raise InputError(f"metadata file {cand} must hold a JSON object")
-            unknown = set(meta) - {"fps", "channel_names", "units", "description"}
+            unknown = set(meta) - {"fps", "channel_names", "units", "description", "time_column"}
             if unknown:
                 raise InputError(f"metadata file {cand} has unknown keys {sorted(unknown)}; "
-                                 "valid: fps, channel_names, units, description")
+                                 "valid: fps, channel_names, units, description, time_column")
             return meta
     return {}
 
@@ -230,14 +275,17 @@ def _fill_nonfinite(data: np.ndarray, path, nonfinite: str) -> tuple[np.ndarray,
 
 
 def load_stream(path, *, fps: float | None = None, channel_names: Sequence[str] | None = None,
-                units: Sequence[str] | str | None = None, nonfinite: str = "raise") -> Stream:
+                units: Sequence[str] | str | None = None, nonfinite: str = "raise",
+                time_column: str | None = None) -> Stream:
     """Read a ``.dat`` / ``.txt`` / ``.csv`` / ``.npy`` stream and its metadata (module docstring).
 
     Args:
       path: the file.
       fps, channel_names, units: override what the file and its sidecar say. ``units`` may be one
-        string for every channel.
+        string for every channel. They name every column, a time column too.
       nonfinite: ``"raise"`` (default) or ``"hold"`` (carry the previous finite value; counted).
+      time_column: the column of the frames' times, taken out of the channels (``"none"``: none; default:
+        the sidecar's or a comment's ``time_column``, else the one column named as times, if any).
     """
     path = Path(path)
     if nonfinite not in ("raise", "hold"):
@@ -277,30 +325,96 @@ def load_stream(path, *, fps: float | None = None, channel_names: Sequence[str] 
         return None
 
     header = {"channel_names": header_names, "units": header_units}
-    fps_v = pick("fps", fps, side, comment_meta, known)
-    if fps_v is None:
-        raise InputError(f"the frame rate of {path} is unknown: pass --fps (or fps=), or write "
-                         f"{path.name}.json beside it with {{\"fps\": ...}}")
-    try:
-        fps_v = float(fps_v)
-    except (TypeError, ValueError):
-        raise InputError(f"{path}: fps must be a number, got {fps_v!r}") from None
     names_v = pick("channel_names", channel_names, side, comment_meta, header, known)
     names_v = _parse_list(names_v) if names_v is not None else [f"ch{i}" for i in range(num_channels)]
     units_v = pick("units", units, side, comment_meta, header, known)
+    one_unit = False  # one unit for every column: not the time column's own
     if units_v is None:
         units_v = ["?"] * num_channels
     else:
         units_v = _parse_list(units_v)
         if len(units_v) == 1 and num_channels > 1:
-            units_v = units_v * num_channels
+            units_v, one_unit = units_v * num_channels, True
     if len(names_v) != num_channels:
         raise InputError(f"{path}: {len(names_v)} channel names {names_v} for {num_channels} channels")
     if len(units_v) != num_channels:
         raise InputError(f"{path}: {len(units_v)} units for {num_channels} channels")
+    if time_column is None and "time_column" in side and side["time_column"] is None:
+        time_column = "none"  # the sidecar's null: no time column
+    data, names_v, units_v, times, time_name, time_unit = _split_time(
+        path, data, names_v, units_v, pick("time_column", time_column, side, comment_meta), one_unit)
+    fps_v, fps_from = pick("fps", fps, side, comment_meta, known), "given"
+    if fps_v is None and times is not None and len(times) > 1:
+        from selfimitate_jax import rate
+
+        fps_v, fps_from = round(rate.clock(times * 1000.0).fps, 6), "times"
+    if fps_v is None:
+        raise InputError(f"the frame rate of {path} is unknown: pass --fps (or fps=), or write "
+                         f"{path.name}.json beside it with {{\"fps\": ...}}, or give it a time column")
+    try:
+        fps_v = float(fps_v)
+    except (TypeError, ValueError):
+        raise InputError(f"{path}: fps must be a number, got {fps_v!r}") from None
     data, filled = _fill_nonfinite(data, path, nonfinite)
     return Stream(data=data, fps=fps_v, channel_names=tuple(names_v), units=tuple(units_v),
-                  source=str(path), num_filled=filled)
+                  source=str(path), num_filled=filled, times_s=times, time_column=time_name,
+                  time_unit=time_unit, fps_from=fps_from)
+
+
+def _split_time(path, data: np.ndarray, names: list[str], units: list[str], which, one_unit: bool = False):
+    """The frames' times taken out of a stream's columns: ``(data, names, units, times_s, name, unit)``
+    without the time column (``times_s``, ``name`` and ``unit`` None where there is none). ``which``: the
+    time column's name, ``"none"`` (no time column) or None (the one column whose name says it holds
+    times, :data:`_TIME_NAME`, if any). Its unit is the one stated for it where that is a time unit
+    (:data:`TIME_UNITS`), else the name's (``time_ms``; ``%time``: ns), else seconds, where the rate they
+    show must then lie in :data:`TIME_RATES`. Another unit stated for it alone (not ``one_unit``, one for
+    every column), non-finite or non-increasing times are an InputError."""
+    if which is not None and str(which).strip().lower() == "none":
+        return data, names, units, None, None, None
+    if which is None:
+        found = [i for i, n in enumerate(names) if _TIME_NAME.match(n.strip())]
+        if not found:
+            return data, names, units, None, None, None
+        if len(found) > 1:
+            raise InputError(f"{path}: columns {[names[i] for i in found]} could each be the frames' times; "
+                             "name one with --time-column (time_column=), or 'none'")
+        i = found[0]
+    elif str(which) in names:
+        i = names.index(str(which))
+    else:
+        raise InputError(f"{path}: time column {which!r} is not one of its columns {names}")
+    name, col = names[i], data[:, i]
+    if len(names) < 2:
+        raise InputError(f"{path}: its only column, {name!r}, is the frames' times: no channel is left")
+    named = _TIME_NAME.match(name.strip())
+    unit = units[i].strip().lower()
+    stated = unit in TIME_UNITS
+    if not stated and unit != "?" and not one_unit:
+        raise InputError(f"{path}: time column {name!r} is in {units[i]!r}; a time column's unit is one of "
+                         f"{', '.join(TIME_UNITS)}")
+    if not stated and named and (named.group("unit") or named.group("ros")):
+        unit, stated = (named.group("unit") or "ns").lower(), True
+    elif not stated:
+        unit = "s"
+    bad = np.flatnonzero(~np.isfinite(col))
+    if len(bad):
+        raise InputError(f"{path}: time column {name!r} has {len(bad)} non-finite values (first at frame "
+                         f"{int(bad[0])})")
+    back = np.flatnonzero(np.diff(col) <= 0)
+    if len(back):
+        k = int(back[0])
+        raise InputError(f"{path}: time column {name!r} does not increase at frame {k + 1} ({float(col[k])} "
+                         f"then {float(col[k + 1])})" + ("; --time-column none reads it as a channel" if which is None
+                                                    else ""))
+    times = col * TIME_UNITS[unit]
+    if not stated and len(times) > 1:
+        hz = 1.0 / float(np.median(np.diff(times)))
+        if not TIME_RATES[0] <= hz <= TIME_RATES[1]:
+            raise InputError(f"{path}: time column {name!r} states no unit, and read as seconds its frames "
+                             f"come at {hz:.3g} Hz; name its unit (a header '{name} [ms]', or --units)")
+    keep = [j for j in range(len(names)) if j != i]
+    canonical = {1.0: "s", 1e-3: "ms", 1e-6: "us", 1e-9: "ns"}[TIME_UNITS[unit]]
+    return data[:, keep], [names[j] for j in keep], [units[j] for j in keep], times, name, canonical
 
 
 def _known_layout(path: Path, num_channels: int) -> dict | None:
@@ -449,6 +563,27 @@ def segment_stream(stream: Stream, opts: StreamSegmentOptions | None = None) -> 
         num_replaced=int(state.num_replaced))
 
 
+def segment_on_clock(stream: Stream, opts: StreamSegmentOptions | None = None):
+    """:func:`segment_stream` of a stream whose frames have times (``times_s``, a time column):
+    ``(segmentation, clock)``. Where the times say frames are missing (a recorder that dropped some,
+    :func:`selfimitate_jax.rate.clock`), the frames are placed on the recorder's clock, the missing ones
+    blended from the frames either side (a longer stall held: :func:`selfimitate_jax.rate.on_clock`), the
+    clock segmented at its rate, and segments and decisions mapped back to the stream's frames
+    (:func:`selfimitate_jax.rate.from_clock`); ``zeta`` and ``in_action`` are then the clock's, one value a
+    slot. The clock is None where the stream has no times (then it is :func:`segment_stream`'s)."""
+    from selfimitate_jax import rate
+
+    clk = stream.clock()
+    if clk is None or clk.slots is None:
+        return segment_stream(stream, opts), clk
+    placed = dataclasses.replace(stream, data=rate.on_clock(stream.data, clk), fps=clk.fps, times_s=None)
+    seg = segment_stream(placed, opts)
+    segs, decided = rate.from_clock(clk, seg.segments, seg.decided)
+    starts = np.minimum(np.searchsorted(clk.slots, seg.starts, "left"), len(clk.slots) - 1)
+    return dataclasses.replace(seg, segments=[tuple(x) for x in segs], decided=[tuple(d) for d in decided],
+                               starts=starts), clk
+
+
 def hold_partition(num_frames: int, starts) -> list[tuple[int, int]]:
     """Every frame in a segment: each detected start opens a segment that lasts until the next start
     (the first opens at frame 0). This is the online reading "the current action continues until a new
@@ -466,21 +601,28 @@ def add_stream_arguments(p, fps_help: str = "") -> None:
     g.add_argument("--fps", type=float, default=None,
                    help="frame rate of the stream (default: its JSON sidecar / header / known layout)"
                         + fps_help)
-    g.add_argument("--channels", default=None, metavar="A,B,...", help="channel names, comma-separated")
+    g.add_argument("--channels", default=None, metavar="A,B,...",
+                   help="channel names, comma-separated, one for each column (a time column too)")
     g.add_argument("--units", default=None, metavar="U[,U...]",
-                   help="channel units, comma-separated, or one for all (e.g. deg)")
+                   help="channel units, comma-separated (a time column's too), or one for all (e.g. deg)")
     g.add_argument("--nonfinite", choices=("raise", "hold"), default=None,
                    help="NaN/inf values: an error (default) or hold the previous value (counted)")
+    g.add_argument("--time-column", default=None, metavar="NAME",
+                   help="the column of each frame's time, not a channel (default: the one column named t, "
+                        "time, timestamp, stamp or %%time, if any; its unit from the header, e.g. "
+                        "'time [ms]', else seconds; 'none': no time column). Frames a recorder dropped are "
+                        "placed on its clock; the rate, unless given, is the one the times show")
 
 
-STREAM_FLAGS = ("fps", "channels", "units", "nonfinite")  # add_stream_arguments' flags (None: not given)
+STREAM_FLAGS = ("fps", "channels", "units", "nonfinite", "time_column")  # add_stream_arguments' (None: not given)
 
 
 def check_stream_flags(args, inputs, frames_take: tuple[str, ...] = ()) -> None:
     """The feature-stream flags apply to stream inputs only: given with none of ``inputs`` a stream (an
     episode .npz, a video), they would be ignored, so that is an InputError naming them. Those in
     ``frames_take`` are the command's for frame inputs too (``segment``'s ``--fps``)."""
-    given = [f"--{k}" for k in STREAM_FLAGS if k not in frames_take and getattr(args, k, None) is not None]
+    given = [f"--{k.replace('_', '-')}" for k in STREAM_FLAGS
+             if k not in frames_take and getattr(args, k, None) is not None]
     if given and not any(is_stream_path(x) for x in inputs):
         raise InputError(f"{', '.join(given)} appl{'ies' if len(given) == 1 else 'y'} to feature streams "
                          f"({', '.join(SUFFIXES)}) only, and {', '.join(str(x) for x in inputs)} "
@@ -493,7 +635,8 @@ def load_stream_from_args(args, path=None) -> Stream:
     units = _parse_list(args.units) if getattr(args, "units", None) else None
     return load_stream(args.input if path is None else path, fps=getattr(args, "fps", None),
                        channel_names=channels, units=units if units is None or len(units) > 1 else units[0],
-                       nonfinite=getattr(args, "nonfinite", None) or "raise")
+                       nonfinite=getattr(args, "nonfinite", None) or "raise",
+                       time_column=getattr(args, "time_column", None))
 
 
 def is_stream_path(path) -> bool:
@@ -512,8 +655,9 @@ def segment_to_json(args) -> dict:
     ``--smooth``, ``--join-gap``, ``--onset-gate`` and ``--start-lead`` override the stream's own values
     when given).
     Returns the
-    JSON-able result (segments in frames and seconds, ζ, the stream's metadata and every setting)."""
-    from selfimitate_jax import boundaries
+    JSON-able result (segments in frames and seconds, ζ, the stream's metadata and every setting; for a
+    stream with a time column, ``clock``: :func:`segment_on_clock`'s)."""
+    from selfimitate_jax import boundaries, rate
 
     stream = load_stream_from_args(args)
     # the flags default to None (not given): a stream keeps its own pinned values, not the video ones;
@@ -523,13 +667,18 @@ def segment_to_json(args) -> dict:
     opts = dataclasses.replace(StreamSegmentOptions(), **{
         (name + "_s" if name in FRAME_FLAGS else name): (v / stream.fps if name in FRAME_FLAGS else float(v))
         for name, v in given.items()})
-    seg = segment_stream(stream, opts)
+    seg, clk = segment_on_clock(stream, opts)
     cfg = seg.ksfa_config
+    if stream.times_s is None:
+        seconds = [[round(a / stream.fps, 6), round((b + 1) / stream.fps, 6)] for a, b in seg.segments]
+    else:
+        seconds = rate.segment_times(stream.times_s * 1000.0, seg.segments, 1000.0 / stream.fps)
     return {
         "input": str(args.input), "kind": "feature stream", "stream": stream.describe(),
         "fps": stream.fps, "num_frames": stream.num_frames,
         "segments": [list(s) for s in seg.segments], "decided": [list(d) for d in seg.decided],
-        "segments_s": [[round(a / stream.fps, 6), round((b + 1) / stream.fps, 6)] for a, b in seg.segments],
+        "segments_s": seconds,
+        **({} if clk is None else {"clock": {**clk.to_json(), "placed": clk.slots is not None}}),
         "zeta": [float(z) if np.isfinite(z) else None for z in seg.zeta],
         "dictionary": {"num_active": seg.num_atoms, "num_replaced": seg.num_replaced},
         "settings": {"stream_options": dataclasses.asdict(opts), "rms_scale": seg.scale,

@@ -293,3 +293,141 @@ def test_stream_flags_with_no_stream_input_are_an_error(tmp_path, capsys):
                  str(tmp_path / "lib.npz")]) == 2
     assert "--units, --nonfinite apply to feature streams" in capsys.readouterr().err
     assert not out.exists() and not (tmp_path / "lib.npz").exists()
+
+
+def _write_csv(path, header, rows, comment=""):
+    path.write_text(comment + header + "\n" + "\n".join(",".join(repr(float(v)) for v in r) for r in rows) + "\n")
+    return path
+
+
+def test_time_column_taken_out_of_the_channels(tmp_path):
+    """A column of the frames' times is not a channel: its unit from the header, the rate from the times
+    where none is given, the duration from their span."""
+    t = np.arange(50) * 40.0  # ms: 25 fps
+    x = _arr(50, 2)
+    s = streams.load_stream(_write_csv(tmp_path / "a.csv", "time [ms],x [deg],y [deg]", np.c_[t, x]))
+    assert s.channel_names == ("x", "y") and s.units == ("deg", "deg") and s.data.shape == (50, 2)
+    np.testing.assert_allclose(s.data, x)
+    np.testing.assert_allclose(s.times_s, t / 1000.0)
+    assert (s.time_column, s.time_unit, s.fps_from) == ("time", "ms", "times") and s.fps == 25.0
+    assert s.duration_s == pytest.approx(2.0)
+    d = s.describe()
+    assert (d["time_column"], d["time_unit"], d["fps_from"]) == ("time", "ms", "times")
+    # a rate given wins over the times' (they still place the frames)
+    g = streams.load_stream(tmp_path / "a.csv", fps=20)
+    assert g.fps == 20.0 and g.fps_from == "given" and g.times_s is not None
+    # names and units read from the name, and rostopic's %time in nanoseconds
+    for header, scale, unit in (("t,x,y", 1e-3, "s"), ("timestamp_ns,x,y", 1e6, "ns"),
+                                ("%time,x,y", 1e6, "ns"), ("stamp (us),x,y", 1e3, "us")):
+        s = streams.load_stream(_write_csv(tmp_path / "b.csv", header, np.c_[1e9 + t * scale, x]))
+        assert s.time_unit == unit and s.fps == pytest.approx(25.0) and s.channel_names == ("x", "y"), header
+    # 'none' keeps it a channel; a .dat without a header names it among ch0, ch1 …
+    s = streams.load_stream(tmp_path / "a.csv", time_column="none", fps=25)
+    assert s.channel_names == ("time", "x", "y") and s.times_s is None and s.time_column is None
+    np.savetxt(tmp_path / "c.dat", np.c_[x[:, :1], t / 1000.0, x[:, 1:]])
+    s = streams.load_stream(tmp_path / "c.dat", time_column="ch1")
+    assert s.channel_names == ("ch0", "ch2") and s.fps == 25.0 and s.time_unit == "s"
+    # a sidecar's or a comment's time_column; the sidecar's null: none
+    (tmp_path / "c.dat.json").write_text(json.dumps({"time_column": "ch1"}))
+    assert streams.load_stream(tmp_path / "c.dat").channel_names == ("ch0", "ch2")
+    (tmp_path / "a.csv.json").write_text(json.dumps({"time_column": None, "fps": 25}))
+    assert streams.load_stream(tmp_path / "a.csv").channel_names == ("time", "x", "y")
+    _write_csv(tmp_path / "d.csv", "a,clock,b", np.c_[x[:, 0], t, x[:, 1]], comment="# time_column: clock\n")
+    s = streams.load_stream(tmp_path / "d.csv", units=["deg", "ms", "deg"])
+    assert s.channel_names == ("a", "b") and s.fps == 25.0
+    # one unit for every column is not the time column's own: seconds, checked
+    s = streams.load_stream(_write_csv(tmp_path / "e.csv", "t,x,y", np.c_[t / 1000.0, x]), units="deg")
+    assert s.units == ("deg", "deg") and s.time_unit == "s"
+
+
+def test_time_column_bad_values_are_errors(tmp_path):
+    t = np.arange(20) * 40.0
+    x = _arr(20, 2)
+    with pytest.raises(InputError, match=r"'time' states no unit, and read as seconds its frames come at 0.025 Hz"):
+        streams.load_stream(_write_csv(tmp_path / "a.csv", "time,x,y", np.c_[t, x]))  # ms read as s
+    with pytest.raises(InputError, match=r"could each be the frames' times"):
+        streams.load_stream(_write_csv(tmp_path / "b.csv", "t,time [ms],y", np.c_[t / 1e3, t, x[:, 0]]))
+    back = t.copy()
+    back[7] = back[6]
+    with pytest.raises(InputError, match=r"'time' does not increase at frame 7 .*--time-column none"):
+        streams.load_stream(_write_csv(tmp_path / "c.csv", "time [ms],x,y", np.c_[back, x]))
+    nan = t.copy()
+    nan[3] = np.nan
+    with pytest.raises(InputError, match=r"1 non-finite values \(first at frame 3\)"):
+        streams.load_stream(_write_csv(tmp_path / "d.csv", "time [ms],x,y", np.c_[nan, x]), nonfinite="hold")
+    with pytest.raises(InputError, match=r"is in 'min'"):
+        streams.load_stream(_write_csv(tmp_path / "e.csv", "time [min],x,y", np.c_[t, x]))
+    with pytest.raises(InputError, match=r"only column"):
+        streams.load_stream(_write_csv(tmp_path / "f.csv", "time [ms]", t[:, None]))
+    with pytest.raises(InputError, match=r"time column 'clock' is not one of its columns"):
+        streams.load_stream(tmp_path / "c.csv", time_column="clock")
+
+
+def _dropped_bursts(tmp_path, keep):
+    """:func:`_bursts`' stream with only the frames ``keep``, each with its time (ms) in a column."""
+    s, _ = _bursts()
+    return _write_csv(tmp_path / "drop.csv", "time [ms],x [deg],y [deg]", np.c_[keep * 100.0, s.data[keep]])
+
+
+def test_segment_on_clock_with_every_frame_is_segment_stream(tmp_path):
+    """Evenly spaced times place nothing: the segmentation is the stream's without times."""
+    s, seg = _bursts()
+    timed = streams.load_stream(_dropped_bursts(tmp_path, np.arange(200)))
+    assert timed.fps == 10.0
+    on, clk = streams.segment_on_clock(timed, streams.StreamSegmentOptions(capacity=32, rank=8, num_slow=2))
+    assert clk.slots is None and clk.times == "used"
+    assert on.segments == seg.segments and on.decided == seg.decided
+    np.testing.assert_array_equal(on.zeta, seg.zeta)
+
+
+def test_segment_cli_places_a_stream_with_dropped_frames_on_its_clock(tmp_path, capsys):
+    """A recorder that dropped 20 % of a stream's frames wrote the others with their times: on the clock
+    (the missing frames blended) the two bursts of motion are found where they are in seconds; segments
+    stay in the file's frames. The time column is not segmented as a channel."""
+    import json as _json
+
+    from selfimitate_jax.cli import main
+
+    rng = np.random.default_rng(0)
+    keep = np.sort(np.concatenate([[0, 199], rng.choice(np.arange(1, 199), 158, replace=False)]))
+    p = _dropped_bursts(tmp_path, keep)
+    out = tmp_path / "seg.json"
+    assert main(["segment", str(p), "--out", str(out)]) == 0
+    io = capsys.readouterr()
+    assert "has a variable frame rate: its 160 frames span 200 frame periods of 100 ms" in io.err
+    assert "times from column 'time' in ms" in io.out
+    d = _json.loads(out.read_text())
+    assert d["stream"]["channel_names"] == ["x", "y"] and d["fps"] == 10.0 and d["num_frames"] == 160
+    assert d["clock"]["placed"] and d["clock"]["num_slots"] == 200 and d["clock"]["filled"] == 40
+    assert len(d["zeta"]) == 200  # one a slot of the clock
+    assert len(d["segments_s"]) == 2, d["segments_s"]
+    for (a, b), (start, end), true in zip(d["segments_s"], d["segments"], (5.0, 13.0)):
+        assert abs(a - true) <= 0.3 and b > true + 2.0, d["segments_s"]
+        assert keep[start] / 10.0 == pytest.approx(a)  # a file frame, its time the segment's start
+        assert 0 <= start <= end < 160
+    # --time-column with an episode .npz: one line, exit 2
+    ep = tmp_path / "ep.npz"
+    np.savez(ep, frames=np.zeros((20, 30, 40), np.uint8))
+    assert main(["segment", str(ep), "--time-column", "t", "--out", str(out)]) == 2
+    assert "--time-column applies to feature streams" in capsys.readouterr().err
+
+
+def test_learn_cli_leaves_a_time_column_out(tmp_path):
+    import json as _json
+
+    from selfimitate_jax.cli import main
+
+    t = np.arange(60) / 10.0
+    p = _write_csv(tmp_path / "arm.csv", "t,sh [deg],el [deg]",
+                   np.c_[t, 30.0 * np.sin(t), 10.0 * np.cos(t)])
+    seg = tmp_path / "seg.json"
+    seg.write_text(_json.dumps({"segments": [[0, 29], [30, 59]]}))
+    out = tmp_path / "lib.npz"
+    assert main(["learn", str(p), "--segments", str(seg), "--gamma", "0.05", "--num-models", "4",
+                 "--capacity", "8", "--out", str(out)]) == 0
+    rec = _json.loads((tmp_path / "lib.npz.streams.json").read_text())["streams"][0]
+    assert rec["channel_names"] == ["sh", "el"] and rec["time_column"] == "t" and rec["fps"] == 10.0
+    from selfimitate_jax import library
+
+    _, cfg, _ = library.load_library(out)
+    assert cfg.tgarm.dim == 2

@@ -448,8 +448,14 @@ def run(args: argparse.Namespace) -> int:
         out = streams.segment_to_json(args)
         with atomic_path(args.out) as tmp:
             tmp.write_text(json.dumps(_clean(out), allow_nan=False))
+        if "clock" in out:
+            _say_clock(args.input, out["clock"], out["num_frames"], False,
+                       out["stream"]["fps_from"] == "given", stream=True)
+        column = out["stream"]["time_column"]
         print(f"{len(out['segments'])} segments in {out['num_frames']} frames "
-              f"({out['num_frames'] / out['fps']:.1f} s at {out['fps']:g} fps) -> {args.out}")
+              f"({out['stream']['duration_s']:.1f} s at {out['fps']:g} fps"
+              + (f", times from column {column!r} in {out['stream']['time_unit']}" if column else "")
+              + f") -> {args.out}")
         return 0
     video: dict = {}
     xs, truth, fps = load_input(args.input, stats=video, crop=crop, stabilize=args.stabilize,
@@ -584,22 +590,26 @@ def _say_repeats(path, rep: dict, num_frames: int) -> None:
               "and ζ is 0 where it compares a picture with its own copy", file=sys.stderr)
 
 
-def _say_clock(path, clk: dict, num_frames: int, native: bool, fps_given: bool = False) -> None:
+def _say_clock(path, clk: dict, num_frames: int, native: bool, fps_given: bool = False,
+               stream: bool = False) -> None:
     """A stderr line where a video's frames come unevenly in time (a variable frame rate): how they were
     placed on the camera's clock, or, with --native-rate, that they were not; one where the rate given
-    (--fps) is slower than the frames' times say."""
+    (--fps) is slower than the frames' times say. The same for a feature ``stream``'s time column (a
+    recorder's clock; its seconds are ``segments_s``)."""
     from selfimitate_jax.rate import CLOCK_BLEND
 
     if not clk["variable"]:
         if fps_given and clk["late"]:
+            given = f"the rate given, {clk['fps']:g} fps," if stream else f"--fps {clk['fps']:g}"
             print(f"selfimitate segment: warning: {clk['late']} of the {num_frames} frames of {path} come less "
-                  f"than a frame period of --fps {clk['fps']:g} after the frame before (their times say a "
-                  "faster camera); its frames are segmented as they come, at that rate", file=sys.stderr)
+                  f"than a frame period of {given} after the frame before (their times say a faster "
+                  f"{'recorder' if stream else 'camera'}); its frames are segmented as they come, at that rate",
+                  file=sys.stderr)
         return
     gaps = clk["num_slots"] - num_frames
     head = (f"selfimitate segment: {path} has a variable frame rate: its {num_frames} frames span "
             f"{clk['num_slots']} frame periods of {clk['period_ms']:.4g} ms ({clk['fps']:.4g} fps), {gaps} "
-            "frames missing (a camera that dropped them)")
+            f"frames missing (a {'recorder' if stream else 'camera'} that dropped them)")
     if native:
         print(f"{head}; with --native-rate its frames are segmented as they come, as if evenly spaced",
               file=sys.stderr)
@@ -610,8 +620,10 @@ def _say_clock(path, clk: dict, num_frames: int, native: bool, fps_given: bool =
                     "(a stall)")
     if clk["late"]:
         what.append(f"{clk['late']} frames placed after their time (they came faster than the clock)")
+    plain = "--time-column none" if stream else "--native-rate"
     print(f"{head}: segmented on that clock, {'; '.join(what)}; segments are in the file's frames "
-          "(segment_times: in seconds; --native-rate takes the frames as they come)", file=sys.stderr)
+          f"({'segments_s' if stream else 'segment_times'}: in seconds; {plain} takes the frames as they "
+          "come)", file=sys.stderr)
 
 
 def _say_brightness(light: dict) -> None:
