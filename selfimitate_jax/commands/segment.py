@@ -2,8 +2,9 @@
 
 INPUT is an episode .npz (``frames`` (T,H,W[,3]) uint8 or float in [0,1]; ``starts``/``ends`` if it has
 ground truth, as written by ``selfimitate simulate``) or a video file OpenCV can read (any size), or a
-feature stream (.dat/.txt/.csv/.npy: joint angles or any (T, C) signal; see selfimitate_jax.streams). Every
-input is converted the same way (grayscale, INTER_AREA resize to the Inc-KSFA frame size, [0,1]).
+feature stream (.dat/.txt/.csv/.npy: joint angles or any (T, C) signal, a time column being the frames'
+times, not a channel: --time-column; see selfimitate_jax.streams). Every frame input is converted the
+same way (grayscale, INTER_AREA resize to the Inc-KSFA frame size, [0,1]).
 
 The JSON written holds ``segments`` ([[start, end], ...] inclusive frame indices), the frames at which
 each start and end was decided online, the ζ series, the settings used (frame size, dictionary, rank,
