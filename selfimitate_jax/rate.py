@@ -471,6 +471,21 @@ class Clock(NamedTuple):
                 "slots": None if self.slots is None else self.slots.tolist()}
 
 
+def check_times(times: np.ndarray, what: str, hint: str = "") -> np.ndarray:
+    """``times`` (n,) as float64 where every one is finite and each is after the one before; else an
+    InputError naming ``what`` (``"{path}: time column 'stamp'"``), the first bad frame and ``hint``."""
+    t = np.asarray(times, np.float64)
+    bad = np.flatnonzero(~np.isfinite(t))
+    if len(bad):
+        raise InputError(f"{what} has {len(bad)} non-finite values (first at frame {int(bad[0])}){hint}")
+    back = np.flatnonzero(np.diff(t) <= 0)
+    if len(back):
+        k = int(back[0])
+        raise InputError(f"{what} does not increase at frame {k + 1} ({t[k]:.15g} then {t[k + 1]:.15g})"
+                         + hint)
+    return t
+
+
 def clock(times_ms, fps: float | None = None) -> Clock:
     """Where each frame of a video lies on its camera's clock, from the frames' times ``times_ms``
     (``(n,)`` milliseconds, as OpenCV's ``CAP_PROP_POS_MSEC`` gives them): a phone or a recorder that
@@ -508,12 +523,7 @@ def clock(times_ms, fps: float | None = None) -> Clock:
         return slots, late
 
     if given is None:
-        # the frames one period apart: those near the 10th-percentile interval (not the median one, which
-        # is two periods where a camera drops more than half its frames, or slows for most of the stream)
-        low = float(np.percentile(d, CLOCK_LOW))
-        one = float(np.median(d[d <= 1.5 * low]))
-        period = float(np.mean(d[np.abs(d - one) <= CLOCK_SINGLE * one]))
-        slots, _ = place(period)
+        slots, _ = place(_period(d))
         period = float(t[-1] / slots[-1])
     else:
         period = given
@@ -523,6 +533,16 @@ def clock(times_ms, fps: float | None = None) -> Clock:
     gaps = np.diff(slots) - 1
     short = gaps <= CLOCK_BLEND
     return Clock(slots, period, filled=int(np.sum(gaps[short])), held=int(np.sum(gaps[~short])), late=late)
+
+
+def _period(d: np.ndarray) -> float:
+    """The frame period of intervals ``d`` (ms, positive): the mean of those within :data:`CLOCK_SINGLE` of
+    the single interval, the median of those up to 1.5 times the :data:`CLOCK_LOW` th percentile (not
+    the median interval, which is two periods where a camera drops more than half its frames, or slows
+    for most of the stream)."""
+    low = float(np.percentile(d, CLOCK_LOW))
+    one = float(np.median(d[d <= 1.5 * low]))
+    return float(np.mean(d[np.abs(d - one) <= CLOCK_SINGLE * one]))
 
 
 def _next_slot(anchor: tuple[float, int], last: int, t: float, period: float) -> tuple[int, bool]:
@@ -584,24 +604,43 @@ def segment_times(times_ms, segments, period_ms: float) -> list[list[float]]:
     return [[round(float(t[a]), 6), round(float(after[b]), 6)] for a, b in segments]
 
 
+#: The frames :class:`ClockFrames` holds back to measure the period where no fps is given: a second at
+#: 30 fps (:func:`clock`'s estimate over their intervals).
+CLOCK_WARMUP = 30
+
+
 class ClockFrames:
     """:func:`on_clock` online, for a live camera whose frames come with their times (a driver that drops
     frames while the caller is busy; OpenCV's ``CAP_PROP_POS_MSEC`` of each): :meth:`push` each
     preprocessed frame with its time and feed :func:`selfimitate_jax.segmenter.update` the frames it
     returns, in order: first those of the slots missed since the frame before (a gap of at most
     :data:`CLOCK_BLEND` blended from the two frames, a longer one, a stall, the frame before held), then
-    the frame itself. Online the period cannot be measured before it is needed, so the camera's ``fps``
-    is given; the slots are :func:`clock`'s with that ``fps`` (from the last frame that came on time; a
-    frame that comes no later than a slot after the one before takes the next slot, and ``late`` counts
-    it). ``filled`` and ``held`` count the frames made. Host-side (NumPy), not jitted."""
+    the frame itself; at the end, :meth:`flush`. The slots are :func:`clock`'s (from the last frame that
+    came on time; a frame that comes no later than a slot after the one before takes the next slot, and
+    ``late`` counts it) at the camera's ``fps`` where it is given. Where it is not, the first ``warmup``
+    frames are held back and released together once the period is measured on their intervals as
+    :func:`clock` measures it (:attr:`fps` is known from then: the rate to plan the segmenter's counts
+    at); online the period is not refined over the whole stream as offline, which the anchoring on the
+    last frame on time makes harmless. ``filled`` and ``held`` count the frames made. Host-side (NumPy),
+    not jitted."""
 
-    def __init__(self, fps: float):
-        self.period = 1000.0 / _positive_fps(fps, "the camera's frame rate")
+    def __init__(self, fps: float | None = None, warmup: int = CLOCK_WARMUP):
+        self.period = None if fps is None else 1000.0 / _positive_fps(fps, "the camera's frame rate")
+        if int(warmup) != warmup or warmup < 2:
+            raise InputError(f"the frames held back to measure the period must be a whole number >= 2, "
+                             f"got {warmup!r}")
+        self.warmup = int(warmup)
+        self.waiting: list[tuple[np.ndarray, float]] = []  # frames held back until the period is known
         self.last: np.ndarray | None = None  # the last frame
         self.slot = 0                         # its slot
         self.anchor = (0.0, 0)                # the time and slot of the last frame that came on time
         self.prev_time = -math.inf
         self.filled = self.held = self.late = 0
+
+    @property
+    def fps(self) -> float | None:
+        """The camera's frame rate: given, or measured (None until the first frames are released)."""
+        return None if self.period is None else 1000.0 / self.period
 
     def push(self, x, time_ms: float) -> list[np.ndarray]:
         """The frames to feed now, given the next frame ``x`` and its time ``time_ms`` (milliseconds)."""
@@ -609,6 +648,27 @@ class ClockFrames:
         if not math.isfinite(t):
             raise InputError(f"a frame's time must be a finite number of milliseconds, got {time_ms!r}")
         x = np.array(x, dtype=np.float64 if np.asarray(x).dtype == np.float64 else np.float32)
+        if self.period is None:
+            self.waiting.append((x, t))
+            return self._release() if len(self.waiting) >= self.warmup else []
+        return self._place(x, t)
+
+    def flush(self) -> list[np.ndarray]:
+        """The frames still held back where the stream ends before ``warmup`` frames came: placed at the
+        period their intervals show (as they came where no two times differ)."""
+        return self._release() if self.waiting else []
+
+    def _release(self) -> list[np.ndarray]:
+        times = np.array([t for _, t in self.waiting])
+        d = np.diff(times)
+        if self.period is None and np.any(d > 0):
+            self.period = _period(d[d > 0])
+        waiting, self.waiting = self.waiting, []
+        if self.period is None:  # one frame, or no two times apart: nothing to measure a period on
+            return [x for x, _ in waiting]
+        return [y for x, t in waiting for y in self._place(x, t)]
+
+    def _place(self, x: np.ndarray, t: float) -> list[np.ndarray]:
         if self.last is None:
             self.last, self.anchor, self.prev_time = x, (t, 0), t
             return [x]

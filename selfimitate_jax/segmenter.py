@@ -25,7 +25,9 @@ for each frame, and ``held.flush()`` at the end. A camera whose driver drops fra
 busy gives each frame's time (OpenCV's ``CAP_PROP_POS_MSEC``); feed its frames through
 :class:`selfimitate_jax.rate.ClockFrames` as ``selfimitate segment`` places a variable-rate video on its
 clock (results/variable_rate.md): ``clock = rate.ClockFrames(fps)``, then
-``for x in clock.push(x, time_ms): ...``, each missing frame blended from the frames either side.
+``for x in clock.push(x, time_ms): ...``, each missing frame blended from the frames either side, and
+``clock.flush()`` at the end; ``rate.ClockFrames()`` without the fps holds the first 30 frames back and
+measures the period on them (``clock.fps`` is then the rate to plan the counts at).
 
 Under flickering light, divide each frame by its brightness gain first, carrying the normaliser's state
 as the segmenter's: ``x, _, gstate = frames.normalize_gain(x[None], gstate); x = x[0]`` (``gstate = None``

@@ -396,16 +396,10 @@ def _split_time(path, data: np.ndarray, names: list[str], units: list[str], whic
         unit, stated = (named.group("unit") or "ns").lower(), True
     elif not stated:
         unit = "s"
-    bad = np.flatnonzero(~np.isfinite(col))
-    if len(bad):
-        raise InputError(f"{path}: time column {name!r} has {len(bad)} non-finite values (first at frame "
-                         f"{int(bad[0])})")
-    back = np.flatnonzero(np.diff(col) <= 0)
-    if len(back):
-        k = int(back[0])
-        raise InputError(f"{path}: time column {name!r} does not increase at frame {k + 1} ({float(col[k])} "
-                         f"then {float(col[k + 1])})" + ("; --time-column none reads it as a channel" if which is None
-                                                    else ""))
+    from selfimitate_jax.rate import check_times
+
+    col = check_times(col, f"{path}: time column {name!r}",
+                      "; --time-column none reads it as a channel" if which is None else "")
     times = col * TIME_UNITS[unit]
     if not stated and len(times) > 1:
         hz = 1.0 / float(np.median(np.diff(times)))

@@ -405,6 +405,14 @@ def test_segment_cli_places_a_stream_with_dropped_frames_on_its_clock(tmp_path, 
         assert abs(a - true) <= 0.3 and b > true + 2.0, d["segments_s"]
         assert keep[start] / 10.0 == pytest.approx(a)  # a file frame, its time the segment's start
         assert 0 <= start <= end < 160
+    # a rate given slower than the times say: said, the frames segmented as they come at that rate
+    even = _dropped_bursts(tmp_path, np.arange(200))
+    assert main(["segment", str(even), "--fps", "4", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert ("of the 200 frames of" in err and "come less than a frame period of the rate given, 4 fps, after "
+            "the frame before (their times say a faster recorder)" in err), err
+    d = _json.loads(out.read_text())
+    assert not d["clock"]["placed"] and d["fps"] == 4.0 and len(d["zeta"]) == 200
     # --time-column with an episode .npz: one line, exit 2
     ep = tmp_path / "ep.npz"
     np.savez(ep, frames=np.zeros((20, 30, 40), np.uint8))

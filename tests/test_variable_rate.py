@@ -162,6 +162,41 @@ def test_segment_places_a_variable_rate_file_on_its_clock(tmp_path, capsys, made
     assert not d["clock"]["placed"] and d["clock"]["variable"] and len(d["zeta"]) == len(kept)
 
 
+def test_segment_places_an_episode_npz_with_frame_times_on_its_clock(tmp_path, capsys, made):
+    """An episode .npz of the frames a camera kept, with their times (``times_ms``) and the truth in its
+    own frames: placed on the clock as the video is (no near copies looked for: no encoder wrote it), the
+    rate from the times where the .npz gives none, scored in its frames; bad times are one line, exit 2."""
+    from selfimitate_jax import frames as fr
+    from selfimitate_jax.cli import main
+    from selfimitate_jax.commands.segment import segment_on_clock
+
+    video = DATA / "variable_rate.mp4"
+    stats: dict = {}
+    grey = np.concatenate(list(fr.iter_video(video, stats=stats)))
+    times = np.asarray(stats["times_ms"])
+    kept = _kept(made["frames"], made["dropped"])
+    assert len(grey) == len(kept) == len(times)
+    starts, ends = np.searchsorted(kept, made["starts"]), np.searchsorted(kept, made["ends"], "right") - 1
+    ep, out = tmp_path / "ep.npz", tmp_path / "seg.json"
+    np.savez(ep, frames=grey, times_ms=times, starts=starts, ends=ends, labels=np.array(made["labels"]))
+    assert main(["segment", str(ep), "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert f"{ep} has a variable frame rate: its {len(kept)} frames span {made['frames']} frame periods" in err
+    d = json.loads(out.read_text())
+    assert d["clock"]["placed"] and d["clock"]["slots"] == kept.tolist() and "video" not in d
+    assert d["fps"] == pytest.approx(30.0, abs=0.01) and len(d["zeta"]) == made["frames"]
+    want = segment_on_clock(fr.preprocess(grey), times, 30.0, progress=False)
+    assert d["segments"] == want["segments"] and d["segment_times"] == want["segment_times"]
+    assert d["metrics"]["num_true"] == 2 and d["truth"]["starts"] == starts.tolist()
+    for key, bad, says in (("times_ms", times[:-1], "'times_ms' must be"),
+                           ("times_ms", np.r_[times[:5], times[4], times[6:]], "does not increase at frame 5"),
+                           ("times_ms", np.where(np.arange(len(times)) == 3, np.nan, times), "first at frame 3")):
+        np.savez(ep, frames=grey, **{key: bad})
+        assert main(["segment", str(ep), "--out", str(out)]) == 2
+        line = capsys.readouterr().err.strip()
+        assert says in line and "\n" not in line, line
+
+
 def test_segment_leaves_a_constant_rate_video_as_it_was(tmp_path, capsys, write_video):
     """An MJPEG file (OpenCV's writer, a constant rate): its times are evenly spaced, nothing is placed or
     said, and ``segment_times`` are its frames at its rate. ``--fps`` 10 is said to be slower
@@ -264,6 +299,41 @@ def test_clock_frames_online_feed_what_on_clock_makes(dtype):
         rate.ClockFrames(0)
     with pytest.raises(Exception, match="finite number of milliseconds, got nan"):
         live.push(xs[0], float("nan"))
+
+
+def test_clock_frames_without_an_fps_measure_the_period_on_the_first_frames(made):
+    """No fps given: the first ``warmup`` frames are held back, then released on the clock measured on
+    their intervals; the frames are those :func:`rate.on_clock` makes offline, where the period is measured
+    over the whole stream (the test file's times, and the burst and stall above). A stream shorter than the
+    warm-up comes out at :meth:`flush`."""
+    rng = np.random.default_rng(3)
+    kept = np.r_[0:10, 11, 13:20, 23:30, 40:60]
+    t = np.round(kept * PERIOD)
+    t[5] = t[4] + 4.0
+    stats: dict = {}
+    from selfimitate_jax import frames as fr
+
+    fr.preprocess_video(DATA / "variable_rate.mp4", stats=stats)
+    for times in (t, np.asarray(stats["times_ms"])):
+        xs = rng.random((len(times), 5)).astype(np.float32)
+        clk = rate.clock(times)
+        live = rate.ClockFrames()
+        got = []
+        for i, (x, ti) in enumerate(zip(xs, times)):
+            out = live.push(x, ti)
+            assert (out == []) == (i < rate.CLOCK_WARMUP - 1) and (live.fps is None) == (i < rate.CLOCK_WARMUP - 1)
+            got += out
+        assert live.flush() == []
+        np.testing.assert_array_equal(np.stack(got), rate.on_clock(xs, clk))
+        assert (live.filled, live.held, live.late) == (clk.filled, clk.held, clk.late)
+        assert live.fps == pytest.approx(30.0, rel=0.01)
+    short = rate.ClockFrames()
+    assert [f for x, ti in zip(xs[:12], times[:12]) for f in short.push(x, ti)] == []
+    np.testing.assert_array_equal(np.stack(short.flush()), rate.on_clock(xs[:12], rate.clock(times[:12])))
+    one = rate.ClockFrames()
+    assert one.push(xs[0], 0.0) == [] and len(one.flush()) == 1 and one.fps is None
+    with pytest.raises(Exception, match="whole number >= 2, got 1"):
+        rate.ClockFrames(warmup=1)
 
 
 @pytest.mark.parametrize("case", ["60 % dropped", "15 fps but for a 30 fps stretch", "60 % dropped, jittered"])

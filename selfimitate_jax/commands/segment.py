@@ -1,7 +1,8 @@
 """Segment a frame stream into action episodes online with Inc-KSFA and its significance ratio ζ.
 
 INPUT is an episode .npz (``frames`` (T,H,W[,3]) uint8 or float in [0,1]; ``starts``/``ends`` if it has
-ground truth, as written by ``selfimitate simulate``) or a video file OpenCV can read (any size), or a
+ground truth, as written by ``selfimitate simulate``; ``times_ms`` (T,) if its frames have times, each
+frame's in milliseconds, placed on the camera's clock as a video's) or a video file OpenCV can read (any size), or a
 feature stream (.dat/.txt/.csv/.npy: joint angles or any (T, C) signal, a time column being the frames'
 times, not a channel: --time-column; see selfimitate_jax.streams). Every frame input is converted the
 same way (grayscale, INTER_AREA resize to the Inc-KSFA frame size, [0,1]).
@@ -188,7 +189,8 @@ def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | No
     if not path.exists():
         raise InputError(f"input {path} does not exist")
     if path.suffix.lower() == ".npz":
-        data, names = read_npz(path, what="an episode .npz", keys=("frames", "starts", "ends", "labels", "fps"))
+        data, names = read_npz(path, what="an episode .npz",
+                               keys=("frames", "starts", "ends", "labels", "fps", "times_ms"))
         if "frames" not in data:
             raise InputError(f"{path} has no 'frames' array (keys: {', '.join(names)})")
         frames = np.asarray(data["frames"])
@@ -199,7 +201,17 @@ def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | No
             starts, ends, labels = check_ground_truth(data["starts"], data["ends"], data.get("labels"),
                                                       len(frames), path)
             truth = {"starts": starts.tolist(), "ends": ends.tolist(), "labels": labels}
-        fps = _frame_rate(data["fps"], path) if "fps" in data else 30.0
+        times = _frame_times(data["times_ms"], len(frames), path) if "times_ms" in data else None
+        if "fps" in data:
+            fps = _frame_rate(data["fps"], path)
+        elif times is not None and len(times) > 1:  # the rate the times show
+            from selfimitate_jax.rate import clock
+
+            fps = round(clock(times).fps, 6)
+        else:
+            fps = 30.0
+        if stats is not None and times is not None:
+            stats["times_ms"] = times
         if stats is not None and frames.ndim >= 3:
             stats["source_size"] = [int(frames.shape[2]), int(frames.shape[1])]  # width, height
         return fr.preprocess(frames, size, crop, stabilize, stats, deflicker), truth, fps
@@ -210,6 +222,18 @@ def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | No
     if stats is not None and "width" in stats:
         stats["source_size"] = [stats["width"], stats["height"]]
     return xs, None, fps if fps > 0 else 30.0
+
+
+def _frame_times(value, num_frames: int, path) -> np.ndarray:
+    """An episode .npz's ``times_ms``: each frame's time in milliseconds, finite and increasing."""
+    t = np.asarray(value)
+    if not (np.issubdtype(t.dtype, np.number) and not np.issubdtype(t.dtype, np.complexfloating)) \
+            or t.shape != (num_frames,):
+        raise InputError(f"{path}: 'times_ms' must be {num_frames} numbers (one a frame), got {t.dtype} "
+                         f"{t.shape}")
+    from selfimitate_jax.rate import check_times
+
+    return check_times(t, f"{path}: 'times_ms'")
 
 
 def _frame_rate(value, path) -> float:
@@ -301,8 +325,8 @@ def segment_at_rate(xs: np.ndarray, fps: float, *, native: bool = False, sigma: 
 def segment_on_clock(xs: np.ndarray, times_ms, fps: float, *, fps_given: bool = False, native: bool = False,
                      **kw):
     """:func:`segment_at_rate` of a video's preprocessed frames ``xs`` (n, m) whose times are ``times_ms``
-    (:func:`selfimitate_jax.frames.iter_video`'s ``stats["times_ms"]``), at ``fps`` (the file's or the
-    user's, ``fps_given``). Where the times say the frame rate varies (:func:`selfimitate_jax.rate.clock`: a
+    (:func:`selfimitate_jax.frames.iter_video`'s ``stats["times_ms"]``, or an episode .npz's ``times_ms``),
+    at ``fps`` (the file's or the user's, ``fps_given``). Where the times say the frame rate varies (:func:`selfimitate_jax.rate.clock`: a
     phone or a recorder that dropped frames and wrote the others with their own times), the frames are
     placed on the camera's clock, its empty slots blended from the frames either side
     (:func:`selfimitate_jax.rate.on_clock`), the clock segmented at its own rate (the period the times
@@ -464,19 +488,20 @@ def run(args: argparse.Namespace) -> int:
     steady = video.pop("stabilize", None)
     light = video.pop("brightness")
     _say_upscaled(args.input, video.pop("source_size", None), crop)
+    times = video.pop("times_ms", None)  # what is left in video: a video file's stats ({} for an .npz)
     if args.fps is not None:
         fps = args.fps
     elif video and not video["fps_reported"]:
         print(f"selfimitate segment: warning: {args.input} reports no frame rate; taking {fps:g} fps "
               "(--fps sets it)", file=sys.stderr)
     rule = {k: v for k in RULE_FLAGS if (v := getattr(args, k)) is not None}
-    times = video.pop("times_ms", None)
-    if video:  # a video file: its frames' times place them on the camera's clock; an encoder wrote it
+    if video or times is not None:  # a video file, or an .npz with times: placed on the camera's clock
         result = segment_on_clock(xs, times, fps, fps_given=args.fps is not None, native=args.native_rate,
-                                  sigma=args.sigma, rule=rule, near_copies=True)
+                                  sigma=args.sigma, rule=rule, near_copies=bool(video))  # an encoder wrote it
         clk = result["clock"]
         if clk["placed"]:
-            video["fps_file"] = fps
+            if video:
+                video["fps_file"] = fps
             fps = result["rate"]["input_fps"]
     else:
         result = segment_at_rate(xs, fps, native=args.native_rate, sigma=args.sigma, rule=rule)
@@ -489,7 +514,7 @@ def run(args: argparse.Namespace) -> int:
               f"{video['frames_reported']} frames {args.input} reports (decoding stopped early); "
               f"segmenting those", file=sys.stderr)
     if clk is not None:
-        _say_clock(args.input, clk, video["frames_read"], args.native_rate, args.fps is not None)
+        _say_clock(args.input, clk, video.get("frames_read", len(xs)), args.native_rate, args.fps is not None)
     flags = (*FLAG_RULES, "fps", "native_rate", "crop", "stabilize", "deflicker")
     result["settings"]["given"] = sorted("--" + k.replace("_", "-") for k in flags
                                          if getattr(args, k) not in (None, False))

@@ -210,8 +210,10 @@ NOTES = """
   how the boundary split above was seen. The held-out six, x265 and the camera that slows were first
   run here.
 - **Online**: `rate.ClockFrames(fps)` places a live camera's frames on its clock one at a time, as
-  `rate.on_clock` does offline with that fps (a test checks the same frames); online the period is
-  given, not measured.
+  `rate.on_clock` does offline with that fps (a test checks the same frames). Without an fps,
+  `rate.ClockFrames()` holds the first 30 frames back and measures the period on their intervals (a test
+  checks the same frames as offline, where the period is measured over the whole stream, on the test
+  file's times).
 """
 
 
