@@ -687,12 +687,21 @@ def segment_to_json(args) -> dict:
 def episode_from_stream(path, args) -> dict:
     """A feature stream as a ``selfimitate learn`` episode: ``joints`` (T, C) float32 in SI units (degrees
     to radians, CMU lengths to metres), the stream's metadata, and — for a mocap6 ``.dat`` — its
-    labelled runs as ground truth (``starts``, ``ends``, ``labels``), which only score the result."""
+    labelled runs as ground truth (``starts``, ``ends``, ``labels``), which only score the result. Where
+    the stream's times say its recorder dropped frames, ``joints`` are on the recorder's clock (one row a
+    slot, the missing ones blended: :func:`selfimitate_jax.rate.on_clock`, so that a learned model's
+    steps are the clock's) and ``slots`` gives each of the file's frames' row."""
     from selfimitate_jax import mocap
 
     raw = load_stream_from_args(args, path)
     si = mocap.to_si(raw)
     out = {"joints": si.data, "stream": {**raw.describe(), "learned_units": list(si.units)}}
+    clk = raw.clock()
+    if clk is not None and clk.slots is not None:  # a recorder that dropped frames: learned on its clock
+        from selfimitate_jax import rate
+
+        out["joints"], out["slots"] = rate.on_clock(si.data, clk).astype(np.float32), clk.slots
+        out["stream"]["clock"] = {k: v for k, v in clk.to_json().items() if k != "slots"}
     path = Path(path)
     if mocap.layout_metadata(path, raw.num_channels) is not None:
         seq = mocap.load_sequence(path.parent, path.stem)
@@ -700,6 +709,8 @@ def episode_from_stream(path, args) -> dict:
         starts = np.concatenate([[0], cps]).astype(int)
         ends = np.concatenate([cps - 1, [len(seq.labels) - 1]]).astype(int)
         out.update(starts=starts, ends=ends, labels=[seq.behavior_names[seq.labels[s]] for s in starts])
+        if "slots" in out:  # the labels' runs on the clock too
+            out.update(starts=out["slots"][starts], ends=out["slots"][ends])
     return out
 
 

@@ -439,3 +439,33 @@ def test_learn_cli_leaves_a_time_column_out(tmp_path):
 
     _, cfg, _ = library.load_library(out)
     assert cfg.tgarm.dim == 2
+
+
+def test_learn_cli_learns_a_stream_with_dropped_frames_on_its_clock(tmp_path, capsys):
+    """Frames 10–12 of 60 missing from a timed stream: ``learn`` blends them back (a model's steps are the
+    clock's), maps the segments, given in the file's 57 frames, onto the clock and says so."""
+    import argparse
+    import json as _json
+
+    from selfimitate_jax.cli import main
+
+    t = np.arange(60) / 10.0
+    keep = np.r_[0:10, 13:60]
+    y = np.stack([30.0 * np.sin(t), 10.0 * np.cos(t)], axis=1)
+    p = _write_csv(tmp_path / "arm.csv", "t,sh [deg],el [deg]", np.c_[t, y][keep])
+    args = argparse.Namespace(input=p, fps=None, channels=None, units=None, nonfinite=None, time_column=None)
+    ep = streams.episode_from_stream(p, args)
+    assert ep["joints"].shape == (60, 2) and ep["slots"].tolist() == keep.tolist()
+    np.testing.assert_allclose(ep["joints"][keep], np.deg2rad(y[keep]), rtol=1e-5)
+    assert ep["stream"]["clock"]["filled"] == 3 and "slots" not in ep["stream"]["clock"]
+    seg = tmp_path / "seg.json"
+    seg.write_text(_json.dumps({"segments": [[0, 26], [27, 56]], "num_frames": 57}))
+    out = tmp_path / "lib.npz"
+    assert main(["learn", str(p), "--segments", str(seg), "--gamma", "0.05", "--num-models", "4",
+                 "--capacity", "8", "--out", str(out)]) == 0
+    io = capsys.readouterr()
+    assert ("3 of the 60 frames of its recorder's clock (10 fps) are missing; learned on that clock, 3 blended"
+            in io.err), io.err
+    assert "learned 2 segments" in io.out
+    rec = _json.loads((tmp_path / "lib.npz.streams.json").read_text())["streams"][0]
+    assert rec["clock"]["variable"] and rec["clock"]["num_slots"] == 60 and rec["time_column"] == "t"

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -177,7 +178,15 @@ def run(args: argparse.Namespace) -> int:
             dim = ep["joints"].shape[1]
         elif ep["joints"].shape[1] != dim:
             raise InputError(f"{path} has {ep['joints'].shape[1]} joints, the first episode {dim}")
-        if args.segments is not None:
+        if args.segments is not None and "slots" in ep:  # segments in the file's frames, joints on the clock
+            slots = ep["slots"]
+            bounds = [(int(slots[s]), int(slots[e])) for s, e in load_segments(args.segments[i], len(slots))]
+            clk = ep["stream"]["clock"]
+            print(f"selfimitate learn: {path}: {clk['num_slots'] - len(slots)} of the {clk['num_slots']} frames "
+                  f"of its recorder's clock ({clk['fps']:.4g} fps) are missing; learned on that clock, "
+                  f"{clk['filled']} blended from the frames either side"
+                  + (f", {clk['held']} held in stalls" if clk["held"] else ""), file=sys.stderr)
+        elif args.segments is not None:
             bounds = load_segments(args.segments[i], len(ep["joints"]))
         elif "starts" in ep:
             bounds = list(zip(ep["starts"].tolist(), ep["ends"].tolist()))
