@@ -588,9 +588,10 @@ def hold_partition(num_frames: int, starts) -> list[tuple[int, int]]:
 
 
 # --------------------------------------------------------------------------------- CLI support
-def add_stream_arguments(p, fps_help: str = "") -> None:
+def add_stream_arguments(p, fps_help: str = ""):
     """Flags for a feature-stream INPUT (.dat/.csv/.npy), shared by ``segment`` and ``learn``;
-    ``fps_help`` is added to ``--fps``'s help (where the command takes it for frame inputs too)."""
+    ``fps_help`` is added to ``--fps``'s help (where the command takes it for frame inputs too). Returns
+    the argument group (``segment`` adds its stream-only rule flags to it)."""
     g = p.add_argument_group("feature streams (.dat, .txt, .csv, .npy inputs)")
     g.add_argument("--fps", type=float, default=None,
                    help="frame rate of the stream (default: its JSON sidecar / header / known layout)"
@@ -606,9 +607,11 @@ def add_stream_arguments(p, fps_help: str = "") -> None:
                         "time, timestamp, stamp or %%time, if any; its unit from the header, e.g. "
                         "'time [ms]', else seconds; 'none': no time column). Frames a recorder dropped are "
                         "placed on its clock; the rate, unless given, is the one the times show")
+    return g
 
 
-STREAM_FLAGS = ("fps", "channels", "units", "nonfinite", "time_column")  # add_stream_arguments' (None: not given)
+# add_stream_arguments' flags, and segment's --lags (None: not given)
+STREAM_FLAGS = ("fps", "channels", "units", "nonfinite", "time_column", "lags")
 
 
 def check_stream_flags(args, inputs, frames_take: tuple[str, ...] = ()) -> None:
@@ -638,7 +641,7 @@ def is_stream_path(path) -> bool:
 
 
 STREAM_RULE_FLAGS = ("tau", "sigma", "noise_gate", "hysteresis", "min_duration", "min_gap", "smooth",
-                     "join_gap", "onset_gate", "start_lead")
+                     "join_gap", "onset_gate", "start_lead", "lags")
 # given in frames; StreamSegmentOptions holds seconds
 FRAME_FLAGS = ("min_duration", "min_gap", "smooth", "join_gap", "start_lead")
 
@@ -646,8 +649,8 @@ FRAME_FLAGS = ("min_duration", "min_gap", "smooth", "join_gap", "start_lead")
 def segment_to_json(args) -> dict:
     """``selfimitate segment STREAM``: Inc-KSFA on a feature stream with :class:`StreamSegmentOptions`
     (``--tau``, ``--sigma``, ``--noise-gate``, ``--hysteresis``, ``--min-duration``, ``--min-gap``,
-    ``--smooth``, ``--join-gap``, ``--onset-gate`` and ``--start-lead`` override the stream's own values
-    when given).
+    ``--smooth``, ``--join-gap``, ``--onset-gate``, ``--start-lead`` and ``--lags`` override the stream's
+    own values when given).
     Returns the
     JSON-able result (segments in frames and seconds, ζ, the stream's metadata and every setting; for a
     stream with a time column, ``clock``: :func:`segment_on_clock`'s)."""
@@ -659,7 +662,8 @@ def segment_to_json(args) -> dict:
     # the stream's rate
     given = {name: v for name in STREAM_RULE_FLAGS if (v := getattr(args, name, None)) is not None}
     opts = dataclasses.replace(StreamSegmentOptions(), **{
-        (name + "_s" if name in FRAME_FLAGS else name): (v / stream.fps if name in FRAME_FLAGS else float(v))
+        (name + "_s" if name in FRAME_FLAGS else name):
+            v / stream.fps if name in FRAME_FLAGS else int(v) if name == "lags" else float(v)
         for name, v in given.items()})
     seg, clk = segment_on_clock(stream, opts)
     cfg = seg.ksfa_config

@@ -226,6 +226,12 @@ def test_segment_cli_on_a_csv_stream(tmp_path, capsys):
     g = _json.loads(out.read_text())["settings"]
     assert g["boundary_params"]["start_lead"] == 2 and g["stream_options"]["start_lead_s"] == pytest.approx(0.2)
     assert g["boundary_params"]["onset_gate"] == pytest.approx(3.0)
+    # --lags sets the delay embedding (a count, not frames of the rule); 0 is refused in one line
+    assert main(["segment", str(p), "--fps", "10", "--lags", "1", "--out", str(out)]) == 0
+    g = _json.loads(out.read_text())["settings"]
+    assert g["given"] == ["--lags"] and g["stream_options"]["lags"] == 1
+    assert main(["segment", str(p), "--fps", "10", "--lags", "0", "--out", str(out)]) == 2
+    assert "lags must be >= 1, got 0" in capsys.readouterr().err
     # No rate known: one line, exit status 2.
     assert main(["segment", str(p), "--out", str(out)]) == 2
     assert "frame rate" in capsys.readouterr().err
@@ -418,6 +424,8 @@ def test_segment_cli_places_a_stream_with_dropped_frames_on_its_clock(tmp_path, 
     np.savez(ep, frames=np.zeros((20, 30, 40), np.uint8))
     assert main(["segment", str(ep), "--time-column", "t", "--out", str(out)]) == 2
     assert "--time-column applies to feature streams" in capsys.readouterr().err
+    assert main(["segment", str(ep), "--lags", "1", "--out", str(out)]) == 2
+    assert "--lags applies to feature streams" in capsys.readouterr().err
 
 
 def test_learn_cli_leaves_a_time_column_out(tmp_path):

@@ -42,6 +42,7 @@ examples:
   selfimitate segment robot_head.mp4 --stabilize --out seg.json
   selfimitate segment lab_lights.mp4 --deflicker --out seg.json
   selfimitate segment walk.csv --fps 30 --units deg --out seg.json
+  selfimitate segment robot_joints.csv --tau 0.01 --min-gap 2 --lags 1 --out seg.json
 """
 
 from __future__ import annotations
@@ -144,8 +145,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--margin", type=int, default=None, metavar="FRAMES",
                    help="F1 tolerance in the input's frames (default: ±0.1 s, 3 frames at 30 fps)")
     p.add_argument("--out", type=Path, required=True, metavar="SEG.json", help="output JSON")
-    streams.add_stream_arguments(p, fps_help="; for a video or an episode .npz, the rate it was "
-                                 "recorded at, in place of what the file says (a video that says none: 30)")
+    g = streams.add_stream_arguments(p, fps_help="; for a video or an episode .npz, the rate it was "
+                                     "recorded at, in place of what the file says (a video that says none: 30)")
+    g.add_argument("--lags", type=int, default=None, metavar="N",
+                   help="frames 0.2 s apart stacked into one feature vector (a short stretch of motion, "
+                        f"not a pose; default: {streams.StreamSegmentOptions().lags}; 1: none; a robot's "
+                        "joint log: results/joint_streams.md)")
 
 
 # Each flag that sets a value of the Inc-KSFA kernel or the decision rule: what it must be. None = not given.

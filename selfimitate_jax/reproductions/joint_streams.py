@@ -1,0 +1,206 @@
+"""Inc-KSFA on the demonstrator's joint angles as a feature stream (a robot's joint log), not its picture.
+
+``selfimitate segment`` takes any (T, C) stream (:mod:`selfimitate_jax.streams`); the stream defaults
+(:class:`~selfimitate_jax.streams.StreamSegmentOptions`) were chosen on CMU mocap6 (results/mocap6.md):
+human exercise routines at 10 fps, bouts of tens of seconds, noisy. This report runs them on the DARwIn-OP
+demonstrator's own 20 joint angles at 30 fps, as its Dynamixel MX-28 servos read them (4096 steps a turn),
+on Table 3's six episodes and results/repeated_frames.md's six held-out ones, beside a grid of the rule's
+threshold τ, minimum gap and delay embedding; the grid point chosen on Table 3's six (the calibration's
+score, (start % + end %) / 200 + F1) is then read on the held-out six, which took no part in the choice.
+
+Writes results/joint_streams.csv and results/joint_streams.md.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from pathlib import Path
+
+import numpy as np
+
+NAME = "joint_streams"
+HELP = ("Inc-KSFA on the demonstrator's joint angles as a stream (a robot's joint log): the stream defaults "
+        "and a rule chosen on Table 3's six, read on six held-out episodes")
+
+#: A Dynamixel MX-28's position resolution: 4096 steps a turn (0.088°).
+RESOLUTION = 2.0 * math.pi / 4096
+TAUS = (0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 2.0)
+MIN_GAPS_S = (1 / 30, 2 / 30, 0.1, 0.2, 0.3, 0.5, 1.0)  # 1, 2, 3, 6, 9, 15 and 30 frames at 30 fps
+LAGS = (1, 3)
+MARGIN = 3  # frames: ±0.1 s at 30 fps, as Table 3
+FIELDS = ("set", "group", "speed", "tau", "min_gap_s", "lags", "acc_start", "acc_end", "f1", "err_start",
+          "err_end", "segments", "actions")
+
+
+def joint_stream(ep):
+    """An episode's demonstrator joint angles (rad) as its servos read them: rounded to :data:`RESOLUTION`."""
+    from selfimitate_jax import streams
+    from selfimitate_jax.sim import JOINT_NAMES
+
+    q = np.round(np.asarray(ep.joints, np.float64) / RESOLUTION) * RESOLUTION
+    return streams.Stream(data=q, fps=float(ep.fps), channel_names=tuple(JOINT_NAMES),
+                          units=("rad",) * q.shape[1], source=f"{ep.spec.group} {ep.spec.speed:g} rad/s")
+
+
+def grid():
+    """The rules tried: every (τ, minimum gap in s, lags), the stream defaults' among them."""
+    return list(itertools.product(TAUS, MIN_GAPS_S, LAGS))
+
+
+def evaluate(todo=None, rules=None, progress: bool = True) -> list[dict]:
+    """One row per episode of ``todo`` (:func:`selfimitate_jax.reproductions.lossy_copies.episodes`) and
+    rule of ``rules`` (:func:`grid`)."""
+    import dataclasses
+
+    from selfimitate_jax import streams
+    from selfimitate_jax.io import progress as pbar
+    from selfimitate_jax.metrics import score_segments
+    from selfimitate_jax.reproductions.lossy_copies import episodes
+    from selfimitate_jax.sim import simulate
+
+    todo = episodes() if todo is None else todo
+    rules = grid() if rules is None else rules
+    base = streams.StreamSegmentOptions()
+    rows = []
+    with pbar(total=len(todo) * len(rules), enabled=progress, desc="joint streams", unit="run") as bar:
+        for which, spec in todo:
+            ep = simulate(spec, progress=False)
+            stream = joint_stream(ep)
+            for tau, gap, lags in rules:
+                opts = dataclasses.replace(base, tau=tau, min_gap_s=gap, lags=lags)
+                seg = streams.segment_stream(stream, opts)
+                sc = score_segments([list(s) for s in seg.segments], ep.starts, ep.ends, margin=MARGIN)
+                rows.append(dict(set=which, group=spec.group, speed=spec.speed, tau=tau, min_gap_s=gap,
+                                 lags=lags, acc_start=sc.acc_start, acc_end=sc.acc_end, f1=sc.f1,
+                                 err_start=sc.err_start, err_end=sc.err_end, segments=len(seg.segments),
+                                 actions=len(ep.starts)))
+                bar.update(1)
+    return rows
+
+
+def score(row: dict) -> float:
+    """The calibration's score: (start % + end %) / 200 + F1."""
+    return (row["acc_start"] + row["acc_end"]) / 200 + row["f1"]
+
+
+def by_rule(rows: list[dict], which: str) -> dict:
+    """``{(τ, gap, lags): mean score over the episodes of set `which`}``."""
+    out: dict = {}
+    for r in rows:
+        if r["set"] == which:
+            out.setdefault((r["tau"], r["min_gap_s"], r["lags"]), []).append(score(r))
+    return {k: float(np.mean(v)) for k, v in out.items()}
+
+
+def choose(rows: list[dict]) -> tuple:
+    """The rule of the best mean score on Table 3's six (ties: the first of :func:`grid`'s order)."""
+    table3 = by_rule(rows, "Table 3")
+    return max(table3, key=lambda k: table3[k])
+
+
+def default_rule() -> tuple:
+    from selfimitate_jax.streams import StreamSegmentOptions
+
+    o = StreamSegmentOptions()
+    return (o.tau, o.min_gap_s, o.lags)
+
+
+def write(rows: list[dict], out: Path, command: str) -> list[Path]:
+    from selfimitate_jax.io import atomic_path, write_rows_csv
+    from selfimitate_jax.reproductions._heldout import rounded
+
+    rows = rounded(rows)  # as the CSV holds them: the report is the same made from a run or from its CSV
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path, md_path = write_rows_csv(out / "joint_streams.csv", rows, FIELDS), out / "joint_streams.md"
+    t3, ho = by_rule(rows, "Table 3"), by_rule(rows, "held out")
+    chosen, default = choose(rows), default_rule()
+
+    def name(rule):
+        return f"τ {rule[0]:g}, gap {rule[1]:.3g} s, lags {rule[2]}"
+
+    lines = [
+        "# Inc-KSFA on the demonstrator's joint angles as a stream — the stream defaults and a rule chosen "
+        "on Table 3's six",
+        "",
+        f"Command: `{command}`",
+        "",
+        "The DARwIn-OP demonstrator's 20 joint angles at 30 fps (rad, rounded to the MX-28's 4096 steps a "
+        "turn) of Table 3's six episodes (30 actions × 1.0 / 2.5 / 4.0 rad/s × fixed / fluid) and "
+        "results/repeated_frames.md's six shuffled held-out ones, segmented by `streams.segment_stream` "
+        "with the stream defaults but for the threshold τ, the minimum gap and the delay embedding's lags "
+        f"(0.2 s apart; 1: none). Scored as Table 3 (F1 within ±{MARGIN} frames); score = (start % + "
+        "end %) / 200 + F1. The rule is chosen on Table 3's six; the held-out six took no part in it.",
+        "",
+        "| rule | Table 3's six | held out |",
+        "|---|---|---|",
+    ]
+    ranked = sorted(t3, key=lambda k: -t3[k])
+    for rule in ranked[:10] + ([default] if default not in ranked[:10] else []):
+        tag = " (chosen)" if rule == chosen else " (the stream defaults)" if rule == default else ""
+        lines.append(f"| {name(rule)}{tag} | {t3[rule]:.4f} | {ho.get(rule, float('nan')):.4f} |")
+    lines += ["", f"Per episode, the stream defaults ({name(default)}) → the chosen rule ({name(chosen)}):", "",
+              "| episodes | group | speed | start % | end % | F1 | segments (true) |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if (r["tau"], r["min_gap_s"], r["lags"]) != default:
+            continue
+        c = next(x for x in rows if (x["tau"], x["min_gap_s"], x["lags"]) == chosen
+                 and all(x[k] == r[k] for k in ("set", "group", "speed")))
+        lines.append(f"| {r['set']} | {r['group']} | {r['speed']:g} | {r['acc_start']:.1f} → {c['acc_start']:.1f} | "
+                     f"{r['acc_end']:.1f} → {c['acc_end']:.1f} | {r['f1']:.3f} → {c['f1']:.3f} | "
+                     f"{r['segments']} → {c['segments']} ({r['actions']}) |")
+    with atomic_path(md_path) as tmp:
+        tmp.write_text("\n".join(lines) + "\n" + NOTES)
+    return [csv_path, md_path]
+
+
+NOTES = """
+## Notes
+
+- **Why the stream defaults fail here**: they were chosen on mocap6 (human routines at 10 fps, noisy,
+  bouts of tens of seconds). On the robot's joints, whose encoders read a still pose as the same steps
+  frame after frame, ζ is near 0 in a pause and 0.1 – 5 in a motion after the first (whose ζ is above
+  100; by hand on Table 3's fixed 2.5 rad/s episode, its joints unrounded): the defaults' τ = 2 misses
+  most actions, and their minimum gap of 1 s, with the 0.4 s the delay
+  embedding spreads a motion over, is longer than Table 3's 1 s pauses, so the actions it does find
+  merge. Averaged over Table 3's six: start 22.2 %, end 21.8 %, F1 0.114.
+- **The rule chosen** on Table 3's six: τ 0.01, a minimum gap of 2 frames (0.0667 s), no delay embedding
+  (lags 1); on the CLI `selfimitate segment joints.csv --tau 0.01 --min-gap 2 --lags 1` at 30 fps (the
+  gap is in the stream's frames). Table 3's six: start 94.0 %, end 95.0 %, F1 0.725 (fixed 95.1 / 94.6 /
+  0.892, fluid 93.0 / 95.4 / 0.557). Held out: start 90.6 %, end 92.2 %, F1 0.716 (fixed 94.4 / 96.0 /
+  0.871, fluid 86.9 / 88.5 / 0.561). τ sits near the noise gate's own level: the still steps give ζ ≈ 0,
+  so a motion of a few steps a frame starts an action.
+- **Where it falls short**: F1, from extra segments (39 – 40 against 30). By hand at 2.5 rad/s: the fixed
+  episode's ten extra segments are the kicks' (RKE, LKE), each cut into six pieces where the joints stand
+  still between the kick's phases (as the video rule cuts them without its bridge: results/table3.md);
+  in the fluid episode the kicks again (six and seven pieces) and a piece of a frame or two at the start
+  of three actions, where the action before them ends. The video pipeline scores higher on the same six (results/table3.md).
+- **What was in view**: the grid was first τ 0.05 … 2 and gaps 0.1 … 1 s; its best (τ 0.05, 0.1 s, lags
+  1) lay on the edge, so the grid was widened twice, to gaps of 1 and 2 frames and then τ 0.01 and 0.005,
+  and the rule is interior to the last grid in the gap, next to its edge in τ (τ 0.005 with a 1-frame
+  gap is second on Table 3's six, 1.6645, and best held out, 1.6627; the chosen one is third held out,
+  1.6304). The held-out scores were read only after each choice. Best with the delay embedding kept
+  (lags 3): τ 0.1, a 1-frame gap, 0.9214 on Table 3's six.
+- **Not measured**: encoder noise (a servo that reads ±1 step in a still pose), other rates than 30 fps,
+  real robot logs. The stream defaults stay mocap6's: this rule is for a clean joint log.
+"""
+
+
+def read_rows(path: Path) -> list[dict]:
+    """The rows of a joint_streams CSV, typed as :func:`evaluate` makes them."""
+    from selfimitate_jax.io import read_rows_csv
+
+    return read_rows_csv(path, texts=("set", "group"), ints=("lags", "segments", "actions"))
+
+
+def run(args) -> list[Path]:
+    """Every episode and rule; with ``--quick`` Table 3's fixed 2.5 rad/s episode and four rules."""
+    from selfimitate_jax.reproductions.lossy_copies import episodes
+
+    quick = bool(getattr(args, "quick", False))
+    if quick:
+        todo = episodes(heldout=False, speeds=(2.5,), groups=("fixed",))
+        rows = evaluate(todo, [default_rule(), (0.1, 0.2, 1), (0.2, 0.3, 1), (0.1, 0.2, 3)])
+    else:
+        rows = evaluate()
+    return write(rows, Path(args.out), f"selfimitate reproduce {NAME}" + (" --quick" if quick else ""))
