@@ -2,10 +2,10 @@
 
 INPUT is an episode .npz (``frames`` (T,H,W[,3]) uint8 or float in [0,1]; ``starts``/``ends`` if it has
 ground truth, as written by ``selfimitate simulate``; ``times_ms`` (T,) if its frames have times, each
-frame's in milliseconds, placed on the camera's clock as a video's) or a video file OpenCV can read (any size), or a
-feature stream (.dat/.txt/.csv/.npy: joint angles or any (T, C) signal, a time column being the frames'
-times, not a channel: --time-column; see selfimitate_jax.streams). Every frame input is converted the
-same way (grayscale, INTER_AREA resize to the Inc-KSFA frame size, [0,1]).
+frame's in milliseconds, placed on the camera's clock as a video's) or a video file OpenCV can read (any
+size), or a feature stream (.dat/.txt/.csv/.npy: joint angles or any (T, C) signal, a time column being
+the frames' times, not a channel: --time-column; see selfimitate_jax.streams). Every frame input is
+converted the same way (grayscale, INTER_AREA resize to the Inc-KSFA frame size, [0,1]).
 
 The JSON written holds ``segments`` ([[start, end], ...] inclusive frame indices), the frames at which
 each start and end was decided online, the ζ series, the settings used (frame size, dictionary, rank,
@@ -331,8 +331,9 @@ def segment_on_clock(xs: np.ndarray, times_ms, fps: float, *, fps_given: bool = 
                      **kw):
     """:func:`segment_at_rate` of a video's preprocessed frames ``xs`` (n, m) whose times are ``times_ms``
     (:func:`selfimitate_jax.frames.iter_video`'s ``stats["times_ms"]``, or an episode .npz's ``times_ms``),
-    at ``fps`` (the file's or the user's, ``fps_given``). Where the times say the frame rate varies (:func:`selfimitate_jax.rate.clock`: a
-    phone or a recorder that dropped frames and wrote the others with their own times), the frames are
+    at ``fps`` (the file's or the user's, ``fps_given``). Where the times say the frame rate varies
+    (:func:`selfimitate_jax.rate.clock`: a phone or a recorder that dropped frames and wrote the others
+    with their own times), the frames are
     placed on the camera's clock, its empty slots blended from the frames either side
     (:func:`selfimitate_jax.rate.on_clock`), the clock segmented at its own rate (the period the times
     show, or ``1000 / fps`` where ``fps_given``) and segments and decisions mapped back to the video's

@@ -174,7 +174,8 @@ NOTES = """
   episode's ten extra segments are the kicks' (RKE, LKE), each cut into six pieces where the joints stand
   still between the kick's phases (as the video rule cuts them without its bridge: results/table3.md);
   in the fluid episode the kicks again (six and seven pieces) and a piece of a frame or two at the start
-  of three actions, where the action before them ends. The video pipeline scores higher on the same six (results/table3.md).
+  of three actions, where the action before them ends. The video pipeline scores higher on the same
+  six (results/table3.md: 92.20 % / 95.08 % / F1 0.890 with its defaults).
 - **What was in view**: the grid was first τ 0.05 … 2 and gaps 0.1 … 1 s; its best (τ 0.05, 0.1 s, lags
   1) lay on the edge, so the grid was widened twice, to gaps of 1 and 2 frames and then τ 0.01 and 0.005,
   and the rule is interior to the last grid in the gap, next to its edge in τ (τ 0.005 with a 1-frame
