@@ -182,8 +182,12 @@ NOTES = """
   gap is second on Table 3's six, 1.6645, and best held out, 1.6627; the chosen one is third held out,
   1.6304). The held-out scores were read only after each choice. Best with the delay embedding kept
   (lags 3): τ 0.1, a 1-frame gap, 0.9214 on Table 3's six.
-- **Not measured**: encoder noise (a servo that reads ±1 step in a still pose), other rates than 30 fps,
-  real robot logs. The stream defaults stay mocap6's: this rule is for a clean joint log.
+- **Held out further**, by hand after the report: eight of results/fresh_episodes.md's episodes (seeds
+  31, 34, … 52: other paces and pauses), the stream defaults 0.332 and the chosen rule 1.641 (fixed
+  1.79 – 1.83, fluid 1.44 – 1.52). With encoder jitter added (each sample one step off, up or down, with
+  probability 0.1), 0.322 and 1.603 (−0.08 … +0.05 an episode).
+- **Not measured**: a servo whose still reading wanders more than a step, other rates than 30 fps, real
+  robot logs. The stream defaults stay mocap6's: this rule is for a clean joint log.
 """
 
 
