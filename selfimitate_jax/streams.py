@@ -641,7 +641,8 @@ def is_stream_path(path) -> bool:
 
 
 STREAM_RULE_FLAGS = ("tau", "sigma", "noise_gate", "hysteresis", "min_duration", "min_gap", "smooth",
-                     "join_gap", "onset_gate", "start_lead", "lags")
+                     "join_gap", "onset_gate", "start_lead")  # segment's rule flags a stream takes too
+STREAM_ONLY_FLAGS = ("lags",)  # segment's flags for a stream's options only (refused for frame inputs)
 # given in frames; StreamSegmentOptions holds seconds
 FRAME_FLAGS = ("min_duration", "min_gap", "smooth", "join_gap", "start_lead")
 
@@ -660,7 +661,7 @@ def segment_to_json(args) -> dict:
     # the flags default to None (not given): a stream keeps its own pinned values, not the video ones;
     # the frame counts (--min-duration, --min-gap, --smooth, --join-gap, --start-lead) become seconds at
     # the stream's rate
-    given = {name: v for name in STREAM_RULE_FLAGS if (v := getattr(args, name, None)) is not None}
+    given = {name: v for name in STREAM_RULE_FLAGS + STREAM_ONLY_FLAGS if (v := getattr(args, name, None)) is not None}
     opts = dataclasses.replace(StreamSegmentOptions(), **{
         (name + "_s" if name in FRAME_FLAGS else name):
             v / stream.fps if name in FRAME_FLAGS else int(v) if name == "lags" else float(v)
