@@ -401,6 +401,7 @@ def test_segment_cli_places_a_stream_with_dropped_frames_on_its_clock(tmp_path, 
     assert main(["segment", str(p), "--out", str(out)]) == 0
     io = capsys.readouterr()
     assert "has a variable frame rate: its 160 frames span 200 frame periods of 100 ms" in io.err
+    assert "(segments_s: in seconds)" in io.err and "--native-rate" not in io.err  # a stream has none
     assert "times from column 'time' in ms" in io.out
     d = _json.loads(out.read_text())
     assert d["stream"]["channel_names"] == ["x", "y"] and d["fps"] == 10.0 and d["num_frames"] == 160

@@ -627,7 +627,7 @@ def _say_clock(path, clk: dict, num_frames: int, native: bool, fps_given: bool =
     """A stderr line where a video's frames come unevenly in time (a variable frame rate): how they were
     placed on the camera's clock, or, with --native-rate, that they were not; one where the rate given
     (--fps) is slower than the frames' times say. The same for a feature ``stream``'s time column (a
-    recorder's clock; its seconds are ``segments_s``)."""
+    recorder's clock; its seconds are ``segments_s``; there is no --native-rate)."""
     from selfimitate_jax.rate import CLOCK_BLEND
 
     if not clk["variable"]:
@@ -652,10 +652,10 @@ def _say_clock(path, clk: dict, num_frames: int, native: bool, fps_given: bool =
                     "(a stall)")
     if clk["late"]:
         what.append(f"{clk['late']} frames placed after their time (they came faster than the clock)")
-    plain = "--time-column none" if stream else "--native-rate"
-    print(f"{head}: segmented on that clock, {'; '.join(what)}; segments are in the file's frames "
-          f"({'segments_s' if stream else 'segment_times'}: in seconds; {plain} takes the frames as they "
-          "come)", file=sys.stderr)
+    tail = ("segments_s: in seconds" if stream
+            else "segment_times: in seconds; --native-rate takes the frames as they come")
+    print(f"{head}: segmented on that clock, {'; '.join(what)}; segments are in the file's frames ({tail})",
+          file=sys.stderr)
 
 
 def _say_brightness(light: dict) -> None:
