@@ -367,7 +367,8 @@ def _split_time(path, data: np.ndarray, names: list[str], units: list[str], whic
     time column's name, ``"none"`` (no time column) or None (the one column whose name says it holds
     times, :data:`_TIME_NAME`, if any). Its unit is the one stated for it where that is a time unit
     (:data:`TIME_UNITS`), else the name's (``time_ms``; ``%time``: ns), else seconds, where the rate they
-    show must then lie in :data:`TIME_RATES`. Another unit stated for it alone (not ``one_unit``, one for
+    show must then lie in :data:`TIME_RATES` and whole-number times may not be a second or more apart
+    (seconds at 1 Hz, or milliseconds at 1 kHz?). Another unit stated for it alone (not ``one_unit``, one for
     every column), non-finite or non-increasing times are an InputError."""
     if which is not None and str(which).strip().lower() == "none":
         return data, names, units, None, None, None
@@ -406,6 +407,10 @@ def _split_time(path, data: np.ndarray, names: list[str], units: list[str], whic
         if not TIME_RATES[0] <= hz <= TIME_RATES[1]:
             raise InputError(f"{path}: time column {name!r} states no unit, and read as seconds its frames "
                              f"come at {hz:.3g} Hz; name its unit (a header '{name} [ms]', or --units)")
+        if hz <= 10.0 and np.all(col == np.round(col)):  # whole ticks a second or more apart
+            raise InputError(f"{path}: time column {name!r} states no unit, and its whole-number times could be "
+                             f"seconds ({hz:.3g} Hz) or milliseconds ({1000 * hz:.3g} Hz); name its unit (a "
+                             f"header '{name} [s]' or '{name} [ms]', or --units)")
     keep = [j for j in range(len(names)) if j != i]
     canonical = {1.0: "s", 1e-3: "ms", 1e-6: "us", 1e-9: "ns"}[TIME_UNITS[unit]]
     return data[:, keep], [names[j] for j in keep], [units[j] for j in keep], times, name, canonical

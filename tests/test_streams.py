@@ -351,6 +351,8 @@ def test_time_column_bad_values_are_errors(tmp_path):
     x = _arr(20, 2)
     with pytest.raises(InputError, match=r"'time' states no unit, and read as seconds its frames come at 0.025 Hz"):
         streams.load_stream(_write_csv(tmp_path / "a.csv", "time,x,y", np.c_[t, x]))  # ms read as s
+    with pytest.raises(InputError, match=r"could be seconds \(1 Hz\) or milliseconds \(1e\+03 Hz\)"):
+        streams.load_stream(_write_csv(tmp_path / "g.csv", "time,x,y", np.c_[np.arange(20), x]))  # 1 kHz ticks
     with pytest.raises(InputError, match=r"could each be the frames' times"):
         streams.load_stream(_write_csv(tmp_path / "b.csv", "t,time [ms],y", np.c_[t / 1e3, t, x[:, 0]]))
     back = t.copy()
