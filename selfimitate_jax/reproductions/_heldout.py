@@ -61,6 +61,12 @@ def per_episode_lines(rows: list[dict], heads: tuple[str, ...], lead) -> list[st
     return lines
 
 
+def paired(rows: list[dict], base, other, same: tuple[str, ...]) -> list[tuple[dict, dict]]:
+    """Each row for which ``base(row)`` holds, in order, with the row for which ``other`` holds that has
+    the same values of the fields ``same`` (a report's per-row "before → after" table)."""
+    return [(r, next(x for x in rows if other(x) and all(x[k] == r[k] for k in same))) for r in rows if base(r)]
+
+
 def run_encoded(args, report) -> list[Path]:
     """``run`` of a report over episodes × cameras × encoders (lossy_copies, variable_rate: ``report`` is
     the module, with ``NAME``, ``PACES``, ``episodes``, ``evaluate`` and ``write``): every episode and

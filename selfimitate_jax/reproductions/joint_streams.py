@@ -84,12 +84,17 @@ def score(row: dict) -> float:
     return (row["acc_start"] + row["acc_end"]) / 200 + row["f1"]
 
 
+def rule_of(row: dict) -> tuple:
+    """A row's rule: ``(τ, minimum gap in s, lags)``."""
+    return (row["tau"], row["min_gap_s"], row["lags"])
+
+
 def by_rule(rows: list[dict], which: str) -> dict:
     """``{(τ, gap, lags): mean score over the episodes of set `which`}``."""
     out: dict = {}
     for r in rows:
         if r["set"] == which:
-            out.setdefault((r["tau"], r["min_gap_s"], r["lags"]), []).append(score(r))
+            out.setdefault(rule_of(r), []).append(score(r))
     return {k: float(np.mean(v)) for k, v in out.items()}
 
 
@@ -108,7 +113,7 @@ def default_rule() -> tuple:
 
 def write(rows: list[dict], out: Path, command: str) -> list[Path]:
     from selfimitate_jax.io import atomic_path, write_rows_csv
-    from selfimitate_jax.reproductions._heldout import rounded
+    from selfimitate_jax.reproductions._heldout import paired, rounded
 
     rows = rounded(rows)  # as the CSV holds them: the report is the same made from a run or from its CSV
     out.mkdir(parents=True, exist_ok=True)
@@ -141,11 +146,8 @@ def write(rows: list[dict], out: Path, command: str) -> list[Path]:
         lines.append(f"| {name(rule)}{tag} | {t3[rule]:.4f} | {ho.get(rule, float('nan')):.4f} |")
     lines += ["", f"Per episode, the stream defaults ({name(default)}) → the chosen rule ({name(chosen)}):", "",
               "| episodes | group | speed | start % | end % | F1 | segments (true) |", "|---|---|---|---|---|---|---|"]
-    for r in rows:
-        if (r["tau"], r["min_gap_s"], r["lags"]) != default:
-            continue
-        c = next(x for x in rows if (x["tau"], x["min_gap_s"], x["lags"]) == chosen
-                 and all(x[k] == r[k] for k in ("set", "group", "speed")))
+    for r, c in paired(rows, lambda x: rule_of(x) == default, lambda x: rule_of(x) == chosen,
+                       ("set", "group", "speed")):
         lines.append(f"| {r['set']} | {r['group']} | {r['speed']:g} | {r['acc_start']:.1f} → {c['acc_start']:.1f} | "
                      f"{r['acc_end']:.1f} → {c['acc_end']:.1f} | {r['f1']:.3f} → {c['f1']:.3f} | "
                      f"{r['segments']} → {c['segments']} ({r['actions']}) |")

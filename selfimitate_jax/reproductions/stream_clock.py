@@ -153,7 +153,7 @@ NOTES = """
 
 def write(rows: list[dict], out: Path, command: str) -> list[Path]:
     from selfimitate_jax.io import atomic_path, write_rows_csv
-    from selfimitate_jax.reproductions._heldout import rounded
+    from selfimitate_jax.reproductions._heldout import paired, rounded
 
     rows = rounded(rows)  # as the CSV holds them: the report is the same made from a run or from its CSV
     out.mkdir(parents=True, exist_ok=True)
@@ -186,10 +186,8 @@ def write(rows: list[dict], out: Path, command: str) -> list[Path]:
                      f"{s['f1_wide']:.3f} | {s['gain']:+.3f} | {s['gains'][0]} / {s['gains'][1]} |")
     lines += ["", "Per stream (F1 within ±0.1 s, as the frames come → on the clock):", "",
               "| sequence | dropped | seed | segments | F1 ±0.1 s | F1 ±0.5 s |", "|---|---|---|---|---|---|"]
-    for r in rows:
-        if r["mode"] != MODES[0]:
-            continue
-        c = next(x for x in rows if x["mode"] == MODES[1] and all(x[k] == r[k] for k in ("sequence", "share", "seed")))
+    for r, c in paired(rows, lambda x: x["mode"] == MODES[0], lambda x: x["mode"] == MODES[1],
+                       ("sequence", "share", "seed")):
         lines.append(f"| {r['sequence']} | {100 * r['share']:.0f} % | {r['seed']} | {r['segments']} → "
                      f"{c['segments']} (whole {r['full_segments']}) | {r['f1_near']:.3f} → {c['f1_near']:.3f} | "
                      f"{r['f1_wide']:.3f} → {c['f1_wide']:.3f} |")
