@@ -446,7 +446,7 @@ def rms_scale(data: np.ndarray) -> float:
     (channels keep their relative sizes; a kernel width is then stated as a multiple of it)."""
     data = np.asarray(data, np.float64)
     if data.ndim != 2 or data.shape[0] < 2:
-        raise InputError(f"rms_scale needs (T >= 2, C) data, got shape {data.shape}")
+        raise InputError(f"a stream's RMS amplitude needs (T, C) data of at least 2 frames, got shape {data.shape}")
     scale = float(np.sqrt(np.mean(np.var(data, axis=0))))
     if not math.isfinite(scale) or scale <= 0:
         raise InputError(f"the stream is constant (RMS amplitude {scale}); nothing to segment")
@@ -663,10 +663,13 @@ def segment_to_json(args) -> dict:
     from selfimitate_jax import boundaries, rate
 
     stream = load_stream_from_args(args)
+    if stream.num_frames < 2:  # one frame has no change to segment (rms_scale would refuse it too)
+        raise InputError(f"{args.input} holds {stream.num_frames} frame; a stream needs at least 2 to be segmented")
     # the flags default to None (not given): a stream keeps its own pinned values, not the video ones;
     # the frame counts (--min-duration, --min-gap, --smooth, --join-gap, --start-lead) become seconds at
     # the stream's rate
-    given = {name: v for name in STREAM_RULE_FLAGS + STREAM_ONLY_FLAGS if (v := getattr(args, name, None)) is not None}
+    given = {name: v for name in STREAM_RULE_FLAGS + STREAM_ONLY_FLAGS
+             if (v := getattr(args, name, None)) is not None}
     opts = dataclasses.replace(StreamSegmentOptions(), **{
         (name + "_s" if name in FRAME_FLAGS else name):
             v / stream.fps if name in FRAME_FLAGS else int(v) if name == "lags" else float(v)

@@ -282,6 +282,22 @@ def test_boundary_params_pinned_and_in_seconds():
     assert int(bp2.smooth) == 10
 
 
+def test_a_one_frame_stream_is_one_line_naming_the_file(tmp_path, capsys):
+    """A stream of a single row has no change to segment: exit 2, one line naming the file and the count,
+    nothing written (a frame input of one frame is segmented, with a warning, as it has a picture)."""
+    from selfimitate_jax.cli import main
+
+    p = tmp_path / "one.csv"
+    p.write_text("a,b\n1,2\n")
+    out = tmp_path / "seg.json"
+    assert main(["segment", str(p), "--fps", "30", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert f"{p} holds 1 frame; a stream needs at least 2" in err and "\n" not in err
+    assert not out.exists()
+    with pytest.raises(InputError, match=r"at least 2 frames, got shape \(1, 2\)"):
+        streams.rms_scale(np.ones((1, 2)))
+
+
 def test_stream_flags_with_no_stream_input_are_an_error(tmp_path, capsys):
     """--channels / --units / --nonfinite (and, for ``learn``, --fps) would be ignored for an episode .npz
     or a video: exit 2, one line naming them, nothing written. ``segment`` takes --fps for frames too."""

@@ -68,7 +68,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
     kp, bp = ksfa.default_params(), boundaries.default_params()
     so = streams.StreamSegmentOptions()
-    p.add_argument("input", type=Path, metavar="INPUT", help="episode .npz or a video file")
+    p.add_argument("input", type=Path, metavar="INPUT",
+                   help="episode .npz, video file or feature stream (.dat/.txt/.csv/.npy)")
     # None = not given: frames and feature streams have their own defaults (a stream's are pinned)
     p.add_argument("--tau", type=float, default=None,
                    help=f"threshold τ on ζ (default: {float(bp.tau):g}; a feature stream's {so.tau:g})")
