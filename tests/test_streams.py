@@ -269,7 +269,19 @@ def test_learn_cli_on_a_stream_records_units(tmp_path, capsys):
     # Means are in radians: |30°| = 0.52 rad, never the raw degrees.
     means = np.asarray(state.tgarm.means)[np.asarray(state.tgarm.active)]
     assert np.abs(means).max() < 0.6
-    assert "learned 3 segments" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "learned 3 segments" in printed and " rad² (Viterbi path" in printed
+
+
+def test_learn_states_the_mse_in_the_streams_units():
+    """rad² for episodes and angle streams; a stream's one unit squared; units² where mixed or unknown."""
+    from selfimitate_jax.commands.learn import mse_unit
+
+    assert mse_unit([]) == "rad²"
+    assert mse_unit([{"learned_units": ["rad", "rad"]}]) == "rad²"
+    assert mse_unit([{"learned_units": ["m", "m"]}, {"learned_units": ["m"]}]) == "m²"
+    assert mse_unit([{"learned_units": ["rad", "m"]}]) == "units²"
+    assert mse_unit([{"learned_units": ["?", "?"]}]) == "units²"
 
 
 def test_boundary_params_pinned_and_in_seconds():

@@ -1,9 +1,12 @@
 """Learn segmented episodes of joint angles into an action library of TGAR-HMMs (TGARM, eqs. 19–28).
 
 EPISODES are episode .npz files as written by ``selfimitate simulate`` (``joints`` (T, 20) rad; with
-``starts``/``ends``/``labels`` when they carry ground truth). The segments are, per episode, the
-``segments`` of a JSON written by ``selfimitate segment`` (``--segments``, one per episode, in order),
-else the episode's ground-truth actions. All 20 joints are learned.
+``starts``/``ends``/``labels`` when they carry ground truth) or feature streams (.dat/.txt/.csv/.npy: a
+robot's joint log or any (T, C) signal, read as ``selfimitate segment`` reads them, in SI units, degrees
+to radians; a recorder's dropped frames blended on its clock; see selfimitate_jax.streams). The segments
+are, per episode, the ``segments`` of a JSON written by ``selfimitate segment`` (``--segments``, one per
+episode, in order), else the episode's ground-truth actions. All of an episode's joints (a stream's
+channels) are learned.
 
 Each segment is scored against every model learned so far; it joins the best one when its per-frame
 log-likelihood clears the threshold −(D/2)·log(2πγ) + log ρ + margin, else it founds a new model
@@ -13,6 +16,7 @@ log-likelihood clears the threshold −(D/2)·log(2πγ) + log ρ + margin, else
 examples:
   selfimitate learn ep_fixed_1.0.npz --out library.npz
   selfimitate learn ep.npz --segments seg.json --rho 0.85 --gamma 0.01 --out library.npz
+  selfimitate learn robot_joints.csv --segments seg.json --out library.npz
 """
 
 from __future__ import annotations
@@ -33,11 +37,19 @@ HELP = "learn segmented joint-angle episodes into an action library of TGAR-HMMs
 CHUNK = 16  # segments per compiled call (progress granularity); the library state carries across
 
 
+def mse_unit(stream_records) -> str:
+    """The unit of a mean squared error over the learned channels: rad² for episodes (and for streams of
+    angles), the one unit squared where every stream channel has it, else "units²" (mixed or unknown)."""
+    units = {u for r in stream_records for u in r["learned_units"]} or {"rad"}
+    (u,) = units if len(units) == 1 else ("?",)
+    return "units²" if u in ("?", "") else f"{u}²"
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from selfimitate_jax import library
 
     cfg = library.default_config()
-    p.add_argument("episodes", nargs="+", type=Path, metavar="EPISODES", help="episode .npz files")
+    p.add_argument("episodes", nargs="+", type=Path, metavar="EPISODES", help="episode .npz files or feature streams")
     p.add_argument("--segments", type=Path, action="append", default=None, metavar="SEG.json",
                    help="segments of an episode from `selfimitate segment` (repeat once per episode, in "
                         "order); default: the episodes' ground-truth actions")
@@ -223,14 +235,15 @@ def run(args: argparse.Namespace) -> int:
               f"(as learned; recorded in {rec})")
 
     num_models = row["num_models"]
+    unit = mse_unit(stream_records)
     nodes = np.asarray(state.tgarm.num_active)[:num_models]
     frames = int(valid.sum())
     print(f"learned {len(pieces)} segments ({frames} frames, {dim} joints) from {len(args.episodes)} "
           f"episode(s) with ρ={args.rho:g}, γ={args.gamma:g}: {num_models} models")
     print(f"nodes per model: {' '.join(str(int(n)) for n in nodes)} (total {row['num_nodes']})")
     print(f"compression ratio {frames / max(row['num_nodes'], 1):.2f} samples/node; "
-          f"MSE {row['mse']:.3g} rad² (Viterbi path through each segment's model), "
-          f"{row['mse_nodes']:.3g} rad² (each frame to its model's nearest node)")
+          f"MSE {row['mse']:.3g} {unit} (Viterbi path through each segment's model), "
+          f"{row['mse_nodes']:.3g} {unit} (each frame to its model's nearest node)")
     print(f"overflow: {row['node_overflow']} frames not learned (node buffers full), "
           f"{row['model_overflow']} segments not learned (library full)")
     if have_labels:
