@@ -43,8 +43,8 @@ COLUMNS = (
 MANIFEST_VERSION = 2  # 2: the mse_nodes column
 #: The XLA flag that makes a GPU sweep the same bits from one process to the next. Without it MJX's
 #: simulation on a GPU is not: two processes on one H200 gave different joint angles for every episode
-#: of sweeps/vigilance.toml, and 220 / 223 segments at τ 0.15 (XLA's autotuning off did not change
-#: that); with it the joints, frames, ζ and segments were identical, at ≈ 20 % more time to simulate
+#: of sweeps/vigilance.toml, and 220 / 223 segments at τ 0.15, then in its grid (XLA's autotuning off did
+#: not change that); with it the joints, frames, ζ and segments were identical, at ≈ 20 % more time to simulate
 #: (results/gpu/determinism/, benchmarks/device_determinism.sh). The CPU is deterministic without it.
 DETERMINISTIC_FLAG = "--xla_gpu_deterministic_ops=true"
 
