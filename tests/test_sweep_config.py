@@ -16,6 +16,19 @@ def test_shipped_configs_parse(name):
     assert all(g > 0 for g in cfg.gamma)
 
 
+@pytest.mark.parametrize("name", ["fig10.toml", "vigilance.toml"])
+def test_shipped_configs_hold_the_package_defaults(name):
+    """A shipped grid's τ and σ axes (absent: the default alone) include the defaults Table 3 uses (held
+    as float32: within 1e-6 of them), so a recalibration that moves a default cannot leave the shipped
+    sweeps around the old one (vigilance.toml's τ grid was 0.15 / 0.2 / 0.3 long after τ became 0.1)."""
+    from selfimitate_jax import boundaries, ksfa
+
+    cfg = load_config(project_root() / "sweeps" / name)
+    tau, sigma = float(boundaries.make_params().tau), float(ksfa.default_params().sigma)
+    assert cfg.tau is None or any(abs(t - tau) < 1e-6 * tau for t in cfg.tau), (cfg.tau, tau)
+    assert cfg.sigma is None or any(abs(s - sigma) < 1e-6 * sigma for s in cfg.sigma), (cfg.sigma, sigma)
+
+
 def test_digest_ignores_chunk_size_but_not_grid():
     a = parse_config({"grid": {"rho": [0.5, 0.9]}, "run": {"chunk_size": 4}})
     b = parse_config({"grid": {"rho": [0.5, 0.9]}, "run": {"chunk_size": 8}})
