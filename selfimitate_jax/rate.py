@@ -362,7 +362,20 @@ def fill_near(xs: np.ndarray, runs: tuple[np.ndarray, np.ndarray] | None = None)
 
 
 def _blend(a: np.ndarray, b: np.ndarray, length: int) -> np.ndarray:
-    """The ``length`` − 1 frames between picture ``a`` and the next, ``b``: (1 − j/L)·a + (j/L)·b."""
+    """The ``length`` − 1 frames between picture ``a`` and the next, ``b``: (1 − j/L)·a + (j/L)·b.
+
+    A blend holds less sensor noise than a picture ((1 − w)² + w² of its variance), so in a still scene
+    the kernel feature of Inc-KSFA's one atom swings between pictures and blends: on a 30 fps episode with
+    31 % of its frames dropped, its variance before the first motion rose from 1.2·10⁻⁷ to 1.5·10⁻⁶, past
+    the whitening's noise floor (10⁻⁶, :func:`selfimitate_jax.ksfa.default_params`), and ζ rose from 0 to
+    0.1–3 there (a spurious segment before the first action at 31–50 % dropped; at 10 fps held copies
+    the first start came 2 frames early). Two blends that keep the noise were tried on Table 3's six
+    and the six held-out episodes, as 15 / 10 fps held copies, 10 % padded copies, 20 % dropped and
+    20 fps over the middle third, on the clock (no encoder): the blend plus seeded noise of variance
+    2w(1 − w)·s² (s from the 10th percentile of the frame steps) and a per-pixel dither (each pixel a's
+    or b's, b's with probability w). Neither wins: mean scores ((start % + end %)/200 + F1) against this
+    blend, noise −0.021 … −0.004 and dither −0.091 … +0.002 on Table 3's six, noise −0.019 … +0.012 and
+    dither −0.065 … +0.026 held out; the dither loses most at 10 fps. The linear blend stays."""
     w = np.arange(1, length, dtype=a.dtype) / a.dtype.type(length)
     w = w.reshape((-1,) + (1,) * a.ndim)
     return (1 - w) * a + w * b
