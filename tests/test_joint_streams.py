@@ -15,10 +15,11 @@ RESULTS = Path(__file__).resolve().parents[1] / "results"
 def _rows():
     rows = []
     for which, group in (("Table 3", "fixed"), ("Table 3", "fluid"), ("held out", "fixed")):
-        for rule, f1 in ((js.default_rule(), 0.2), ((0.02, 0.0667, 1), 0.8), ((0.1, 0.1, 1), 0.7)):
-            rows.append(dict(set=which, group=group, speed=2.5, tau=rule[0], min_gap_s=rule[1], lags=rule[2],
-                             acc_start=90.0, acc_end=80.0, f1=f1, err_start=1.0, err_end=2.0, segments=30,
-                             actions=30))
+        for reading in js.READINGS:
+            for rule, f1 in ((js.default_rule(), 0.2), ((0.02, 0.0667, 1), 0.8), ((0.1, 0.1, 1), 0.7)):
+                rows.append(dict(set=which, group=group, speed=2.5, reading=reading, tau=rule[0],
+                                 min_gap_s=rule[1], lags=rule[2], acc_start=90.0, acc_end=80.0, f1=f1,
+                                 err_start=1.0, err_end=2.0, segments=30, actions=30))
     return rows
 
 
@@ -32,6 +33,30 @@ def test_grid_holds_the_stream_defaults_and_the_rule_is_chosen_on_table3_only():
         if r["set"] == "held out" and r["tau"] == 0.1:
             r["f1"] = 1.0
     assert js.choose(rows) == (0.02, 0.0667, 1)
+    # both readings count: a rule best on the clean one but worse on the two together is not chosen
+    for r in rows:
+        if r["set"] == "Table 3" and r["tau"] == 0.1:
+            r["f1"] = 0.85 if r["reading"] == "clean" else 0.5
+    assert js.by_rule(rows, "Table 3", "clean")[(0.1, 0.1, 1)] > js.by_rule(rows, "Table 3", "clean")[
+        (0.02, 0.0667, 1)]
+    assert js.choose(rows) == (0.02, 0.0667, 1)
+
+
+def test_jitter_moves_a_few_samples_by_one_step_and_repeats():
+    class Ep:
+        joints = np.zeros((400, 20), np.float32)
+        fps = 30.0
+
+        class spec:
+            group, speed, seed = "fixed", 2.5, 0
+
+    clean = js.joint_stream(Ep)
+    a, b = js.jittered(clean, Ep.spec), js.jittered(clean, Ep.spec)
+    steps = (a.data - clean.data) / js.RESOLUTION
+    np.testing.assert_allclose(steps, np.round(steps), atol=1e-6)
+    assert set(np.unique(np.round(steps))) == {-1.0, 0.0, 1.0}
+    assert abs(np.mean(steps != 0) - js.JITTER) < 0.01  # 8,000 samples
+    np.testing.assert_array_equal(a.data, b.data)  # seeded by the episode
 
 
 def test_joint_stream_reads_the_joints_as_the_servos_do():
@@ -58,7 +83,7 @@ def test_report_made_from_its_csv_is_the_same(tmp_path):
 
 def test_committed_report_is_its_csv(tmp_path):
     rows = js.read_rows(RESULTS / "joint_streams.csv")
-    assert len(rows) == 12 * len(js.grid())
+    assert len(rows) == 12 * len(js.READINGS) * len(js.grid())
     out = js.write(rows, tmp_path, "selfimitate reproduce joint_streams")
     assert out[1].read_text() == (RESULTS / "joint_streams.md").read_text()
 
@@ -79,7 +104,9 @@ def test_the_chosen_rule_on_a_joint_log_through_the_cli(tmp_path):
     rows = [",".join([f"{1000.0 * i / ep.fps:.3f}"] + [repr(float(v)) for v in x]) for i, x in enumerate(q)]
     path.write_text(header + "\n" + "\n".join(rows) + "\n")
     out = tmp_path / "seg.json"
-    assert main(["segment", str(path), "--tau", "0.01", "--min-gap", "2", "--lags", "1", "--out", str(out)]) == 0
+    tau, gap_s, lags = js.choose(js.read_rows(RESULTS / "joint_streams.csv"))  # the committed report's
+    flags = ["--tau", f"{tau:g}", "--min-gap", str(round(gap_s * ep.fps)), "--lags", str(lags)]
+    assert main(["segment", str(path), *flags, "--out", str(out)]) == 0
     d = json.loads(out.read_text())
     assert d["fps"] == pytest.approx(30.0) and d["stream"]["time_column"] == "time"
     segs = np.array(d["segments"])

@@ -42,7 +42,7 @@ examples:
   selfimitate segment robot_head.mp4 --stabilize --out seg.json
   selfimitate segment lab_lights.mp4 --deflicker --out seg.json
   selfimitate segment walk.csv --fps 30 --units deg --out seg.json
-  selfimitate segment robot_joints.csv --tau 0.01 --min-gap 2 --lags 1 --out seg.json
+  selfimitate segment robot_joints.csv --tau 0.002 --min-gap 1 --lags 1 --out seg.json
 """
 
 from __future__ import annotations
