@@ -652,6 +652,36 @@ STREAM_ONLY_FLAGS = ("lags",)  # segment's flags for a stream's options only (re
 FRAME_FLAGS = ("min_duration", "min_gap", "smooth", "join_gap", "start_lead")
 
 
+#: A stream whose values repeat exactly from one sample to the next this often (a share of all its
+#: sample-to-sample values) reads like an encoder's steps: a robot's joint log, on which the stream
+#: defaults (chosen on motion capture) find few actions (results/joint_streams.md). The DARwIn-OP's joints
+#: as its servos read them repeat 80–91 % of their values (65–74 % with encoder jitter); mocap6's 0 %.
+JOINT_LOG_REPEATS = 0.5
+
+#: The rule results/joint_streams.md chose for a robot's joint log: (τ, minimum gap in s, lags).
+JOINT_LOG_RULE = (0.002, 1 / 30, 1)
+
+
+def repeated_share(data: np.ndarray) -> float:
+    """The share of a ``(T, C)`` stream's sample-to-sample values that repeat exactly (0 for T < 2)."""
+    data = np.asarray(data)
+    return float(np.mean(data[1:] == data[:-1])) if len(data) > 1 else 0.0
+
+
+def joint_log_hint(stream_json: dict, path) -> str | None:
+    """The line ``segment`` prints where a stream reads like an encoder's steps (:data:`JOINT_LOG_REPEATS`)
+    and none of the rule's flags was given: the joint-log rule as flags at the stream's rate; else None."""
+    share = stream_json["stream"]["repeated_values"]
+    if share < JOINT_LOG_REPEATS or stream_json["settings"]["given"]:
+        return None
+    tau, gap_s, lags = JOINT_LOG_RULE
+    gap = max(1, round(gap_s * stream_json["fps"]))
+    return (f"{path} repeats {100 * share:.0f} % of its values exactly from sample to sample, as an "
+            f"encoder's steps do (a robot's joint log?): the stream defaults were chosen on motion capture "
+            f"and find few actions there; for a joint log try --tau {tau:g} --min-gap {gap} --lags {lags} "
+            "(results/joint_streams.md)")
+
+
 def segment_to_json(args) -> dict:
     """``selfimitate segment STREAM``: Inc-KSFA on a feature stream with :class:`StreamSegmentOptions`
     (``--tau``, ``--sigma``, ``--noise-gate``, ``--hysteresis``, ``--min-duration``, ``--min-gap``,
@@ -681,7 +711,8 @@ def segment_to_json(args) -> dict:
     else:
         seconds = rate.segment_times(stream.times_s * 1000.0, seg.segments, 1000.0 / stream.fps)
     return {
-        "input": str(args.input), "kind": "feature stream", "stream": stream.describe(),
+        "input": str(args.input), "kind": "feature stream",
+        "stream": {**stream.describe(), "repeated_values": round(repeated_share(stream.data), 4)},
         "fps": stream.fps, "num_frames": stream.num_frames,
         "segments": [list(s) for s in seg.segments], "decided": [list(d) for d in seg.decided],
         "segments_s": seconds,

@@ -81,6 +81,14 @@ def test_report_made_from_its_csv_is_the_same(tmp_path):
     assert "| τ 0.02, gap 0.0667 s, lags 1 (chosen) |" in a[1].read_text()
 
 
+def test_the_hint_segment_gives_is_the_committed_choice():
+    """``segment``'s joint-log hint (streams.JOINT_LOG_RULE) names the rule this report chose."""
+    from selfimitate_jax import streams
+
+    tau, gap_s, lags = streams.JOINT_LOG_RULE
+    assert js.choose(js.read_rows(RESULTS / "joint_streams.csv")) == (tau, round(gap_s, 4), lags)
+
+
 def test_committed_report_is_its_csv(tmp_path):
     rows = js.read_rows(RESULTS / "joint_streams.csv")
     assert len(rows) == 12 * len(js.READINGS) * len(js.grid())

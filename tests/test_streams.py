@@ -310,6 +310,32 @@ def test_a_one_frame_stream_is_one_line_naming_the_file(tmp_path, capsys):
         streams.rms_scale(np.ones((1, 2)))
 
 
+def test_a_stream_of_encoder_steps_gets_the_joint_log_hint(tmp_path, capsys):
+    """A stream repeating most of its values exactly (an encoder's steps) and segmented with the stream
+    defaults gets one stderr line naming the joint-log rule as flags at its rate; a stream of float noise,
+    or one given a rule flag, does not. The JSON holds the share either way."""
+    from selfimitate_jax.cli import main
+
+    rng = np.random.default_rng(0)
+    t = np.arange(300) / 30.0
+    smooth = np.stack([np.sin(t) * (t > 3) * (t < 6), np.cos(t) * (t > 6)], axis=1)
+    steps = np.round(smooth / 0.01) * 0.01  # still stretches repeat exactly
+    noisy = smooth + 1e-3 * rng.standard_normal(smooth.shape)
+    cases = (("steps.npy", steps, [], True), ("noisy.npy", noisy, [], False),
+             ("given.npy", steps, ["--tau", "0.5"], False))
+    for name, data, flags, hinted in cases:
+        p = tmp_path / name
+        np.save(p, data)
+        out = tmp_path / f"{name}.json"
+        assert main(["segment", str(p), "--fps", "30", *flags, "--out", str(out)]) == 0
+        err = capsys.readouterr().err
+        share = json.loads(out.read_text())["stream"]["repeated_values"]
+        assert share == pytest.approx(streams.repeated_share(data), abs=1e-4)
+        assert (share >= streams.JOINT_LOG_REPEATS) == (name != "noisy.npy")
+        assert ("for a joint log try --tau 0.002 --min-gap 1 --lags 1" in err) == hinted, err
+    assert streams.repeated_share(np.zeros((1, 3))) == 0.0
+
+
 def test_stream_flags_with_no_stream_input_are_an_error(tmp_path, capsys):
     """--channels / --units / --nonfinite (and, for ``learn``, --fps) would be ignored for an episode .npz
     or a video: exit 2, one line naming them, nothing written. ``segment`` takes --fps for frames too."""

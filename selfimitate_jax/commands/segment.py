@@ -483,6 +483,8 @@ def run(args: argparse.Namespace) -> int:
         if "clock" in out:
             _say_clock(args.input, out["clock"], out["num_frames"], False,
                        out["stream"]["fps_from"] == "given", stream=True)
+        if (hint := streams.joint_log_hint(out, args.input)) is not None:
+            print(f"selfimitate segment: {hint}", file=sys.stderr)
         column = out["stream"]["time_column"]
         print(f"{len(out['segments'])} segments in {out['num_frames']} frames "
               f"({out['stream']['duration_s']:.1f} s at {out['fps']:g} fps"
