@@ -4,8 +4,9 @@ INPUT is an episode .npz (``frames`` (T,H,W[,3]) uint8 or float in [0,1]; ``star
 ground truth, as written by ``selfimitate simulate``; ``times_ms`` (T,) if its frames have times, each
 frame's in milliseconds, placed on the camera's clock as a video's) or a video file OpenCV can read (any
 size), or a feature stream (.dat/.txt/.csv/.npy: joint angles or any (T, C) signal, a time column being
-the frames' times, not a channel: --time-column; see selfimitate_jax.streams). Every frame input is
-converted the same way (grayscale, INTER_AREA resize to the Inc-KSFA frame size, [0,1]).
+the frames' times, not a channel: --time-column; see selfimitate_jax.streams; a stream that repeats
+most of its values exactly, as a robot's joint log does, is told on stderr the rule chosen for one). Every
+frame input is converted the same way (grayscale, INTER_AREA resize to the Inc-KSFA frame size, [0,1]).
 
 The JSON written holds ``segments`` ([[start, end], ...] inclusive frame indices), the frames at which
 each start and end was decided online, the ζ series, the settings used (frame size, dictionary, rank,
