@@ -664,13 +664,37 @@ def segments_from_info(info: BoundaryInfo) -> tuple[list[tuple[int, int]], list[
     return segs, [(int(sdec[a]), int(edec[b])) for a, b in segs]
 
 
+#: :func:`detect_whole` pads a series to a multiple of this many frames, so that a process deciding
+#: series of many lengths compiles one program per multiple, not one per length (each new length cost
+#: ≈ 3.5 s and 22 MB on a 2-core CPU; a loop over a few hundred lengths ran out of memory).
+DETECT_MULTIPLE = 256
+
+
+def detect_whole(zeta: Array, params: BoundaryParams, turn: Array | None = None, energy: Array | None = None,
+                 multiple: int = DETECT_MULTIPLE) -> BoundaryInfo:
+    """:func:`detect` of one whole ζ series ``(T,)`` (every frame valid), run padded to a multiple of
+    ``multiple`` frames (padded frames are ``valid`` False, no-ops for the rule; an action open at the last
+    frame ends there as without them) and cut back to ``(T,)``: the same flags, a few compiled shapes.
+    Padded and cut on the host (NumPy; the flags come back as NumPy arrays): eager JAX ops of a new
+    shape would each compile too."""
+    zeta = np.asarray(zeta)
+    num = int(zeta.shape[0])
+    size = max(int(multiple), -(-num // int(multiple)) * int(multiple))
+
+    def pad(a, fill):
+        if a is None:
+            return None
+        a = np.asarray(a)
+        return np.concatenate([a, np.full((size - num,) + a.shape[1:], fill, a.dtype)])
+
+    info = detect(pad(zeta, 0), np.arange(size) < num, params, pad(turn, 1), pad(energy, 0))
+    return BoundaryInfo(*(np.asarray(x)[:num] for x in info))
+
+
 def segment_series(zeta: Array, params: BoundaryParams, turn: Array | None = None,
                    energy: Array | None = None) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
-    """One whole ζ series ``(T,)`` (every frame valid) decided by ``params``: :func:`detect`, then
+    """One whole ζ series ``(T,)`` (every frame valid) decided by ``params``: :func:`detect_whole`, then
     :func:`segments_from_info` — the segments and the frames at which each start and end was decided.
     ``turn`` and ``energy``: the frames' motion cue and motion energy, as :func:`detect` takes them. How
     the reproductions decide the same ζ by another rule."""
-    zeta = jnp.asarray(zeta)
-    return segments_from_info(detect(zeta, jnp.ones(zeta.shape[0], bool), params,
-                                     None if turn is None else jnp.asarray(turn),
-                                     None if energy is None else jnp.asarray(energy)))
+    return segments_from_info(detect_whole(zeta, params, turn, energy))

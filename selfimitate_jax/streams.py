@@ -539,6 +539,10 @@ def boundaries_params(stream: Stream, opts: StreamSegmentOptions):
         bridge=0.0)
 
 
+#: Frames per compiled Inc-KSFA call of :func:`segment_stream` (the last chunk padded).
+STREAM_CHUNK = 256
+
+
 def segment_stream(stream: Stream, opts: StreamSegmentOptions | None = None) -> StreamSegmentation:
     """Online Inc-KSFA segmentation of one stream (``ksfa.run`` then ``boundaries.detect``)."""
     import jax.numpy as jnp
@@ -546,17 +550,26 @@ def segment_stream(stream: Stream, opts: StreamSegmentOptions | None = None) -> 
     from selfimitate_jax import boundaries, ksfa
 
     opts = opts or StreamSegmentOptions()
-    x = prepare(stream, opts)
+    x = np.asarray(prepare(stream, opts), np.float32)
     cfg = ksfa.KSFAConfig(frame_size=(x.shape[1], 1), capacity=opts.capacity,
                           rank=min(opts.rank, opts.capacity), num_slow=min(opts.num_slow, opts.rank))
     params = ksfa.make_params(sigma=opts.sigma, admit=opts.admit, forget=opts.forget)
-    valid = jnp.ones((x.shape[0],), bool)
-    state, info = ksfa.run(cfg, params, jnp.asarray(x), valid)
+    # in chunks of one padded shape, the state carried (as segment's frames): a new stream length costs
+    # no new compilation
+    state, zetas = ksfa.init(cfg, params), []
+    for i in range(0, len(x), STREAM_CHUNK):
+        chunk = x[i:i + STREAM_CHUNK]
+        n = len(chunk)
+        pad = np.zeros((STREAM_CHUNK - n, x.shape[1]), np.float32)
+        state, info = ksfa.run(cfg, params, jnp.asarray(np.concatenate([chunk, pad])),
+                               jnp.asarray(np.arange(STREAM_CHUNK) < n), state)
+        zetas.append(np.asarray(info.zeta)[:n])
+    zeta = np.concatenate(zetas) if zetas else np.zeros(0, np.float32)
     bparams = boundaries_params(stream, opts)
-    binfo = boundaries.detect(info.zeta, valid, bparams)
+    binfo = boundaries.detect_whole(zeta, bparams)
     segs, decided = boundaries.segments_from_info(binfo)
     return StreamSegmentation(
-        zeta=np.asarray(info.zeta), in_action=np.asarray(binfo.in_action), segments=segs,
+        zeta=zeta, in_action=np.asarray(binfo.in_action), segments=segs,
         decided=decided, starts=np.nonzero(np.asarray(binfo.is_start))[0],
         scale=rms_scale(stream.data), ksfa_config=cfg, num_atoms=int(state.num_active),
         num_replaced=int(state.num_replaced))

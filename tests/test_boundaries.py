@@ -537,3 +537,24 @@ def test_motion_energy_matches_its_reference_online():
     assert e == pytest.approx(np.sqrt(2) * sigma / 2, rel=0.05)
     with pytest.raises(InputError, match="motion_energy needs frames"):
         bd.motion_energy(jnp.zeros(10), 8)
+
+
+def test_detect_whole_pads_without_changing_a_flag():
+    """detect_whole (segment_series' and the streams' way in) pads ζ, the cue and the energy to a
+    multiple of frames with invalid frames: every flag equals detect's on the series as it is, an action
+    open at the last frame included, and series of lengths within one multiple share one program."""
+    rng = np.random.default_rng(3)
+    params = bd.make_params(bridge=1.25)
+    for n in (40, 255, 256, 257, 300):
+        zeta = (np.abs(rng.standard_normal(n)) * rng.choice([0.01, 1.0], n)).astype(np.float32)
+        zeta[-20:] = 5.0  # an action still open at the end
+        turn = np.cos(np.arange(n) / 4.0).astype(np.float32)
+        energy = np.abs(rng.standard_normal(n)).astype(np.float32)
+        compiled = bd._detect._cache_size()
+        padded = bd.detect_whole(zeta, params, turn, energy)
+        if n in (256, 300):  # 256 reuses 255's padded program, 300 257's (both 512 frames)
+            assert bd._detect._cache_size() == compiled
+        whole = bd.detect(jnp.asarray(zeta), jnp.ones(n, bool), params, jnp.asarray(turn), jnp.asarray(energy))
+        for a, b in zip(whole, padded):
+            np.testing.assert_array_equal(np.asarray(a), b)
+        assert bool(padded.is_end[-1])

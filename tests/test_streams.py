@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -308,6 +309,36 @@ def test_a_one_frame_stream_is_one_line_naming_the_file(tmp_path, capsys):
     assert not out.exists()
     with pytest.raises(InputError, match=r"at least 2 frames, got shape \(1, 2\)"):
         streams.rms_scale(np.ones((1, 2)))
+
+
+def test_streams_of_new_lengths_compile_nothing_new():
+    """segment_stream runs Inc-KSFA in padded chunks and decides ζ padded to a multiple of frames: after
+    one stream, streams of other lengths in the same multiple reuse the compiled programs (each new
+    length used to compile both: ≈ 3.5 s and 22 MB a length on 2 cores), and a stream's result equals
+    the one unpadded call's."""
+    from selfimitate_jax import ksfa
+
+    rng = np.random.default_rng(0)
+
+    def stream(n):
+        return streams.Stream(data=np.cumsum(rng.standard_normal((n, 3)), 0), fps=30.0,
+                              channel_names=("a", "b", "c"), units=("?",) * 3)
+
+    first = stream(300)
+    seg = streams.segment_stream(first)
+    runs, detects = ksfa.run._cache_size(), boundaries._detect._cache_size()
+    for n in (301, 377, 460, 511):
+        streams.segment_stream(stream(n))
+    assert (ksfa.run._cache_size(), boundaries._detect._cache_size()) == (runs, detects)
+    # the same as one call over the whole stream, unpadded
+    opts = streams.StreamSegmentOptions()
+    x = streams.prepare(first, opts)
+    cfg = seg.ksfa_config
+    _, info = ksfa.run(cfg, ksfa.make_params(sigma=opts.sigma, admit=opts.admit, forget=opts.forget),
+                       jnp.asarray(x, jnp.float32), jnp.ones(len(x), bool))
+    np.testing.assert_array_equal(seg.zeta, np.asarray(info.zeta))
+    whole = boundaries.detect(info.zeta, jnp.ones(len(x), bool), streams.boundaries_params(first, opts))
+    assert seg.segments == boundaries.segments_from_info(whole)[0]
 
 
 def test_a_stream_of_encoder_steps_gets_the_joint_log_hint(tmp_path, capsys):

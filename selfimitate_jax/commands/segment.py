@@ -423,9 +423,12 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, cfg=None, kp
             zetas.append(np.asarray(info.zeta)[:n])
             bar.update(n)
     zeta = np.concatenate(zetas) if zetas else np.zeros(0, np.float32)
-    turn = boundaries.motion_turn(jnp.asarray(xs), cfg.lag)  # the reversal cue (bparams.reversal)
+    # the cues of frames padded to a multiple of CHUNK and cut back: both look only back in time, so the
+    # padding changes nothing, and a new length costs no new compilation
+    padded = jnp.asarray(np.concatenate([xs, np.zeros((-num % CHUNK, xs.shape[1]), xs.dtype)]))
+    turn = np.asarray(boundaries.motion_turn(padded, cfg.lag))[:num]  # the reversal cue (bparams.reversal)
     energy_lag = boundaries.BRIDGE_LAG if energy_lag is None else int(energy_lag)
-    energy = boundaries.motion_energy(jnp.asarray(xs), energy_lag)  # the bridge's cue (bparams.bridge)
+    energy = np.asarray(boundaries.motion_energy(padded, energy_lag))[:num]  # the bridge's cue (bparams.bridge)
     segs, decided = boundaries.segment_series(zeta, bparams, turn, energy)
     return {
         "segments": [list(s) for s in segs],
