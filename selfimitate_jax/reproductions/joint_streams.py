@@ -231,6 +231,11 @@ NOTES = """
   other paces and pauses), clean and with jitter of its own draw, a 1-frame gap: τ 0.002 1.682 / 1.553,
   τ 0.005 1.663 / 1.630, τ 0.01 1.643 / 1.626; the stream defaults 0.332 clean; the earlier rule (τ
   0.01, 2-frame gap) 1.641 / 1.603.
+- **Dropped samples**, by hand (the chosen rule, clean readings): 10 / 20 / 30 % of each episode's
+  samples dropped (`variable_rate.dropped`, seeds 0, 1, 2) and the rest segmented as they come or, with
+  their times, on the recorder's clock (`streams.segment_on_clock`), scored in the episode's frames.
+  Table 3's six: 1.664 / 1.625 / 1.543 as they come, 1.678 / 1.659 / 1.612 on the clock (whole: 1.686);
+  held out 1.637 / 1.565 / 1.526 and 1.645 / 1.592 / 1.551 (whole: 1.666).
 - **Not measured**: a servo whose still reading wanders more than a step, other rates than 30 fps, real
   robot logs. The stream defaults stay mocap6's: this rule is for a clean joint log.
 """
