@@ -544,7 +544,9 @@ STREAM_CHUNK = 256
 
 
 def segment_stream(stream: Stream, opts: StreamSegmentOptions | None = None) -> StreamSegmentation:
-    """Online Inc-KSFA segmentation of one stream (``ksfa.run`` then ``boundaries.detect``)."""
+    """Online Inc-KSFA segmentation of one stream: ``ksfa.run`` over chunks of :data:`STREAM_CHUNK` frames
+    (the state carried, the last chunk padded), then ``boundaries.detect_whole``; a stream of any length
+    reuses the programs compiled for the first (benchmarks/lengths.py)."""
     import jax.numpy as jnp
 
     from selfimitate_jax import boundaries, ksfa
