@@ -545,8 +545,9 @@ STREAM_CHUNK = 256
 
 def segment_stream(stream: Stream, opts: StreamSegmentOptions | None = None) -> StreamSegmentation:
     """Online Inc-KSFA segmentation of one stream: ``ksfa.run`` over chunks of :data:`STREAM_CHUNK` frames
-    (the state carried, the last chunk padded), then ``boundaries.detect_whole``; a stream of any length
-    reuses the programs compiled for the first (benchmarks/lengths.py)."""
+    (the state carried, the last chunk padded), then ``boundaries.detect_whole``: a stream of a new length
+    compiles no new Inc-KSFA program, and a new decision program only in a new multiple of 256 frames
+    (benchmarks/lengths.py)."""
     import jax.numpy as jnp
 
     from selfimitate_jax import boundaries, ksfa
