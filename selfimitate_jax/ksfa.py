@@ -552,6 +552,31 @@ def run(cfg: KSFAConfig, params: KSFAParams, xs: Array, valid: Array,
     return _run(cfg, params, xs, valid, state)
 
 
+#: Frames per compiled call of :func:`run_chunked`.
+RUN_CHUNK = 256
+
+
+def run_chunked(cfg: KSFAConfig, params: KSFAParams, xs: np.ndarray, state: KSFAState | None = None,
+                chunk: int = RUN_CHUNK, on_chunk=None) -> tuple[KSFAState, np.ndarray]:
+    """:func:`run` over one whole stream ``xs`` ``(T, m)`` from the host, in chunks of ``chunk`` frames:
+    the state carried from chunk to chunk and the last chunk padded with invalid frames, so a stream of
+    any length runs one compiled program (a new length compiles nothing). Returns the final state and ζ
+    ``(T,)`` as NumPy; ``on_chunk(n)``, where given, is called after each chunk with its n real frames (a
+    progress bar)."""
+    xs = np.asarray(xs, np.float32)
+    state = init(cfg, params) if state is None else state
+    zetas = []
+    for i in range(0, len(xs), chunk):
+        part = xs[i:i + chunk]
+        n = len(part)
+        padded = np.concatenate([part, np.zeros((chunk - n, xs.shape[1]), np.float32)])
+        state, info = run(cfg, params, jnp.asarray(padded), jnp.asarray(np.arange(chunk) < n), state)
+        zetas.append(np.asarray(info.zeta)[:n])
+        if on_chunk is not None:
+            on_chunk(n)
+    return state, (np.concatenate(zetas) if zetas else np.zeros(0, np.float32))
+
+
 def check_frames(cfg: KSFAConfig, xs: np.ndarray) -> None:
     """Raise InputError if ``xs`` is not ``(T, m)`` of finite values for this config."""
     xs = np.asarray(xs)

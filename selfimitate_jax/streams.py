@@ -539,35 +539,18 @@ def boundaries_params(stream: Stream, opts: StreamSegmentOptions):
         bridge=0.0)
 
 
-#: Frames per compiled Inc-KSFA call of :func:`segment_stream` (the last chunk padded).
-STREAM_CHUNK = 256
-
-
 def segment_stream(stream: Stream, opts: StreamSegmentOptions | None = None) -> StreamSegmentation:
-    """Online Inc-KSFA segmentation of one stream: ``ksfa.run`` over chunks of :data:`STREAM_CHUNK` frames
-    (the state carried, the last chunk padded), then ``boundaries.detect_whole``: a stream of a new length
-    compiles no new Inc-KSFA program, and a new decision program only in a new multiple of 256 frames
-    (benchmarks/lengths.py)."""
-    import jax.numpy as jnp
-
+    """Online Inc-KSFA segmentation of one stream: ``ksfa.run_chunked`` (``ksfa.run`` over padded chunks,
+    the state carried), then ``boundaries.detect_whole``: a stream of a new length compiles no new Inc-KSFA
+    program, and a new decision program only in a new multiple of 256 frames (benchmarks/lengths.py)."""
     from selfimitate_jax import boundaries, ksfa
 
     opts = opts or StreamSegmentOptions()
-    x = np.asarray(prepare(stream, opts), np.float32)
+    x = prepare(stream, opts)
     cfg = ksfa.KSFAConfig(frame_size=(x.shape[1], 1), capacity=opts.capacity,
                           rank=min(opts.rank, opts.capacity), num_slow=min(opts.num_slow, opts.rank))
     params = ksfa.make_params(sigma=opts.sigma, admit=opts.admit, forget=opts.forget)
-    # in chunks of one padded shape, the state carried (as segment's frames): a new stream length costs
-    # no new compilation
-    state, zetas = ksfa.init(cfg, params), []
-    for i in range(0, len(x), STREAM_CHUNK):
-        chunk = x[i:i + STREAM_CHUNK]
-        n = len(chunk)
-        pad = np.zeros((STREAM_CHUNK - n, x.shape[1]), np.float32)
-        state, info = ksfa.run(cfg, params, jnp.asarray(np.concatenate([chunk, pad])),
-                               jnp.asarray(np.arange(STREAM_CHUNK) < n), state)
-        zetas.append(np.asarray(info.zeta)[:n])
-    zeta = np.concatenate(zetas) if zetas else np.zeros(0, np.float32)
+    state, zeta = ksfa.run_chunked(cfg, params, x)
     bparams = boundaries_params(stream, opts)
     binfo = boundaries.detect_whole(zeta, bparams)
     segs, decided = boundaries.segments_from_info(binfo)

@@ -409,20 +409,9 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, cfg=None, kp
     xs = np.asarray(xs, np.float32)
     ksfa.check_frames(cfg, xs)
     num = len(xs)
-    state = ksfa.init(cfg, kparams)
-    zetas = []
     bar_kw = {} if progress else {"disable": True}
     with pbar(total=num, unit="frame", desc="Inc-KSFA", **bar_kw) as bar:
-        for i in range(0, num, CHUNK):
-            chunk = xs[i:i + CHUNK]
-            n = len(chunk)
-            if n < CHUNK:  # pad: one compiled shape for every chunk
-                chunk = np.concatenate([chunk, np.zeros((CHUNK - n, chunk.shape[1]), chunk.dtype)])
-            valid = np.arange(CHUNK) < n
-            state, info = ksfa.run(cfg, kparams, jnp.asarray(chunk), jnp.asarray(valid), state)
-            zetas.append(np.asarray(info.zeta)[:n])
-            bar.update(n)
-    zeta = np.concatenate(zetas) if zetas else np.zeros(0, np.float32)
+        state, zeta = ksfa.run_chunked(cfg, kparams, xs, chunk=CHUNK, on_chunk=bar.update)
     # the cues of frames padded to a multiple of CHUNK and cut back: both look only back in time, so the
     # padding changes nothing, and a new length costs no new compilation
     padded = jnp.asarray(np.concatenate([xs, np.zeros((-num % CHUNK, xs.shape[1]), xs.dtype)]))
