@@ -691,6 +691,17 @@ def detect_whole(zeta: Array, params: BoundaryParams, turn: Array | None = None,
     return BoundaryInfo(*(np.asarray(x)[:num] for x in info))
 
 
+def motion_cues(xs, lag: int, energy_lag: int = BRIDGE_LAG, multiple: int = DETECT_MULTIPLE):
+    """:func:`motion_turn` (over ``lag``) and :func:`motion_energy` (over ``energy_lag``) of frames ``xs``
+    ``(T, m)``, as NumPy ``(T,)`` each, taken of the frames padded to a multiple of ``multiple`` and cut
+    back: both look only back in time, so the padding changes no value, and a new length compiles
+    nothing new."""
+    xs = np.asarray(xs)
+    num = len(xs)
+    padded = jnp.asarray(np.concatenate([xs, np.zeros((-num % int(multiple),) + xs.shape[1:], xs.dtype)]))
+    return (np.asarray(motion_turn(padded, lag))[:num], np.asarray(motion_energy(padded, energy_lag))[:num])
+
+
 def segment_series(zeta: Array, params: BoundaryParams, turn: Array | None = None,
                    energy: Array | None = None) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
     """One whole ζ series ``(T,)`` (every frame valid) decided by ``params``: :func:`detect_whole`, then

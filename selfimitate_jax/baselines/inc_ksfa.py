@@ -38,23 +38,19 @@ class IncKSFASegmenter:
 
     def segment(self, frames, joints, fps, *, zeta=None) -> SegmentResult:
         """Segment ``frames``; pass a precomputed ``zeta`` (T,) to skip the Inc-KSFA scan."""
-        import jax.numpy as jnp
-
         from selfimitate_jax import boundaries, ksfa
         from selfimitate_jax.frames import preprocess
 
         check_fps(fps)
         frames = check_frames(frames, self.name)
         cfg = ksfa.default_config()
-        xs = jnp.asarray(preprocess(frames, size=cfg.frame_size))
+        xs = np.asarray(preprocess(frames, size=cfg.frame_size))
         if zeta is None:
-            valid = jnp.ones(xs.shape[0], dtype=bool)
-            _, info = ksfa.run(cfg, ksfa.default_params(), xs, valid)
-            zeta = np.asarray(info.zeta)
+            _, zeta = ksfa.run_chunked(cfg, ksfa.default_params(), xs)
         zeta = np.asarray(zeta)
         if len(zeta) != xs.shape[0]:
             raise InputError(f"zeta has {len(zeta)} values for {xs.shape[0]} frames")
         segs, decided = boundaries.segment_series(zeta, boundaries.default_params(),
-                                                  boundaries.motion_turn(xs, cfg.lag), boundaries.motion_energy(xs))
+                                                  *boundaries.motion_cues(xs, cfg.lag))
         return SegmentResult(segs, [d[0] for d in decided], extra=dict(
             zeta=zeta, end_decided_at=[d[1] for d in decided]))

@@ -396,8 +396,6 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, cfg=None, kp
     ``energy_lag`` frames, default :data:`~selfimitate_jax.boundaries.BRIDGE_LAG`), the KSFA state
     counters and the settings.
     """
-    import jax.numpy as jnp
-
     from selfimitate_jax import boundaries, ksfa
     from selfimitate_jax.io import progress as pbar
 
@@ -412,12 +410,9 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, cfg=None, kp
     bar_kw = {} if progress else {"disable": True}
     with pbar(total=num, unit="frame", desc="Inc-KSFA", **bar_kw) as bar:
         state, zeta = ksfa.run_chunked(cfg, kparams, xs, chunk=CHUNK, on_chunk=bar.update)
-    # the cues of frames padded to a multiple of CHUNK and cut back: both look only back in time, so the
-    # padding changes nothing, and a new length costs no new compilation
-    padded = jnp.asarray(np.concatenate([xs, np.zeros((-num % CHUNK, xs.shape[1]), xs.dtype)]))
-    turn = np.asarray(boundaries.motion_turn(padded, cfg.lag))[:num]  # the reversal cue (bparams.reversal)
     energy_lag = boundaries.BRIDGE_LAG if energy_lag is None else int(energy_lag)
-    energy = np.asarray(boundaries.motion_energy(padded, energy_lag))[:num]  # the bridge's cue (bparams.bridge)
+    # the reversal cue (bparams.reversal) and the bridge's (bparams.bridge)
+    turn, energy = boundaries.motion_cues(xs, cfg.lag, energy_lag)
     segs, decided = boundaries.segment_series(zeta, bparams, turn, energy)
     return {
         "segments": [list(s) for s in segs],
