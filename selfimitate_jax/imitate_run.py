@@ -164,8 +164,9 @@ def load_learned(path, *, show_progress: bool = True) -> tuple[Learned, list]:
     side = sidecar_path(path)
     if not side.is_file():
         raise InputError(f"{path} has no segment record {side.name} beside it: the episodes it learned "
-                         "from are unknown (pass them with --episodes, or write libraries with `selfimitate "
-                         "reproduce imitation` or selfimitate_jax.imitate_run.save_learned)")
+                         "from are unknown (pass them with --episodes, or play its models as learned with "
+                         "--play, or write libraries with `selfimitate reproduce imitation` or "
+                         "selfimitate_jax.imitate_run.save_learned)")
     try:
         doc = json.loads(side.read_text())
         if doc.get("format") != SIDECAR_FORMAT:

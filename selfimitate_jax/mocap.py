@@ -313,3 +313,19 @@ def to_si(stream):
             data[:, i] *= CMU_LENGTH_M
             units[i] = "m"
     return dataclasses.replace(stream, data=data.astype(np.float32), units=tuple(units))
+
+
+def from_si(data, units) -> np.ndarray:
+    """The inverse of :func:`to_si`: ``(T, C)`` values in SI units back to the channels' own ``units`` (as
+    recorded: radians to degrees, metres to CMU lengths, others as they are), float64."""
+    from selfimitate_jax.streams import _DEG_UNITS
+
+    data = np.array(data, np.float64)
+    if data.ndim != 2 or data.shape[1] != len(units):
+        raise InputError(f"from_si needs (T, {len(units)}) data for units {list(units)}, got shape {data.shape}")
+    for i, u in enumerate(units):
+        if str(u).lower() in _DEG_UNITS:
+            data[:, i] = np.rad2deg(data[:, i])
+        elif u == "cmu_length":
+            data[:, i] /= CMU_LENGTH_M
+    return data

@@ -14,8 +14,8 @@ evaluation only) and whether the two agree.
 
 Generation: the model's most likely state chain with expected stays (the frames each state's node won
 per learned segment that visited it); --method sample draws a state path instead. Time normalisation:
-both the imitation and each demonstration are resampled to 64 points. Errors: joint MSE (rad², 20 joints), hand and foot
-position error (cm, torso frame), whether the observer stayed upright.
+both the imitation and each demonstration are resampled to 64 points. Errors: joint MSE (rad², 20 joints),
+hand and foot position error (cm, torso frame), whether the observer stayed upright.
 
 A library without that record (e.g. from `selfimitate learn`) needs --episodes (episode .npz files from
 `selfimitate simulate`, with ground truth: the demonstrations) and optionally --segments (one JSON per
@@ -24,10 +24,22 @@ that explains it best and each model takes the majority label of its segments.
 
 Writes DIR/imitation.csv (one row per action) and DIR/imitation.mp4 (demonstrator | imitation, OpenCV).
 
+--play [MODELS] plays the library's models as learned instead, with no demonstration to recognise (a
+library learned from a robot's joint log has none): each model's motion (the same generation) at the
+library's frame rate, written as DIR/model_K.csv (a time column and the channels the library learned, in
+the units they were recorded in: readable again as a feature stream); when the channels are the DARwIn-OP's
+20 joints (named as assets/darwin_op.xml names its joints, any order, in angles; a library learned from
+episodes) the observer performs each in MJX and is judged for upright. DIR/play.csv: one row per model
+(its segments, nodes, chain states, frames, seconds, upright); DIR/play.mp4: the performances. MODELS:
+comma-separated model numbers, or all (the default).
+
 examples:
   selfimitate imitate results/imitation_library.npz --out /tmp/imit
   selfimitate imitate lib.npz --actions RAR90,RKE --mirror --out /tmp/imit --no-video
   selfimitate learn ep.npz --out lib.npz && selfimitate imitate lib.npz --episodes ep.npz --out /tmp/imit
+  selfimitate learn robot_joints.csv --segments seg.json --out lib.npz
+  selfimitate imitate lib.npz --play --out /tmp/play
+  selfimitate imitate lib.npz --play 0,3 --mirror --out /tmp/play
 """
 
 from __future__ import annotations
@@ -53,6 +65,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--segments", type=Path, action="append", default=None, metavar="SEG.json",
                    help="with --episodes: segments of each episode (repeat once per episode, in order); "
                         "default: the episodes' true actions")
+    p.add_argument("--play", nargs="?", const="all", default=None, metavar="MODELS",
+                   help="play these models as learned (comma-separated numbers; alone: all), no recognition: "
+                        "trajectories written, and performed in MJX when the library learned the DARwIn-OP's "
+                        "20 joints")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder (created)")
     p.add_argument("--no-video", action="store_true", help="skip the side-by-side video")
 
@@ -69,6 +85,13 @@ def run(args: argparse.Namespace) -> int:
     check_creatable_folder(args.out)  # created (with its parents) only once the inputs have loaded
     from selfimitate_jax.sim.actions import check_labels
 
+    if args.play is not None:
+        given = [f for f, v in (("--episodes", args.episodes), ("--segments", args.segments),
+                                ("--actions", args.actions)) if v]
+        if given:
+            raise InputError(f"--play plays the library's own models: {', '.join(given)} belong to recognition "
+                             "(imitate without --play)")
+        return _play(args)
     actions = None if args.actions is None else check_labels(parse_actions(args.actions))
     if args.segments and not args.episodes:
         raise InputError("--segments applies with --episodes only (the segments of those episodes); "
@@ -106,4 +129,55 @@ def run(args: argparse.Namespace) -> int:
           f"hand {s['hand_cm_mean']:.2f} cm (max {s['hand_cm_max']:.2f}); foot {s['foot_cm_mean']:.2f} cm "
           f"(max {s['foot_cm_max']:.2f}); {run_mod.upright_text(s)}; "
           f"recognised model = majority model for {s['agrees']}/{s['actions']}")
+    return 0
+
+
+def _play(args: argparse.Namespace) -> int:
+    import sys
+
+    from selfimitate_jax import imitate_run as run_mod
+    from selfimitate_jax import library
+    from selfimitate_jax import play
+
+    state, cfg, _ = library.load_library(args.library)
+    channels = play.library_channels(args.library, cfg.tgarm.dim)
+    models = play.parse_models(args.play, int(state.num_models))
+    played = play.generate(state, models, method=args.method)
+    if args.mirror:
+        played = play.mirrored(played, channels)
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for b, m in enumerate(models):
+        path = play.write_trajectory(args.out / f"model_{m}.csv", played.targets[b], int(played.num_frames[b]),
+                                     channels)
+        rows.append({"model": m, "segments": int(played.segments[b]), "nodes": int(played.nodes[b]),
+                     "chain_states": int(played.chain_states[b]), "frames": int(played.num_frames[b]),
+                     "seconds": float(played.num_frames[b] / channels.fps), "performed": False, "upright": None,
+                     "max_tilt_deg": None, "min_height_fraction": None, "mirror": bool(args.mirror),
+                     "trajectory": path.name})
+    frames = int(played.num_frames.sum())
+    line = (f"played {len(models)} model{'s' if len(models) != 1 else ''} ({frames} frames, "
+            f"{frames / channels.fps:.1f} s at {channels.fps:g} fps; channels "
+            f"{', '.join(f'{n} [{u}]' for n, u in zip(channels.names[:3], channels.units[:3]))}"
+            f"{', ...' if len(channels.names) > 3 else ''})")
+    if play.darwin_columns(channels) is None:
+        print(f"selfimitate imitate: {args.library}'s channels are not the DARwIn-OP's 20 joints "
+              f"({channels.source}): the motions are written, not performed in MJX", file=sys.stderr)
+    else:
+        from selfimitate_jax.sim import load_model
+
+        model = load_model()
+        perf = play.perform(played, channels, model=model)
+        for b, r in enumerate(rows):
+            r.update(performed=True, upright=bool(perf.upright[b]), max_tilt_deg=float(perf.max_tilt_deg[b]),
+                     min_height_fraction=float(perf.min_height_fraction[b]))
+        fell = [str(m) for m, ok in zip(models, perf.upright) if not ok]
+        line += (f"; performed in MJX: upright {int(perf.upright.sum())}/{len(models)}"
+                 + (f" (fell: model {', '.join(fell)})" if fell else ""))
+        if not args.no_video:
+            video = run_mod.write_video(args.out / "play.mp4", play.panels(perf, models, model))
+            print(f"wrote {video}")
+    table = play.write_table(args.out / "play.csv", rows)
+    print(f"wrote {table} and {len(models)} trajectories model_K.csv in {args.out}")
+    print(line)
     return 0
