@@ -137,27 +137,28 @@
     </body>
   </worldbody>
 
-  <!-- servo IDs 1-20 -->
+  <!-- servo IDs 1-20; each target limited to its joint's range (inheritrange: in radians, as the joint range
+       is compiled; a ctrlrange written here in degrees would stay degrees, MuJoCo converts no control) -->
   <actuator>
-    <position name="ShoulderR" joint="ShoulderR" class="darwin" ctrlrange="-190 190"/>
-    <position name="ShoulderL" joint="ShoulderL" class="darwin" ctrlrange="-190 190"/>
-    <position name="ArmUpperR" joint="ArmUpperR" class="darwin" ctrlrange="-75 135"/>
-    <position name="ArmUpperL" joint="ArmUpperL" class="darwin" ctrlrange="-75 135"/>
-    <position name="ArmLowerR" joint="ArmLowerR" class="darwin" ctrlrange="-70 95"/>
-    <position name="ArmLowerL" joint="ArmLowerL" class="darwin" ctrlrange="-70 95"/>
-    <position name="PelvYR" joint="PelvYR" class="darwin" ctrlrange="-123 53"/>
-    <position name="PelvYL" joint="PelvYL" class="darwin" ctrlrange="-123 53"/>
-    <position name="PelvR" joint="PelvR" class="darwin" ctrlrange="-45 59"/>
-    <position name="PelvL" joint="PelvL" class="darwin" ctrlrange="-45 59"/>
-    <position name="LegUpperR" joint="LegUpperR" class="darwin" ctrlrange="-100 29"/>
-    <position name="LegUpperL" joint="LegUpperL" class="darwin" ctrlrange="-100 29"/>
-    <position name="LegLowerR" joint="LegLowerR" class="darwin" ctrlrange="-6 130"/>
-    <position name="LegLowerL" joint="LegLowerL" class="darwin" ctrlrange="-6 130"/>
-    <position name="AnkleR" joint="AnkleR" class="darwin" ctrlrange="-72 80"/>
-    <position name="AnkleL" joint="AnkleL" class="darwin" ctrlrange="-72 80"/>
-    <position name="FootR" joint="FootR" class="darwin" ctrlrange="-44 63"/>
-    <position name="FootL" joint="FootL" class="darwin" ctrlrange="-44 63"/>
-    <position name="Neck" joint="Neck" class="darwin" ctrlrange="-90 90"/>
-    <position name="Head" joint="Head" class="darwin" ctrlrange="-25 55"/>
+    <position name="ShoulderR" joint="ShoulderR" class="darwin" inheritrange="1"/>
+    <position name="ShoulderL" joint="ShoulderL" class="darwin" inheritrange="1"/>
+    <position name="ArmUpperR" joint="ArmUpperR" class="darwin" inheritrange="1"/>
+    <position name="ArmUpperL" joint="ArmUpperL" class="darwin" inheritrange="1"/>
+    <position name="ArmLowerR" joint="ArmLowerR" class="darwin" inheritrange="1"/>
+    <position name="ArmLowerL" joint="ArmLowerL" class="darwin" inheritrange="1"/>
+    <position name="PelvYR" joint="PelvYR" class="darwin" inheritrange="1"/>
+    <position name="PelvYL" joint="PelvYL" class="darwin" inheritrange="1"/>
+    <position name="PelvR" joint="PelvR" class="darwin" inheritrange="1"/>
+    <position name="PelvL" joint="PelvL" class="darwin" inheritrange="1"/>
+    <position name="LegUpperR" joint="LegUpperR" class="darwin" inheritrange="1"/>
+    <position name="LegUpperL" joint="LegUpperL" class="darwin" inheritrange="1"/>
+    <position name="LegLowerR" joint="LegLowerR" class="darwin" inheritrange="1"/>
+    <position name="LegLowerL" joint="LegLowerL" class="darwin" inheritrange="1"/>
+    <position name="AnkleR" joint="AnkleR" class="darwin" inheritrange="1"/>
+    <position name="AnkleL" joint="AnkleL" class="darwin" inheritrange="1"/>
+    <position name="FootR" joint="FootR" class="darwin" inheritrange="1"/>
+    <position name="FootL" joint="FootL" class="darwin" inheritrange="1"/>
+    <position name="Neck" joint="Neck" class="darwin" inheritrange="1"/>
+    <position name="Head" joint="Head" class="darwin" inheritrange="1"/>
   </actuator>
 </mujoco>

@@ -19,8 +19,9 @@ has none: ``selfimitate imitate LIB.npz --play`` plays its models instead.
 - **Performance** (:func:`perform`): when the channels are the DARwIn-OP's 20 joints (named as
   ``sim.JOINT_NAMES``, in any order, in angles), the observer performs each motion in MJX
   (:func:`selfimitate_jax.imitate.simulate_imitations`: from standing, an unscored lead-in to the first
-  pose, the motion resampled to the sim's 30 fps, the last pose held) and is judged for upright as
-  ``imitate`` judges it. Other channels are written, not performed.
+  pose, the motion resampled to the sim's 30 fps, the last pose held, targets clipped to the actuators'
+  ranges and the frames clipped counted) and is judged for upright as ``imitate`` judges it. Other
+  channels are written, not performed.
 """
 
 from __future__ import annotations
@@ -38,10 +39,10 @@ import numpy as np
 from selfimitate_jax.errors import InputError
 
 __all__ = ["Channels", "library_channels", "darwin_columns", "parse_models", "Played", "generate",
-           "to_rate", "mirrored", "Performance", "perform", "panels", "write_trajectory", "write_table", "COLUMNS"]
+           "to_rate", "mirrored", "out_of_range", "Performance", "perform", "panels", "write_trajectory", "write_table", "COLUMNS"]
 
 COLUMNS = ("model", "segments", "nodes", "chain_states", "frames", "seconds", "performed", "upright",
-           "max_tilt_deg", "min_height_fraction", "mirror", "trajectory")
+           "max_tilt_deg", "min_height_fraction", "clipped_frames", "mirror", "trajectory")
 #: Generated motions are padded to a multiple of this many frames (a few compiled shapes, not one a length).
 PAD_MULTIPLE = 32
 
@@ -177,6 +178,14 @@ def to_rate(x: np.ndarray, num: int, fps_from: float, fps_to: float) -> np.ndarr
     return (1.0 - w) * x[lo] + w * x[hi]
 
 
+def out_of_range(motions, model) -> np.ndarray:
+    """``(M,)`` frames of each motion ``(n_i, 20)`` (servo-ID order) with a joint past its actuator's
+    control range (what :func:`selfimitate_jax.imitate.clip_to_actuators` clips)."""
+    lo, hi = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
+    return np.array([int(np.sum(np.any((np.asarray(m) < lo) | (np.asarray(m) > hi), axis=1))) for m in motions],
+                    np.int64)
+
+
 class Performance(NamedTuple):
     """The observer's MJX performance of played motions (one row each)."""
 
@@ -184,6 +193,7 @@ class Performance(NamedTuple):
     max_tilt_deg: np.ndarray     # (M,)
     min_height_fraction: np.ndarray  # (M,)
     upright: np.ndarray      # (M,) bool
+    clipped: np.ndarray      # (M,) int: frames (at 30 fps) with a joint target outside its actuator's range
 
 
 def mirrored(played: Played, channels: Channels, model=None) -> Played:
@@ -217,12 +227,13 @@ def perform(played: Played, channels: Channels, *, model=None, show_progress: bo
     length = int(math.ceil(max(len(m) for m in motions) / PAD_MULTIPLE) * PAD_MULTIPLE)
     targets = np.stack([np.concatenate([m, np.repeat(m[-1:], length - len(m), axis=0)]) for m in motions])
     valid = np.arange(length)[None, :] < np.array([len(m) for m in motions])[:, None]
+    clipped = out_of_range(motions, model)
     cfg = im.ImitateConfig(max_frames=length)
     ro = im.simulate_imitations(cfg, targets, valid, model=model, show_progress=show_progress)
     stats = np.array([im.upright_stats(model, ro.qpos[b], ro.start + int(ro.num_frames[b]))
                       for b in range(len(motions))])
     upright = (stats[:, 0] <= im.MAX_TILT_DEG) & (stats[:, 1] >= im.MIN_HEIGHT_FRACTION)
-    return Performance(ro, stats[:, 0], stats[:, 1], upright)
+    return Performance(ro, stats[:, 0], stats[:, 1], upright, clipped)
 
 
 def write_trajectory(path, x: np.ndarray, num: int, channels: Channels) -> Path:

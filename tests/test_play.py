@@ -83,6 +83,19 @@ def test_to_rate_is_linear_in_time():
     assert t[-1] <= 19.0 < t[-1] + 25.0 / 30.0
 
 
+def test_targets_past_the_actuators_ranges_are_counted():
+    from selfimitate_jax.sim import load_model
+
+    model = load_model()
+    lo, hi = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
+    inside = np.zeros((5, 20))
+    past = inside.copy()
+    past[1, 0] = hi[0] + 0.01
+    past[3, 4], past[3, 7] = lo[4] - 0.01, hi[7] + 1.0
+    past[4] = np.pi  # a log whose zero is half a turn off
+    assert play.out_of_range([inside, past, past[:2]], model).tolist() == [0, 3, 1]
+
+
 def test_each_model_replays_its_segment(arm_library):
     """A model learned from one segment plays it back: as many frames, and closer to it (time-normalised)
     than the segment's frames are to their model's nearest nodes (what its nodes can hold)."""

@@ -41,6 +41,12 @@ def test_robot_has_20_actuated_hinges_with_published_limits(robot):
         kp = robot.actuator_gainprm[a, 0]
         assert kp > 0 and robot.actuator_biasprm[a, 1] == -kp
         assert robot.actuator_forcelimited[a] and np.allclose(robot.actuator_forcerange[a], [-2.5, 2.5])
+        # its target limited to its joint's range, in radians as the control is (a ctrlrange written in
+        # the file's degrees stays degrees: ±190 "rad" limited nothing); inherited as centre ± half-width,
+        # so equal to the last bit or so
+        assert robot.actuator_ctrllimited[a]
+        np.testing.assert_allclose(robot.actuator_ctrlrange[a], robot.jnt_range[robot.actuator_trnid[a, 0]],
+                                   rtol=0, atol=1e-12)
     published = {"LegLower": (-6, 130), "Pelv": (-45, 59), "Foot": (-44, 63), "PelvY": (-123, 53),
                  "LegUpper": (-100, 29), "Ankle": (-72, 80)}
     for stem, (lo, hi) in published.items():

@@ -153,7 +153,8 @@ def _play(args: argparse.Namespace) -> int:
         rows.append({"model": m, "segments": int(played.segments[b]), "nodes": int(played.nodes[b]),
                      "chain_states": int(played.chain_states[b]), "frames": int(played.num_frames[b]),
                      "seconds": float(played.num_frames[b] / channels.fps), "performed": False, "upright": None,
-                     "max_tilt_deg": None, "min_height_fraction": None, "mirror": bool(args.mirror),
+                     "max_tilt_deg": None, "min_height_fraction": None, "clipped_frames": None,
+                     "mirror": bool(args.mirror),
                      "trajectory": path.name})
     frames = int(played.num_frames.sum())
     line = (f"played {len(models)} model{'s' if len(models) != 1 else ''} ({frames} frames, "
@@ -170,7 +171,11 @@ def _play(args: argparse.Namespace) -> int:
         perf = play.perform(played, channels, model=model)
         for b, r in enumerate(rows):
             r.update(performed=True, upright=bool(perf.upright[b]), max_tilt_deg=float(perf.max_tilt_deg[b]),
-                     min_height_fraction=float(perf.min_height_fraction[b]))
+                     min_height_fraction=float(perf.min_height_fraction[b]), clipped_frames=int(perf.clipped[b]))
+        if perf.clipped.any():
+            print(f"selfimitate imitate: warning: {int((perf.clipped > 0).sum())} of {len(models)} models command "
+                  f"joints past their actuators' ranges ({int(perf.clipped.sum())} frames at 30 fps, clipped; "
+                  f"play.csv's clipped_frames): a log whose zero or sign is not the MJCF's?", file=sys.stderr)
         fell = [str(m) for m, ok in zip(models, perf.upright) if not ok]
         line += (f"; performed in MJX: upright {int(perf.upright.sum())}/{len(models)}"
                  + (f" (fell: model {', '.join(fell)})" if fell else ""))
