@@ -443,13 +443,15 @@ def delay_embed(data: np.ndarray, lags: int, step: int = 1) -> np.ndarray:
 
 def rms_scale(data: np.ndarray) -> float:
     """The stream's RMS amplitude about its mean, ``sqrt(mean_c var_c)``: one scalar for every channel
-    (channels keep their relative sizes; a kernel width is then stated as a multiple of it)."""
+    (channels keep their relative sizes; a kernel width is then stated as a multiple of it). 0 for a stream
+    that never changes (a robot that stood still: no action in it, segmented as it is)."""
     data = np.asarray(data, np.float64)
     if data.ndim != 2 or data.shape[0] < 2:
         raise InputError(f"a stream's RMS amplitude needs (T, C) data of at least 2 frames, got shape {data.shape}")
-    scale = float(np.sqrt(np.mean(np.var(data, axis=0))))
-    if not math.isfinite(scale) or scale <= 0:
-        raise InputError(f"the stream is constant (RMS amplitude {scale}); nothing to segment")
+    with np.errstate(over="ignore", invalid="ignore"):  # an overflow is the error below, said once
+        scale = float(np.sqrt(np.mean(np.var(data, axis=0))))
+    if not math.isfinite(scale):
+        raise InputError(f"the stream's RMS amplitude is {scale}: values too large to segment")
     return scale
 
 
@@ -519,7 +521,8 @@ class StreamSegmentation:
 def prepare(stream: Stream, opts: StreamSegmentOptions | None = None) -> np.ndarray:
     """The ``(T, lags · C)`` Inc-KSFA input of a stream: scaled by its RMS amplitude, delay-embedded."""
     opts = opts or StreamSegmentOptions()
-    x = stream.data / np.float32(rms_scale(stream.data))
+    scale = rms_scale(stream.data)
+    x = stream.data / np.float32(scale if scale > 0 else 1.0)  # a still stream stays still, any scale
     return delay_embed(x, opts.lags, stream.frames(opts.lag_step_s) if opts.lags > 1 else 1)
 
 

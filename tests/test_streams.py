@@ -119,8 +119,33 @@ def test_delay_embed_is_causal():
 def test_rms_scale():
     x = np.stack([np.asarray([1.0, -1.0] * 5), np.asarray([3.0, -3.0] * 5)], axis=1)
     assert streams.rms_scale(x) == pytest.approx(np.sqrt((1 + 9) / 2))
-    with pytest.raises(InputError, match="constant"):
-        streams.rms_scale(np.ones((4, 2)))
+    assert streams.rms_scale(np.ones((4, 2))) == 0.0  # a still stream: segmented as it is
+    with pytest.raises(InputError, match="RMS amplitude is inf"):
+        streams.rms_scale(np.array([[1e300], [-1e300]]))
+
+
+def test_a_still_stream_has_no_action_and_a_short_one_is_warned_of(tmp_path, capsys):
+    """A robot that stood still is no bad input: 0 segments, ζ 0, one warning (not the joint-log hint its
+    repeated values would give); a stream shorter than an action can be is segmented with a warning, as a
+    short video is."""
+    import json as _json
+
+    from selfimitate_jax.cli import main
+
+    still = tmp_path / "still.csv"
+    np.savetxt(still, np.full((300, 3), 12.5), delimiter=",", header="a,b,c", comments="")
+    out = tmp_path / "seg.json"
+    assert main(["segment", str(still), "--fps", "30", "--out", str(out)]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"selfimitate segment: warning: {still} never changes (every channel constant over its 300 "
+                   "frames): no action in it"], err
+    doc = _json.loads(out.read_text())
+    assert doc["segments"] == [] and set(doc["zeta"]) == {0.0} and doc["settings"]["rms_scale"] == 0.0
+    short = tmp_path / "short.csv"
+    np.savetxt(short, np.random.default_rng(0).random((5, 3)), delimiter=",", header="a,b,c", comments="")
+    assert main(["segment", str(short), "--fps", "30", "--out", str(out)]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "gives 5 frames at 30 fps, fewer than the 10 an action needs" in err[0], err
 
 
 @needs_data

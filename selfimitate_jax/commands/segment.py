@@ -452,7 +452,7 @@ def run(args: argparse.Namespace) -> int:
 
     crop = None if args.crop is None else fr.parse_crop(args.crop)
     check_writable(args.out)
-    from selfimitate_jax import streams
+    from selfimitate_jax import ksfa, streams
 
     streams.check_stream_flags(args, [args.input], frames_take=("fps",))
     if streams.is_stream_path(args.input):  # joint angles or any feature stream, not frames
@@ -471,7 +471,17 @@ def run(args: argparse.Namespace) -> int:
         if "clock" in out:
             _say_clock(args.input, out["clock"], out["num_frames"], False,
                        out["stream"]["fps_from"] == "given", stream=True)
-        if (hint := streams.joint_log_hint(out, args.input)) is not None:
+        n = out["num_frames"]
+        need = int(ksfa.KSFAConfig.lag) + int(out["settings"]["boundary_params"]["min_duration"])
+        if out["settings"]["rms_scale"] == 0:
+            print(f"selfimitate segment: warning: {args.input} never changes (every channel constant over its "
+                  f"{n} frames): no action in it", file=sys.stderr)
+        elif n < need:
+            print(f"selfimitate segment: warning: {args.input} gives {n} frame{'' if n == 1 else 's'} at "
+                  f"{out['fps']:g} fps, fewer than the {need} an action needs to be found (Inc-KSFA's lag "
+                  f"{int(ksfa.KSFAConfig.lag)} + the rule's minimum duration {need - int(ksfa.KSFAConfig.lag)})",
+                  file=sys.stderr)
+        elif (hint := streams.joint_log_hint(out, args.input)) is not None:
             print(f"selfimitate segment: {hint}", file=sys.stderr)
         column = out["stream"]["time_column"]
         print(f"{len(out['segments'])} segments in {out['num_frames']} frames "
