@@ -38,8 +38,9 @@ import numpy as np
 
 from selfimitate_jax.errors import InputError
 
-__all__ = ["Channels", "library_channels", "darwin_columns", "parse_models", "Played", "generate",
-           "to_rate", "mirrored", "out_of_range", "Performance", "perform", "panels", "write_trajectory", "write_table", "COLUMNS"]
+__all__ = ["Channels", "library_channels", "darwin_columns", "parse_models", "Played", "generate", "to_rate",
+           "mirrored", "out_of_range", "Performance", "perform", "panels", "write_trajectory", "write_table",
+           "COLUMNS"]
 
 COLUMNS = ("model", "segments", "nodes", "chain_states", "frames", "seconds", "performed", "upright",
            "max_tilt_deg", "min_height_fraction", "clipped_frames", "mirror", "trajectory")
@@ -159,6 +160,9 @@ def generate(state, models, *, method: str = "expected", key=None) -> Played:
         key = jax.random.key(0)
     gen = im.generate_batch(cfg, hmms, occ, key=key if method == "sample" else None)
     num = np.asarray(gen.valid).sum(axis=1).astype(np.int64)
+    if np.any(np.round(np.asarray(gen.duration)) > length):  # cannot happen while the bound holds
+        raise RuntimeError(f"a generated motion ({float(np.max(gen.duration)):.0f} frames) is longer than the "
+                           f"frames its model learned (padded to {length})")
     states = np.asarray(jax.vmap(lambda h, o: im.chain_durations(h, o)[0])(hmms, occ))
     return Played(models, np.asarray(gen.targets, np.float64), num, (states >= 0).sum(axis=1),
                   np.asarray(state.num_seen)[models].astype(np.int64),
@@ -206,9 +210,9 @@ def mirrored(played: Played, channels: Channels, model=None) -> Played:
     if cols is None:
         raise InputError("--mirror needs a library of the DARwIn-OP's 20 joints (right and left are unknown "
                          f"for channels {', '.join(channels.names[:4])}{', ...' if len(channels.names) > 4 else ''})")
+    mirror = im.mirror_map(load_model() if model is None else model)
     targets = played.targets.copy()
-    targets[..., cols] = im.mirror_joints(played.targets[..., cols], im.mirror_map(load_model() if model is None
-                                                                                   else model))
+    targets[..., cols] = im.mirror_joints(played.targets[..., cols], mirror)
     return played._replace(targets=targets)
 
 
