@@ -13,7 +13,7 @@ Files (:func:`load_stream` dispatches on the suffix):
 
 Metadata, first found wins, per field: the caller's arguments (CLI ``--fps``, ``--channels``,
 ``--units``); a JSON sidecar ``FILE.json`` (e.g. ``walk.csv.json``) or ``STEM.json`` with keys ``fps``,
-``channel_names``, ``units``; comment lines ``# fps: 30`` / ``# units: deg, deg, m`` in text files; the
+``channel_names``, ``units`` (a JSON holding ``segments``, ``segment``'s output, is not one); comment lines ``# fps: 30`` / ``# units: deg, deg, m`` in text files; the
 CSV header; a known dataset layout (the CMU ``mocap6`` folder, :mod:`selfimitate_jax.mocap`). The frame
 rate has no default: a stream whose rate is unknown is an :class:`InputError` (durations in seconds,
 e.g. a minimum action length, mean nothing without it). Missing names become ``ch0, ch1, …``; missing
@@ -186,6 +186,9 @@ def _parse_list(value) -> list[str]:
 
 
 def _sidecar(path: Path) -> dict:
+    """The stream's JSON metadata ``FILE.json`` or ``STEM.json``, if there is one. A JSON holding
+    ``segments`` is the stream's segmentation, not its metadata (``selfimitate segment walk.csv --out
+    walk.json`` writes one, which ``learn walk.csv --segments walk.json`` then reads): passed over."""
     for cand in (path.with_name(path.name + ".json"), path.with_suffix(".json")):
         if cand.is_file():
             try:
@@ -194,6 +197,8 @@ def _sidecar(path: Path) -> dict:
                 raise InputError(f"metadata file {cand} is not readable JSON: {err}") from None
             if not isinstance(meta, dict):
                 raise InputError(f"metadata file {cand} must hold a JSON object")
+            if "segments" in meta:
+                continue
             unknown = set(meta) - {"fps", "channel_names", "units", "description", "time_column"}
             if unknown:
                 raise InputError(f"metadata file {cand} has unknown keys {sorted(unknown)}; "

@@ -124,6 +124,32 @@ def test_rms_scale():
         streams.rms_scale(np.array([[1e300], [-1e300]]))
 
 
+def test_segments_named_after_the_stream_are_not_its_metadata(tmp_path, capsys):
+    """`segment walk.csv --out walk.json`, run again, and `learn walk.csv --segments walk.json`: the output
+    sits where a sidecar STEM.json would, and is passed over (it was read as metadata with unknown keys)."""
+    import json as _json
+
+    from selfimitate_jax.cli import main
+
+    t = np.arange(300) / 30.0
+    walk = tmp_path / "walk.csv"
+    y = np.stack([np.sin(t) * (t > 3) * (t < 6), np.cos(2 * t) * (t > 3) * (t < 6)], axis=1)
+    np.savetxt(walk, np.column_stack([t, y]), delimiter=",", header="time [s],a [deg],b [deg]", comments="")
+    out = tmp_path / "walk.json"
+    for _ in range(2):
+        assert main(["segment", str(walk), "--tau", "0.002", "--min-gap", "1", "--lags", "1",
+                     "--out", str(out)]) == 0, capsys.readouterr().err
+    assert len(_json.loads(out.read_text())["segments"]) >= 1
+    assert main(["learn", str(walk), "--segments", str(out), "--num-models", "4", "--capacity", "8",
+                 "--out", str(tmp_path / "lib.npz")]) == 0, capsys.readouterr().err
+    # A real sidecar of that name is still read, and a wrong one still an error.
+    (tmp_path / "walk.json").write_text(_json.dumps({"fps": 15}))
+    assert streams.load_stream(walk, time_column="none").fps == 15.0
+    (tmp_path / "walk.json").write_text(_json.dumps({"fsp": 15}))
+    with pytest.raises(InputError, match="unknown keys \\['fsp'\\]"):
+        streams.load_stream(walk)
+
+
 def test_a_still_stream_has_no_action_and_a_short_one_is_warned_of(tmp_path, capsys):
     """A robot that stood still is no bad input: 0 segments, ζ 0, one warning (not the joint-log hint its
     repeated values would give); a stream shorter than an action can be is segmented with a warning, as a
