@@ -547,18 +547,22 @@ def boundaries_params(stream: Stream, opts: StreamSegmentOptions):
         bridge=0.0)
 
 
-def segment_stream(stream: Stream, opts: StreamSegmentOptions | None = None) -> StreamSegmentation:
+def segment_stream(stream: Stream, opts: StreamSegmentOptions | None = None, *,
+                   progress: bool = False) -> StreamSegmentation:
     """Online Inc-KSFA segmentation of one stream: ``ksfa.run_chunked`` (``ksfa.run`` over padded chunks,
     the state carried), then ``boundaries.detect_whole``: a stream of a new length compiles no new Inc-KSFA
-    program, and a new decision program only in a new multiple of 256 frames (benchmarks/lengths.py)."""
+    program, and a new decision program only in a new multiple of 256 frames (benchmarks/lengths.py).
+    ``progress``: a bar over the frames (an hour's log at 100 Hz takes about a minute on 2 cores)."""
     from selfimitate_jax import boundaries, ksfa
+    from selfimitate_jax.io import progress as pbar
 
     opts = opts or StreamSegmentOptions()
     x = prepare(stream, opts)
     cfg = ksfa.KSFAConfig(frame_size=(x.shape[1], 1), capacity=opts.capacity,
                           rank=min(opts.rank, opts.capacity), num_slow=min(opts.num_slow, opts.rank))
     params = ksfa.make_params(sigma=opts.sigma, admit=opts.admit, forget=opts.forget)
-    state, zeta = ksfa.run_chunked(cfg, params, x)
+    with pbar(total=len(x), unit="frame", desc="Inc-KSFA", enabled=progress) as bar:
+        state, zeta = ksfa.run_chunked(cfg, params, x, on_chunk=bar.update)
     bparams = boundaries_params(stream, opts)
     binfo = boundaries.detect_whole(zeta, bparams)
     segs, decided = boundaries.segments_from_info(binfo)
@@ -569,7 +573,7 @@ def segment_stream(stream: Stream, opts: StreamSegmentOptions | None = None) -> 
         num_replaced=int(state.num_replaced))
 
 
-def segment_on_clock(stream: Stream, opts: StreamSegmentOptions | None = None):
+def segment_on_clock(stream: Stream, opts: StreamSegmentOptions | None = None, *, progress: bool = False):
     """:func:`segment_stream` of a stream whose frames have times (``times_s``, a time column):
     ``(segmentation, clock)``. Where the times say frames are missing (a recorder that dropped some,
     :func:`selfimitate_jax.rate.clock`), the frames are placed on the recorder's clock, the missing ones
@@ -581,9 +585,9 @@ def segment_on_clock(stream: Stream, opts: StreamSegmentOptions | None = None):
 
     clk = stream.clock()
     if clk is None or clk.slots is None:
-        return segment_stream(stream, opts), clk
+        return segment_stream(stream, opts, progress=progress), clk
     placed = dataclasses.replace(stream, data=rate.on_clock(stream.data, clk), fps=clk.fps, times_s=None)
-    seg = segment_stream(placed, opts)
+    seg = segment_stream(placed, opts, progress=progress)
     segs, decided = rate.from_clock(clk, seg.segments, seg.decided)
     starts = np.minimum(np.searchsorted(clk.slots, seg.starts, "left"), len(clk.slots) - 1)
     return dataclasses.replace(seg, segments=[tuple(x) for x in segs], decided=[tuple(d) for d in decided],
@@ -711,7 +715,7 @@ def segment_to_json(args) -> dict:
         (name + "_s" if name in FRAME_FLAGS else name):
             v / stream.fps if name in FRAME_FLAGS else int(v) if name == "lags" else float(v)
         for name, v in given.items()})
-    seg, clk = segment_on_clock(stream, opts)
+    seg, clk = segment_on_clock(stream, opts, progress=True)
     cfg = seg.ksfa_config
     if stream.times_s is None:
         seconds = [[round(a / stream.fps, 6), round((b + 1) / stream.fps, 6)] for a, b in seg.segments]
