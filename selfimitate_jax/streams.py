@@ -14,9 +14,10 @@ Files (:func:`load_stream` dispatches on the suffix):
 Metadata, first found wins, per field: the caller's arguments (CLI ``--fps``, ``--channels``,
 ``--units``); a JSON sidecar ``FILE.json`` (e.g. ``walk.csv.json``) or ``STEM.json`` with keys ``fps``,
 ``channel_names``, ``units`` (a JSON holding ``segments``, ``segment``'s output, is not one); comment
-lines ``# fps: 30`` / ``# units: deg, deg, m`` in text files; the CSV header; a known dataset layout (the CMU ``mocap6`` folder, :mod:`selfimitate_jax.mocap`). The frame
-rate has no default: a stream whose rate is unknown is an :class:`InputError` (durations in seconds,
-e.g. a minimum action length, mean nothing without it). Missing names become ``ch0, ch1, …``; missing
+lines ``# fps: 30`` / ``# units: deg, deg, m`` in text files; the CSV header; a known dataset layout
+(the CMU ``mocap6`` folder, :mod:`selfimitate_jax.mocap`). The frame rate has no default: a stream whose
+rate is unknown is an :class:`InputError` (durations in seconds, e.g. a minimum action length, mean
+nothing without it). Missing names become ``ch0, ch1, …``; missing
 units ``"?"``.
 
 A column of the frames' times (a logger's or ``rostopic echo -p``'s timestamps: named ``t``, ``time``,
