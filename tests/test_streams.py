@@ -325,6 +325,45 @@ def test_learn_cli_on_a_stream_records_units(tmp_path, capsys):
     assert "learned 3 segments" in printed and " rad² (Viterbi path" in printed
 
 
+def test_learn_aligns_streams_by_channel_name(tmp_path, capsys):
+    """Two logs of the same channels, one with its columns in another order: learned in the first's order
+    (the library equals the one learned from the first twice); other channels, or another rate, are one
+    line and exit 2 (they were learned column by column, joints mixed, steps of two rates)."""
+    import json as _json
+
+    from selfimitate_jax import library
+    from selfimitate_jax.cli import main
+
+    t = np.arange(60) / 10.0
+    y = np.stack([30.0 * np.sin(t), 10.0 * np.cos(t), 5.0 * np.sin(2 * t)], axis=1)
+    seg = tmp_path / "seg.json"
+    seg.write_text(_json.dumps({"segments": [[0, 19], [20, 39], [40, 59]]}))
+
+    def log(name, cols, names, fps=10):
+        p = tmp_path / name
+        np.save(p, y[:, cols])
+        (tmp_path / (name + ".json")).write_text(_json.dumps({"fps": fps, "channel_names": names,
+                                                              "units": ["deg"] * len(cols)}))
+        return str(p)
+
+    a = log("a.npy", [0, 1, 2], ["sh", "el", "wr"])
+    b = log("b.npy", [2, 0, 1], ["wr", "sh", "el"])
+    common = ["--segments", str(seg), "--segments", str(seg), "--num-models", "4", "--capacity", "16"]
+    assert main(["learn", a, a, *common, "--out", str(tmp_path / "aa.npz")]) == 0
+    assert main(["learn", a, b, *common, "--out", str(tmp_path / "ab.npz")]) == 0
+    assert "b.npy: its channels are " in capsys.readouterr().err
+    sa, _, _ = library.load_library(tmp_path / "aa.npz")
+    sb, _, _ = library.load_library(tmp_path / "ab.npz")
+    np.testing.assert_array_equal(np.asarray(sa.tgarm.means), np.asarray(sb.tgarm.means))
+    rec = _json.loads((tmp_path / "ab.npz.streams.json").read_text())["streams"][1]
+    assert rec["channel_names"] == ["sh", "el", "wr"] and rec["columns_reordered"]
+    for other, match in ((log("c.npy", [0, 1, 2], ["sh", "el", "hand"]), "c.npy's channels are not"),
+                         (log("d.npy", [0, 1, 2], ["sh", "el", "wr"], fps=20), "d.npy is at 20 fps, ")):
+        assert main(["learn", a, other, *common, "--out", str(tmp_path / "x.npz")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and match in err[0], err
+
+
 def test_learn_states_the_mse_in_the_streams_units():
     """rad² for episodes and angle streams; a stream's one unit squared; units² where mixed or unknown."""
     from selfimitate_jax.commands.learn import mse_unit

@@ -6,7 +6,9 @@ robot's joint log or any (T, C) signal, read as ``selfimitate segment`` reads th
 to radians; a recorder's dropped frames blended on its clock; see selfimitate_jax.streams). The segments
 are, per episode, the ``segments`` of a JSON written by ``selfimitate segment`` (``--segments``, one per
 episode, in order), else the episode's ground-truth actions. All of an episode's joints (a stream's
-channels) are learned.
+channels) are learned. Inputs are matched by channel name (an episode's are the DARwIn-OP's joints): one
+whose columns are the first input's in another order is learned in the first's (said on stderr); other
+channels, or another frame rate (a model's step is one frame), are an error.
 
 Each segment is scored against every model learned so far; it joins the best one when its per-frame
 log-likelihood clears the threshold −(D/2)·log(2πγ) + log ρ + margin, else it founds a new model
@@ -43,6 +45,38 @@ def mse_unit(stream_records) -> str:
     units = {u for r in stream_records for u in r["learned_units"]} or {"rad"}
     (u,) = units if len(units) == 1 else ("?",)
     return "units²" if u in ("?", "") else f"{u}²"
+
+
+def _named(names) -> bool:
+    """Whether channel names are the input's own (not the ``ch0, ch1, …`` a stream without names gets)."""
+    return not all(n == f"ch{i}" for i, n in enumerate(names))
+
+
+def align_channels(ep: dict, names, path, ref, ref_path) -> tuple[dict, list | None]:
+    """An input's columns in the first input's channel order: ``(ep, order)``.
+
+    ``names``: the input's channel names (a stream's; the DARwIn-OP's joints for an episode .npz; None
+    where unknown); ``ref``: the first input's. Inputs whose names are the same set in another order (a
+    logger that wrote its columns otherwise) are reordered to ``ref``, ``ep["stream"]``'s record with them;
+    other names are an :class:`InputError` naming both; unnamed inputs stay positional, as their widths
+    are checked. ``order``: the input's column of each of ``ref``'s channels, None where kept as it is."""
+    if names is None or ref is None or list(names) == list(ref):
+        return ep, None
+    if sorted(n.lower() for n in names) != sorted(n.lower() for n in ref):
+        diff = sorted(set(names) - set(ref))[:4]
+        raise InputError(f"{path}'s channels are not {ref_path}'s: {', '.join(diff) or '?'} "
+                         f"{'is' if len(diff) == 1 else 'are'} not among {', '.join(list(ref)[:4])}"
+                         f"{', ...' if len(ref) > 4 else ''} (learn one kind of stream per library)")
+    low = [n.lower() for n in names]
+    order = [low.index(n.lower()) for n in ref]
+    ep = {**ep, "joints": ep["joints"][:, order]}
+    if "stream" in ep:
+        rec = dict(ep["stream"])
+        for key in ("channel_names", "units", "learned_units"):
+            rec[key] = [rec[key][i] for i in order]
+        rec["columns_reordered"] = True
+        ep["stream"] = rec
+    return ep, order
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -180,16 +214,31 @@ def run(args: argparse.Namespace) -> int:
     pieces, labels, have_labels = [], [], True
     dim = None
     stream_records = []
+    from selfimitate_jax.sim.model import FPS, JOINT_NAMES
+
+    ref = ref_path = ref_fps = None
     for i, path in enumerate(args.episodes):
         if streams.is_stream_path(path):  # a joint-angle (feature) stream, not an episode .npz
             ep = streams.episode_from_stream(path, args)
-            stream_records.append(ep["stream"])
+            names = ep["stream"]["channel_names"] if _named(ep["stream"]["channel_names"]) else None
+            fps = float(ep["stream"].get("clock", {}).get("fps", ep["stream"]["fps"]))
         else:
             ep = load_joints(path)
+            names = list(JOINT_NAMES) if ep["joints"].shape[1] == len(JOINT_NAMES) else None
+            fps = FPS
         if dim is None:
-            dim = ep["joints"].shape[1]
+            dim, ref, ref_path, ref_fps = ep["joints"].shape[1], names, path, fps
         elif ep["joints"].shape[1] != dim:
             raise InputError(f"{path} has {ep['joints'].shape[1]} joints, the first episode {dim}")
+        elif abs(fps / ref_fps - 1.0) > 1e-3:  # a model's step is one frame: of one rate
+            raise InputError(f"{path} is at {fps:g} fps, {ref_path} at {ref_fps:g}: a library learns "
+                             "one frame rate (resample one of them)")
+        ep, order = align_channels(ep, names, path, ref, ref_path)
+        if order is not None:
+            print(f"selfimitate learn: {path}: its channels are {ref_path}'s in another order; learned in "
+                  f"{ref_path}'s", file=sys.stderr)
+        if "stream" in ep:
+            stream_records.append(ep["stream"])
         if args.segments is not None and "slots" in ep:  # segments in the file's frames, joints on the clock
             slots = ep["slots"]
             bounds = [(int(slots[s]), int(slots[e])) for s, e in load_segments(args.segments[i], len(slots))]
