@@ -132,6 +132,10 @@ def _one_float(table: str, key: str, value, **bounds) -> float:
 def parse_config(raw: dict, *, source: str = "config") -> SweepConfig:
     """Validate a parsed TOML document into a :class:`SweepConfig`."""
     for table, body in raw.items():
+        if table not in _TABLES and not isinstance(body, dict):  # a key outside any table
+            home = [t for t, keys in _TABLES.items() if table in keys]
+            raise InputError(f"{source}: {table} = ... stands outside any table"
+                             + (f"; it belongs in [{home[0]}]" if home else f"; tables: {', '.join(_TABLES)}"))
         if table not in _TABLES:
             raise InputError(f"{source}: unknown table [{table}]; valid: {', '.join(_TABLES)}")
         if not isinstance(body, dict):

@@ -123,6 +123,8 @@ def test_bad_segmentation_values_name_the_value(raw, match):
     ({"grid": {"rho": []}}, r"rho is an empty list"),
     ({"grid": {"rho": [0.5], "sigmaa": [1.0]}}, r"unknown key 'sigmaa' in \[grid\]"),
     ({"gird": {"rho": [0.5]}}, r"unknown table \[gird\]"),
+    ({"rho": [0.5]}, r"rho = \.\.\. stands outside any table; it belongs in \[grid\]"),
+    ({"grid": {"rho": [0.5]}, "chunks": 4}, r"chunks = \.\.\. stands outside any table; tables: episodes"),
     ({"grid": {}}, r"rho is required"),
     ({"grid": {"rho": ["a"]}}, r"rho = 'a' is not a finite number"),
     ({"grid": {"rho": [0.5]}, "episodes": {"groups": ["fast"]}}, r"groups = \['fast'\]"),
