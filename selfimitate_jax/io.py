@@ -88,12 +88,21 @@ def check_creatable_folder(path: str | os.PathLike) -> Path:
     return path
 
 
-def check_writable(path: str | os.PathLike) -> Path:
-    """Fail early (before long work) if ``path`` cannot be written."""
+def check_writable(path: str | os.PathLike, *, inputs: Iterable = (), outputs: Iterable = ()) -> Path:
+    """Fail early (before long work) if ``path`` cannot be written, or is, under any name, one of the
+    command's ``inputs`` (writing it would destroy what the command reads) or its other ``outputs``
+    (None entries are skipped)."""
     path = Path(path)
     if path.is_dir():
         raise InputError(f"cannot write {path}: it is a folder")
     _writable_folder(path)
+    for role, others in (("the input", inputs), ("the output", outputs)):
+        for other in others:
+            if other is None:
+                continue
+            both = path.exists() and Path(other).exists()
+            if os.path.samefile(path, other) if both else path.resolve() == Path(other).resolve():
+                raise InputError(f"cannot write {path}: it is {role} {other} (choose another file)")
     return path
 
 

@@ -186,10 +186,10 @@ def _parse_list(value) -> list[str]:
     return [str(v) for v in value]
 
 
-def _sidecar(path: Path) -> dict:
-    """The stream's JSON metadata ``FILE.json`` or ``STEM.json``, if there is one. A JSON holding
-    ``segments`` is the stream's segmentation, not its metadata (``selfimitate segment walk.csv --out
-    walk.json`` writes one, which ``learn walk.csv --segments walk.json`` then reads): passed over."""
+def _sidecar_file(path: Path) -> tuple[Path, dict] | None:
+    """The stream's JSON metadata ``FILE.json`` or ``STEM.json`` and its contents, if there is one. A JSON
+    holding ``segments`` is the stream's segmentation, not its metadata (``selfimitate segment walk.csv
+    --out walk.json`` writes one, which ``learn walk.csv --segments walk.json`` then reads): passed over."""
     for cand in (path.with_name(path.name + ".json"), path.with_suffix(".json")):
         if cand.is_file():
             try:
@@ -198,14 +198,27 @@ def _sidecar(path: Path) -> dict:
                 raise InputError(f"metadata file {cand} is not readable JSON: {err}") from None
             if not isinstance(meta, dict):
                 raise InputError(f"metadata file {cand} must hold a JSON object")
-            if "segments" in meta:
-                continue
-            unknown = set(meta) - {"fps", "channel_names", "units", "description", "time_column"}
-            if unknown:
-                raise InputError(f"metadata file {cand} has unknown keys {sorted(unknown)}; "
-                                 "valid: fps, channel_names, units, description, time_column")
-            return meta
-    return {}
+            if "segments" not in meta:
+                return cand, meta
+    return None
+
+
+def metadata_file(path) -> Path | None:
+    """The JSON sidecar a stream's metadata is read from (:func:`load_stream`), None if it has none."""
+    found = _sidecar_file(Path(path))
+    return None if found is None else found[0]
+
+
+def _sidecar(path: Path) -> dict:
+    found = _sidecar_file(path)
+    if found is None:
+        return {}
+    cand, meta = found
+    unknown = set(meta) - {"fps", "channel_names", "units", "description", "time_column"}
+    if unknown:
+        raise InputError(f"metadata file {cand} has unknown keys {sorted(unknown)}; "
+                         "valid: fps, channel_names, units, description, time_column")
+    return meta
 
 
 def _read_text(path: Path, delimiter: str | None) -> tuple[np.ndarray, dict, list[str] | None, list[str] | None]:

@@ -55,3 +55,45 @@ def test_every_npz_reader_exits_2_with_one_line(tmp_path, capsys, command):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and says in err[0] and str(path) in err[0], (name, err)
         assert not out.exists()
+
+
+def test_check_writable_refuses_an_input_under_any_name(tmp_path):
+    from selfimitate_jax.io import check_writable
+
+    src = tmp_path / "log.csv"
+    src.write_text("a\n1\n")
+    (tmp_path / "link.csv").symlink_to(src)
+    for out in (src, tmp_path / "." / "log.csv", tmp_path / "link.csv"):
+        with pytest.raises(InputError, match=f"it is the input {src}"):
+            check_writable(out, inputs=[None, src])
+    with pytest.raises(InputError, match="it is the output"):  # not written yet: compared by path
+        check_writable(tmp_path / "ep.npz", outputs=[tmp_path / "." / "ep.npz"])
+    assert check_writable(tmp_path / "seg.json", inputs=[src]) == tmp_path / "seg.json"
+
+
+def test_an_output_named_as_an_input_is_refused_and_the_input_kept(tmp_path, capsys):
+    """`segment walk.csv --out walk.csv`, `learn ep.npz --out ep.npz`, `learn log --segments seg.json --out
+    seg.json` and an output onto a stream's metadata sidecar: one line, exit 2, the input unchanged (each
+    was overwritten by the command's output)."""
+    import json
+
+    t = np.arange(90) / 30.0
+    walk = tmp_path / "walk.csv"
+    np.savetxt(walk, np.column_stack([t, np.sin(t)]), delimiter=",", header="time [s],a [deg]", comments="")
+    arm = tmp_path / "arm.npy"
+    np.save(arm, np.random.default_rng(0).random((50, 2)))
+    side = tmp_path / "arm.npy.json"
+    side.write_text(json.dumps({"fps": 30}))
+    seg = tmp_path / "seg.json"
+    seg.write_text(json.dumps({"segments": [[0, 40]]}))
+    ep = tmp_path / "ep.npz"
+    np.savez(ep, joints=np.zeros((10, 20), np.float32))
+    before = {p: p.read_bytes() for p in (walk, side, seg, ep)}
+    for argv, victim in ((["segment", str(walk), "--out", str(walk)], walk),
+                         (["segment", str(arm), "--out", str(side)], side),
+                         (["learn", str(ep), "--out", str(ep)], ep),
+                         (["learn", str(walk), "--segments", str(seg), "--out", str(seg)], seg)):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and f"it is the input {victim}" in err[0], err
+    assert all(p.read_bytes() == b for p, b in before.items())

@@ -24,7 +24,8 @@ def run(args: argparse.Namespace) -> int:
     from selfimitate_jax.figures import plot_fig10, read_results
     from selfimitate_jax.io import check_writable
 
-    check_writable(args.out)
+    results = args.results / "results.csv" if args.results.is_dir() else args.results
+    check_writable(args.out, inputs=[results])
     path = plot_fig10(read_results(args.results), args.out)
     print(f"wrote {path}")
     return 0

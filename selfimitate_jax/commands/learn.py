@@ -203,13 +203,13 @@ def run(args: argparse.Namespace) -> int:
                           ("--cov-floor", args.cov_floor, args.cov_floor > 0)):
         if not (np.isfinite(val) and ok):
             raise InputError(f"{name} out of range: {val}")
-    check_writable(args.out)
+    from selfimitate_jax import streams
+
+    check_writable(args.out, inputs=[*args.episodes, *(args.segments or ()),
+                                   *(streams.metadata_file(p) for p in args.episodes if streams.is_stream_path(p))])
     if args.segments is not None and len(args.segments) != len(args.episodes):
         raise InputError(f"{len(args.segments)} --segments files for {len(args.episodes)} episodes "
                          "(give one per episode, in order, or none for ground truth)")
-
-    from selfimitate_jax import streams
-
     streams.check_stream_flags(args, args.episodes)
     pieces, labels, have_labels = [], [], True
     dim = None

@@ -451,11 +451,13 @@ def run(args: argparse.Namespace) -> int:
     from selfimitate_jax import frames as fr
 
     crop = None if args.crop is None else fr.parse_crop(args.crop)
-    check_writable(args.out)
     from selfimitate_jax import ksfa, streams
 
+    is_stream = streams.is_stream_path(args.input)
+    check_writable(args.out, inputs=[args.input, streams.metadata_file(args.input) if is_stream else None])
+
     streams.check_stream_flags(args, [args.input], frames_take=("fps",))
-    if streams.is_stream_path(args.input):  # joint angles or any feature stream, not frames
+    if is_stream:  # joint angles or any feature stream, not frames
         frame_only = [f for f, on in (("--native-rate", args.native_rate), ("--crop", crop),
                                       ("--stabilize", args.stabilize), ("--deflicker", args.deflicker),
                                       *((f"--{k.replace('_', '-')}", getattr(args, k) is not None)

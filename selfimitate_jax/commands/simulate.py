@@ -122,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
     schedule = spec.schedule()  # reject bad orders before any long work
     check_writable(args.out)
     if args.preview is not None:
-        check_writable(args.preview)
+        check_writable(args.preview, outputs=[args.out])
     load_model()  # a missing or broken asset fails here, in one line
     episode = simulate(spec, cache=not args.no_cache, progress=True)
     save_episode(episode, args.out)
