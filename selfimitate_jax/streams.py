@@ -6,9 +6,12 @@ keeps what a number needs to mean something: the frame rate, the channel names a
 
 Files (:func:`load_stream` dispatches on the suffix):
 
-- ``.dat`` / ``.txt``: whitespace-separated text, one frame a line; ``#`` starts a comment.
-- ``.csv``: comma-separated text; an optional first row of channel names, each optionally with its unit
-  in brackets (``lhumerus.rz [deg]`` or ``lhumerus.rz (deg)``).
+- ``.dat`` / ``.txt``: whitespace-separated text, one frame a line; ``#`` starts a comment; an optional
+  first row of names only.
+- ``.csv``: comma-separated text (or ``;``-separated with decimal commas, as a spreadsheet in a language
+  that writes 0,5 exports it); an optional first row of channel names, each optionally with its unit in
+  brackets (``lhumerus.rz [deg]`` or ``lhumerus.rz (deg)``). Quoted fields, a byte-order mark and a
+  delimiter ending every line are read as spreadsheets and loggers write them.
 - ``.npy``: a 2-D (or 1-D, one channel) numeric array (no pickles).
 
 Metadata, first found wins, per field: the caller's arguments (CLI ``--fps``, ``--channels``,
@@ -221,12 +224,26 @@ def _sidecar(path: Path) -> dict:
     return meta
 
 
+def _csv_delimiter(lines) -> str:
+    """``,``, or ``;`` for a CSV whose first row that is not a comment has a ``;`` and no ``,`` (a
+    spreadsheet's export where the comma is the decimal mark)."""
+    first = next((ln for ln in lines if ln.strip() and not ln.lstrip().startswith("#")), "")
+    return ";" if ";" in first and "," not in first else ","
+
+
 def _read_text(path: Path, delimiter: str | None) -> tuple[np.ndarray, dict, list[str] | None, list[str] | None]:
-    """Numbers, comment metadata, and (CSV) header names/units of a text stream."""
+    """Numbers, comment metadata, and header names/units of a text stream.
+
+    As spreadsheets and loggers write them: a byte-order mark is dropped, fields may be quoted, a
+    delimiter ending every line (an empty last column) is dropped, and a CSV may be ``;``-separated with
+    decimal commas (:func:`_csv_delimiter`). A first row of names is a header (in a whitespace-separated
+    file, a row of names only)."""
     try:
-        lines = path.read_text().splitlines()
+        lines = path.read_text(encoding="utf-8-sig").splitlines()
     except (OSError, UnicodeDecodeError) as err:
         raise InputError(f"cannot read {path}: {err}") from None
+    if delimiter == ",":
+        delimiter = _csv_delimiter(lines)
     meta: dict = {}
     rows: list[list[float]] = []
     names = units = None
@@ -241,11 +258,17 @@ def _read_text(path: Path, delimiter: str | None) -> tuple[np.ndarray, dict, lis
                 key = m.group("key").lower()
                 meta["channel_names" if key.startswith("channel") else key] = m.group("val")
             continue
-        fields = [f.strip() for f in (line.split(delimiter) if delimiter else line.split())]
+        if delimiter and line.endswith(delimiter):
+            line = line[:-1]
+        fields = [f.strip().strip('"').strip("'").strip() for f in (line.split(delimiter) if delimiter
+                                                                    else line.split())]
+        if delimiter == ";":
+            fields = [f.replace(",", ".") for f in fields]
         try:
             vals = [float(f) for f in fields]
         except ValueError:
-            if not rows and names is None and delimiter == ",":
+            # a header: the first row, in a CSV with a name anywhere, in a whitespace file names only
+            if not rows and names is None and (delimiter or not any(_is_float(f) for f in fields)):
                 parsed = [_HEADER_UNIT.match(f) for f in fields]
                 names = [p.group("name") if p else f for p, f in zip(parsed, fields)]
                 if any(parsed):

@@ -124,6 +124,39 @@ def test_rms_scale():
         streams.rms_scale(np.array([[1e300], [-1e300]]))
 
 
+def test_text_streams_as_spreadsheets_and_loggers_write_them(tmp_path):
+    """A byte-order mark (Excel's CSV UTF-8), quoted fields, a comma ending every line, CRLF, ';' with
+    decimal commas, a header in a whitespace file: the same stream as the plain CSV (each was an error, or
+    lost its time column to a BOM or quotes)."""
+    t = np.round(np.arange(90) / 30.0, 4)
+    y = np.round(np.stack([np.sin(t), 30 * np.cos(t)], axis=1), 4)
+    rows = [[f"{v:.4f}" for v in (a, b, c)] for a, b, c in zip(t, *y.T)]
+    plain = tmp_path / "plain.csv"
+    plain.write_text("time,a [deg],b [deg]\n" + "\n".join(",".join(r) for r in rows) + "\n")
+    variants = {
+        "bom.csv": ("\ufefftime,a [deg],b [deg]\n" + "\n".join(",".join(r) for r in rows) + "\n"),
+        "quoted.csv": ('"time","a [deg]","b [deg]"\n' + "\n".join(",".join(f'"{v}"' for v in r) for r in rows)),
+        "trailing.csv": ("time,a [deg],b [deg],\n" + "\n".join(",".join(r) + "," for r in rows) + "\n"),
+        "crlf.csv": ("time,a [deg],b [deg]\r\n" + "\r\n".join(",".join(r) for r in rows) + "\r\n"),
+        "semicolon.csv": ("time;a [deg];b [deg]\n" + "\n".join(";".join(v.replace(".", ",") for v in r)
+                                                               for r in rows) + "\n"),
+        "header.txt": ("time a b\n# units: s, deg, deg\n" + "\n".join(" ".join(r) for r in rows) + "\n"),
+    }
+    want = streams.load_stream(plain)
+    assert want.times_s is not None and want.channel_names == ("a", "b") and want.units == ("deg", "deg")
+    for name, text in variants.items():
+        p = tmp_path / name
+        p.write_bytes(text.encode("utf-8"))
+        got = streams.load_stream(p)
+        np.testing.assert_array_equal(got.data, want.data, err_msg=name)
+        np.testing.assert_array_equal(got.times_s, want.times_s, err_msg=name)
+        assert got.channel_names == ("a", "b") and got.units == ("deg", "deg"), (name, got.units)
+    # A row of a number and names in a whitespace file is no header: its bad value is named.
+    (tmp_path / "bad.txt").write_text("1 2 x\n")
+    with pytest.raises(InputError, match="'x' is not a number"):
+        streams.load_stream(tmp_path / "bad.txt", fps=30)
+
+
 def test_segments_named_after_the_stream_are_not_its_metadata(tmp_path, capsys):
     """`segment walk.csv --out walk.json`, run again, and `learn walk.csv --segments walk.json`: the output
     sits where a sidecar STEM.json would, and is passed over (it was read as metadata with unknown keys)."""
