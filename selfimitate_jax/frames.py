@@ -496,8 +496,9 @@ def iter_video(path: str | Path, max_frames: int | None = None, chunk_bytes: int
     import cv2
 
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"video {path} does not exist")
+    from selfimitate_jax.io import check_file
+
+    check_file(path, "video")
     cap = _capture(path)
     try:
         if not cap.isOpened():

@@ -88,6 +88,16 @@ def check_creatable_folder(path: str | os.PathLike) -> Path:
     return path
 
 
+def check_file(path: str | os.PathLike, what: str) -> Path:
+    """``path`` as a :class:`Path` when it is a file; else an :class:`InputError` saying that it is a
+    folder or that it does not exist (``what``: "episode file", "library file", …)."""
+    path = Path(path)
+    if not path.is_file():
+        state = "is a folder" if path.is_dir() else "does not exist"
+        raise InputError(f"{what} {path} {state}" if what else f"{path} {state}")
+    return path
+
+
 def check_writable(path: str | os.PathLike, *, inputs: Iterable = (), outputs: Iterable = ()) -> Path:
     """Fail early (before long work) if ``path`` cannot be written, or is, under any name, one of the
     command's ``inputs`` (writing it would destroy what the command reads) or its other ``outputs``
@@ -119,9 +129,7 @@ def read_npz(path: str | os.PathLike, *, what: str = "an .npz archive",
     """
     import numpy as np
 
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path} does not exist")
+    path = check_file(path, "")
     with open(path, "rb") as f:
         magic = f.read(4)
     if magic not in (b"PK\x03\x04", b"PK\x05\x06"):

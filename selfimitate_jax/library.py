@@ -40,7 +40,7 @@ from selfimitate_jax import hmm as hmm_lib
 from selfimitate_jax._batch import max_in_batch as _max_in_batch
 from selfimitate_jax import tgarm
 from selfimitate_jax.errors import InputError
-from selfimitate_jax.io import read_npz
+from selfimitate_jax.io import check_file, read_npz
 
 __all__ = [
     "LibraryConfig", "LibraryParams", "LibraryState", "LibraryInfo", "make_params", "init",
@@ -529,9 +529,7 @@ def save_library(path, state: LibraryState, cfg: LibraryConfig, params: LibraryP
 def load_library(path) -> tuple[LibraryState, LibraryConfig, LibraryParams]:
     """Read a file written by :func:`save_library`; a missing, corrupt or foreign file is an
     :class:`InputError` naming it."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"library file {path} does not exist")
+    path = check_file(path, "library file")
     data, _ = read_npz(path, what="an action library file")
     if "format" not in data or str(data["format"]) != FORMAT:
         raise InputError(f"{path} is not a selfimitate-jax action library (no '{FORMAT}' header)")

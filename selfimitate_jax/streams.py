@@ -335,8 +335,9 @@ def load_stream(path, *, fps: float | None = None, channel_names: Sequence[str] 
     suffix = path.suffix.lower()
     if suffix not in SUFFIXES:
         raise InputError(f"{path}: unknown stream format {path.suffix!r}; valid: {', '.join(SUFFIXES)}")
-    if not path.is_file():
-        raise InputError(f"stream file {path} does not exist")
+    from selfimitate_jax.io import check_file
+
+    check_file(path, "stream file")
     header_names = header_units = None
     comment_meta: dict = {}
     if suffix == ".npy":

@@ -97,3 +97,21 @@ def test_an_output_named_as_an_input_is_refused_and_the_input_kept(tmp_path, cap
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and f"it is the input {victim}" in err[0], err
     assert all(p.read_bytes() == b for p, b in before.items())
+
+
+@pytest.mark.parametrize("argv", [
+    ["segment", "{d}", "--out", "{t}/o.json"],
+    ["learn", "{d}", "--out", "{t}/l.npz"],
+    ["imitate", "{d}", "--play", "--out", "{t}/o"],
+])
+def test_a_folder_given_as_a_file_is_said_to_be_one(tmp_path, capsys, argv):
+    """A folder where a file belongs is "is a folder" (it read "does not exist", of a folder that does)."""
+    from selfimitate_jax.io import check_file
+
+    d = tmp_path / "shots"
+    d.mkdir()
+    assert main([a.format(d=d, t=tmp_path) for a in argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{d} is a folder" in err[0] and "does not exist" not in err[0], err
+    with pytest.raises(InputError, match=f"episode file {tmp_path / 'x.npz'} does not exist"):
+        check_file(tmp_path / "x.npz", "episode file")

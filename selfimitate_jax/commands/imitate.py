@@ -80,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
     from selfimitate_jax.errors import InputError
     from selfimitate_jax.sim import load_model
 
-    from selfimitate_jax.io import check_creatable_folder
+    from selfimitate_jax.io import check_creatable_folder, check_file
 
     check_creatable_folder(args.out)  # created (with its parents) only once the inputs have loaded
     from selfimitate_jax.sim.actions import check_labels
@@ -100,12 +100,10 @@ def run(args: argparse.Namespace) -> int:
         from selfimitate_jax.commands.learn import load_segments
         from selfimitate_jax.sim import load_episode
 
-        if not args.library.is_file():
-            raise InputError(f"library file {args.library} does not exist")
+        check_file(args.library, "library file")
         episodes = []
         for path in args.episodes:
-            if not path.is_file():
-                raise InputError(f"episode file {path} does not exist")
+            check_file(path, "episode file")
             episodes.append(load_episode(path))
         segments = None
         if args.segments:

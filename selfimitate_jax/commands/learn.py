@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from selfimitate_jax.errors import InputError
-from selfimitate_jax.io import read_npz
+from selfimitate_jax.io import check_file, read_npz
 
 NAME = "learn"
 HELP = "learn segmented joint-angle episodes into an action library of TGAR-HMMs"
@@ -110,8 +110,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def load_joints(path: Path) -> dict:
     """``joints`` (T, D) float32 and, if present, ground truth (starts, ends, labels) of an episode."""
-    if not path.is_file():
-        raise InputError(f"episode file {path} does not exist")
+    check_file(path, "episode file")
     z, names = read_npz(path, what="an episode .npz", keys=("joints", "starts", "ends", "labels"))
     if "joints" not in z:
         raise InputError(f"{path} has no 'joints' array (keys: {', '.join(names)})")
@@ -132,8 +131,7 @@ def load_joints(path: Path) -> dict:
 
 
 def load_segments(path: Path, num_frames: int) -> list[tuple[int, int]]:
-    if not path.is_file():
-        raise InputError(f"segments file {path} does not exist")
+    check_file(path, "segments file")
     try:
         data = json.loads(path.read_text())
         segs = [(int(s), int(e)) for s, e in data["segments"]]

@@ -195,6 +195,8 @@ def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | No
 
     if not path.exists():
         raise InputError(f"input {path} does not exist")
+    if path.is_dir():
+        raise InputError(f"input {path} is a folder, not an episode .npz, a video or a stream file")
     if path.suffix.lower() == ".npz":
         data, names = read_npz(path, what="an episode .npz",
                                keys=("frames", "starts", "ends", "labels", "fps", "times_ms"))

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from selfimitate_jax.errors import InputError
-from selfimitate_jax.io import read_npz
+from selfimitate_jax.io import check_file, read_npz
 from selfimitate_jax.sim import actions as act
 from selfimitate_jax.sim.model import FPS, JOINT_NAMES, STEPS_PER_FRAME, Indices, assets_dir
 
@@ -235,9 +235,7 @@ def load_episode(path: str | Path) -> Episode:
     Raises:
       InputError: the file is missing, not an .npz, or lacks a key.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"episode file {path} does not exist")
+    path = check_file(path, "episode file")
     keys = (*_ARRAY_KEYS, "labels", "fps", "spec")
     z, names = read_npz(path, what="an episode file", keys=keys)
     missing = [k for k in keys if k not in z]
