@@ -34,7 +34,8 @@ episodes) the observer performs each in MJX and is judged for upright. DIR/play.
 comma-separated model numbers, or all (the default).
 
 examples:
-  selfimitate imitate results/imitation_library.npz --out /tmp/imit
+  selfimitate reproduce imitation     # says where it kept its library: by default the one below
+  selfimitate imitate ~/.cache/selfimitate_jax/imitation/library.npz --out /tmp/imit
   selfimitate imitate lib.npz --actions RAR90,RKE --mirror --out /tmp/imit --no-video
   selfimitate learn ep.npz --out lib.npz && selfimitate imitate lib.npz --episodes ep.npz --out /tmp/imit
   selfimitate learn robot_joints.csv --segments seg.json --out lib.npz
