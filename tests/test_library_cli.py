@@ -35,6 +35,13 @@ def test_learn_cli_ground_truth_and_segments(tmp_path, capsys):
     state, cfg, params = L.load_library(out)
     assert int(state.num_models) == 2 and cfg.tgarm.dim == 20 and cfg.blend == "seen"
     np.testing.assert_array_equal(np.asarray(state.num_seen)[:2], [2, 2])
+    from selfimitate_jax.io import read_rows_csv
+
+    rows = read_rows_csv(str(out) + ".segments.csv", texts=("input", "label"), ints=("start", "end", "model",
+                                                                                       "founded"))
+    assert [(r["label"], r["model"], r["founded"]) for r in rows] == [("R1", 0, 1), ("L1", 1, 1), ("R1", 0, 0),
+                                                                      ("L1", 1, 0)]
+    assert [r["start"] for r in rows] == [15, 70, 15, 70] and rows[1]["start_s"] == pytest.approx(70 / 30, 1e-3)
     prior = tmp_path / "prior.npz"
     assert main(["learn", str(ep1), str(ep2), "--blend", "prior", "--out", str(prior)]) == 0
     assert L.load_library(prior)[1].blend == "prior"

@@ -59,6 +59,19 @@ def test_channels_from_the_stream_record_or_the_darwin_joints(tmp_path, arm_libr
     assert play.darwin_columns(dataclasses.replace(shuffled, learned_units=("m",) + ("rad",) * 19)) is None
 
 
+def test_learn_says_which_model_learned_each_segment(arm_library):
+    """LIBRARY.npz.segments.csv: each segment's frames, seconds (10 fps) and model; here each founded its
+    own, and a stream without ground truth has no label."""
+    from selfimitate_jax.io import read_rows_csv
+
+    rows = read_rows_csv(str(arm_library) + ".segments.csv", texts=("input", "label"),
+                         ints=("start", "end", "model", "founded"))
+    assert [(r["start"], r["end"]) for r in rows] == [tuple(s) for s in SEGMENTS]
+    assert [r["start_s"] for r in rows] == [0.0, 2.0, 4.0] and [r["end_s"] for r in rows] == [2.0, 4.0, 6.0]
+    assert [r["model"] for r in rows] == [0, 1, 2] and all(r["founded"] == 1 for r in rows)
+    assert all(r["input"].endswith("arm.npy") and r["label"] == "" for r in rows)
+
+
 def test_parse_models():
     assert play.parse_models("all", 3) == [0, 1, 2]
     assert play.parse_models("2, 0,2", 3) == [2, 0]

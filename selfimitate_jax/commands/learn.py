@@ -14,6 +14,8 @@ Each segment is scored against every model learned so far; it joins the best one
 log-likelihood clears the threshold −(D/2)·log(2πγ) + log ρ + margin, else it founds a new model
 (see selfimitate_jax.library). Ground-truth labels, when the episodes have them, only score the result
 (purity, adjusted Rand index; a detected segment takes the label of the true action it overlaps most).
+LIBRARY.npz.segments.csv says which model learned each segment (its input, frames, seconds, whether it
+founded the model, its label where known): what each model of a joint log's library is.
 
 examples:
   selfimitate learn ep_fixed_1.0.npz --out library.npz
@@ -31,7 +33,12 @@ from pathlib import Path
 import numpy as np
 
 from selfimitate_jax.errors import InputError
-from selfimitate_jax.io import check_file, read_npz
+from selfimitate_jax.io import check_file, read_npz, write_rows_csv
+
+#: LIBRARY.npz.segments.csv: each learned segment, in its input's frames (on a recorder's clock, the
+#: clock's) and seconds, the model that learned it (−1: the library was full), whether it founded that
+#: model, and its ground-truth label where the input has one.
+SEGMENT_FIELDS = ("input", "start", "end", "start_s", "end_s", "model", "founded", "label")
 
 NAME = "learn"
 HELP = "learn segmented joint-angle episodes into an action library of TGAR-HMMs"
@@ -215,6 +222,7 @@ def run(args: argparse.Namespace) -> int:
     from selfimitate_jax.sim.model import FPS, JOINT_NAMES
 
     ref = ref_path = ref_fps = None
+    seg_rows: list[dict] = []  # one per segment: where it is and, once learned, its model
     for i, path in enumerate(args.episodes):
         if streams.is_stream_path(path):  # a joint-angle (feature) stream, not an episode .npz
             ep = streams.episode_from_stream(path, args)
@@ -251,6 +259,8 @@ def run(args: argparse.Namespace) -> int:
             bounds = list(zip(ep["starts"].tolist(), ep["ends"].tolist()))
         else:
             raise InputError(f"{path} has no ground-truth starts/ends: pass --segments")
+        seg_rows += [{"input": str(path), "start": int(s), "end": int(e), "start_s": s / fps,
+                      "end_s": (e + 1) / fps} for s, e in bounds]
         if "starts" in ep:
             labels += label_segments(bounds, ep["starts"], ep["ends"], ep["labels"])
         else:
@@ -274,6 +284,10 @@ def run(args: argparse.Namespace) -> int:
         cfg, params, state, jax.tree.map(jnp.asarray, info), jnp.asarray(segs), jnp.asarray(valid))
     row = library.summary_row(summary, labels if have_labels else None)
     library.save_library(args.out, state, cfg, params)
+    for k, r in enumerate(seg_rows):
+        r.update(model=int(info.model[k]), founded=int(bool(info.founded[k])),
+                 label=labels[k] if have_labels else "")
+    table = write_rows_csv(Path(str(args.out) + ".segments.csv"), seg_rows, SEGMENT_FIELDS)
     if stream_records:
         rec = streams.write_stream_record(args.out, stream_records)
         r0 = stream_records[0]
@@ -297,5 +311,5 @@ def run(args: argparse.Namespace) -> int:
         src = "Inc-KSFA" if args.segments is not None else "ground-truth"
         print(f"purity {row['purity']:.3f}, adjusted Rand index {row['adjusted_rand']:.3f} "
               f"({src} segments, scored with the ground-truth labels)")
-    print(f"wrote {args.out}")
+    print(f"wrote {args.out} and {table} (each segment's model)")
     return 0
