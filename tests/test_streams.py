@@ -688,3 +688,11 @@ def test_learn_cli_learns_a_stream_with_dropped_frames_on_its_clock(tmp_path, ca
     assert "learned 2 segments" in io.out
     rec = _json.loads((tmp_path / "lib.npz.streams.json").read_text())["streams"][0]
     assert rec["clock"]["variable"] and rec["clock"]["num_slots"] == 60 and rec["time_column"] == "t"
+    # The segments record keeps the file's frames, as the JSON gave them, and the clock's seconds: the
+    # second segment starts at the file's frame 27, the clock's 30 (3 s).
+    from selfimitate_jax.io import read_rows_csv
+
+    rows = read_rows_csv(str(out) + ".segments.csv", texts=("input", "label"), ints=("start", "end", "model",
+                                                                                       "founded"))
+    assert [(r["start"], r["end"]) for r in rows] == [(0, 26), (27, 56)]
+    assert [r["start_s"] for r in rows] == [0.0, 3.0] and [r["end_s"] for r in rows] == [3.0, 6.0]

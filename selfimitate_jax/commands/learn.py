@@ -35,9 +35,9 @@ import numpy as np
 from selfimitate_jax.errors import InputError
 from selfimitate_jax.io import check_file, read_npz, write_rows_csv
 
-#: LIBRARY.npz.segments.csv: each learned segment, in its input's frames (on a recorder's clock, the
-#: clock's) and seconds, the model that learned it (−1: the library was full), whether it founded that
-#: model, and its ground-truth label where the input has one.
+#: LIBRARY.npz.segments.csv: each learned segment, in its input's frames (as its segments JSON gives
+#: them) and seconds (on a recorder's clock where frames were missing), the model that learned it (−1: the
+#: library was full), whether it founded that model, and its ground-truth label where the input has one.
 SEGMENT_FIELDS = ("input", "start", "end", "start_s", "end_s", "model", "founded", "label")
 
 NAME = "learn"
@@ -247,20 +247,22 @@ def run(args: argparse.Namespace) -> int:
             stream_records.append(ep["stream"])
         if args.segments is not None and "slots" in ep:  # segments in the file's frames, joints on the clock
             slots = ep["slots"]
-            bounds = [(int(slots[s]), int(slots[e])) for s, e in load_segments(args.segments[i], len(slots))]
+            given = load_segments(args.segments[i], len(slots))
+            bounds = [(int(slots[s]), int(slots[e])) for s, e in given]
             clk = ep["stream"]["clock"]
             print(f"selfimitate learn: {path}: {clk['num_slots'] - len(slots)} of the {clk['num_slots']} frames "
                   f"of its recorder's clock ({clk['fps']:.4g} fps) are missing; learned on that clock, "
                   f"{clk['filled']} blended from the frames either side"
                   + (f", {clk['held']} held in stalls" if clk["held"] else ""), file=sys.stderr)
         elif args.segments is not None:
-            bounds = load_segments(args.segments[i], len(ep["joints"]))
+            bounds = given = load_segments(args.segments[i], len(ep["joints"]))
         elif "starts" in ep:
-            bounds = list(zip(ep["starts"].tolist(), ep["ends"].tolist()))
+            bounds = given = list(zip(ep["starts"].tolist(), ep["ends"].tolist()))
         else:
             raise InputError(f"{path} has no ground-truth starts/ends: pass --segments")
-        seg_rows += [{"input": str(path), "start": int(s), "end": int(e), "start_s": s / fps,
-                      "end_s": (e + 1) / fps} for s, e in bounds]
+        # frames as given (the file's), seconds from the frames learned (on a recorder's clock, its times)
+        seg_rows += [{"input": str(path), "start": int(s), "end": int(e), "start_s": a / fps,
+                      "end_s": (b + 1) / fps} for (s, e), (a, b) in zip(given, bounds)]
         if "starts" in ep:
             labels += label_segments(bounds, ep["starts"], ep["ends"], ep["labels"])
         else:
