@@ -240,15 +240,19 @@ def perform(played: Played, channels: Channels, *, model=None, show_progress: bo
     return Performance(ro, stats[:, 0], stats[:, 1], upright, clipped)
 
 
-def write_trajectory(path, x: np.ndarray, num: int, channels: Channels) -> Path:
+def write_trajectory(path, x: np.ndarray, num: int, channels: Channels, fps: float | None = None) -> Path:
     """The first ``num`` frames of a motion ``x`` (L, D, learned units) as a CSV: ``t [s]`` and one
     ``name [unit]`` column per channel in its recorded units (6 significant digits; the times 9, so that
-    the rate read back from them is the library's)."""
+    the rate read back from them is the one written). ``fps``: read at this rate (:func:`to_rate`, e.g. a
+    controller's); default the library's."""
     from selfimitate_jax.io import atomic_path
     from selfimitate_jax.mocap import from_si
 
-    vals = from_si(np.asarray(x)[:num], channels.units) + 0.0  # + 0.0: no "-0" in the file
-    t = np.arange(num) / channels.fps
+    rate = channels.fps if fps is None else float(fps)
+    x = to_rate(x, num, channels.fps, rate)
+    num = len(x)
+    vals = from_si(x, channels.units) + 0.0  # + 0.0: no "-0" in the file
+    t = np.arange(num) / rate
     buf = _io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["t [s]"] + [f"{n} [{u}]" for n, u in zip(channels.names, channels.units)])

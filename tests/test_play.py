@@ -162,7 +162,22 @@ def test_cli_play_writes_the_models_of_a_stream_library(tmp_path, arm_library, c
     assert not (out / "play.mp4").exists()
 
 
+def test_cli_play_writes_trajectories_at_a_given_rate(tmp_path, arm_library, capsys):
+    """--rate 20 on a 10 fps library: twice the samples, linear in time (the library's own at even rows)."""
+    assert main(["imitate", str(arm_library), "--play", "1", "--out", str(tmp_path / "own")]) == 0
+    assert main(["imitate", str(arm_library), "--play", "1", "--rate", "20", "--out", str(tmp_path / "r")]) == 0
+    assert "model_K.csv at 20 Hz" in capsys.readouterr().out
+    own = np.loadtxt(tmp_path / "own" / "model_1.csv", delimiter=",", skiprows=1)
+    fast = np.loadtxt(tmp_path / "r" / "model_1.csv", delimiter=",", skiprows=1)
+    assert own.shape == (20, 3) and fast.shape == (39, 3)
+    np.testing.assert_allclose(fast[:, 0], np.arange(39) / 20.0)
+    np.testing.assert_allclose(fast[::2], own, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(fast[1::2, 1:], 0.5 * (own[:-1, 1:] + own[1:, 1:]), rtol=1e-4, atol=1e-4)
+
+
 @pytest.mark.parametrize("argv, match", [
+    (["--play", "--rate", "0"], "--rate 0 must be a positive number"),
+    (["--rate", "50"], "--rate 50 applies with --play only"),
     (["--play", "--episodes", "ep.npz"], "--play plays the library's own models: --episodes belong"),
     (["--play", "--actions", "RAR90"], "--actions belong to recognition"),
     (["--play", "7"], "model 7 is not in the library"),

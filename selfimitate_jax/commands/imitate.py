@@ -31,7 +31,8 @@ the units they were recorded in: readable again as a feature stream); when the c
 20 joints (named as assets/darwin_op.xml names its joints, any order, in angles; a library learned from
 episodes) the observer performs each in MJX and is judged for upright. DIR/play.csv: one row per model
 (its segments, nodes, chain states, frames, seconds, upright); DIR/play.mp4: the performances. MODELS:
-comma-separated model numbers, or all (the default).
+comma-separated model numbers, or all (the default). --rate HZ writes the trajectories at a controller's
+rate instead (linear in time).
 
 examples:
   selfimitate reproduce imitation     # says where it kept its library: by default the one below
@@ -46,6 +47,7 @@ examples:
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 NAME = "imitate"
@@ -70,6 +72,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="play these models as learned (comma-separated numbers; alone: all), no recognition: "
                         "trajectories written, and performed in MJX when the library learned the DARwIn-OP's "
                         "20 joints")
+    p.add_argument("--rate", type=float, default=None, metavar="HZ",
+                   help="with --play: write the trajectories at this many samples a second (a controller's "
+                        "rate; linear in time), not at the library's frame rate")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder (created)")
     p.add_argument("--no-video", action="store_true", help="skip the side-by-side video")
 
@@ -86,6 +91,9 @@ def run(args: argparse.Namespace) -> int:
     check_creatable_folder(args.out)  # created (with its parents) only once the inputs have loaded
     from selfimitate_jax.sim.actions import check_labels
 
+    if args.rate is not None and not (args.play is not None and math.isfinite(args.rate) and args.rate > 0):
+        raise InputError(f"--rate {args.rate:g} " + ("must be a positive number of samples a second"
+                                                    if args.play is not None else "applies with --play only"))
     if args.play is not None:
         given = [f for f, v in (("--episodes", args.episodes), ("--segments", args.segments),
                                 ("--actions", args.actions)) if v]
@@ -148,7 +156,7 @@ def _play(args: argparse.Namespace) -> int:
     rows = []
     for b, m in enumerate(models):
         path = play.write_trajectory(args.out / f"model_{m}.csv", played.targets[b], int(played.num_frames[b]),
-                                     channels)
+                                     channels, args.rate)
         rows.append({"model": m, "segments": int(played.segments[b]), "nodes": int(played.nodes[b]),
                      "chain_states": int(played.chain_states[b]), "frames": int(played.num_frames[b]),
                      "seconds": float(played.num_frames[b] / channels.fps), "performed": False, "upright": None,
@@ -182,6 +190,7 @@ def _play(args: argparse.Namespace) -> int:
             video = run_mod.write_video(args.out / "play.mp4", play.panels(perf, models, model))
             print(f"wrote {video}")
     table = play.write_table(args.out / "play.csv", rows)
-    print(f"wrote {table} and {len(models)} trajectories model_K.csv in {args.out}")
+    at = "" if args.rate is None else f" at {args.rate:g} Hz"
+    print(f"wrote {table} and {len(models)} trajectories model_K.csv{at} in {args.out}")
     print(line)
     return 0
