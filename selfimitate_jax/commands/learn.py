@@ -209,9 +209,10 @@ def run(args: argparse.Namespace) -> int:
         if not (np.isfinite(val) and ok):
             raise InputError(f"{name} out of range: {val}")
     from selfimitate_jax import streams
+    from selfimitate_jax.stream_text import metadata_file
 
     check_writable(args.out, inputs=[*args.episodes, *(args.segments or ()),
-                                   *(streams.metadata_file(p) for p in args.episodes if streams.is_stream_path(p))])
+                                   *(metadata_file(p) for p in args.episodes if streams.is_stream_path(p))])
     if args.segments is not None and len(args.segments) != len(args.episodes):
         raise InputError(f"{len(args.segments)} --segments files for {len(args.episodes)} episodes "
                          "(give one per episode, in order, or none for ground truth)")

@@ -454,9 +454,10 @@ def run(args: argparse.Namespace) -> int:
 
     crop = None if args.crop is None else fr.parse_crop(args.crop)
     from selfimitate_jax import ksfa, streams
+    from selfimitate_jax.stream_text import metadata_file
 
     is_stream = streams.is_stream_path(args.input)
-    check_writable(args.out, inputs=[args.input, streams.metadata_file(args.input) if is_stream else None])
+    check_writable(args.out, inputs=[args.input, metadata_file(args.input) if is_stream else None])
 
     streams.check_stream_flags(args, [args.input], frames_take=("fps",))
     if is_stream:  # joint angles or any feature stream, not frames
