@@ -670,6 +670,14 @@ def segments_from_info(info: BoundaryInfo) -> tuple[list[tuple[int, int]], list[
 DETECT_MULTIPLE = 256
 
 
+def _pad_rows(a, size: int, fill):
+    """``a`` (NumPy, rows first) followed by rows of ``fill`` up to ``size`` rows; None stays None."""
+    if a is None:
+        return None
+    a = np.asarray(a)
+    return np.concatenate([a, np.full((size - len(a),) + a.shape[1:], fill, a.dtype)])
+
+
 def detect_whole(zeta: Array, params: BoundaryParams, turn: Array | None = None, energy: Array | None = None,
                  multiple: int = DETECT_MULTIPLE) -> BoundaryInfo:
     """:func:`detect` of one whole ζ series ``(T,)`` (every frame valid), run padded to a multiple of
@@ -680,14 +688,8 @@ def detect_whole(zeta: Array, params: BoundaryParams, turn: Array | None = None,
     zeta = np.asarray(zeta)
     num = int(zeta.shape[0])
     size = max(int(multiple), -(-num // int(multiple)) * int(multiple))
-
-    def pad(a, fill):
-        if a is None:
-            return None
-        a = np.asarray(a)
-        return np.concatenate([a, np.full((size - num,) + a.shape[1:], fill, a.dtype)])
-
-    info = detect(pad(zeta, 0), np.arange(size) < num, params, pad(turn, 1), pad(energy, 0))
+    info = detect(_pad_rows(zeta, size, 0), np.arange(size) < num, params, _pad_rows(turn, size, 1),
+                  _pad_rows(energy, size, 0))
     return BoundaryInfo(*(np.asarray(x)[:num] for x in info))
 
 
@@ -698,7 +700,7 @@ def motion_cues(xs, lag: int, energy_lag: int = BRIDGE_LAG, multiple: int = DETE
     nothing new."""
     xs = np.asarray(xs)
     num = len(xs)
-    padded = jnp.asarray(np.concatenate([xs, np.zeros((-num % int(multiple),) + xs.shape[1:], xs.dtype)]))
+    padded = jnp.asarray(_pad_rows(xs, num + (-num % int(multiple)), 0))
     return (np.asarray(motion_turn(padded, lag))[:num], np.asarray(motion_energy(padded, energy_lag))[:num])
 
 
