@@ -477,15 +477,12 @@ def run(args: argparse.Namespace) -> int:
             _say_clock(args.input, out["clock"], out["num_frames"], False,
                        out["stream"]["fps_from"] == "given", stream=True)
         n = out["num_frames"]
-        need = int(ksfa.KSFAConfig.lag) + int(out["settings"]["boundary_params"]["min_duration"])
+        lag, min_duration = int(ksfa.KSFAConfig.lag), int(out["settings"]["boundary_params"]["min_duration"])
         if out["settings"]["rms_scale"] == 0:
             print(f"selfimitate segment: warning: {args.input} never changes (every channel constant over its "
                   f"{n} frames): no action in it", file=sys.stderr)
-        elif n < need:
-            print(f"selfimitate segment: warning: {args.input} gives {n} frame{'' if n == 1 else 's'} at "
-                  f"{out['fps']:g} fps, fewer than the {need} an action needs to be found (Inc-KSFA's lag "
-                  f"{int(ksfa.KSFAConfig.lag)} + the rule's minimum duration {need - int(ksfa.KSFAConfig.lag)})",
-                  file=sys.stderr)
+        elif n < lag + min_duration:
+            _say_too_short(args.input, n, out["fps"], lag, min_duration)
         elif (hint := streams.joint_log_hint(out, args.input)) is not None:
             print(f"selfimitate segment: {hint}", file=sys.stderr)
         column = out["stream"]["time_column"]
@@ -542,13 +539,9 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr)
     _say_brightness(light)
     rate = result["rate"]
-    need = rate["counts"]["lag"] + rate["counts"]["min_duration"]
-    if rate["num_seen"] < need:
-        n = rate["num_seen"]
-        print(f"selfimitate segment: warning: {args.input} gives {n} frame{'' if n == 1 else 's'} at "
-              f"{rate['seen_fps']:g} fps, fewer than the {need} an action needs to be found (Inc-KSFA's "
-              f"lag {rate['counts']['lag']} + the rule's minimum duration {rate['counts']['min_duration']})",
-              file=sys.stderr)
+    if rate["num_seen"] < rate["counts"]["lag"] + rate["counts"]["min_duration"]:
+        _say_too_short(args.input, rate["num_seen"], rate["seen_fps"], rate["counts"]["lag"],
+                       rate["counts"]["min_duration"])
     if rate["group"] > 1 or rate["counts"] != rate["counts_stated"]:
         _say_rate(fps, rate)
     if clk is not None and clk["placed"]:  # the copies were looked for on the clock's frames
@@ -626,6 +619,13 @@ def _say_repeats(path, rep: dict, num_frames: int) -> None:
               f"frame before them (the picture changes every {rep['every']:.3g} frames, more than the "
               f"{rep['span']} Inc-KSFA's temporal difference spans): with --native-rate every frame is kept, "
               "and ζ is 0 where it compares a picture with its own copy", file=sys.stderr)
+
+
+def _say_too_short(path, n: int, fps: float, lag: int, min_duration: int) -> None:
+    """The warning for an input of ``n`` frames (seen at ``fps``), fewer than an action needs."""
+    print(f"selfimitate segment: warning: {path} gives {n} frame{'' if n == 1 else 's'} at {fps:g} fps, fewer "
+          f"than the {lag + min_duration} an action needs to be found (Inc-KSFA's lag {lag} + the rule's "
+          f"minimum duration {min_duration})", file=sys.stderr)
 
 
 def _say_clock(path, clk: dict, num_frames: int, native: bool, fps_given: bool = False,
