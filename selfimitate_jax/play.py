@@ -98,11 +98,12 @@ def darwin_columns(channels: Channels) -> np.ndarray | None:
     order) among ``channels``, or None when they are not those 20 joints in radians as learned (names
     compared without case)."""
     from selfimitate_jax.sim.model import JOINT_NAMES
+    from selfimitate_jax.streams import column_order
 
-    names = [n.lower() for n in channels.names]
-    if sorted(names) != sorted(j.lower() for j in JOINT_NAMES) or set(channels.learned_units) != {"rad"}:
+    order = column_order(channels.names, JOINT_NAMES)
+    if order is None or set(channels.learned_units) != {"rad"}:
         return None
-    return np.array([names.index(j.lower()) for j in JOINT_NAMES])
+    return np.array(order)
 
 
 def parse_models(text: str, num_models: int) -> list[int]:

@@ -181,6 +181,20 @@ class Stream:
 
 
 # ----------------------------------------------------------------------------------------- loading
+def default_channel_names(num_channels: int) -> list[str]:
+    """``ch0, ch1, …``: the names of a stream's channels where nothing names them."""
+    return [f"ch{i}" for i in range(num_channels)]
+
+
+def column_order(names, ref) -> list[int] | None:
+    """The column among ``names`` of each of ``ref``'s channels (names compared without case), None when
+    ``names`` are not ``ref``'s channels in some order."""
+    low = [str(n).lower() for n in names]
+    if sorted(low) != sorted(str(n).lower() for n in ref):
+        return None
+    return [low.index(str(n).lower()) for n in ref]
+
+
 def _parse_list(value) -> list[str]:
     if isinstance(value, str):
         return [v.strip() for v in value.split(",") if v.strip()]
@@ -262,7 +276,7 @@ def load_stream(path, *, fps: float | None = None, channel_names: Sequence[str] 
 
     header = {"channel_names": header_names, "units": header_units}
     names_v = pick("channel_names", channel_names, side, comment_meta, header, known)
-    names_v = _parse_list(names_v) if names_v is not None else [f"ch{i}" for i in range(num_channels)]
+    names_v = _parse_list(names_v) if names_v is not None else default_channel_names(num_channels)
     units_v = pick("units", units, side, comment_meta, header, known)
     one_unit = False  # one unit for every column: not the time column's own
     if units_v is None:

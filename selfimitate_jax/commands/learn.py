@@ -56,7 +56,9 @@ def mse_unit(stream_records) -> str:
 
 def _named(names) -> bool:
     """Whether channel names are the input's own (not the ``ch0, ch1, …`` a stream without names gets)."""
-    return not all(n == f"ch{i}" for i, n in enumerate(names))
+    from selfimitate_jax.streams import default_channel_names
+
+    return list(names) != default_channel_names(len(names))
 
 
 def align_channels(ep: dict, names, path, ref, ref_path) -> tuple[dict, list | None]:
@@ -67,15 +69,16 @@ def align_channels(ep: dict, names, path, ref, ref_path) -> tuple[dict, list | N
     logger that wrote its columns otherwise) are reordered to ``ref``, ``ep["stream"]``'s record with them;
     other names are an :class:`InputError` naming both; unnamed inputs stay positional, as their widths
     are checked. ``order``: the input's column of each of ``ref``'s channels, None where kept as it is."""
+    from selfimitate_jax.streams import column_order
+
     if names is None or ref is None or list(names) == list(ref):
         return ep, None
-    if sorted(n.lower() for n in names) != sorted(n.lower() for n in ref):
+    order = column_order(names, ref)
+    if order is None:
         diff = sorted(set(names) - set(ref))[:4]
         raise InputError(f"{path}'s channels are not {ref_path}'s: {', '.join(diff) or '?'} "
                          f"{'is' if len(diff) == 1 else 'are'} not among {', '.join(list(ref)[:4])}"
                          f"{', ...' if len(ref) > 4 else ''} (learn one kind of stream per library)")
-    low = [n.lower() for n in names]
-    order = [low.index(n.lower()) for n in ref]
     ep = {**ep, "joints": ep["joints"][:, order]}
     if "stream" in ep:
         rec = dict(ep["stream"])
