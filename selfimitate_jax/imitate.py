@@ -68,7 +68,7 @@ if TYPE_CHECKING:
 __all__ = [
     "ImitateConfig", "MirrorMap", "mirror_map", "mirror_joints", "reflect_points", "Generated",
     "chain_durations", "generate_targets", "generate_batch", "occupancy", "resample", "normalised_mse", "physics_controls",
-    "body_points", "POINT_NAMES", "upright_stats", "MAX_TILT_DEG", "MIN_HEIGHT_FRACTION",
+    "body_points", "POINT_NAMES", "upright_stats", "is_upright", "MAX_TILT_DEG", "MIN_HEIGHT_FRACTION",
     "match_models", "recognise_action", "Recognition", "simulate_imitations", "ImitationRollout", "score",
     "ActionScore",
 ]
@@ -557,6 +557,12 @@ def upright_stats(model, qpos: np.ndarray, num_frames: int) -> tuple[float, floa
     return float(np.degrees(tilt.max())), float(height.min() / height[0])
 
 
+def is_upright(max_tilt_deg, min_height_fraction):
+    """The observer stayed upright: its torso never tilted more than :data:`MAX_TILT_DEG` nor dropped below
+    :data:`MIN_HEIGHT_FRACTION` of its starting height (:func:`upright_stats`' two numbers; arrays too)."""
+    return (np.asarray(max_tilt_deg) <= MAX_TILT_DEG) & (np.asarray(min_height_fraction) >= MIN_HEIGHT_FRACTION)
+
+
 class ActionScore(NamedTuple):
     joint_mse: float          # rad², imitation (measured joints) vs demonstration, after resampling
     target_mse: float         # rad², generated targets vs demonstration (model error alone)
@@ -605,7 +611,7 @@ def score(cfg: ImitateConfig, model, qpos: np.ndarray, num_valid: int, num_frame
     tilt, height = upright_stats(model, qpos, start + num_frames)
     return ActionScore(float(np.mean(mses)), float(np.mean(tmses)), float(np.mean(hands)),
                        float(np.mean(feet)), tilt, height,
-                       bool(tilt <= MAX_TILT_DEG and height >= MIN_HEIGHT_FRACTION))
+                       bool(is_upright(tilt, height)))
 
 
 # ------------------------------------------------------------------------------------------ matching

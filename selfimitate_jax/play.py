@@ -237,7 +237,7 @@ def perform(played: Played, channels: Channels, *, model=None, show_progress: bo
     ro = im.simulate_imitations(cfg, targets, valid, model=model, show_progress=show_progress)
     stats = np.array([im.upright_stats(model, ro.qpos[b], ro.start + int(ro.num_frames[b]))
                       for b in range(len(motions))])
-    upright = (stats[:, 0] <= im.MAX_TILT_DEG) & (stats[:, 1] >= im.MIN_HEIGHT_FRACTION)
+    upright = im.is_upright(stats[:, 0], stats[:, 1])
     return Performance(ro, stats[:, 0], stats[:, 1], upright, clipped)
 
 
