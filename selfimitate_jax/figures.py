@@ -13,10 +13,14 @@ from selfimitate_jax.io import atomic_path
 PAPER_RHO = 0.85  # the paper's chosen vigilance (§6), marked on Fig. 10
 
 
-def read_results(path: str | Path) -> dict[str, np.ndarray]:
+def results_path(path: str | Path) -> Path:
+    """A sweep's ``results.csv``: ``path`` itself, or inside ``path`` where it is the sweep's folder."""
     path = Path(path)
-    if path.is_dir():
-        path = path / "results.csv"
+    return path / "results.csv" if path.is_dir() else path
+
+
+def read_results(path: str | Path) -> dict[str, np.ndarray]:
+    path = results_path(path)
     if not path.exists():
         raise InputError(f"{path} does not exist (run `selfimitate sweep CONFIG --out DIR` first)")
     with open(path, newline="") as f:

@@ -21,11 +21,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from selfimitate_jax.figures import plot_fig10, read_results
+    from selfimitate_jax.figures import plot_fig10, read_results, results_path
     from selfimitate_jax.io import check_writable
 
-    results = args.results / "results.csv" if args.results.is_dir() else args.results
-    check_writable(args.out, inputs=[results])
+    check_writable(args.out, inputs=[results_path(args.results)])
     path = plot_fig10(read_results(args.results), args.out)
     print(f"wrote {path}")
     return 0
