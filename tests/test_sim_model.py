@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import json
 import math
+import os
+import subprocess
+import sys
 
 import mujoco
 import numpy as np
@@ -99,6 +103,22 @@ def test_mjx_put_model(scene):
 
     m = mjx.put_model(scene)
     assert m.nq == 27 and m.nu == 20
+
+
+@pytest.mark.skipif(importlib.util.find_spec("warp") is not None, reason="warp-lang is installed: no notice")
+def test_library_use_of_mjx_prints_no_warp_notice():
+    # MJX prints "Failed to import warp ..." on import without warp-lang; the CLI and the library's own
+    # MJX entry points (here the rollout's, as simulate and play.perform reach it) import it quietly.
+    code = ("import numpy as np\n"
+            "from selfimitate_jax.sim.model import load_model\n"
+            "from selfimitate_jax.sim.rollout import mjx_pieces\n"
+            "m = load_model()\n"
+            "mjx_pieces(m, m.qpos0, np.zeros(m.nv))\n"
+            "print('done')\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "JAX_PLATFORMS": "cpu"})
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "done", out.stdout
 
 
 def test_missing_asset_is_an_input_error(tmp_path):

@@ -259,7 +259,9 @@ def _render_one(cfg: RayRenderConfig, tables: RayRenderTables, m, d, dirs_cam):
     """One frame ``(H, W)`` from one ``mjx.Data`` whose geom and camera poses are set."""
     import jax
     import jax.numpy as jnp
-    from mujoco import mjx
+    from selfimitate_jax.runtime import import_mjx_quietly
+
+    mjx = import_mjx_quietly()
 
     eye = d.cam_xpos[cfg.camera]
     rot = d.cam_xmat[cfg.camera]
@@ -322,7 +324,9 @@ def render_qpos(cfg: RayRenderConfig, tables: RayRenderTables, m, data0, qpos):
     ``mjx.Data`` of size B is ever materialised.
     """
     import jax
-    from mujoco import mjx
+    from selfimitate_jax.runtime import import_mjx_quietly
+
+    mjx = import_mjx_quietly()
 
     dirs = _dirs(cfg)
 
@@ -342,7 +346,9 @@ def render_frames_ray(model, qpos_seq, *, camera: str = CAMERA, width: int = 160
     come from the ray caster (MJX kinematics + ``mjx.ray``), :attr:`chunk` frames per compiled call.
     """
     import jax.numpy as jnp
-    from mujoco import mjx
+    from selfimitate_jax.runtime import import_mjx_quietly
+
+    mjx = import_mjx_quietly()
 
     del progress
     qpos_seq = np.asarray(qpos_seq)

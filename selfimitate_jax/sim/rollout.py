@@ -27,7 +27,9 @@ def rollout_chunk(mjx_model, data, ctrl_seq, valid):
     """
     import jax
     import jax.numpy as jnp
-    from mujoco import mjx
+    from selfimitate_jax.runtime import import_mjx_quietly
+
+    mjx = import_mjx_quietly()
 
     def physics_step(d, ctrl):
         return mjx.step(mjx_model, d.replace(ctrl=ctrl)), None
@@ -76,7 +78,9 @@ def _compiled_chunk(batched: bool):
 def mjx_pieces(model, qpos0: np.ndarray, qvel0: np.ndarray):
     """``(mjx_model, mjx_data0)`` on the default device for a start state."""
     import mujoco
-    from mujoco import mjx
+    from selfimitate_jax.runtime import import_mjx_quietly
+
+    mjx = import_mjx_quietly()
 
     data = mujoco.MjData(model)
     data.qpos[:] = qpos0
