@@ -38,9 +38,9 @@ import numpy as np
 
 from selfimitate_jax.errors import InputError
 
-__all__ = ["Channels", "library_channels", "darwin_columns", "parse_models", "Played", "generate", "to_rate",
-           "mirrored", "out_of_range", "Performance", "perform", "panels", "write_trajectory", "write_table",
-           "COLUMNS"]
+__all__ = ["Channels", "joint_channels", "library_channels", "darwin_columns", "parse_models", "Played", "generate",
+           "to_rate", "mirrored", "out_of_range", "Performance", "perform", "panels", "write_trajectory",
+           "write_table", "COLUMNS"]
 
 COLUMNS = ("model", "segments", "nodes", "chain_states", "frames", "seconds", "performed", "upright",
            "max_tilt_deg", "min_height_fraction", "clipped_frames", "mirror", "trajectory")
@@ -59,6 +59,16 @@ class Channels:
     source: str                     # where the description came from
 
 
+def joint_channels() -> Channels:
+    """The channels of a library learned from episodes (``selfimitate simulate``, or segments of
+    ``Episode.joints`` learned in Python): the DARwIn-OP's 20 joints (``sim.JOINT_NAMES``) in radians at
+    30 fps."""
+    from selfimitate_jax.sim.model import FPS, JOINT_NAMES
+
+    rad = ("rad",) * len(JOINT_NAMES)
+    return Channels(tuple(JOINT_NAMES), rad, rad, float(FPS), "episodes (the DARwIn-OP's joints)")
+
+
 def library_channels(path, dim: int) -> Channels:
     """The channels of the library at ``path`` with ``dim`` dimensions: from its stream record
     (``path`` + ``.streams.json``, the first stream's; every stream a library learned from has ``dim``
@@ -67,7 +77,7 @@ def library_channels(path, dim: int) -> Channels:
     Raises:
       InputError: a damaged record, one whose channels are not ``dim``, or no record and ``dim`` ≠ 20.
     """
-    from selfimitate_jax.sim.model import FPS, JOINT_NAMES
+    from selfimitate_jax.sim.model import JOINT_NAMES
 
     path = Path(path)
     rec = Path(str(path) + ".streams.json")
@@ -76,8 +86,7 @@ def library_channels(path, dim: int) -> Channels:
             raise InputError(f"{path} has {dim} channels and no stream record {rec.name} beside it: its channels "
                              f"and frame rate are unknown (a library learned from episodes has "
                              f"{len(JOINT_NAMES)} joints)")
-        rad = ("rad",) * dim
-        return Channels(tuple(JOINT_NAMES), rad, rad, float(FPS), "episodes (the DARwIn-OP's joints)")
+        return joint_channels()
     try:
         first = json.loads(rec.read_text())["streams"][0]
         names = tuple(str(n) for n in first["channel_names"])

@@ -45,6 +45,7 @@ def test_channels_from_the_stream_record_or_the_darwin_joints(tmp_path, arm_libr
     ch = play.library_channels(tmp_path / "lib.npz", 20)
     assert ch.names == JOINT_NAMES and ch.fps == FPS
     np.testing.assert_array_equal(play.darwin_columns(ch), np.arange(20))
+    assert ch == play.joint_channels()  # what a library learned in Python from episodes' joints has
     with pytest.raises(InputError, match="2 channels and no stream record lib.npz.streams.json"):
         play.library_channels(tmp_path / "lib.npz", 2)
     (tmp_path / "lib.npz.streams.json").write_text("{not json")
