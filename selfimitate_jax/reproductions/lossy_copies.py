@@ -23,7 +23,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 
 NAME = "lossy_copies"
 HELP = ("Inc-KSFA on H.264 / H.265 / mp4v files of cameras that drop frames or run slower than the file: "
