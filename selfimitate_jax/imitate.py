@@ -435,6 +435,7 @@ def simulate_imitations(cfg: ImitateConfig, targets: np.ndarray, valid: np.ndarr
     import jax.numpy as jnp
 
     from selfimitate_jax.io import progress
+    from selfimitate_jax.runtime import mjx_scope
     from selfimitate_jax.sim.model import STEPS_PER_FRAME, load_model, settled_state
     from selfimitate_jax.sim.rollout import CHUNK_FRAMES, mjx_pieces
 
@@ -469,28 +470,29 @@ def simulate_imitations(cfg: ImitateConfig, targets: np.ndarray, valid: np.ndarr
     padded = int(math.ceil(batch / BATCH_MULTIPLE) * BATCH_MULTIPLE)
     rows = np.minimum(np.arange(padded), batch - 1)
     ctrl, ctrl_valid = ctrl[rows], ctrl_valid[rows]
-    mjx_model = None
-    datas = []
-    for qpos0, qvel0 in starts:
-        m, d = mjx_pieces(model, qpos0, qvel0)
-        mjx_model = m if mjx_model is None else mjx_model
-        datas.append(d)
-    step = _chunk_program()
     chunks = range(0, ctrl.shape[1], CHUNK_FRAMES)
     groups = []
-    # Groups of BATCH_MULTIPLE motions, one after the other through the same compiled program: one
-    # program of a few hundred motions at once hung in XLA:CPU's runtime here (every thread waiting).
-    for g0 in range(0, padded, BATCH_MULTIPLE):
-        sel = rows[g0:g0 + BATCH_MULTIPLE]
-        data = jax.tree.map(lambda *xs: jnp.stack([xs[r] for r in sel]), *datas)
-        out = [np.stack([starts[r][0] for r in sel])[:, None]]
-        for start in progress(chunks, desc=f"imitate mjx {g0 + len(sel)}/{padded}", unit="chunk",
-                              enabled=show_progress):
-            sl = slice(start, start + CHUNK_FRAMES)
-            data, q = step(mjx_model, data, jnp.asarray(ctrl[g0:g0 + len(sel), sl], jnp.float32),
-                           jnp.asarray(ctrl_valid[g0:g0 + len(sel), sl]))
-            out.append(np.asarray(q, np.float64))
-        groups.append(np.concatenate(out, axis=1))
+    with mjx_scope():
+        mjx_model = None
+        datas = []
+        for qpos0, qvel0 in starts:
+            m, d = mjx_pieces(model, qpos0, qvel0)
+            mjx_model = m if mjx_model is None else mjx_model
+            datas.append(d)
+        step = _chunk_program()
+        # Groups of BATCH_MULTIPLE motions, one after the other through the same compiled program: one
+        # program of a few hundred motions at once hung in XLA:CPU's runtime here (every thread waiting).
+        for g0 in range(0, padded, BATCH_MULTIPLE):
+            sel = rows[g0:g0 + BATCH_MULTIPLE]
+            data = jax.tree.map(lambda *xs, sel=sel: jnp.stack([xs[r] for r in sel]), *datas)
+            out = [np.stack([starts[r][0] for r in sel])[:, None]]
+            for start in progress(chunks, desc=f"imitate mjx {g0 + len(sel)}/{padded}", unit="chunk",
+                                  enabled=show_progress):
+                sl = slice(start, start + CHUNK_FRAMES)
+                data, q = step(mjx_model, data, jnp.asarray(ctrl[g0:g0 + len(sel), sl], jnp.float32),
+                               jnp.asarray(ctrl_valid[g0:g0 + len(sel), sl]))
+                out.append(np.asarray(q, np.float64))
+            groups.append(np.concatenate(out, axis=1))
     qpos = np.concatenate(groups, axis=0)[:batch]
     if not np.all(np.isfinite(qpos)):
         raise RuntimeError(f"MJX produced {int(np.sum(~np.isfinite(qpos)))} non-finite qpos values")

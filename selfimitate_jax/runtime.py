@@ -4,6 +4,8 @@
   (``$SELFIMITATE_CACHE``, else ``~/.cache/selfimitate_jax``).
 - :func:`enable_compilation_cache` turns on JAX's persistent compilation cache there, so the ~20 s first
   ``jit`` of ``mjx.step`` on a CPU is paid once per machine, not once per process.
+- :func:`mjx_scope` is where the package runs MJX: in 32 bits, also in a process that enabled
+  ``jax_enable_x64``.
 """
 
 from __future__ import annotations
@@ -35,6 +37,20 @@ def enable_compilation_cache() -> None:
     # Cache everything that took a noticeable time to compile; tiny programs are cheaper to rebuild.
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+
+def mjx_scope():
+    """A context in which MJX programs are traced and run with ``jax_enable_x64`` off.
+
+    MJX 4.1 does not run under ``jax_enable_x64``: ``mjx.put_data`` gives the contacts' geom indices as
+    int32 and ``mjx.step`` returns them as int64, so a ``lax.scan`` over steps fails on its carry (a
+    TypeError from inside MuJoCo's code; google-deepmind/mujoco #2565, #3334, #3409). The package's MJX programs are
+    float32 throughout, so a user who turned 64-bit mode on for their own work (the Inc-KSFA references
+    are checked in float64) gets the same episodes, rollouts and frames as in a 32-bit process.
+    """
+    import jax
+
+    return jax.enable_x64(False)
 
 
 def import_mjx_quietly():

@@ -337,6 +337,11 @@ def test_observer_executes_a_raise_and_its_mirror_in_mjx(scene):
     targets = np.stack([demo, im.mirror_joints(demo, mm)])
     ro = im.simulate_imitations(cfg, targets, np.ones((2, n), bool), model=scene)
     assert ro.qpos.shape[0] == 2 and ro.num_valid.tolist() == [n, n]
+    import jax
+
+    with jax.enable_x64(True):  # MJX in 32 bits also in a 64-bit process (runtime.mjx_scope): same bits
+        np.testing.assert_array_equal(
+            im.simulate_imitations(cfg, targets, np.ones((2, n), bool), model=scene).qpos, ro.qpos)
     from selfimitate_jax.sim.model import joints_of
 
     end = ro.start + int(ro.num_frames[0]) - 1

@@ -144,6 +144,23 @@ def test_vmap_over_episodes_equals_a_loop(mjx_runs):
 
 
 @pytest.mark.lenient_promotion
+def test_a_process_in_64_bit_mode_gets_the_same_rollout(scene, mjx_runs):
+    # MJX 4.1 fails under jax_enable_x64 (a scan carry TypeError: contact geoms int32 in, int64 out);
+    # the package runs its MJX programs in 32 bits (runtime.mjx_scope), the same program and bits.
+    import jax
+
+    model, qpos0, qvel0 = scene
+    schedules, rows, batched, _, _ = mjx_runs
+    longest = max(len(r) for r in rows)
+    ctrl = np.stack([np.concatenate([r, np.repeat(r[-1:], longest - len(r), 0)]) for r in rows])
+    valid = np.stack([np.arange(longest) < len(r) for r in rows])
+    with jax.enable_x64(True):
+        again = rollout_batch_mjx(model, qpos0, qvel0, ctrl, valid)
+        assert jax.config.jax_enable_x64  # the scope is left as it was
+    np.testing.assert_array_equal(again, batched)
+
+
+@pytest.mark.lenient_promotion
 def test_mjx_agrees_with_the_c_engine(scene, mjx_runs):
     model, qpos0, qvel0 = scene
     schedules, rows, _, single, _ = mjx_runs

@@ -346,7 +346,7 @@ def render_frames_ray(model, qpos_seq, *, camera: str = CAMERA, width: int = 160
     come from the ray caster (MJX kinematics + ``mjx.ray``), :attr:`chunk` frames per compiled call.
     """
     import jax.numpy as jnp
-    from selfimitate_jax.runtime import import_mjx_quietly
+    from selfimitate_jax.runtime import import_mjx_quietly, mjx_scope
 
     mjx = import_mjx_quietly()
 
@@ -355,14 +355,15 @@ def render_frames_ray(model, qpos_seq, *, camera: str = CAMERA, width: int = 160
     if qpos_seq.ndim != 2 or qpos_seq.shape[1] != model.nq:
         raise InputError(f"qpos_seq must have shape (T, {model.nq}), got {qpos_seq.shape}")
     cfg = make_config(model, width, height, camera, chunk=chunk)
-    tables = make_tables(model, cfg)
-    m, d0 = mjx.put_model(model), mjx.make_data(model)
-    program = _jitted_render_qpos()  # one compiled program per (cfg, shapes), shared across calls
     num = len(qpos_seq)
     pad = (-num) % cfg.chunk  # one compiled shape: whole chunks
     q = np.concatenate([qpos_seq, np.repeat(qpos_seq[-1:], pad, 0)]) if pad else qpos_seq
-    out = [to_uint8(program(cfg, tables, m, d0, jnp.asarray(q[i: i + cfg.chunk], jnp.float32)))
-           for i in range(0, len(q), cfg.chunk)]
+    with mjx_scope():
+        tables = make_tables(model, cfg)
+        m, d0 = mjx.put_model(model), mjx.make_data(model)
+        program = _jitted_render_qpos()  # one compiled program per (cfg, shapes), shared across calls
+        out = [to_uint8(program(cfg, tables, m, d0, jnp.asarray(q[i: i + cfg.chunk], jnp.float32)))
+               for i in range(0, len(q), cfg.chunk)]
     return np.concatenate(out)[:num]
 
 

@@ -107,22 +107,24 @@ def rollout_batch_mjx(model, qpos0, qvel0, ctrl_batch: np.ndarray, valid: np.nda
     import jax.numpy as jnp
 
     from selfimitate_jax.io import progress as bar
+    from selfimitate_jax.runtime import mjx_scope
 
     batch, num_steps = ctrl_batch.shape[:2]
     pad = (-num_steps) % CHUNK_FRAMES
     ctrl_batch = np.concatenate([ctrl_batch, np.repeat(ctrl_batch[:, -1:], pad, axis=1)], axis=1)
     valid = np.concatenate([valid, np.zeros((batch, pad), dtype=bool)], axis=1)
-    mjx_model, data = mjx_pieces(model, qpos0, qvel0)
-    data = jax.tree.map(lambda x: jnp.broadcast_to(x, (batch,) + x.shape), data)
-    step = _compiled_chunk(True)
     out = [np.repeat(np.asarray(qpos0, dtype=np.float64)[None, None], batch, 0)]
     chunks = range(0, ctrl_batch.shape[1], CHUNK_FRAMES)
     quiet = {} if progress else {"disable": True}   # else the SELFIMITATE_NO_PROGRESS default
-    for start in bar(chunks, desc=f"mjx x{batch}", unit="chunk", **quiet):
-        sl = slice(start, start + CHUNK_FRAMES)
-        data, qpos = step(mjx_model, data, jnp.asarray(ctrl_batch[:, sl], dtype=jnp.float32),
-                          jnp.asarray(valid[:, sl]))
-        out.append(np.asarray(qpos, dtype=np.float64))
+    with mjx_scope():
+        mjx_model, data = mjx_pieces(model, qpos0, qvel0)
+        data = jax.tree.map(lambda x: jnp.broadcast_to(x, (batch,) + x.shape), data)
+        step = _compiled_chunk(True)
+        for start in bar(chunks, desc=f"mjx x{batch}", unit="chunk", **quiet):
+            sl = slice(start, start + CHUNK_FRAMES)
+            data, qpos = step(mjx_model, data, jnp.asarray(ctrl_batch[:, sl], dtype=jnp.float32),
+                              jnp.asarray(valid[:, sl]))
+            out.append(np.asarray(qpos, dtype=np.float64))
     return np.concatenate(out, axis=1)[:, : num_steps + 1]
 
 
