@@ -50,7 +50,11 @@ def mjx_scope():
     """
     import jax
 
-    return jax.enable_x64(False)
+    if hasattr(jax, "enable_x64"):
+        return jax.enable_x64(False)
+    from jax.experimental import disable_x64  # JAX releases before the top-level context manager
+
+    return disable_x64()
 
 
 def import_mjx_quietly():
