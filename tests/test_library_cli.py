@@ -55,6 +55,25 @@ def test_learn_cli_ground_truth_and_segments(tmp_path, capsys):
     assert "Inc-KSFA segments" in capsys.readouterr().out
 
 
+def test_learn_cli_goes_on_learning_a_library_of_episodes(tmp_path, capsys):
+    """An episode library continued with a second episode is the library both learn in one call; its
+    purity and Rand index are over every segment on record."""
+    ep1, ep2 = write_episode(tmp_path / "a.npz", 0), write_episode(tmp_path / "b.npz", 1)
+    both, lib = tmp_path / "both.npz", tmp_path / "lib.npz"
+    assert main(["learn", str(ep1), str(ep2), "--out", str(both)]) == 0
+    one_call = capsys.readouterr().out.splitlines()
+    assert main(["learn", str(ep1), "--out", str(lib)]) == 0
+    assert main(["learn", str(ep2), "--library", str(lib), "--out", str(tmp_path / "lib2.npz")]) == 0
+    text = capsys.readouterr().out
+    assert "continued " in text and "2 models, 80 frames learned before (2 segments on record)" in text
+    assert "learned 2 segments" in text and ": 2 models (0 of them new)" in text
+    za, zb = np.load(both), np.load(tmp_path / "lib2.npz")
+    assert all(np.array_equal(za[k], zb[k]) for k in za.files)
+    purity = [line for line in one_call if line.startswith("purity")][0].split(" (")[0]
+    assert purity + " (all 4 segments on record, the new ones ground-truth" in text
+    assert not (tmp_path / "lib2.npz.streams.json").exists()
+
+
 @pytest.mark.parametrize("argv,msg", [
     (["--rho", "1.5"], "--rho"),
     (["--gamma", "0"], "--gamma"),

@@ -696,3 +696,62 @@ def test_learn_cli_learns_a_stream_with_dropped_frames_on_its_clock(tmp_path, ca
                                                                                        "founded"))
     assert [(r["start"], r["end"]) for r in rows] == [(0, 26), (27, 56)]
     assert [r["start_s"] for r in rows] == [0.0, 3.0] and [r["end_s"] for r in rows] == [3.0, 6.0]
+
+
+def test_learn_goes_on_learning_a_library(tmp_path, capsys):
+    """``learn --library``: a library learned from one log and continued, in place, with a second (its
+    columns in another order) is the library both logs learn in one call, bit for bit, with both logs in
+    its records; the library's own channels, rate and settings hold for what it goes on learning."""
+    import json as _json
+
+    from selfimitate_jax.cli import main
+    from selfimitate_jax.io import read_rows_csv
+
+    t = np.arange(60) / 10.0
+    y = np.stack([30.0 * np.sin(t), 10.0 * np.cos(t), 5.0 * np.sin(2 * t)], axis=1)
+    seg = tmp_path / "seg.json"
+    seg.write_text(_json.dumps({"segments": [[0, 19], [20, 39], [40, 59]]}))
+
+    def log(name, cols, names, fps=10, scale=1.0):
+        p = tmp_path / name
+        np.save(p, scale * y[:, cols])
+        (tmp_path / (name + ".json")).write_text(_json.dumps({"fps": fps, "channel_names": names,
+                                                              "units": ["deg"] * len(cols)}))
+        return str(p)
+
+    a = log("a.npy", [0, 1, 2], ["sh", "el", "wr"])
+    b = log("b.npy", [2, 0, 1], ["wr", "sh", "el"], scale=1.5)
+    small = ["--num-models", "4", "--capacity", "16"]
+    both, lib = tmp_path / "both.npz", tmp_path / "lib.npz"
+    assert main(["learn", a, b, "--segments", str(seg), "--segments", str(seg), *small, "--out", str(both)]) == 0
+    assert main(["learn", a, "--segments", str(seg), *small, "--out", str(lib)]) == 0
+    capsys.readouterr()
+    assert main(["learn", b, "--segments", str(seg), "--library", str(lib), "--out", str(lib)]) == 0
+    out = capsys.readouterr()
+    assert "continued " in out.out and "its channels are " in out.err
+    za, zb = np.load(both), np.load(lib)
+    assert za.files == zb.files and all(np.array_equal(za[k], zb[k]) for k in za.files)
+    assert (tmp_path / "both.npz.segments.csv").read_text().replace("both.npz", "") == \
+        (tmp_path / "lib.npz.segments.csv").read_text().replace("lib.npz", "")
+    rows = read_rows_csv(str(lib) + ".segments.csv", texts=("input",), ints=("start", "end", "model", "founded"))
+    assert [r["input"] for r in rows] == [a] * 3 + [b] * 3
+    recs = _json.loads((tmp_path / "lib.npz.streams.json").read_text())["streams"]
+    assert [r["channel_names"] for r in recs] == [["sh", "el", "wr"]] * 2 and recs[1]["columns_reordered"]
+    # What a library cannot go on learning is one line, exit 2, and the library is left as it was.
+    kept = lib.read_bytes()
+    go_on = ["--segments", str(seg), "--library", str(lib), "--out", str(lib)]
+    for argv, match in (
+            ([log("c.npy", [0, 1, 2], ["sh", "el", "hand"]), *go_on], "lib.npz's: hand is not among sh, el, wr"),
+            ([log("d.npy", [0, 1, 2], ["sh", "el", "wr"], fps=20), *go_on], "d.npy is at 20 fps, "),
+            ([a, *go_on, "--rho", "0.9"], "--rho 0.9 differs from the 0.85 "),
+            ([a, *go_on, "--capacity", "32"], "--capacity 32 differs from the 16 "),
+            ([a, "--segments", str(seg), "--library", str(seg), "--out", str(tmp_path / "x.npz")],
+             "seg.json as an action library file"),
+    ):
+        assert main(["learn", *argv]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and match in err[0], (match, err)
+    assert lib.read_bytes() == kept
+    # Given again as they are, the library's settings are fine.
+    assert main(["learn", a, "--segments", str(seg), "--library", str(lib), *small, "--rho", "0.85",
+                 "--out", str(tmp_path / "again.npz")]) == 0

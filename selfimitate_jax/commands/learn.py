@@ -17,15 +17,22 @@ log-likelihood clears the threshold −(D/2)·log(2πγ) + log ρ + margin, else
 LIBRARY.npz.segments.csv says which model learned each segment (its input, frames, seconds, whether it
 founded the model, its label where known): what each model of a joint log's library is.
 
+Learning is incremental: ``--library OLD.npz`` goes on learning a library (another day's log, another
+episode) with its own settings and channels, and its records (segments, streams) go on too. The new
+segments are scored against its models, join them or found new ones, and nothing it learned is
+relearned: the library equals the one all the inputs would have learned in one call, bit for bit.
+
 examples:
   selfimitate learn ep_fixed_1.0.npz --out library.npz
   selfimitate learn ep.npz --segments seg.json --rho 0.85 --gamma 0.01 --out library.npz
   selfimitate learn robot_joints.csv --segments seg.json --out library.npz
+  selfimitate learn tuesday.csv --segments tuesday.json --library library.npz --out library.npz
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import sys
 from pathlib import Path
@@ -89,33 +96,104 @@ def align_channels(ep: dict, names, path, ref, ref_path) -> tuple[dict, list | N
     return ep, order
 
 
+#: The settings flags of ``learn`` and the library field each one is.
+SETTINGS = (("rho", "--rho"), ("gamma", "--gamma"), ("margin", "--margin"), ("num_models", "--num-models"),
+            ("capacity", "--capacity"), ("cov_floor", "--cov-floor"), ("blend", "--blend"))
+
+
+def defaults() -> dict:
+    """The settings a new library is learned with unless flags say otherwise."""
+    from selfimitate_jax import library
+
+    cfg, params = library.default_config(), library.default_params()
+    return {"rho": float(params.rho), "gamma": float(params.gamma), "margin": float(params.loglik_margin),
+            "num_models": cfg.num_models, "capacity": cfg.tgarm.capacity, "cov_floor": cfg.tgarm.cov_floor,
+            "blend": cfg.blend}
+
+
+def library_settings(cfg, params) -> dict:
+    """The settings a library file was learned with (float32 parameters as the decimals they were given in)."""
+    return {"rho": float(np.float32(params.rho)), "gamma": float(np.float32(params.gamma)),
+            "margin": float(np.float32(params.loglik_margin)), "num_models": cfg.num_models,
+            "capacity": cfg.tgarm.capacity, "cov_floor": cfg.tgarm.cov_floor, "blend": cfg.blend}
+
+
+def resolve_settings(args: argparse.Namespace, base: dict | None, base_path=None) -> None:
+    """Fill ``args``' unset settings from ``base`` (a library being continued) or :func:`defaults`. A
+    continued library keeps its settings: a flag that gives another value is an :class:`InputError`."""
+    fill = defaults() if base is None else base
+    for key, flag in SETTINGS:
+        given = getattr(args, key)
+        if given is None:
+            setattr(args, key, fill[key])
+        elif base is not None and not _same_setting(given, base[key]):
+            show = str if isinstance(base[key], str) else "{:g}".format
+            raise InputError(f"{flag} {show(given)} differs from the {show(base[key])} {base_path} was learned "
+                             f"with: a library goes on learning with its own settings (leave {flag} out)")
+
+
+def _same_setting(given, have) -> bool:
+    if isinstance(have, str):
+        return given == have
+    return bool(np.float32(given) == np.float32(have)) if isinstance(have, float) else int(given) == int(have)
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from selfimitate_jax import library
 
-    cfg = library.default_config()
+    d = defaults()
     p.add_argument("episodes", nargs="+", type=Path, metavar="EPISODES", help="episode .npz files or feature streams")
     p.add_argument("--segments", type=Path, action="append", default=None, metavar="SEG.json",
                    help="segments of an episode from `selfimitate segment` (repeat once per episode, in "
                         "order); default: the episodes' ground-truth actions")
-    p.add_argument("--rho", type=float, default=0.85, help="TGARM vigilance ρ in (0, 1) (default: 0.85)")
-    p.add_argument("--gamma", type=float, default=0.01,
-                   help="initial node covariance γ·I, rad² (> 0; default: 0.01)")
-    p.add_argument("--margin", type=float, default=0.0,
-                   help="added to the per-frame log-likelihood threshold, nats (default: 0)")
-    p.add_argument("--num-models", type=int, default=cfg.num_models,
-                   help=f"model slots in the library (default: {cfg.num_models})")
-    p.add_argument("--capacity", type=int, default=cfg.tgarm.capacity,
-                   help=f"nodes per model (default: {cfg.tgarm.capacity})")
-    p.add_argument("--cov-floor", type=float, default=cfg.tgarm.cov_floor,
-                   help=f"covariance floor ε, rad² (default: {cfg.tgarm.cov_floor:g})")
-    p.add_argument("--blend", choices=library.BLENDS, default=cfg.blend,
+    p.add_argument("--library", type=Path, default=None, metavar="LIBRARY.npz",
+                   help="go on learning this library (with its own settings and channels; --out may be the "
+                        "same file): the new segments join its models or found new ones")
+    p.add_argument("--rho", type=float, default=None, help=f"TGARM vigilance ρ in (0, 1) (default: {d['rho']:g})")
+    p.add_argument("--gamma", type=float, default=None,
+                   help=f"initial node covariance γ·I, rad² (> 0; default: {d['gamma']:g})")
+    p.add_argument("--margin", type=float, default=None,
+                   help=f"added to the per-frame log-likelihood threshold, nats (default: {d['margin']:g})")
+    p.add_argument("--num-models", type=int, default=None,
+                   help=f"model slots in the library (default: {d['num_models']})")
+    p.add_argument("--capacity", type=int, default=None, help=f"nodes per model (default: {d['capacity']})")
+    p.add_argument("--cov-floor", type=float, default=None,
+                   help=f"covariance floor ε, rad² (default: {d['cov_floor']:g})")
+    p.add_argument("--blend", choices=library.BLENDS, default=None,
                    help="eqs. (27)-(28) on the states and edges a segment adds: 'seen' counts them 0 for "
                         "the segments before it, 'prior' lets their initial pi0 / a0 stand for them (the "
-                        f"release before) (default: {cfg.blend})")
+                        f"release before) (default: {d['blend']})")
     p.add_argument("--out", type=Path, required=True, metavar="LIBRARY.npz", help="output library")
     from selfimitate_jax import streams
 
     streams.add_stream_arguments(p)
+
+
+def load_base(path: Path) -> dict:
+    """A library to go on learning (``learn --library``): its state, settings, channels
+    (:func:`selfimitate_jax.play.library_channels`), and the records beside it (``.segments.csv``,
+    ``.streams.json``), which the continued library's records extend."""
+    from selfimitate_jax import library
+    from selfimitate_jax.io import read_rows_csv
+    from selfimitate_jax.play import library_channels
+
+    state, cfg, params = library.load_library(path)
+    channels = library_channels(path, cfg.tgarm.dim)
+    rows_path = Path(str(path) + ".segments.csv")
+    rows = []
+    if rows_path.is_file():
+        try:
+            rows = read_rows_csv(rows_path, texts=SEGMENT_FIELDS)
+        except (OSError, ValueError, csv.Error) as err:
+            raise InputError(f"{rows_path} is damaged ({type(err).__name__}: {err})") from None
+        if rows and set(rows[0]) != set(SEGMENT_FIELDS):
+            raise InputError(f"{rows_path} is not a learn segments record (columns {', '.join(rows[0])})")
+    records = []
+    rec_path = Path(str(path) + ".streams.json")
+    if rec_path.is_file():  # library_channels read it already: it is a record
+        records = json.loads(rec_path.read_text())["streams"]
+    return {"state": state, "settings": library_settings(cfg, params), "channels": channels,
+            "segment_rows": rows, "stream_records": records}
 
 
 def load_joints(path: Path) -> dict:
@@ -167,9 +245,9 @@ def label_segments(bounds, starts, ends, labels) -> list[str]:
     return out
 
 
-def learn_library(cfg, params, segs: np.ndarray, valid: np.ndarray, show_progress: bool = True):
-    """Learn ``segs`` in chunks of :data:`CHUNK` (one compiled shape; progress bar); returns
-    ``(state, info)`` with ``info`` concatenated over the real segments."""
+def learn_library(cfg, params, segs: np.ndarray, valid: np.ndarray, show_progress: bool = True, state=None):
+    """Learn ``segs`` in chunks of :data:`CHUNK` (one compiled shape; progress bar) into ``state`` (default
+    an empty library); returns ``(state, info)`` with ``info`` concatenated over the real segments."""
     import functools
 
     import jax
@@ -184,7 +262,7 @@ def learn_library(cfg, params, segs: np.ndarray, valid: np.ndarray, show_progres
     valid = np.concatenate([valid, np.zeros((pad,) + valid.shape[1:], bool)])
     mask = np.arange(n + pad) < n
     step = jax.jit(functools.partial(library.learn_segments, cfg))
-    state = library.init(cfg)
+    state = library.init(cfg) if state is None else state
     infos = []
     with progress(total=n, unit="segment", desc="learn", enabled=show_progress) as bar:
         for i in range(0, n + pad, CHUNK):
@@ -204,6 +282,10 @@ def run(args: argparse.Namespace) -> int:
     from selfimitate_jax import library, tgarm
     from selfimitate_jax.io import check_writable
 
+    base = None
+    if args.library is not None:  # go on learning it: its state, settings, channels and records
+        base = load_base(args.library)
+    resolve_settings(args, None if base is None else base["settings"], args.library)
     for name, val, ok in (("--rho", args.rho, 0 < args.rho < 1), ("--gamma", args.gamma, args.gamma > 0),
                           ("--margin", args.margin, np.isfinite(args.margin)),
                           ("--num-models", args.num_models, args.num_models >= 1),
@@ -227,6 +309,10 @@ def run(args: argparse.Namespace) -> int:
 
     ref = ref_path = ref_fps = None
     seg_rows: list[dict] = []  # one per segment: where it is and, once learned, its model
+    if base is not None:  # the new inputs are matched to the library's channels
+        ch = base["channels"]
+        dim, ref, ref_path, ref_fps = len(ch.names), list(ch.names) if _named(ch.names) else None, args.library, \
+            ch.fps
     for i, path in enumerate(args.episodes):
         if streams.is_stream_path(path):  # a joint-angle (feature) stream, not an episode .npz
             ep = streams.episode_from_stream(path, args)
@@ -239,7 +325,8 @@ def run(args: argparse.Namespace) -> int:
         if dim is None:
             dim, ref, ref_path, ref_fps = ep["joints"].shape[1], names, path, fps
         elif ep["joints"].shape[1] != dim:
-            raise InputError(f"{path} has {ep['joints'].shape[1]} joints, the first episode {dim}")
+            raise InputError(f"{path} has {ep['joints'].shape[1]} joints, "
+                             f"{'the first episode' if base is None else ref_path} {dim}")
         elif abs(fps / ref_fps - 1.0) > 1e-3:  # a model's step is one frame: of one rate
             raise InputError(f"{path} is at {fps:g} fps, {ref_path} at {ref_fps:g}: a library learns "
                              "one frame rate (resample one of them)")
@@ -285,7 +372,7 @@ def run(args: argparse.Namespace) -> int:
     for k, x in enumerate(pieces):
         segs[k, :len(x)], valid[k, :len(x)] = x, True
 
-    state, info = learn_library(cfg, params, segs, valid)
+    state, info = learn_library(cfg, params, segs, valid, state=None if base is None else base["state"])
     summary = jax.jit(library.summarize, static_argnums=0)(
         cfg, params, state, jax.tree.map(jnp.asarray, info), jnp.asarray(segs), jnp.asarray(valid))
     row = library.summary_row(summary, labels if have_labels else None)
@@ -293,7 +380,9 @@ def run(args: argparse.Namespace) -> int:
     for k, r in enumerate(seg_rows):
         r.update(model=int(info.model[k]), founded=int(bool(info.founded[k])),
                  label=labels[k] if have_labels else "")
-    table = write_rows_csv(Path(str(args.out) + ".segments.csv"), seg_rows, SEGMENT_FIELDS)
+    before = [] if base is None else base["segment_rows"]
+    table = write_rows_csv(Path(str(args.out) + ".segments.csv"), before + seg_rows, SEGMENT_FIELDS)
+    stream_records = ([] if base is None else base["stream_records"]) + stream_records
     if stream_records:
         rec = streams.write_stream_record(args.out, stream_records)
         r0 = stream_records[0]
@@ -305,17 +394,33 @@ def run(args: argparse.Namespace) -> int:
     unit = mse_unit(stream_records)
     nodes = np.asarray(state.tgarm.num_active)[:num_models]
     frames = int(valid.sum())
+    learned_before = 0
+    if base is not None:
+        old = base["state"]
+        learned_before = int(np.asarray(old.num_samples).sum())
+        print(f"continued {args.library}: {int(old.num_models)} models, {learned_before} frames learned before "
+              f"({len(before)} segments on record)")
     print(f"learned {len(pieces)} segments ({frames} frames, {dim} joints) from {len(args.episodes)} "
-          f"episode(s) with ρ={args.rho:g}, γ={args.gamma:g}: {num_models} models")
+          f"episode(s) with ρ={args.rho:g}, γ={args.gamma:g}: {num_models} models"
+          + ("" if base is None else f" ({int(np.asarray(info.founded).sum())} of them new)"))
     print(f"nodes per model: {' '.join(str(int(n)) for n in nodes)} (total {row['num_nodes']})")
-    print(f"compression ratio {frames / max(row['num_nodes'], 1):.2f} samples/node; "
-          f"MSE {row['mse']:.3g} {unit} (Viterbi path through each segment's model), "
-          f"{row['mse_nodes']:.3g} {unit} (each frame to its model's nearest node)")
+    new = "" if base is None else "new "
+    print(f"compression ratio {(learned_before + frames) / max(row['num_nodes'], 1):.2f} samples/node; "
+          f"MSE {row['mse']:.3g} {unit} (Viterbi path through each {new}segment's model), "
+          f"{row['mse_nodes']:.3g} {unit} (each {new}frame to its model's nearest node)")
     print(f"overflow: {row['node_overflow']} frames not learned (node buffers full), "
           f"{row['model_overflow']} segments not learned (library full)")
     if have_labels:
         src = "Inc-KSFA" if args.segments is not None else "ground-truth"
-        print(f"purity {row['purity']:.3f}, adjusted Rand index {row['adjusted_rand']:.3f} "
-              f"({src} segments, scored with the ground-truth labels)")
+        purity, rand, which = row["purity"], row["adjusted_rand"], f"{src} segments"
+        if before and all(r["label"] for r in before):  # every segment on record has its label
+            pred = np.array([int(r["model"]) for r in before] + [int(m) for m in info.model])
+            true = np.array([r["label"] for r in before] + list(labels))
+            purity, rand = library.purity(pred, true), library.adjusted_rand_index(pred, true)
+            which = f"all {len(pred)} segments on record, the new ones {src}"
+        elif before:
+            which = f"the new {src} segments; the earlier ones have no labels on record"
+        print(f"purity {purity:.3f}, adjusted Rand index {rand:.3f} ({which}, scored with the ground-truth "
+              "labels)")
     print(f"wrote {args.out} and {table} (each segment's model)")
     return 0
