@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
 
@@ -72,6 +73,28 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"selfimitate {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        if not _stdout_closed():
+            raise  # another pipe (an encoder's, say) broke: not the reader of our output
+        return 141  # the reader of our output left (`| head`): as a shell's SIGPIPE, no traceback
+
+
+def _stdout_closed() -> bool:
+    """Whether standard output's reader has gone (a pipe whose read end is closed polls as an error); if so
+    it is pointed at the null device, so that the interpreter's last flush does not fail again."""
+    import select
+
+    try:
+        fd = sys.stdout.fileno()
+        poller = select.poll()
+        poller.register(fd, select.POLLOUT)
+        gone = any(ev & select.POLLERR for _, ev in poller.poll(0))
+    except (AttributeError, OSError, ValueError):  # no real file behind stdout (captured, replaced)
+        return False
+    if gone:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, fd)
+    return gone
 
 
 if __name__ == "__main__":  # pragma: no cover

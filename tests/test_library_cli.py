@@ -134,3 +134,20 @@ def test_thirty_actions_no_forgetting_on_representation():
     assert len(idx) == 30
     assert np.all(after[idx, own[idx]] >= before[idx, own[idx]] - 1e-3)
     assert L.purity(own, list(ep.labels)) >= 0.8
+
+
+def test_output_into_a_closed_pipe_ends_without_a_traceback(tmp_path):
+    """``selfimitate learn ... | head -1``: the reader leaves before the summary is printed; the command ends
+    with status 141 (a shell's SIGPIPE) and no traceback, the library written."""
+    import os
+    import subprocess
+    import sys
+
+    ep = write_episode(tmp_path / "a.npz")
+    proc = subprocess.Popen([sys.executable, "-m", "selfimitate_jax.cli", "learn", str(ep), "--out",
+                             str(tmp_path / "lib.npz")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env={**os.environ, "SELFIMITATE_NO_PROGRESS": "1", "JAX_PLATFORMS": "cpu"})
+    proc.stdout.close()  # before anything is printed
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=300) == 141, err
+    assert "Traceback" not in err and (tmp_path / "lib.npz").is_file()
