@@ -191,7 +191,9 @@ def make_params(tau=0.1, hysteresis=0.7, noise_gate=1.5, noise_rate=0.05, noise_
                 onset_gate=3.0, min_duration=6, min_gap=2, smooth=1, join_gap=12, join_at_min=True,
                 start_lead=3, reversal=REVERSAL_THRESHOLD, bridge=0.0, bridge_rest=3,
                 dtype=jnp.float32) -> BoundaryParams:
-    """Build :class:`BoundaryParams`, checking ranges (InputError names the bad value)."""
+    """Build :class:`BoundaryParams`, checking ranges (InputError names the bad value). Array values make
+    a grid: every field is broadcast to one common shape, so ``jax.vmap`` maps each along its leading
+    axis (``jax.vmap(lambda p: detect(zeta, valid, p, turn))(make_params(tau=jnp.array([...])))``)."""
     if np.any(np.asarray(tau) < 0) or not np.all(np.isfinite(np.asarray(tau, np.float64))):
         raise InputError(f"tau must be a finite number ≥ 0, got {tau!r}")
     if np.any(np.asarray(hysteresis) <= 0) or np.any(np.asarray(hysteresis) > 1):
@@ -224,10 +226,12 @@ def make_params(tau=0.1, hysteresis=0.7, noise_gate=1.5, noise_rate=0.05, noise_
         raise InputError(f"bridge_rest must be ≥ 1 frame, got {bridge_rest!r}")
     f = lambda v: jnp.asarray(v, dtype)  # noqa: E731
     i = lambda v: jnp.asarray(v, jnp.int32)  # noqa: E731
-    return BoundaryParams(f(tau), f(hysteresis), f(noise_gate), f(noise_rate), f(noise_init),
-                          f(onset_gate), i(min_duration), i(min_gap), i(smooth), i(join_gap),
-                          jnp.asarray(join_at_min, bool), i(start_lead), f(reversal), f(bridge),
-                          i(bridge_rest))
+    fields = BoundaryParams(f(tau), f(hysteresis), f(noise_gate), f(noise_rate), f(noise_init),
+                            f(onset_gate), i(min_duration), i(min_gap), i(smooth), i(join_gap),
+                            jnp.asarray(join_at_min, bool), i(start_lead), f(reversal), f(bridge),
+                            i(bridge_rest))
+    shape = jnp.broadcast_shapes(*(a.shape for a in fields))
+    return BoundaryParams(*(jnp.broadcast_to(a, shape) for a in fields))
 
 
 class DecisionState(NamedTuple):

@@ -196,7 +196,11 @@ def default_params(dtype=jnp.float32) -> KSFAParams:
 
 
 def make_params(sigma=0.1, admit=0.8, noise_floor=1e-7, forget=1.0, dtype=jnp.float32) -> KSFAParams:
-    """Build :class:`KSFAParams` from Python or array values (broadcast leading axes allowed)."""
+    """Build :class:`KSFAParams` from Python or array values, broadcast to one common shape: a grid is a
+    leading axis, ``jax.vmap`` maps every field along it (``make_params(sigma=jnp.array([...]))``).
+
+    The keyword defaults are the earlier releases' (and the feature streams' noise floor), not the values
+    chosen for frames: for a grid around those, :func:`replace_params` on :func:`default_params`."""
     vals = dict(sigma=sigma, admit=admit, noise_floor=noise_floor, forget=forget)
     for name, v in vals.items():
         a = np.asarray(v, dtype=np.float64)
@@ -208,7 +212,19 @@ def make_params(sigma=0.1, admit=0.8, noise_floor=1e-7, forget=1.0, dtype=jnp.fl
         raise InputError(f"forget must be in (0, 1], got {forget!r}")
     if np.any(np.asarray(noise_floor) < 0):
         raise InputError(f"noise_floor must be ≥ 0, got {noise_floor!r}")
-    return KSFAParams(*(jnp.asarray(vals[k], dtype) for k in KSFAParams._fields))
+    arrs = [jnp.asarray(vals[k], dtype) for k in KSFAParams._fields]
+    shape = jnp.broadcast_shapes(*(a.shape for a in arrs))
+    return KSFAParams(*(jnp.broadcast_to(a, shape) for a in arrs))
+
+
+def replace_params(params: KSFAParams, **values) -> KSFAParams:
+    """``params`` with ``values`` (scalars or arrays: a grid) in place of its own, checked as
+    :func:`make_params` checks them and broadcast to one shape, e.g. a σ grid around the defaults:
+    ``replace_params(default_params(), sigma=jnp.array([0.02, 0.025, 0.03]))``."""
+    unknown = sorted(set(values) - set(KSFAParams._fields))
+    if unknown:
+        raise InputError(f"unknown KSFA parameter {unknown[0]!r}; valid: {', '.join(KSFAParams._fields)}")
+    return make_params(**{**params._asdict(), **values}, dtype=params.sigma.dtype)
 
 
 def _dtype(cfg: KSFAConfig):

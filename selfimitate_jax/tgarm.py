@@ -80,8 +80,10 @@ class TGARMParams(NamedTuple):
 
 
 def make_params(rho=0.85, gamma=0.01) -> TGARMParams:
-    """``TGARMParams`` as float32 arrays (any matching shapes: a grid is a leading axis)."""
-    return TGARMParams(jnp.asarray(rho, jnp.float32), jnp.asarray(gamma, jnp.float32))
+    """``TGARMParams`` as float32 arrays broadcast to one common shape (a grid is a leading axis)."""
+    arrs = [jnp.asarray(v, jnp.float32) for v in (rho, gamma)]
+    shape = jnp.broadcast_shapes(*(a.shape for a in arrs))
+    return TGARMParams(*(jnp.broadcast_to(a, shape) for a in arrs))
 
 
 class TGARMState(NamedTuple):

@@ -157,7 +157,10 @@ def test_vmap_over_tau_equals_loop():
     taus = np.asarray([0.05, 0.2, 0.5, 2.0], np.float32)
     turn = np.where(np.arange(300) % 37 == 0, -0.9, 0.5).astype(np.float32)  # some reversals
     base = bd.make_params()
-    params = jax.tree.map(lambda v: jnp.broadcast_to(v, (4,)), base)._replace(tau=jnp.asarray(taus))
+    params = bd.make_params(tau=taus)  # a grid: every field broadcast to (4,), so vmap maps them all
+    assert all(np.shape(v) == (4,) for v in params)
+    by_hand = jax.tree.map(lambda v: jnp.broadcast_to(v, (4,)), base)._replace(tau=jnp.asarray(taus))
+    jax.tree.map(np.testing.assert_array_equal, params, by_hand)
     batched = jax.vmap(bd.detect, in_axes=(None, None, 0, None))(jnp.asarray(z), jnp.ones(300, bool), params, turn)
     for i, tau in enumerate(taus):
         one = bd.detect(jnp.asarray(z), jnp.ones(300, bool), base._replace(tau=jnp.asarray(tau)), turn)

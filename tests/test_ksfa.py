@@ -211,6 +211,13 @@ def test_vmap_over_episodes_and_sigma_equals_loop():
     sigmas = np.asarray([0.1, 0.15, 0.25], np.float32)
     params = ksfa.make_params(sigma=sigmas, admit=np.full(3, 0.7), noise_floor=np.full(3, 1e-7),
                               forget=np.ones(3))
+    # the same grid from one point: scalars broadcast along the σ axis
+    jax.tree.map(np.testing.assert_array_equal, ksfa.replace_params(PARAMS, sigma=sigmas), params)
+    jax.tree.map(np.testing.assert_array_equal, ksfa.make_params(sigma=sigmas, admit=0.7), params)
+    with pytest.raises(InputError, match="unknown KSFA parameter 'sgima'"):
+        ksfa.replace_params(PARAMS, sgima=0.1)
+    with pytest.raises(InputError, match="sigma must be > 0"):
+        ksfa.replace_params(PARAMS, sigma=np.array([0.1, 0.0]))
     batched = jax.vmap(functools.partial(ksfa.run, CFG))
     st_b, info_b = batched(params, jnp.asarray(xs), jnp.asarray(valid))
     for i in range(3):

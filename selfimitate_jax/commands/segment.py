@@ -405,7 +405,7 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, cfg=None, kp
     kparams = kparams or ksfa.default_params()
     bparams = bparams or boundaries.default_params()
     if sigma is not None:
-        kparams = kparams._replace(sigma=ksfa.make_params(sigma=sigma).sigma)
+        kparams = ksfa.replace_params(kparams, sigma=sigma)
     xs = np.asarray(xs, np.float32)
     ksfa.check_frames(cfg, xs)
     num = len(xs)

@@ -212,14 +212,10 @@ def batched_params(points: list[dict]):
     """Decision points (dicts of ``boundaries.make_params`` values, all with the same keys) as one
     ``BoundaryParams`` with a leading axis of ``len(points)``; values not given are the package's, but for
     the reversal cue, off unless a point names it (:func:`stage_point`)."""
-    import jax
-    import jax.numpy as jnp
-
     from selfimitate_jax import boundaries
 
     points = [stage_point(p) for p in points]
-    params = boundaries.make_params(**{n: np.array([p[n] for p in points]) for n in points[0]})
-    return jax.tree.map(lambda a: jnp.broadcast_to(a, (len(points),)), params)
+    return boundaries.make_params(**{n: np.array([p[n] for p in points]) for n in points[0]})
 
 
 def decision_points(grid=DECISION_GRID):
