@@ -54,6 +54,26 @@ def test_npz_with_ground_truth(tmp_path, capsys):
     assert gated["zeta"] == res["zeta"]
 
 
+def test_out_dash_writes_the_json_to_standard_output(tmp_path, capsys, monkeypatch):
+    """``--out -``: the JSON (the file's, byte for byte) on stdout for a pipe, the summary line on stderr;
+    no file named "-"; a stream too."""
+    monkeypatch.chdir(tmp_path)
+    path = tmp_path / "ep.npz"
+    np.savez(path, frames=_frames(), starts=np.array([40, 110]), ends=np.array([69, 139]))
+    assert main(["segment", str(path), "--out", "seg.json"]) == 0
+    capsys.readouterr()
+    assert main(["segment", str(path), "--out", "-"]) == 0
+    got = capsys.readouterr()
+    assert got.out == (tmp_path / "seg.json").read_text() + "\n"
+    assert "-> standard output; accuracy start" in got.err and not (tmp_path / "-").exists()
+    t = np.arange(200) / 20.0
+    np.savetxt(tmp_path / "log.csv", np.stack([np.sin(t), np.cos(t)], 1) * (t[:, None] > 3), delimiter=",",
+               header="a,b", comments="")
+    assert main(["segment", "log.csv", "--fps", "20", "--out", "-"]) == 0
+    got = capsys.readouterr()
+    assert json.loads(got.out)["num_frames"] == 200 and "frames (10.0 s at 20 fps) -> standard output" in got.err
+
+
 def test_reversal_flag_reaches_the_rule_with_the_frames_motion_cue(tmp_path):
     """--reversal: the segments are boundaries.detect's on the JSON's ζ with that value and the motion
     cue of the frames Inc-KSFA read (boundaries.motion_turn); the settings record it."""

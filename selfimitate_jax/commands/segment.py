@@ -56,7 +56,7 @@ from pathlib import Path
 import numpy as np
 
 from selfimitate_jax.errors import InputError
-from selfimitate_jax.io import read_npz
+from selfimitate_jax.io import atomic_path, read_npz
 
 NAME = "segment"
 HELP = "segment frames (episode .npz or video) into actions online with Inc-KSFA (ζ > τ)"
@@ -146,7 +146,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(results/flicker.md). Default: off (the gain is measured and reported either way)")
     p.add_argument("--margin", type=int, default=None, metavar="FRAMES",
                    help="F1 tolerance in the input's frames (default: ±0.1 s, 3 frames at 30 fps)")
-    p.add_argument("--out", type=Path, required=True, metavar="SEG.json", help="output JSON")
+    p.add_argument("--out", type=Path, required=True, metavar="SEG.json",
+                   help="output JSON ('-': standard output, the summary line then on stderr)")
     g = streams.add_stream_arguments(p, fps_help="; for a video or an episode .npz, the rate it was "
                                      "recorded at, in place of what the file says (a video that says none: 30)")
     g.add_argument("--lags", type=int, default=None, metavar="N",
@@ -439,7 +440,7 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, cfg=None, kp
 
 
 def run(args: argparse.Namespace) -> int:
-    from selfimitate_jax.io import atomic_path, check_writable
+    from selfimitate_jax.io import check_writable
     from selfimitate_jax.metrics import score_segments
 
     for name, (rule, ok) in FLAG_RULES.items():
@@ -457,7 +458,8 @@ def run(args: argparse.Namespace) -> int:
     from selfimitate_jax.stream_text import metadata_file
 
     is_stream = streams.is_stream_path(args.input)
-    check_writable(args.out, inputs=[args.input, metadata_file(args.input) if is_stream else None])
+    if not _to_stdout(args):
+        check_writable(args.out, inputs=[args.input, metadata_file(args.input) if is_stream else None])
 
     streams.check_stream_flags(args, [args.input], frames_take=("fps",))
     if is_stream:  # joint angles or any feature stream, not frames
@@ -471,8 +473,7 @@ def run(args: argparse.Namespace) -> int:
                              f"frame inputs (a video, an episode .npz) only, and {args.input} is a "
                              "feature stream")
         out = streams.segment_to_json(args)
-        with atomic_path(args.out) as tmp:
-            tmp.write_text(json.dumps(_clean(out), allow_nan=False))
+        _write_json(args, out)
         if "clock" in out:
             _say_clock(args.input, out["clock"], out["num_frames"], False,
                        out["stream"]["fps_from"] == "given", stream=True)
@@ -489,7 +490,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"{len(out['segments'])} segments in {out['num_frames']} frames "
               f"({out['stream']['duration_s']:.1f} s at {out['fps']:g} fps"
               + (f", times from column {column!r} in {out['stream']['time_unit']}" if column else "")
-              + f") -> {args.out}")
+              + f") -> {_where(args)}", file=_summary_stream(args))
         return 0
     video: dict = {}
     xs, truth, fps = load_input(args.input, stats=video, crop=crop, stabilize=args.stabilize,
@@ -569,15 +570,37 @@ def run(args: argparse.Namespace) -> int:
         out["metrics"] = sc.as_dict()
         out["metrics"]["margin"] = margin
         out["truth"] = truth
-    with atomic_path(args.out) as tmp:
-        tmp.write_text(json.dumps(_clean(out), allow_nan=False))
-    msg = f"{len(result['segments'])} segments in {result['num_frames']} frames -> {args.out}"
+    _write_json(args, out)
+    msg = f"{len(result['segments'])} segments in {result['num_frames']} frames -> {_where(args)}"
     if truth is not None:
         m = out["metrics"]
         msg += (f"; accuracy start {m['acc_start']:.2f}% end {m['acc_end']:.2f}%, "
                 f"F1@±{margin} {m['f1']:.3f}")
-    print(msg)
+    print(msg, file=_summary_stream(args))
     return 0
+
+
+def _to_stdout(args) -> bool:
+    """``--out -``: the JSON goes to standard output (for a pipe: ``| jq .segments``), the summary to stderr."""
+    return str(args.out) == "-"
+
+
+def _write_json(args, out: dict) -> None:
+    text = json.dumps(_clean(out), allow_nan=False)
+    if _to_stdout(args):
+        sys.stdout.write(text + "\n")
+        sys.stdout.flush()
+        return
+    with atomic_path(args.out) as tmp:
+        tmp.write_text(text)
+
+
+def _where(args) -> str:
+    return "standard output" if _to_stdout(args) else str(args.out)
+
+
+def _summary_stream(args):
+    return sys.stderr if _to_stdout(args) else sys.stdout
 
 
 def _say_upscaled(path, source, crop) -> None:
