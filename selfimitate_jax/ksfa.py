@@ -418,6 +418,7 @@ def update(cfg: KSFAConfig, params: KSFAParams, state: KSFAState, x: Array):
     """
     dt = _dtype(cfg)
     params = KSFAParams(*(jnp.asarray(p, dt) for p in params))
+    _check_frame_array(cfg, x, 1)
     x = jnp.asarray(x, dt)
     finite = jnp.all(jnp.isfinite(x))
     x = jnp.where(finite, x, state.x_prev)
@@ -547,7 +548,25 @@ def update_valid(cfg: KSFAConfig, params: KSFAParams, state: KSFAState, x: Array
     return new, info._replace(valid=jnp.asarray(valid, bool))
 
 
+def _check_frame_array(cfg: KSFAConfig, x, ndim: int) -> None:
+    """Shapes and dtypes are static under ``jit`` and ``vmap``: a frame (``ndim`` 1) or a stream of them
+    (2) that is not ``cfg``'s is an :class:`InputError` naming it, not an XLA broadcasting error."""
+    shape, dtype = jnp.shape(x), jnp.result_type(x)
+    want = "(m,)" if ndim == 1 else "(T, m)"
+    if len(shape) != ndim or shape[-1] != cfg.input_dim:
+        raise InputError(f"Inc-KSFA takes {'a frame' if ndim == 1 else 'frames'} of shape {want} with m = "
+                         f"{cfg.input_dim} (frame_size {cfg.frame_size}), got {tuple(shape)}: "
+                         "frames.preprocess(images, cfg.frame_size) makes them")
+    if not jnp.issubdtype(dtype, jnp.floating):
+        raise InputError(f"Inc-KSFA takes frames as intensities in [0, 1] (floats), got {dtype}: "
+                         "frames.preprocess converts uint8 images")
+
+
 def _run(cfg: KSFAConfig, params: KSFAParams, xs, valid, state=None):
+    _check_frame_array(cfg, xs, 2)
+    if jnp.shape(valid) != jnp.shape(xs)[:1]:
+        raise InputError(f"valid must have shape {tuple(jnp.shape(xs)[:1])} (one flag a frame), "
+                         f"got {tuple(jnp.shape(valid))}")
     if state is None:
         state = init(cfg, params)
 

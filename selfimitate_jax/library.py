@@ -212,6 +212,15 @@ def learn_segments(
         seg_mask: (S,) bool, which segments exist (padding segments are skipped); default all.
         state: a library to continue; default an empty one.
     """
+    shape = tuple(jnp.shape(segs))
+    if len(shape) != 3 or shape[-1] != cfg.tgarm.dim:
+        raise InputError(f"segments must have shape (S, L, {cfg.tgarm.dim}) for this library "
+                         f"(dim {cfg.tgarm.dim}), got {shape}")
+    if tuple(jnp.shape(seg_valid)) != shape[:2]:
+        raise InputError(f"seg_valid must have shape {shape[:2]} (a flag per frame), got "
+                         f"{tuple(jnp.shape(seg_valid))}")
+    if seg_mask is not None and tuple(jnp.shape(seg_mask)) != shape[:1]:
+        raise InputError(f"seg_mask must have shape {shape[:1]}, got {tuple(jnp.shape(seg_mask))}")
     if state is None:
         state = init(cfg, params)
     if seg_mask is None:

@@ -35,6 +35,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from selfimitate_jax._batch import any_in_batch as _any_in_batch
+from selfimitate_jax.errors import InputError
 
 __all__ = [
     "TGARMConfig", "TGARMParams", "TGARMState", "TGARMInfo",
@@ -57,8 +58,6 @@ class TGARMConfig:
     cov_floor: float = 1e-4
 
     def __post_init__(self):
-        from selfimitate_jax.errors import InputError
-
         if int(self.capacity) < 1:
             raise InputError(f"TGARM capacity must be >= 1, got {self.capacity}")
         if int(self.dim) < 1:
@@ -238,6 +237,8 @@ def run(
     ``state`` continues an existing map (incremental learning); ``prev_winner`` is reset first, so the
     first observation of the sequence links to nothing.
     """
+    if len(jnp.shape(xs)) != 2 or jnp.shape(xs)[-1] != cfg.dim:
+        raise InputError(f"TGARM takes observations of shape (T, {cfg.dim}), got {tuple(jnp.shape(xs))}")
     if state is None:
         state = init(cfg, params)
     if valid is None:

@@ -366,3 +366,28 @@ def test_small_svd_uses_qr_on_cpu_only():
     assert "lapack" not in text["cuda"] and "cusolver" in text["cuda"]
     u, s, vt = (np.asarray(a) for a in svd(x * 2.0))
     np.testing.assert_allclose((u * s[None, :]) @ vt, 2.0 * np.eye(49), atol=1e-5)
+
+
+def test_frames_of_another_shape_or_type_are_named_not_an_xla_error():
+    """Shapes and dtypes are static under jit and vmap: the library's entry points say what they take."""
+    from selfimitate_jax import boundaries, library, segmenter, tgarm
+
+    cfg, kp = ksfa.default_config(), ksfa.default_params()
+    run = jax.jit(ksfa.run, static_argnums=0)
+    for xs, says in ((np.zeros((10, 160 * 120), np.float32), r"shape \(T, m\) with m = 1200 .* got \(10, 19200\)"),
+                     (np.zeros((10, 30, 40), np.float32), r"got \(10, 30, 40\)"),
+                     (np.zeros((10, 1200), np.uint8), "intensities in \\[0, 1\\] \\(floats\\), got uint8")):
+        with pytest.raises(InputError, match=says):
+            run(cfg, kp, jnp.asarray(xs), jnp.ones(10, bool))
+    with pytest.raises(InputError, match=r"valid must have shape \(10,\)"):
+        run(cfg, kp, jnp.zeros((10, 1200)), jnp.ones(9, bool))
+    with pytest.raises(InputError, match=r"a frame of shape \(m,\)"):  # live, an image not preprocessed
+        segmenter.update(cfg, kp, boundaries.default_params(), segmenter.init(cfg, kp, boundaries.default_params()),
+                         jnp.zeros((30, 40)))
+    lcfg = library.default_config()
+    with pytest.raises(InputError, match=r"shape \(S, L, 20\) .* got \(2, 10, 12\)"):
+        library.learn_segments(lcfg, library.default_params(), jnp.zeros((2, 10, 12)), jnp.ones((2, 10), bool))
+    with pytest.raises(InputError, match=r"seg_valid must have shape \(2, 10\)"):
+        library.learn_segments(lcfg, library.default_params(), jnp.zeros((2, 10, 20)), jnp.ones((2, 9), bool))
+    with pytest.raises(InputError, match=r"TGARM takes observations of shape \(T, 3\), got \(5, 4\)"):
+        tgarm.run(tgarm.TGARMConfig(8, 3, 1e-4), tgarm.make_params(), jnp.zeros((5, 4)))
