@@ -74,6 +74,23 @@ def test_learn_cli_goes_on_learning_a_library_of_episodes(tmp_path, capsys):
     assert not (tmp_path / "lib2.npz.streams.json").exists()
 
 
+def test_a_library_learned_again_from_episodes_drops_the_stream_record_of_the_one_it_replaces(tmp_path):
+    """lib.npz learned from a 3-channel log, then again from episodes: the log's .streams.json stayed
+    beside it and made the new library unplayable (its channels and units were the log's)."""
+    from selfimitate_jax.play import library_channels
+
+    t = np.arange(90) / 30.0
+    np.save(tmp_path / "log.npy", np.stack([np.sin(t), np.cos(t), np.sin(2 * t)], 1))
+    (tmp_path / "seg.json").write_text(json.dumps({"segments": [[0, 44], [45, 89]]}))
+    lib = tmp_path / "lib.npz"
+    assert main(["learn", str(tmp_path / "log.npy"), "--fps", "30", "--segments", str(tmp_path / "seg.json"),
+                 "--out", str(lib)]) == 0
+    assert (tmp_path / "lib.npz.streams.json").is_file()
+    assert main(["learn", str(write_episode(tmp_path / "a.npz")), "--out", str(lib)]) == 0
+    assert not (tmp_path / "lib.npz.streams.json").exists()
+    assert library_channels(lib, 20).source.startswith("episodes")
+
+
 @pytest.mark.parametrize("argv,msg", [
     (["--rho", "1.5"], "--rho"),
     (["--gamma", "0"], "--gamma"),
