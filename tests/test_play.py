@@ -163,6 +163,21 @@ def test_cli_play_writes_the_models_of_a_stream_library(tmp_path, arm_library, c
     assert not (out / "play.mp4").exists()
 
 
+def test_cli_play_again_into_a_folder_leaves_only_its_own_files(tmp_path, arm_library, capsys):
+    """A second --play into the same folder removes the trajectories (and the video) of the earlier run that
+    it does not write again, and says so; files the earlier play.csv does not name stay."""
+    out = tmp_path / "o"
+    assert main(["imitate", str(arm_library), "--play", "all", "--out", str(out)]) == 0
+    (out / "play.mp4").write_bytes(b"an earlier run's video")  # as a performed run leaves it
+    (out / "notes.txt").write_text("mine")
+    (out / "model_7.csv").write_text("not in play.csv")
+    capsys.readouterr()
+    assert main(["imitate", str(arm_library), "--play", "1", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert f"removed 3 files an earlier run wrote into {out} (model_0.csv, model_2.csv, play.mp4)" in err
+    assert sorted(p.name for p in out.iterdir()) == ["model_1.csv", "model_7.csv", "notes.txt", "play.csv"]
+
+
 def test_cli_play_writes_trajectories_at_a_given_rate(tmp_path, arm_library, capsys):
     """--rate 20 on a 10 fps library: twice the samples, linear in time (the library's own at even rows)."""
     assert main(["imitate", str(arm_library), "--play", "1", "--out", str(tmp_path / "own")]) == 0

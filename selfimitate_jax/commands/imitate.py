@@ -126,11 +126,13 @@ def run(args: argparse.Namespace) -> int:
     cfg = im.ImitateConfig(method=args.method)
     model = load_model()
     result = run_mod.imitate(cfg, learned, episodes, actions=actions, mirror=args.mirror, model=model)
+    earlier = ["imitation.mp4"] if (args.out / "imitation.csv").is_file() else []  # an earlier run's video
     csv_path = run_mod.write_csv(args.out / "imitation.csv", result.rows)
     print(f"wrote {csv_path}")
     if not args.no_video:
         video = run_mod.write_video(args.out / "imitation.mp4", run_mod.panels(result, episodes, model))
         print(f"wrote {video}")
+    _drop_earlier(args.out, [] if args.no_video else ["imitation.mp4"], earlier)
     s = run_mod.summary(result.rows)
     print(f"{s['actions']} actions: joint MSE mean {s['joint_mse_mean']:.4g} max {s['joint_mse_max']:.4g} rad²; "
           f"hand {s['hand_cm_mean']:.2f} cm (max {s['hand_cm_max']:.2f}); foot {s['foot_cm_mean']:.2f} cm "
@@ -153,6 +155,8 @@ def _play(args: argparse.Namespace) -> int:
     if args.mirror:
         played = play.mirrored(played, channels)
     args.out.mkdir(parents=True, exist_ok=True)
+    earlier = _earlier_play(args.out)
+    wrote_video = False
     rows = []
     for b, m in enumerate(models):
         path = play.write_trajectory(args.out / f"model_{m}.csv", played.targets[b], int(played.num_frames[b]),
@@ -189,8 +193,46 @@ def _play(args: argparse.Namespace) -> int:
         if not args.no_video:
             video = run_mod.write_video(args.out / "play.mp4", play.panels(perf, models, model))
             print(f"wrote {video}")
+            wrote_video = True
     table = play.write_table(args.out / "play.csv", rows)
+    _drop_earlier(args.out, [r["trajectory"] for r in rows] + (["play.mp4"] if wrote_video else []), earlier)
     at = "" if args.rate is None else f" at {args.rate:g} Hz"
     print(f"wrote {table} and {len(models)} trajectories model_K.csv{at} in {args.out}")
     print(line)
     return 0
+
+
+def _earlier_play(folder) -> list[str]:
+    """The files an earlier ``--play`` into ``folder`` wrote: the trajectories its play.csv names
+    (``model_K.csv``), and play.mp4."""
+    import csv
+    import re
+
+    table = folder / "play.csv"
+    if not table.is_file():  # no earlier --play here: nothing is taken for its output
+        return []
+    names = ["play.mp4"]
+    try:
+        with open(table, newline="") as f:
+            names += [r["trajectory"] for r in csv.DictReader(f)
+                      if re.fullmatch(r"model_\d+\.csv", r.get("trajectory") or "")]
+    except (OSError, KeyError, csv.Error, UnicodeDecodeError):
+        pass  # not ours to read: none of the trajectories it may name is removed
+    return names
+
+
+def _drop_earlier(folder, written, earlier) -> None:
+    """Remove what an earlier run wrote into ``folder`` and this one did not write again (a video with
+    --no-video, trajectories of models not played now), so the folder holds one run: said on stderr."""
+    import sys
+
+    gone = []
+    for name in dict.fromkeys(earlier):
+        path = folder / name
+        if name not in written and path.is_file():
+            path.unlink()
+            gone.append(name)
+    if gone:
+        names = ", ".join(sorted(gone)[:4]) + (", ..." if len(gone) > 4 else "")
+        print(f"selfimitate imitate: removed {len(gone)} file{'s' if len(gone) != 1 else ''} an earlier run "
+              f"wrote into {folder} ({names})", file=sys.stderr)
