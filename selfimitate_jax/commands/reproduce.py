@@ -37,8 +37,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     found = targets()
     if args.list or not args.target:
+        import sys
+
+        stream = sys.stdout if args.list else sys.stderr  # without a target: the list says what to name
+        if not args.list:
+            print("selfimitate reproduce: error: name a target, one of:", file=stream)
+        width = max(len(name) for name in found)
         for name, mod in found.items():
-            print(f"{name:12s} {mod.HELP}")
+            print(f"{name:{width}s}  {mod.HELP}", file=stream)
         return 0 if args.list else 2
     if args.target not in found:
         raise InputError(f"unknown target {args.target!r}; valid: {', '.join(found)}")
