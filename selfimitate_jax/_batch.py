@@ -7,6 +7,8 @@ running one branch. This is only correct for branches whose result, for a member
 branch taken, equals the other branch's (e.g. an exact fallback that leaves rows not needing it alone,
 or a padded step that leaves a member's carry unchanged either way): then a member's result never
 depends on the rest of the batch.
+
+:func:`broadcast_together` makes the fields of a parameter grid one shape, so ``vmap`` maps them all.
 """
 
 from __future__ import annotations
@@ -15,7 +17,14 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-__all__ = ["any_in_batch", "max_in_batch", "any_each_in_batch"]
+__all__ = ["any_in_batch", "max_in_batch", "any_each_in_batch", "broadcast_together"]
+
+
+def broadcast_together(arrays) -> list:
+    """``arrays`` broadcast to their one common shape: the fields of a parameters tuple of which some are
+    a grid (a leading axis) and the rest scalars, so that ``jax.vmap`` maps every field."""
+    shape = jnp.broadcast_shapes(*(jnp.shape(a) for a in arrays))
+    return [jnp.broadcast_to(a, shape) for a in arrays]
 
 
 def _over_whole_batch(reduce, name: str, doc: str):

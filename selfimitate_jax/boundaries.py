@@ -72,6 +72,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from selfimitate_jax._batch import broadcast_together
 from selfimitate_jax.errors import InputError
 
 STILL, PENDING_START, ACTION, PENDING_END = 0, 1, 2, 3
@@ -230,8 +231,7 @@ def make_params(tau=0.1, hysteresis=0.7, noise_gate=1.5, noise_rate=0.05, noise_
                             f(onset_gate), i(min_duration), i(min_gap), i(smooth), i(join_gap),
                             jnp.asarray(join_at_min, bool), i(start_lead), f(reversal), f(bridge),
                             i(bridge_rest))
-    shape = jnp.broadcast_shapes(*(a.shape for a in fields))
-    return BoundaryParams(*(jnp.broadcast_to(a, shape) for a in fields))
+    return BoundaryParams(*broadcast_together(fields))
 
 
 class DecisionState(NamedTuple):

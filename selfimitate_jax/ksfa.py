@@ -52,6 +52,7 @@ import numpy as np
 from jax import Array
 
 from selfimitate_jax._batch import any_in_batch as _any_in_batch
+from selfimitate_jax._batch import broadcast_together
 from selfimitate_jax.errors import InputError
 
 KERNELS = ("rbf", "linear")
@@ -212,9 +213,7 @@ def make_params(sigma=0.1, admit=0.8, noise_floor=1e-7, forget=1.0, dtype=jnp.fl
         raise InputError(f"forget must be in (0, 1], got {forget!r}")
     if np.any(np.asarray(noise_floor) < 0):
         raise InputError(f"noise_floor must be ≥ 0, got {noise_floor!r}")
-    arrs = [jnp.asarray(vals[k], dtype) for k in KSFAParams._fields]
-    shape = jnp.broadcast_shapes(*(a.shape for a in arrs))
-    return KSFAParams(*(jnp.broadcast_to(a, shape) for a in arrs))
+    return KSFAParams(*broadcast_together([jnp.asarray(vals[k], dtype) for k in KSFAParams._fields]))
 
 
 def replace_params(params: KSFAParams, **values) -> KSFAParams:

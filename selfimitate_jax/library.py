@@ -37,6 +37,7 @@ import numpy as np
 from jax import Array
 
 from selfimitate_jax import hmm as hmm_lib
+from selfimitate_jax._batch import broadcast_together
 from selfimitate_jax._batch import max_in_batch as _max_in_batch
 from selfimitate_jax import tgarm
 from selfimitate_jax.errors import InputError
@@ -93,9 +94,8 @@ class LibraryParams(NamedTuple):
 
 def make_params(rho=0.85, gamma=0.01, pi0=1.0, a0=1.0, loglik_margin=0.0) -> LibraryParams:
     """``LibraryParams`` of float32 arrays broadcast to one common shape."""
-    arrs = [jnp.asarray(v, jnp.float32) for v in (rho, gamma, pi0, a0, loglik_margin)]
-    shape = jnp.broadcast_shapes(*(a.shape for a in arrs))
-    return LibraryParams(*(jnp.broadcast_to(a, shape) for a in arrs))
+    return LibraryParams(*broadcast_together([jnp.asarray(v, jnp.float32) for v in (rho, gamma, pi0, a0,
+                                                                                     loglik_margin)]))
 
 
 class LibraryState(NamedTuple):

@@ -44,9 +44,9 @@ def mjx_scope():
 
     MJX 4.1 does not run under ``jax_enable_x64``: ``mjx.put_data`` gives the contacts' geom indices as
     int32 and ``mjx.step`` returns them as int64, so a ``lax.scan`` over steps fails on its carry (a
-    TypeError from inside MuJoCo's code; google-deepmind/mujoco #2565, #3334, #3409). The package's MJX programs are
-    float32 throughout, so a user who turned 64-bit mode on for their own work (the Inc-KSFA references
-    are checked in float64) gets the same episodes, rollouts and frames as in a 32-bit process.
+    TypeError from inside MuJoCo's code; google-deepmind/mujoco #2565, #3334, #3409). The package's MJX
+    programs are float32 throughout, so a user who turned 64-bit mode on for their own work (the Inc-KSFA
+    references are checked in float64) gets the same episodes, rollouts and frames as in a 32-bit process.
     """
     import jax
 

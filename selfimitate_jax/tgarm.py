@@ -35,6 +35,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from selfimitate_jax._batch import any_in_batch as _any_in_batch
+from selfimitate_jax._batch import broadcast_together
 from selfimitate_jax.errors import InputError
 
 __all__ = [
@@ -80,9 +81,7 @@ class TGARMParams(NamedTuple):
 
 def make_params(rho=0.85, gamma=0.01) -> TGARMParams:
     """``TGARMParams`` as float32 arrays broadcast to one common shape (a grid is a leading axis)."""
-    arrs = [jnp.asarray(v, jnp.float32) for v in (rho, gamma)]
-    shape = jnp.broadcast_shapes(*(a.shape for a in arrs))
-    return TGARMParams(*(jnp.broadcast_to(a, shape) for a in arrs))
+    return TGARMParams(*broadcast_together([jnp.asarray(v, jnp.float32) for v in (rho, gamma)]))
 
 
 class TGARMState(NamedTuple):
