@@ -588,7 +588,9 @@ def _greedy_chain(hmm: HMM) -> tuple[Array, Array]:
 
 
 def generate(hmm: HMM, num_steps: int, key: Array | None = None) -> Array:
-    """A motion (num_steps, D) from a model (Fig. 11).
+    """A motion (num_steps, D) from a model alone (no node counts: Fig. 11 draws
+    :func:`selfimitate_jax.imitate.generate_targets` with each node's occupancy, and this one's error
+    beside it, ``mse_generated_geometric``).
 
     Without ``key``: the deterministic expected motion — the greedy chain of :func:`_greedy_chain`,
     each state held for its expected duration ``1 / (1 − a_ii)``, the whole chain stretched to
