@@ -204,6 +204,7 @@ class Generated(NamedTuple):
     targets: Array   # (max_frames, D) f32: frame k of the motion; padding holds the last valid frame
     valid: Array     # (max_frames,) bool
     duration: Array  # () f32: the chain's expected duration in frames (before any cut)
+    chain_states: Array  # () int32: states on the most likely chain (its durations' source)
 
 
 def chain_durations(hmm, occupancy=None):
@@ -258,7 +259,8 @@ def generate_targets(cfg: ImitateConfig, hmm, occupancy=None, key=None) -> Gener
         if key is None:
             raise InputError("generation method 'sample' needs a PRNG key")
         path = hmm_lib.generate(hmm, cfg.max_frames, key)
-        return Generated(path[jnp.minimum(frames, num - 1)].astype(jnp.float32), valid, total)
+        return Generated(path[jnp.minimum(frames, num - 1)].astype(jnp.float32), valid, total,
+                         jnp.sum(ok.astype(jnp.int32)))
     mids = ends - 0.5 * durs
     # Knots of the states past the chain's end are pushed beyond it (never bracketing a frame).
     knots = jnp.where(ok, mids, total + 1.0 + jnp.arange(states.shape[0], dtype=jnp.float32))
@@ -269,7 +271,7 @@ def generate_targets(cfg: ImitateConfig, hmm, occupancy=None, key=None) -> Gener
     lo = hi - 1
     w = jnp.clip((t - knots[lo]) / jnp.maximum(knots[hi] - knots[lo], 1e-6), 0.0, 1.0)
     w = jnp.where(n_ok > 1, w, 0.0)[:, None]
-    return Generated(((1.0 - w) * pts[lo] + w * pts[hi]).astype(jnp.float32), valid, total)
+    return Generated(((1.0 - w) * pts[lo] + w * pts[hi]).astype(jnp.float32), valid, total, n_ok)
 
 
 def generate_batch(cfg: ImitateConfig, hmms, occupancy=None, key=None) -> Generated:

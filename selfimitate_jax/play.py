@@ -173,8 +173,7 @@ def generate(state, models, *, method: str = "expected", key=None) -> Played:
     if np.any(np.round(np.asarray(gen.duration)) > length):  # cannot happen while the bound holds
         raise RuntimeError(f"a generated motion ({float(np.max(gen.duration)):.0f} frames) is longer than the "
                            f"frames its model learned (padded to {length})")
-    states = np.asarray(jax.vmap(lambda h, o: im.chain_durations(h, o)[0])(hmms, occ))
-    return Played(models, np.asarray(gen.targets, np.float64), num, (states >= 0).sum(axis=1),
+    return Played(models, np.asarray(gen.targets, np.float64), num, np.asarray(gen.chain_states, np.int64),
                   np.asarray(state.num_seen)[models].astype(np.int64),
                   np.asarray(state.tgarm.num_active)[models].astype(np.int64))
 
