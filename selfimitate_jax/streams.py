@@ -468,10 +468,16 @@ class StreamSegmentation:
     num_replaced: int
 
 
-def prepare(stream: Stream, opts: StreamSegmentOptions | None = None) -> np.ndarray:
-    """The ``(T, lags · C)`` Inc-KSFA input of a stream: scaled by its RMS amplitude, delay-embedded."""
+#: Inc-KSFA's noise floor for a stream (its RMS-scaled channels): the stream defaults were chosen with it
+#: (``ksfa.make_params``' own default; the frames' 10⁻⁶ is set from a camera's sensor noise).
+STREAM_NOISE_FLOOR = 1e-7
+
+
+def prepare(stream: Stream, opts: StreamSegmentOptions | None = None, scale: float | None = None) -> np.ndarray:
+    """The ``(T, lags · C)`` Inc-KSFA input of a stream: scaled by its RMS amplitude (``scale``, default
+    :func:`rms_scale` of it), delay-embedded."""
     opts = opts or StreamSegmentOptions()
-    scale = rms_scale(stream.data)
+    scale = rms_scale(stream.data) if scale is None else scale
     x = stream.data / np.float32(scale if scale > 0 else 1.0)  # a still stream stays still, any scale
     return delay_embed(x, opts.lags, stream.frames(opts.lag_step_s) if opts.lags > 1 else 1)
 
@@ -502,10 +508,12 @@ def segment_stream(stream: Stream, opts: StreamSegmentOptions | None = None, *,
     from selfimitate_jax.io import progress as pbar
 
     opts = opts or StreamSegmentOptions()
-    x = prepare(stream, opts)
+    scale = rms_scale(stream.data)
+    x = prepare(stream, opts, scale)
     cfg = ksfa.KSFAConfig(frame_size=(x.shape[1], 1), capacity=opts.capacity,
                           rank=min(opts.rank, opts.capacity), num_slow=min(opts.num_slow, opts.rank))
-    params = ksfa.make_params(sigma=opts.sigma, admit=opts.admit, forget=opts.forget)
+    params = ksfa.make_params(sigma=opts.sigma, admit=opts.admit, noise_floor=STREAM_NOISE_FLOOR,
+                              forget=opts.forget)
     with pbar(total=len(x), unit="frame", desc="Inc-KSFA", enabled=progress) as bar:
         state, zeta = ksfa.run_chunked(cfg, params, x, on_chunk=bar.update)
     bparams = boundaries_params(stream, opts)
@@ -514,7 +522,7 @@ def segment_stream(stream: Stream, opts: StreamSegmentOptions | None = None, *,
     return StreamSegmentation(
         zeta=zeta, in_action=np.asarray(binfo.in_action), segments=segs,
         decided=decided, starts=np.nonzero(np.asarray(binfo.is_start))[0],
-        scale=rms_scale(stream.data), ksfa_config=cfg, num_atoms=int(state.num_active),
+        scale=scale, ksfa_config=cfg, num_atoms=int(state.num_active),
         num_replaced=int(state.num_replaced))
 
 
