@@ -91,6 +91,27 @@ def test_a_library_learned_again_from_episodes_drops_the_stream_record_of_the_on
     assert library_channels(lib, 20).source.startswith("episodes")
 
 
+def test_learn_reads_segments_from_standard_input(tmp_path, capsys, monkeypatch):
+    """``segment ... --out - | learn ... --segments -``: the library of the same segments given as a file."""
+    import io
+
+    ep = write_episode(tmp_path / "a.npz")
+    seg = json.dumps({"num_frames": 125, "segments": [[12, 56], [68, 112]]})
+    (tmp_path / "seg.json").write_text(seg)
+    assert main(["learn", str(ep), "--segments", str(tmp_path / "seg.json"), "--out", str(tmp_path / "f.npz")]) == 0
+    monkeypatch.setattr("sys.stdin", io.StringIO(seg))
+    assert main(["learn", str(ep), "--segments", "-", "--out", str(tmp_path / "p.npz")]) == 0
+    za, zb = np.load(tmp_path / "f.npz"), np.load(tmp_path / "p.npz")
+    assert all(np.array_equal(za[k], zb[k]) for k in za.files)
+    capsys.readouterr()
+    monkeypatch.setattr("sys.stdin", io.StringIO('{"segments": [[0, 500]]}'))
+    assert main(["learn", str(ep), "--segments", "-", "--out", str(tmp_path / "x.npz")]) == 2
+    assert "standard input: segment [0, 500] is outside the episode's frames 0..124" in capsys.readouterr().err
+    assert main(["learn", str(ep), str(ep), "--segments", "-", "--segments", "-", "--out",
+                 str(tmp_path / "x.npz")]) == 2
+    assert "--segments - (standard input) can be given once" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("argv,msg", [
     (["--rho", "1.5"], "--rho"),
     (["--gamma", "0"], "--gamma"),

@@ -145,7 +145,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("episodes", nargs="+", type=Path, metavar="EPISODES", help="episode .npz files or feature streams")
     p.add_argument("--segments", type=Path, action="append", default=None, metavar="SEG.json",
                    help="segments of an episode from `selfimitate segment` (repeat once per episode, in "
-                        "order); default: the episodes' ground-truth actions")
+                        "order; '-': standard input, from `segment --out -`); default: the episodes' "
+                        "ground-truth actions")
     p.add_argument("--library", type=Path, default=None, metavar="LIBRARY.npz",
                    help="go on learning this library (with its own settings and channels; --out may be the "
                         "same file): the new segments join its models or found new ones")
@@ -219,9 +220,14 @@ def load_joints(path: Path) -> dict:
 
 
 def load_segments(path: Path, num_frames: int) -> list[tuple[int, int]]:
-    check_file(path, "segments file")
+    """The ``segments`` of a JSON ``selfimitate segment`` wrote (``-``: read from standard input, as
+    ``segment --out -`` writes it), checked against the episode's ``num_frames``."""
+    if str(path) == "-":
+        path = STDIN
+    else:
+        check_file(path, "segments file")
     try:
-        data = json.loads(path.read_text())
+        data = json.loads(sys.stdin.read() if path is STDIN else path.read_text())
         segs = [(int(s), int(e)) for s, e in data["segments"]]
     except (OSError, ValueError, KeyError, TypeError) as err:
         raise InputError(f"{path} is not a segments JSON with 'segments': [[start, end], ...] ({err})") from None
@@ -233,6 +239,16 @@ def load_segments(path: Path, num_frames: int) -> list[tuple[int, int]]:
         if not (0 <= s <= e < num_frames):
             raise InputError(f"{path}: segment [{s}, {e}] is outside the episode's frames 0..{num_frames - 1}")
     return segs
+
+
+class _Stdin:
+    """Standard input where a segments file is named ``-`` (it names itself so in messages)."""
+
+    def __str__(self) -> str:
+        return "standard input"
+
+
+STDIN = _Stdin()
 
 
 def label_segments(bounds, starts, ends, labels) -> list[str]:
@@ -296,7 +312,10 @@ def run(args: argparse.Namespace) -> int:
     from selfimitate_jax import streams
     from selfimitate_jax.stream_text import metadata_file
 
-    check_writable(args.out, inputs=[*args.episodes, *(args.segments or ()),
+    given = [p for p in (args.segments or ()) if str(p) != "-"]
+    if len(args.segments or ()) - len(given) > 1:
+        raise InputError("--segments - (standard input) can be given once")
+    check_writable(args.out, inputs=[*args.episodes, *given,
                                    *(metadata_file(p) for p in args.episodes if streams.is_stream_path(p))])
     if args.segments is not None and len(args.segments) != len(args.episodes):
         raise InputError(f"{len(args.segments)} --segments files for {len(args.episodes)} episodes "
