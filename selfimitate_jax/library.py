@@ -49,7 +49,7 @@ __all__ = [
     "node_mse", "compression_ratio",
     "purity", "adjusted_rand_index", "save_library", "load_library", "segments_from_bounds",
     "FORMAT", "FORMAT_VERSION", "BLENDS", "default_config", "default_params", "LibrarySummary", "summarize",
-    "summary_row",
+    "summary_row", "grow",
 ]
 
 FORMAT = "selfimitate-jax action library"
@@ -138,6 +138,30 @@ def init(cfg: LibraryConfig, params: LibraryParams | None = None) -> LibraryStat
         num_model_overflow=jnp.zeros((), jnp.int32),
         visits=jnp.zeros((m, c), jnp.int32),
     )
+
+
+def grow(cfg: LibraryConfig, state: LibraryState, num_models: int | None = None,
+         capacity: int | None = None) -> tuple[LibraryConfig, LibraryState]:
+    """A learned library in a bigger bank (``num_models`` slots) or with room for more nodes a model
+    (``capacity``): ``(cfg, state)`` of the new sizes, its learned entries where they were, the new
+    slots as an empty library's. Learning goes on as if the library had had these sizes from the start,
+    for what it learned without overflow (frames and segments a full buffer lost are not brought back).
+
+    Raises:
+      InputError: a size smaller than the library's (what it learned would not fit).
+    """
+    num_models = cfg.num_models if num_models is None else int(num_models)
+    capacity = cfg.tgarm.capacity if capacity is None else int(capacity)
+    if num_models < cfg.num_models or capacity < cfg.tgarm.capacity:
+        raise InputError(f"a library of {cfg.num_models} models × {cfg.tgarm.capacity} nodes cannot shrink to "
+                         f"{num_models} × {capacity}")
+    new_cfg = dataclasses.replace(cfg, num_models=num_models,
+                                  tgarm=dataclasses.replace(cfg.tgarm, capacity=capacity))
+
+    def put(empty, learned):
+        return empty.at[tuple(slice(0, n) for n in jnp.shape(learned))].set(learned)
+
+    return new_cfg, jax.tree.map(put, init(new_cfg), state)
 
 
 def threshold(cfg: LibraryConfig, params: LibraryParams) -> Array:

@@ -319,3 +319,30 @@ def test_long_padding_is_cut_without_changing_results():
     other = jax.jit(jax.vmap(one, in_axes=(0, None, None)))(grid, jnp.asarray(short), jnp.asarray(short_valid))
     np.testing.assert_array_equal(np.asarray(other[1].model), np.asarray(got[1].model))
     np.testing.assert_array_equal(np.asarray(other[2].num_nodes), np.asarray(got[2].num_nodes))
+
+
+def test_a_grown_library_goes_on_as_one_of_that_size_from_the_start():
+    """``grow``: the first half learned in a bank of 4 models × 32 nodes, grown, then the second half,
+    against both halves learned at the bigger size. More model slots: bit for bit. More nodes a model: the
+    same assignments and maps, the transitions to float32 rounding (Baum–Welch sums over the longer
+    capacity axis in another order). A smaller size is refused."""
+    segs, valid, _ = dataset()
+    params = L.make_params(0.85, 0.01)
+    half = len(segs) // 2
+    small = L.LibraryConfig(num_models=4, tgarm=tgarm.TGARMConfig(capacity=32, dim=DIM, cov_floor=1e-4))
+    first, info1 = _learn(small)(params, jnp.asarray(segs[:half]), jnp.asarray(valid[:half]))
+    assert int(first.num_model_overflow) == 0 and int(info1.node_overflow.sum()) == 0
+    for num_models, capacity in ((8, 32), (8, 40)):
+        cfg, grown = L.grow(small, first, num_models, capacity)
+        assert (cfg.num_models, cfg.tgarm.capacity) == (num_models, capacity)
+        assert jax.tree.map(jnp.shape, grown) == jax.tree.map(jnp.shape, L.init(cfg))
+        both, info = _learn(cfg)(params, jnp.asarray(segs), jnp.asarray(valid))
+        went_on, info2 = _learn(cfg)(params, jnp.asarray(segs[half:]), jnp.asarray(valid[half:]), state=grown)
+        np.testing.assert_array_equal(np.asarray(info.model), np.concatenate([info1.model, info2.model]))
+        for name, a, b in zip(L._flat_names(), jax.tree.leaves(both), jax.tree.leaves(went_on)):
+            if capacity == 32 or name != "state_log_A":
+                np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=name)
+            else:
+                np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6, err_msg=name)
+    with pytest.raises(InputError, match="cannot shrink to 2 × 32"):
+        L.grow(small, first, 2, 32)

@@ -74,6 +74,22 @@ def test_learn_cli_goes_on_learning_a_library_of_episodes(tmp_path, capsys):
     assert not (tmp_path / "lib2.npz.streams.json").exists()
 
 
+def test_learn_cli_grows_a_full_library(tmp_path, capsys):
+    """A bank of one model is full after the first action (the second is counted, not learned); continued
+    with --num-models 4 it grows and learns the next episode's actions; it never shrinks."""
+    ep1, ep2 = write_episode(tmp_path / "a.npz", 0), write_episode(tmp_path / "b.npz", 1)
+    lib = tmp_path / "lib.npz"
+    assert main(["learn", str(ep1), "--num-models", "1", "--out", str(lib)]) == 0
+    assert "1 segments not learned (library full)" in capsys.readouterr().out
+    assert main(["learn", str(ep2), "--library", str(lib), "--num-models", "4", "--out", str(lib)]) == 0
+    text = capsys.readouterr().out
+    assert f"grew {lib} from 1 models × 64 nodes to 4 × 64" in text and ": 2 models (1 of them new)" in text
+    state, cfg, _ = L.load_library(lib)
+    assert cfg.num_models == 4 and int(state.num_models) == 2 and int(state.num_model_overflow) == 1
+    assert main(["learn", str(ep2), "--library", str(lib), "--num-models", "2", "--out", str(lib)]) == 2
+    assert "--num-models 2 is smaller than the 4 " in capsys.readouterr().err
+
+
 def test_a_library_learned_again_from_episodes_drops_the_stream_record_of_the_one_it_replaces(tmp_path):
     """lib.npz learned from a 3-channel log, then again from episodes: the log's .streams.json stayed
     beside it and made the new library unplayable (its channels and units were the log's)."""

@@ -744,7 +744,7 @@ def test_learn_goes_on_learning_a_library(tmp_path, capsys):
             ([log("c.npy", [0, 1, 2], ["sh", "el", "hand"]), *go_on], "lib.npz's: hand is not among sh, el, wr"),
             ([log("d.npy", [0, 1, 2], ["sh", "el", "wr"], fps=20), *go_on], "d.npy is at 20 fps, "),
             ([a, *go_on, "--rho", "0.9"], "--rho 0.9 differs from the 0.85 "),
-            ([a, *go_on, "--capacity", "32"], "--capacity 32 differs from the 16 "),
+            ([a, *go_on, "--capacity", "8"], "--capacity 8 is smaller than the 16 "),
             ([a, "--segments", str(seg), "--library", str(seg), "--out", str(tmp_path / "x.npz")],
              "seg.json as an action library file"),
     ):

@@ -20,7 +20,8 @@ founded the model, its label where known): what each model of a joint log's libr
 Learning is incremental: ``--library OLD.npz`` goes on learning a library (another day's log, another
 episode) with its own settings and channels, and its records (segments, streams) go on too. The new
 segments are scored against its models, join them or found new ones, and nothing it learned is
-relearned: the library equals the one all the inputs would have learned in one call, bit for bit.
+relearned: the library equals the one all the inputs would have learned in one call, bit for bit. A full
+library can grow (a bigger ``--num-models`` or ``--capacity``; see selfimitate_jax.library.grow).
 
 examples:
   selfimitate learn ep_fixed_1.0.npz --out library.npz
@@ -118,14 +119,24 @@ def library_settings(cfg, params) -> dict:
             "capacity": cfg.tgarm.capacity, "cov_floor": cfg.tgarm.cov_floor, "blend": cfg.blend}
 
 
+#: Sizes a continued library can grow to (more model slots, more nodes a model); never shrink.
+GROWABLE = ("num_models", "capacity")
+
+
 def resolve_settings(args: argparse.Namespace, base: dict | None, base_path=None) -> None:
     """Fill ``args``' unset settings from ``base`` (a library being continued) or :func:`defaults`. A
-    continued library keeps its settings: a flag that gives another value is an :class:`InputError`."""
+    continued library keeps its settings: a flag that gives another value is an :class:`InputError`, but
+    for a bigger ``--num-models`` or ``--capacity`` (:data:`GROWABLE`), which it grows into."""
     fill = defaults() if base is None else base
     for key, flag in SETTINGS:
         given = getattr(args, key)
         if given is None:
             setattr(args, key, fill[key])
+        elif base is not None and key in GROWABLE and int(given) != int(base[key]):
+            if int(given) < int(base[key]):
+                raise InputError(f"{flag} {given} is smaller than the {base[key]} {base_path} was learned with: a "
+                                 "library can grow, not shrink (leave it out, or give more)")
+            continue  # a bigger bank or buffer: the library grows into it (library.grow)
         elif base is not None and not _same_setting(given, base[key]):
             show = str if isinstance(base[key], str) else "{:g}".format
             raise InputError(f"{flag} {show(given)} differs from the {show(base[key])} {base_path} was learned "
@@ -148,8 +159,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "order; '-': standard input, from `segment --out -`); default: the episodes' "
                         "ground-truth actions")
     p.add_argument("--library", type=Path, default=None, metavar="LIBRARY.npz",
-                   help="go on learning this library (with its own settings and channels; --out may be the "
-                        "same file): the new segments join its models or found new ones")
+                   help="go on learning this library (with its own settings and channels; a bigger "
+                        "--num-models or --capacity grows it; --out may be the same file): the new segments "
+                        "join its models or found new ones")
     p.add_argument("--rho", type=float, default=None, help=f"TGARM vigilance ρ in (0, 1) (default: {d['rho']:g})")
     p.add_argument("--gamma", type=float, default=None,
                    help=f"initial node covariance γ·I, rad² (> 0; default: {d['gamma']:g})")
@@ -193,7 +205,7 @@ def load_base(path: Path) -> dict:
     rec_path = Path(str(path) + ".streams.json")
     if rec_path.is_file():  # library_channels read it already: it is a record
         records = json.loads(rec_path.read_text())["streams"]
-    return {"state": state, "settings": library_settings(cfg, params), "channels": channels,
+    return {"state": state, "cfg": cfg, "settings": library_settings(cfg, params), "channels": channels,
             "segment_rows": rows, "stream_records": records}
 
 
@@ -391,7 +403,14 @@ def run(args: argparse.Namespace) -> int:
     for k, x in enumerate(pieces):
         segs[k, :len(x)], valid[k, :len(x)] = x, True
 
-    state, info = learn_library(cfg, params, segs, valid, state=None if base is None else base["state"])
+    start = None
+    if base is not None:
+        start = base["state"]
+        if (cfg.num_models, cfg.tgarm.capacity) != (base["cfg"].num_models, base["cfg"].tgarm.capacity):
+            _, start = library.grow(base["cfg"], start, cfg.num_models, cfg.tgarm.capacity)
+            print(f"grew {args.library} from {base['cfg'].num_models} models × {base['cfg'].tgarm.capacity} nodes "
+                  f"to {cfg.num_models} × {cfg.tgarm.capacity}")
+    state, info = learn_library(cfg, params, segs, valid, state=start)
     summary = jax.jit(library.summarize, static_argnums=0)(
         cfg, params, state, jax.tree.map(jnp.asarray, info), jnp.asarray(segs), jnp.asarray(valid))
     row = library.summary_row(summary, labels if have_labels else None)
