@@ -560,9 +560,10 @@ def viterbi_mse(hmm: HMM, xs: Array, valid: Array | None = None) -> Array:
 
 
 def _greedy_chain(hmm: HMM) -> tuple[Array, Array]:
-    """The state chain a model most expects: start at the left-most state with ``π_i > 0``, stay the expected
-    ``1 / (1 − a_ii)`` steps (one step in an absorbing state), move to the most likely other state; stop at a state with no way out
-    or one already visited. Returns (states (K,) int32 with −1 past the end, durations (K,) f32)."""
+    """The state chain a model most expects: start at the left-most state with ``π_i > 0``, stay the
+    expected ``1 / (1 − a_ii)`` steps (one step in an absorbing state), move to the most likely other
+    state; stop at a state with no way out or one already visited. Returns (states (K,) int32 with −1
+    past the end, durations (K,) f32)."""
     k = hmm.log_pi.shape[0]
     a = jnp.exp(hmm.log_A)
     stay = jnp.diagonal(a)
