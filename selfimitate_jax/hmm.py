@@ -33,7 +33,7 @@ from selfimitate_jax._batch import max_in_batch as _max_in_batch
 __all__ = [
     "HMM", "HMMPosterior", "structure_mask", "from_tgarm", "grow", "emission_log_probs",
     "forward_backward", "smoother_from_log_probs", "log_likelihood", "log_likelihood_per_model", "viterbi",
-    "viterbi_from_log_probs", "baum_welch_step", "blend", "blend_seen", "viterbi_mse", "generate",
+    "viterbi_from_log_probs", "baum_welch_step", "blend", "blend_seen", "viterbi_mse", "generate", "sample_states",
 ]
 
 
@@ -588,6 +588,21 @@ def _greedy_chain(hmm: HMM) -> tuple[Array, Array]:
     return states, durs
 
 
+def sample_states(hmm: HMM, num_steps: int, key: Array) -> Array:
+    """A state path ``(num_steps,)`` int32 drawn from ``π`` and ``A`` (:func:`generate` with a key emits
+    each state's mean)."""
+    a = hmm.log_A
+
+    def step(s, k):
+        nxt = jax.random.categorical(k, a[s]).astype(jnp.int32)
+        return nxt, s
+
+    k0, k1 = jax.random.split(key)
+    s0 = jax.random.categorical(k0, hmm.log_pi).astype(jnp.int32)
+    _, path = jax.lax.scan(step, s0, jax.random.split(k1, num_steps))
+    return path
+
+
 def generate(hmm: HMM, num_steps: int, key: Array | None = None) -> Array:
     """A motion (num_steps, D) from a model alone (no node counts: Fig. 11 draws
     :func:`selfimitate_jax.imitate.generate_targets` with each node's occupancy, and this one's error
@@ -599,16 +614,7 @@ def generate(hmm: HMM, num_steps: int, key: Array | None = None) -> Array:
     its stay). With ``key``: a sampled state path (``π``, ``A``) emitting each state's mean.
     """
     if key is not None:
-        a = hmm.log_A
-
-        def step(s, k):
-            nxt = jax.random.categorical(k, a[s]).astype(jnp.int32)
-            return nxt, s
-
-        k0, k1 = jax.random.split(key)
-        s0 = jax.random.categorical(k0, hmm.log_pi).astype(jnp.int32)
-        _, path = jax.lax.scan(step, s0, jax.random.split(k1, num_steps))
-        return hmm.means[path]
+        return hmm.means[sample_states(hmm, num_steps, key)]
     states, durs = _greedy_chain(hmm)
     ok = states >= 0
     ends = jnp.cumsum(durs)

@@ -204,7 +204,8 @@ class Generated(NamedTuple):
     targets: Array   # (max_frames, D) f32: frame k of the motion; padding holds the last valid frame
     valid: Array     # (max_frames,) bool
     duration: Array  # () f32: the chain's expected duration in frames (before any cut)
-    chain_states: Array  # () int32: states on the most likely chain (its durations' source)
+    chain_states: Array  # () int32: states the motion passes: on the most likely chain ("expected"), or
+    #                      distinct states of the sampled path's frames ("sample")
 
 
 def chain_durations(hmm, occupancy=None):
@@ -258,9 +259,9 @@ def generate_targets(cfg: ImitateConfig, hmm, occupancy=None, key=None) -> Gener
     if cfg.method == "sample":
         if key is None:
             raise InputError("generation method 'sample' needs a PRNG key")
-        path = hmm_lib.generate(hmm, cfg.max_frames, key)
-        return Generated(path[jnp.minimum(frames, num - 1)].astype(jnp.float32), valid, total,
-                         jnp.sum(ok.astype(jnp.int32)))
+        path = hmm_lib.sample_states(hmm, cfg.max_frames, key)[jnp.minimum(frames, num - 1)]
+        passed = jnp.zeros(states.shape, jnp.int32).at[path].max(1)  # the frames' states (the last held)
+        return Generated(hmm.means[path].astype(jnp.float32), valid, total, jnp.sum(passed))
     mids = ends - 0.5 * durs
     # Knots of the states past the chain's end are pushed beyond it (never bracketing a frame).
     knots = jnp.where(ok, mids, total + 1.0 + jnp.arange(states.shape[0], dtype=jnp.float32))

@@ -145,7 +145,7 @@ class Played(NamedTuple):
     models: list              # the model of each row
     targets: np.ndarray       # (M, L, D) float64; rows past num_frames hold the last frame
     num_frames: np.ndarray    # (M,) int
-    chain_states: np.ndarray  # (M,) int: states on the chain (method "expected")
+    chain_states: np.ndarray  # (M,) int: states the motion passes (imitate.Generated.chain_states)
     segments: np.ndarray      # (M,) int: segments each model learned (N_p)
     nodes: np.ndarray         # (M,) int: each model's nodes
 

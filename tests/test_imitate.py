@@ -119,6 +119,13 @@ def test_sampled_generation_moves_left_to_right_through_state_means():
     states = [int(np.argmin(np.abs(MEANS - row).sum(1))) for row in tg]
     np.testing.assert_allclose(tg, MEANS[states], atol=1e-6)       # every frame emits a state's mean
     assert states[0] == 0 and np.all(np.diff(states) >= 0)        # left to right, from the start state
+    assert int(g.chain_states) == len(set(states))                # the states its frames pass
+    short = im.generate_targets(cfg, h, key=jax.random.key(1))    # a path that ends in the second state
+    rows = np.asarray(short.targets)[: int(np.asarray(short.valid).sum())]
+    passed = {int(np.argmin(np.abs(MEANS - row).sum(1))) for row in rows}
+    assert int(short.chain_states) == len(passed) == 2            # (the expected chain's count was 3)
+    expected = im.generate_targets(im.ImitateConfig(max_frames=40), h)
+    assert int(expected.chain_states) == 3                        # the hand-made chain's three
     with pytest.raises(InputError, match="PRNG key"):
         im.generate_targets(cfg, h)
     with pytest.raises(InputError, match="method"):
