@@ -72,6 +72,14 @@ def test_learn_cli_goes_on_learning_a_library_of_episodes(tmp_path, capsys):
     purity = [line for line in one_call if line.startswith("purity")][0].split(" (")[0]
     assert purity + " (all 4 segments on record, the new ones ground-truth" in text
     assert not (tmp_path / "lib2.npz.streams.json").exists()
+    # A record beside the library that is not learn's is refused, not silently replaced.
+    for text, says in (("a,b\n1,2\n", "not a learn segments record (columns ['a', 'b']"),
+                       ("", "not a learn segments record (columns []"),
+                       (b"\xff\xfe", "is damaged (UnicodeDecodeError")):
+        rec = tmp_path / "lib.npz.segments.csv"
+        rec.write_bytes(text if isinstance(text, bytes) else text.encode())
+        assert main(["learn", str(ep2), "--library", str(lib), "--out", str(tmp_path / "x.npz")]) == 2
+        assert says in capsys.readouterr().err
 
 
 def test_learn_cli_grows_a_full_library(tmp_path, capsys):

@@ -196,11 +196,14 @@ def load_base(path: Path) -> dict:
     rows = []
     if rows_path.is_file():
         try:
+            with open(rows_path, newline="") as f:
+                header = next(csv.reader(f), [])
             rows = read_rows_csv(rows_path, texts=SEGMENT_FIELDS)
         except (OSError, ValueError, csv.Error) as err:
             raise InputError(f"{rows_path} is damaged ({type(err).__name__}: {err})") from None
-        if rows and set(rows[0]) != set(SEGMENT_FIELDS):
-            raise InputError(f"{rows_path} is not a learn segments record (columns {', '.join(rows[0])})")
+        if set(header) != set(SEGMENT_FIELDS):
+            raise InputError(f"{rows_path} is not a learn segments record (columns {header!r}; move it away "
+                             "to go on without it)")
     records = []
     rec_path = Path(str(path) + ".streams.json")
     if rec_path.is_file():  # library_channels read it already: it is a record
@@ -458,8 +461,9 @@ def run(args: argparse.Namespace) -> int:
             true = np.array([r["label"] for r in before] + list(labels))
             purity, rand = library.purity(pred, true), library.adjusted_rand_index(pred, true)
             which = f"all {len(pred)} segments on record, the new ones {src}"
-        elif before:
-            which = f"the new {src} segments; the earlier ones have no labels on record"
+        elif base is not None:
+            which = (f"the new {src} segments; the earlier ones have no "
+                     + ("labels" if before else "record") + f" beside {args.library}")
         print(f"purity {purity:.3f}, adjusted Rand index {rand:.3f} ({which}, scored with the ground-truth "
               "labels)")
     print(f"wrote {args.out} and {table} (each segment's model)")
