@@ -106,10 +106,7 @@ def defaults() -> dict:
     """The settings a new library is learned with unless flags say otherwise."""
     from selfimitate_jax import library
 
-    cfg, params = library.default_config(), library.default_params()
-    return {"rho": float(params.rho), "gamma": float(params.gamma), "margin": float(params.loglik_margin),
-            "num_models": cfg.num_models, "capacity": cfg.tgarm.capacity, "cov_floor": cfg.tgarm.cov_floor,
-            "blend": cfg.blend}
+    return library_settings(library.default_config(), library.default_params())
 
 
 def library_settings(cfg, params) -> dict:
@@ -187,7 +184,6 @@ def load_base(path: Path) -> dict:
     (:func:`selfimitate_jax.play.library_channels`), and the records beside it (``.segments.csv``,
     ``.streams.json``), which the continued library's records extend."""
     from selfimitate_jax import library
-    from selfimitate_jax.io import read_rows_csv
     from selfimitate_jax.play import library_channels
 
     state, cfg, params = library.load_library(path)
@@ -195,10 +191,10 @@ def load_base(path: Path) -> dict:
     rows_path = Path(str(path) + ".segments.csv")
     rows = []
     if rows_path.is_file():
-        try:
+        try:  # every field kept as written (text), to be written back as it is
             with open(rows_path, newline="") as f:
-                header = next(csv.reader(f), [])
-            rows = read_rows_csv(rows_path, texts=SEGMENT_FIELDS)
+                reader = csv.DictReader(f)
+                header, rows = reader.fieldnames or [], list(reader)
         except (OSError, ValueError, csv.Error) as err:
             raise InputError(f"{rows_path} is damaged ({type(err).__name__}: {err})") from None
         if set(header) != set(SEGMENT_FIELDS):
@@ -327,10 +323,10 @@ def run(args: argparse.Namespace) -> int:
     from selfimitate_jax import streams
     from selfimitate_jax.stream_text import metadata_file
 
-    given = [p for p in (args.segments or ()) if str(p) != "-"]
-    if len(args.segments or ()) - len(given) > 1:
+    segment_files = [p for p in (args.segments or ()) if str(p) != "-"]
+    if len(args.segments or ()) - len(segment_files) > 1:
         raise InputError("--segments - (standard input) can be given once")
-    check_writable(args.out, inputs=[*args.episodes, *given,
+    check_writable(args.out, inputs=[*args.episodes, *segment_files,
                                    *(metadata_file(p) for p in args.episodes if streams.is_stream_path(p))])
     if args.segments is not None and len(args.segments) != len(args.episodes):
         raise InputError(f"{len(args.segments)} --segments files for {len(args.episodes)} episodes "
@@ -426,7 +422,7 @@ def run(args: argparse.Namespace) -> int:
     stream_records = ([] if base is None else base["stream_records"]) + stream_records
     if not stream_records:  # a record left by a library this one replaced would describe other channels
         Path(str(args.out) + ".streams.json").unlink(missing_ok=True)
-    if stream_records:
+    else:
         rec = streams.write_stream_record(args.out, stream_records)
         r0 = stream_records[0]
         print(f"streams: {len(stream_records)} at {r0['fps']:g} fps, channels "
