@@ -31,10 +31,7 @@ def whole(s, opts):
     from selfimitate_jax import boundaries, ksfa, streams
 
     x = streams.prepare(s, opts)
-    cfg = ksfa.KSFAConfig(frame_size=(x.shape[1], 1), capacity=opts.capacity,
-                          rank=min(opts.rank, opts.capacity), num_slow=min(opts.num_slow, opts.rank))
-    params = ksfa.make_params(sigma=opts.sigma, admit=opts.admit, noise_floor=streams.STREAM_NOISE_FLOOR,
-                              forget=opts.forget)
+    cfg, params = streams.ksfa_settings(opts, x.shape[1])
     valid = jnp.ones((x.shape[0],), bool)
     _, info = ksfa.run(cfg, params, jnp.asarray(x, jnp.float32), valid)
     binfo = boundaries.detect(info.zeta, valid, streams.boundaries_params(s, opts))

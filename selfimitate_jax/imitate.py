@@ -68,8 +68,8 @@ if TYPE_CHECKING:
 __all__ = [
     "ImitateConfig", "MirrorMap", "mirror_map", "mirror_joints", "reflect_points", "Generated",
     "chain_durations", "generate_targets", "generate_batch", "occupancy", "resample", "normalised_mse",
-    "physics_controls",
-    "body_points", "POINT_NAMES", "upright_stats", "is_upright", "MAX_TILT_DEG", "MIN_HEIGHT_FRACTION",
+    "physics_controls", "body_points", "POINT_NAMES", "upright_stats", "is_upright", "MAX_TILT_DEG",
+    "MIN_HEIGHT_FRACTION",
     "match_models", "recognise_action", "Recognition", "simulate_imitations", "ImitationRollout", "score",
     "ActionScore",
 ]

@@ -498,6 +498,16 @@ def boundaries_params(stream: Stream, opts: StreamSegmentOptions):
         bridge=0.0)
 
 
+def ksfa_settings(opts: StreamSegmentOptions, width: int):
+    """Inc-KSFA's ``(KSFAConfig, KSFAParams)`` for a stream's :func:`prepare`-d input of ``width`` columns."""
+    from selfimitate_jax import ksfa
+
+    cfg = ksfa.KSFAConfig(frame_size=(width, 1), capacity=opts.capacity, rank=min(opts.rank, opts.capacity),
+                          num_slow=min(opts.num_slow, opts.rank))
+    return cfg, ksfa.make_params(sigma=opts.sigma, admit=opts.admit, noise_floor=STREAM_NOISE_FLOOR,
+                                 forget=opts.forget)
+
+
 def segment_stream(stream: Stream, opts: StreamSegmentOptions | None = None, *,
                    progress: bool = False) -> StreamSegmentation:
     """Online Inc-KSFA segmentation of one stream: ``ksfa.run_chunked`` (``ksfa.run`` over padded chunks,
@@ -510,10 +520,7 @@ def segment_stream(stream: Stream, opts: StreamSegmentOptions | None = None, *,
     opts = opts or StreamSegmentOptions()
     scale = rms_scale(stream.data)
     x = prepare(stream, opts, scale)
-    cfg = ksfa.KSFAConfig(frame_size=(x.shape[1], 1), capacity=opts.capacity,
-                          rank=min(opts.rank, opts.capacity), num_slow=min(opts.num_slow, opts.rank))
-    params = ksfa.make_params(sigma=opts.sigma, admit=opts.admit, noise_floor=STREAM_NOISE_FLOOR,
-                              forget=opts.forget)
+    cfg, params = ksfa_settings(opts, x.shape[1])
     with pbar(total=len(x), unit="frame", desc="Inc-KSFA", enabled=progress) as bar:
         state, zeta = ksfa.run_chunked(cfg, params, x, on_chunk=bar.update)
     bparams = boundaries_params(stream, opts)
