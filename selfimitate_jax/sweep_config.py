@@ -106,27 +106,30 @@ _TABLES = {
 }
 
 
-def _floats(table: str, key: str, value, *, lo=None, hi=None, lo_open=False, hi_open=False) -> tuple[float, ...]:
+def _floats(source: str, table: str, key: str, value, *, lo=None, hi=None, lo_open=False,
+            hi_open=False) -> tuple[float, ...]:
+    """Finite numbers (one or a list), each in range; an error names the file, the key and the value."""
     values = value if isinstance(value, list) else [value]
+    where = f"{source}: [{table}] {key}"
     if not values:
-        raise InputError(f"[{table}] {key} is an empty list: the grid would be empty")
+        raise InputError(f"{where} is an empty list: the grid would be empty")
     out = []
     for v in values:
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise InputError(f"[{table}] {key} = {v!r} is not a finite number")
+            raise InputError(f"{where} = {v!r} is not a finite number")
         if lo is not None and (v <= lo if lo_open else v < lo):
-            raise InputError(f"[{table}] {key} = {v!r} is out of range (must be {'>' if lo_open else '>='} {lo})")
+            raise InputError(f"{where} = {v!r} is out of range (must be {'>' if lo_open else '>='} {lo})")
         if hi is not None and (v >= hi if hi_open else v > hi):
-            raise InputError(f"[{table}] {key} = {v!r} is out of range (must be {'<' if hi_open else '<='} {hi})")
+            raise InputError(f"{where} = {v!r} is out of range (must be {'<' if hi_open else '<='} {hi})")
         out.append(float(v))
     return tuple(out)
 
 
-def _one_float(table: str, key: str, value, **bounds) -> float:
+def _one_float(source: str, table: str, key: str, value, **bounds) -> float:
     """A single number (not a list), range-checked as :func:`_floats` does."""
     if isinstance(value, list):
-        raise InputError(f"[{table}] {key} = {value!r} must be one number, not a list")
-    return _floats(table, key, value, **bounds)[0]
+        raise InputError(f"{source}: [{table}] {key} = {value!r} must be one number, not a list")
+    return _floats(source, table, key, value, **bounds)[0]
 
 
 def parse_config(raw: dict, *, source: str = "config") -> SweepConfig:
@@ -170,7 +173,7 @@ def parse_config(raw: dict, *, source: str = "config") -> SweepConfig:
     shuffle = ep.get("shuffle", False)
     if not isinstance(shuffle, bool):
         raise InputError(f"{source}: [episodes] shuffle = {shuffle!r} must be true or false")
-    pause, pause_max = (_one_float("episodes", k, ep[k], lo=0) if k in ep else None
+    pause, pause_max = (_one_float(source, "episodes", k, ep[k], lo=0) if k in ep else None
                         for k in ("pause", "pause_max"))
     if pause_max is not None and pause is None:
         raise InputError(f"{source}: [episodes] pause_max = {pause_max!r} needs a pause (the shortest) as well")
@@ -179,8 +182,8 @@ def parse_config(raw: dict, *, source: str = "config") -> SweepConfig:
     if pause is not None and "fixed" not in groups:
         raise InputError(f"{source}: [episodes] pause = {pause!r} is for the fixed group, and groups = "
                          f"{groups!r} has none")
-    speeds = _floats("episodes", "speeds", ep.get("speeds", [1.0]), lo=0, lo_open=True)
-    speed_max = (_one_float("episodes", "speed_max", ep["speed_max"], lo=0, lo_open=True)
+    speeds = _floats(source, "episodes", "speeds", ep.get("speeds", [1.0]), lo=0, lo_open=True)
+    speed_max = (_one_float(source, "episodes", "speed_max", ep["speed_max"], lo=0, lo_open=True)
                  if "speed_max" in ep else None)
     if speed_max is not None and speed_max < max(speeds):
         raise InputError(f"{source}: [episodes] speed_max = {speed_max!r} is below speeds = {list(speeds)!r} "
@@ -190,7 +193,7 @@ def parse_config(raw: dict, *, source: str = "config") -> SweepConfig:
         speeds=speeds,
         groups=tuple(groups),
         seeds=tuple(int(s) for s in seeds),
-        noise=_floats("episodes", "noise", ep.get("noise", 0.01), lo=0)[0],
+        noise=_one_float(source, "episodes", "noise", ep.get("noise", 0.01), lo=0),
         shuffle=shuffle,
         pause=pause,
         pause_max=pause_max,
@@ -204,10 +207,10 @@ def parse_config(raw: dict, *, source: str = "config") -> SweepConfig:
         raise InputError(f"{source}: [run] chunk_size = {chunk!r} must be a positive integer")
     return SweepConfig(
         episodes=episodes,
-        rho=_floats("grid", "rho", grid["rho"], lo=0, hi=1, lo_open=True, hi_open=True),
-        gamma=_floats("grid", "gamma", grid.get("gamma", [0.01]), lo=0, lo_open=True),
-        tau=_floats("grid", "tau", grid["tau"], lo=0) if "tau" in grid else None,
-        sigma=_floats("grid", "sigma", grid["sigma"], lo=0, lo_open=True) if "sigma" in grid else None,
+        rho=_floats(source, "grid", "rho", grid["rho"], lo=0, hi=1, lo_open=True, hi_open=True),
+        gamma=_floats(source, "grid", "gamma", grid.get("gamma", [0.01]), lo=0, lo_open=True),
+        tau=_floats(source, "grid", "tau", grid["tau"], lo=0) if "tau" in grid else None,
+        sigma=_floats(source, "grid", "sigma", grid["sigma"], lo=0, lo_open=True) if "sigma" in grid else None,
         segments=segments,
         chunk_size=chunk,
         rule=_rule(raw.get("segmentation", {}), source),
@@ -230,7 +233,7 @@ def _rule(body: dict, source: str) -> tuple:
             raise InputError(f"{source}: [segmentation] {key} = {v!r} must be one number (τ is the grid's "
                              "axis; the rest of the rule is fixed per sweep)")
         else:
-            v = _floats("segmentation", key, v)[0]
+            v = _one_float(source, "segmentation", key, v)
         out.append((key, v))
     try:
         boundaries.make_params(**dict(out))

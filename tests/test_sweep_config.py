@@ -96,6 +96,7 @@ def test_episode_schedule_keys_reach_the_specs_and_the_digest():
     ({"pause": 0.5, "groups": ["fluid"]}, r"pause = 0.5 is for the fixed group"),
     ({"speeds": [1.0, 2.5], "speed_max": 2.0}, r"speed_max = 2.0 is below speeds = \[1.0, 2.5\]"),
     ({"speed_max": 0.0}, r"speed_max = 0.0 is out of range"),
+    ({"noise": [0.01, 0.02]}, r"noise = \[0.01, 0.02\] must be one number"),
 ])
 def test_bad_episode_schedule_values_name_the_value(episodes, match):
     with pytest.raises(InputError, match=match):
@@ -135,6 +136,22 @@ def test_bad_segmentation_values_name_the_value(raw, match):
 def test_bad_values_name_the_value(raw, match):
     with pytest.raises(InputError, match=match):
         parse_config(raw)
+
+
+@pytest.mark.parametrize("raw", [
+    {"grid": {"rho": [1.5]}},
+    {"grid": {"rho": []}},
+    {"grid": {"rho": ["a"]}},
+    {"grid": {"rho": [0.5]}, "episodes": {"noise": -1}},
+    {"grid": {"rho": [0.5]}, "episodes": {"pause": [0.5, 1.0]}},
+    {"grid": {"rho": [0.5]}, "segmentation": {"hysteresis": "x"}},
+    {"grid": {"rho": [0.5]}, "run": {"chunk_size": 0}},
+])
+def test_every_config_error_names_its_file(raw):
+    """A range or type error names the file as the other errors do, so a user with several configs knows
+    which one is wrong."""
+    with pytest.raises(InputError, match=r"^grids/a\.toml: \["):
+        parse_config(raw, source="grids/a.toml")
 
 
 def test_bad_files(tmp_path):
