@@ -336,6 +336,7 @@ def test_shuffle_keeps_pairs_in_order_and_is_seeded():
 @pytest.mark.parametrize("labels, match", [
     ((), "empty"), (("RAR180", "XYZ"), "unknown action 'XYZ'; valid labels: RAR180,RAL180"),
     (("RAL180",), "put RAR180 before it"), (("RAR180", "RAR180"), "expects ShoulderR=0.000"),
+    (("RAR180", "LAR180", "BAR180"), r"at 3.142 \(RAR180 at position 1 left it there: put RAL180 before BAR180\)"),
 ])
 def test_bad_schedules(labels, match):
     with pytest.raises(InputError, match=match):

@@ -342,6 +342,16 @@ def check_speeds(speed, num_actions: int) -> np.ndarray:
     return arr
 
 
+def _order_hint(label: str, labels, last: int | None) -> str:
+    """What to put before ``label``: the action that returns the joint the action at position ``last``
+    (0-based) left out of place, else the one ``label`` returns from."""
+    if last is not None and labels[last] in PAIRS:
+        return (f" ({labels[last]} at position {last + 1} left it there: put {PAIRS[labels[last]]} "
+                f"before {label})")
+    need = [k for k, v in PAIRS.items() if v == label]
+    return f" (put {need[0]} before it)" if need else ""
+
+
 def build_schedule(labels, speed, group: str, pauses=None) -> Schedule:
     """The commanded trajectory of an episode performing ``labels`` in order.
 
@@ -365,14 +375,14 @@ def build_schedule(labels, speed, group: str, pauses=None) -> Schedule:
     t = LEAD_IN
     segments: list[Segment] = []
     t_start, t_end = [], []
+    moved_by: dict[str, int] = {}  # joint → the position of the action that last moved it
     for n, label in enumerate(labels):
         action = lib[label]
         for joint, value in action.start.items():
             if abs(pose[_J[joint]] - value) > 1e-9:
-                need = [k for k, v in PAIRS.items() if v == label]
-                hint = f" (put {need[0]} before it)" if need else ""
                 raise InputError(f"action {label!r} at position {n + 1} expects {joint}={value:.3f} rad "
-                                 f"but the robot is at {pose[_J[joint]]:.3f}{hint}")
+                                 f"but the robot is at {pose[_J[joint]]:.3f}"
+                                 f"{_order_hint(label, labels, moved_by.get(joint))}")
         if n > 0:
             t += float(gaps[n - 1])
         t_start.append(t)
@@ -380,6 +390,8 @@ def build_schedule(labels, speed, group: str, pauses=None) -> Schedule:
             target = pose.copy()
             for joint, value in key.items():
                 target[_J[joint]] = value
+                if abs(value - pose[_J[joint]]) > 1e-9:
+                    moved_by[joint] = n
             dur = segment_duration(float(np.max(np.abs(target - pose))), float(speeds[n]))
             if dur > 0:
                 segments.append(Segment(t, dur, pose.copy(), target))
