@@ -346,7 +346,9 @@ def _prepare_out(out: Path, cfg: SweepConfig, restart: bool) -> dict:
         except (OSError, json.JSONDecodeError) as err:
             raise InputError(f"{manifest_path} is unreadable ({err}); pass --restart to start over") from None
         if manifest.get("digest") != digest or manifest.get("version") != MANIFEST_VERSION:
-            if not restart:
+            chunks = out / "chunks"
+            made = (out / "results.csv").exists() or (chunks.is_dir() and any(chunks.iterdir()))
+            if not restart and made:
                 raise InputError(
                     f"{out} holds results of a different config or package defaults (digest "
                     f"{manifest.get('digest')}, this one {digest}); pass --restart to discard them, or "
@@ -374,6 +376,8 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, restart: bool = False, show_
 
     out = Path(out)
     t0 = time.perf_counter()
+    for spec in episode_specs(cfg):  # an impossible order of actions is refused before --out is touched
+        spec.schedule()
     _prepare_out(out, cfg, restart)
     timings = {}
     repeatable = deterministic_ops(jax.devices()[0].platform)

@@ -139,6 +139,31 @@ def test_changed_config_is_refused_unless_restart(config, reference_run, tmp_pat
     assert any(r["rho"] == "0.98" for r in _rows(out / "results.csv"))
 
 
+def test_a_folder_with_nothing_made_takes_a_changed_config(config, tmp_path):
+    """An impossible order of actions is refused before --out is touched; a folder that holds a
+    manifest but no finished chunk (a sweep stopped before its first chunk) is not results to discard:
+    a changed config runs there without --restart. A folder with chunks is still refused."""
+    from selfimitate_jax import sweep
+    from selfimitate_jax.errors import InputError
+    from selfimitate_jax.sweep_config import load_config
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text(CONFIG.replace('["RAR90", "RAL90"]', '["RAR90", "RAR90"]'))
+    proc = _sweep(bad, tmp_path / "never", check=False)
+    assert proc.returncode == 2 and "put RAL90 before RAR90" in proc.stderr, proc.stderr
+    assert not (tmp_path / "never").exists()
+
+    out = tmp_path / "run"
+    sweep._prepare_out(out, load_config(config), restart=False)  # as a sweep killed before its first chunk
+    changed = tmp_path / "changed.toml"
+    changed.write_text(CONFIG.replace("0.97", "0.98"))
+    sweep._prepare_out(out, load_config(changed), restart=False)
+    assert json.loads((out / "manifest.json").read_text())["digest"] == sweep.run_digest(load_config(changed))
+    (out / "chunks" / "chunk_00000.csv").write_text("rho\n0.6\n")
+    with pytest.raises(InputError, match="different config"):
+        sweep._prepare_out(out, load_config(config), restart=False)
+
+
 def test_results_under_other_package_defaults_are_not_resumed(config, reference_run, tmp_path, monkeypatch):
     """A manifest made under other Inc-KSFA defaults is refused like a changed config (no silent mix)."""
     import shutil
