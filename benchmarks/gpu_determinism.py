@@ -49,14 +49,13 @@ def fingerprint(config: Path) -> dict:
     t0 = time.perf_counter()
     episodes = sweep.load_episodes(cfg, False)
     t1 = time.perf_counter()
-    sigmas = tuple(cfg.sigma or (float(ksfa.default_params().sigma),))  # as run_sweep
+    sigmas, taus = sweep.sigma_tau_axes(cfg)  # as run_sweep
     zetas, turns = sweep.compute_zeta(episodes, sigmas, False)
     t2 = time.perf_counter()
     kcfg = ksfa.default_config()
     eager = [np.asarray(boundaries.motion_turn(jnp.asarray(frames_mod.preprocess(ep.frames, size=kcfg.frame_size)),
                                                kcfg.lag)) for ep in episodes]
     t3 = time.perf_counter()
-    taus = tuple(cfg.tau or (float(boundaries.default_params().tau),))  # as run_sweep
     out = {"device": str(jax.devices()[0]), "xla_flags": os.environ.get("XLA_FLAGS", ""),
            "episodes_s": t1 - t0, "zeta_s": t2 - t1, "eager_turn_s": t3 - t2,
            "turn_jit_equals_eager": all(np.array_equal(a, b) for a, b in zip(turns, eager)),

@@ -43,17 +43,17 @@ def main(argv=None) -> int:
     import jax
     import jax.numpy as jnp
 
-    from selfimitate_jax import boundaries, ksfa, library
+    from selfimitate_jax import library
     from selfimitate_jax.reference import library as ref
     from selfimitate_jax.runtime import enable_compilation_cache
-    from selfimitate_jax.sweep import build_tables, compute_zeta, detect_segments, learn_program, load_episodes
+    from selfimitate_jax.sweep import (build_tables, compute_zeta, detect_segments, learn_program, load_episodes,
+                                       sigma_tau_axes)
     from selfimitate_jax.sweep_config import grid_points, load_config
 
     enable_compilation_cache()
     cfg = load_config(args.config)
     episodes = load_episodes(cfg, show_progress=False)
-    sigmas = cfg.sigma or (float(ksfa.default_params().sigma),)
-    taus = cfg.tau or (float(boundaries.default_params().tau),)
+    sigmas, taus = sigma_tau_axes(cfg)
     zetas, turns = compute_zeta(episodes, sigmas, show_progress=False)
     tables = build_tables(episodes, [seg for z in zetas for seg in detect_segments(z, turns, taus)])
     grid = grid_points(cfg.rho, cfg.gamma, taus, sigmas)

@@ -71,6 +71,18 @@ def episode_specs(cfg: SweepConfig):
             for s in e.speeds for g in e.groups for seed in e.seeds]
 
 
+def sigma_tau_axes(cfg: SweepConfig) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The σ and τ axes of a ``segments = "ksfa"`` sweep: the config's, else the package's default, each
+    default as the shortest decimal that gives its float32 back (0.025, not 0.025000000372529), which is
+    how results.csv records it; the programs see the same float32 either way."""
+    from selfimitate_jax import boundaries, ksfa
+
+    def default(x) -> tuple[float]:
+        return (float(str(np.float32(x))),)
+
+    return (cfg.sigma or default(ksfa.default_params().sigma), cfg.tau or default(boundaries.default_params().tau))
+
+
 def load_episodes(cfg: SweepConfig, show_progress: bool = True):
     """Simulated episodes of the config (one vmapped MJX rollout for those not cached yet)."""
     from selfimitate_jax.sim import simulate_batch
@@ -372,7 +384,7 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, restart: bool = False, show_
     import jax
     import jax.numpy as jnp
 
-    from selfimitate_jax import boundaries, ksfa, library
+    from selfimitate_jax import library
 
     out = Path(out)
     t0 = time.perf_counter()
@@ -392,8 +404,7 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, restart: bool = False, show_
         sigmas, taus = (float("nan"),), (float("nan"),)
         per_key = [truth_segments(episodes)]
     else:
-        sigmas = cfg.sigma or (float(ksfa.default_params().sigma),)
-        taus = cfg.tau or (float(boundaries.default_params().tau),)
+        sigmas, taus = sigma_tau_axes(cfg)
         t = time.perf_counter()
         zetas, turns, energies = zeta_for_rule(episodes, sigmas, cfg.rule, show_progress)
         timings["zeta_s"] = time.perf_counter() - t

@@ -215,3 +215,22 @@ def test_committed_fig10_sweep_was_made_under_the_package_defaults():
 
     assert sweep.package_defaults()["boundary_params"]["reversal"] == pytest.approx(boundaries.REVERSAL_THRESHOLD)
     assert manifest["digest"] == sweep.run_digest(load_config(root / "sweeps" / "fig10.toml"))
+
+
+def test_default_sigma_and_tau_are_recorded_as_written():
+    """Without σ / τ axes a sweep runs at the package defaults and records them as they are written
+    (0.025 and 0.1, not their float32 widened: 0.025000000372529), while the programs get the same
+    float32; a config's axes are kept as given."""
+    import numpy as np
+
+    from selfimitate_jax import boundaries, ksfa, sweep
+    from selfimitate_jax.sweep_config import parse_config
+
+    sigmas, taus = sweep.sigma_tau_axes(parse_config({"grid": {"rho": [0.5]}}))
+    assert sigmas == (0.025,) and taus == (0.1,)
+    assert np.float32(sigmas[0]) == ksfa.default_params().sigma
+    assert np.float32(taus[0]) == boundaries.default_params().tau
+    given = parse_config({"grid": {"rho": [0.5], "tau": [0.2], "sigma": [0.03]}})
+    assert sweep.sigma_tau_axes(given) == ((0.03,), (0.2,))
+    root = Path(__file__).resolve().parents[1]
+    assert {(r["sigma"], r["tau"]) for r in _rows(root / "results" / "fig10_compression.csv")} == {("0.025", "0.1")}
