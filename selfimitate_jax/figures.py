@@ -33,24 +33,59 @@ def read_results(path: str | Path) -> dict[str, np.ndarray]:
     return {k: np.asarray([float(r[k]) for r in rows]) for k in rows[0]}
 
 
-def plot_fig10(results: dict[str, np.ndarray], out: str | Path, *, title: str | None = None) -> Path:
+def axis_values(results: dict[str, np.ndarray], key: str) -> list[float]:
+    """The distinct finite values of column ``key`` in the results' order (the config's); [] if none."""
+    if key not in results:
+        return []
+    out: list[float] = []
+    for v in results[key]:
+        if np.isfinite(v) and not any(np.isclose(v, u) for u in out):
+            out.append(float(v))
+    return out
+
+
+def select_tau_sigma(results: dict[str, np.ndarray], tau: float | None = None,
+                     sigma: float | None = None) -> tuple[np.ndarray, dict[str, float]]:
+    """The rows of one (τ, σ): the given values, else each axis' first (the config's order). Returns the
+    row mask and the values drawn (only the axes the results hold).
+
+    Raises:
+      InputError: a τ or σ the results do not hold (the message lists those they do).
+    """
+    sel = np.ones(len(results["rho"]), bool)
+    chosen = {}
+    for key, want in (("tau", tau), ("sigma", sigma)):
+        values = axis_values(results, key)
+        if not values:
+            if want is not None:
+                raise InputError(f"--{key} {want:g}: these results have no {key} axis (segments from the "
+                                 "ground truth)")
+            continue
+        pick = values[0] if want is None else next((v for v in values if np.isclose(v, want)), None)
+        if pick is None:
+            raise InputError(f"--{key} {want:g} is not in the results ({key}: "
+                             f"{', '.join(f'{v:g}' for v in values)})")
+        sel &= np.isclose(results[key], pick)
+        chosen[key] = pick
+    return sel, chosen
+
+
+def plot_fig10(results: dict[str, np.ndarray], out: str | Path, *, title: str | None = None,
+               tau: float | None = None, sigma: float | None = None) -> Path:
     """Compression ratio (eq. 29) and MSE against vigilance ρ, one line per γ (the paper's Fig. 10).
 
     Left: the compression ratio. Right: the map MSE (each learned frame against the node that learned it,
     solid; column ``mse_nodes``) and the DESIGN.md MSE along the Viterbi path (dashed; column ``mse``),
     on a log scale. Results without ``mse_nodes`` (older sweeps) draw the Viterbi MSE alone. Where the
-    results hold several τ or σ, the first τ and σ (the config's order) are drawn and the others are
-    left to the CSV.
+    results hold several τ or σ, the given ``tau`` / ``sigma`` are drawn, else the first of each (the
+    config's order; :func:`select_tau_sigma`), and the others are left to the CSV.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    sel = np.ones(len(results["rho"]), bool)
-    for key in ("tau", "sigma"):
-        if key in results and np.isfinite(results[key]).any():
-            sel &= np.isclose(results[key], results[key][0]) | ~np.isfinite(results[key])
+    sel, chosen = select_tau_sigma(results, tau, sigma)
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10.0, 4.6), dpi=120)
     gammas = np.unique(results["gamma"][sel])
     colors = plt.cm.viridis(np.linspace(0.0, 0.8, len(gammas)))
@@ -74,10 +109,7 @@ def plot_fig10(results: dict[str, np.ndarray], out: str | Path, *, title: str | 
     ax2.set_ylabel("mean squared error (rad²)")
     ax2.set_yscale("log")
     ax2.legend(fontsize=6.5, frameon=False, ncol=1 if len(gammas) < 4 else 2)
-    extra = []
-    for key in ("tau", "sigma"):
-        if key in results and np.isfinite(results[key][sel]).any():
-            extra.append(f"{key}={results[key][sel][0]:g}")
+    extra = [f"{key}={value:g}" for key, value in chosen.items()]
     fig.suptitle(title or "Compression ratio and MSE against vigilance (cf. paper Fig. 10)"
                  + (f" — {', '.join(extra)}" if extra else ""), fontsize=9)
     fig.tight_layout()
