@@ -34,7 +34,8 @@ A config file has up to four tables (every key optional except the grid's ``rho`
     min_gap = 1
     start_lead = 0
 
-Unknown keys and out-of-range values raise :class:`InputError` naming the key and the value.
+Unknown keys and out-of-range values raise :class:`InputError` naming the key and the value, as do
+``tau``, ``sigma`` and ``[segmentation]`` with ``segments = "truth"`` (they would change nothing).
 """
 
 from __future__ import annotations
@@ -202,6 +203,12 @@ def parse_config(raw: dict, *, source: str = "config") -> SweepConfig:
     segments = run.get("segments", "ksfa")
     if segments not in ("ksfa", "truth"):
         raise InputError(f"{source}: [run] segments = {segments!r}; valid: ksfa, truth")
+    if segments == "truth":  # the ground-truth segments take no τ, σ or decision rule: a grid would repeat
+        unused = [f"[grid] {k}" for k in ("tau", "sigma") if k in grid] + (["[segmentation]"]
+                                                                           if raw.get("segmentation") else [])
+        if unused:
+            raise InputError(f"{source}: {', '.join(unused)} has no effect with [run] segments = \"truth\" "
+                             "(the ground-truth segments); remove it, or segment with \"ksfa\"")
     chunk = run.get("chunk_size", 64)
     if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
         raise InputError(f"{source}: [run] chunk_size = {chunk!r} must be a positive integer")

@@ -131,6 +131,10 @@ def test_bad_segmentation_values_name_the_value(raw, match):
     ({"grid": {"rho": [0.5]}, "episodes": {"groups": ["fast"]}}, r"groups = \['fast'\]"),
     ({"grid": {"rho": [0.5]}, "run": {"segments": "oracle"}}, r"segments = 'oracle'"),
     ({"grid": {"rho": [0.5]}, "run": {"chunk_size": 0}}, r"chunk_size = 0"),
+    ({"grid": {"rho": [0.5], "tau": [0.1, 0.2]}, "run": {"segments": "truth"}},
+     r"\[grid\] tau has no effect with \[run\] segments = \"truth\""),
+    ({"grid": {"rho": [0.5], "sigma": [0.02]}, "segmentation": {"smooth": 3}, "run": {"segments": "truth"}},
+     r"\[grid\] sigma, \[segmentation\] has no effect"),
     ({"grid": {"rho": [0.5]}, "episodes": {"speeds": [0.0]}}, r"speeds = 0.0 is out of range"),
 ])
 def test_bad_values_name_the_value(raw, match):
