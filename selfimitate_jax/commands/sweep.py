@@ -41,7 +41,8 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"--chunk-size must be >= 1, got {args.chunk_size}")
         cfg = dataclasses.replace(cfg, chunk_size=args.chunk_size)
     if args.devices is not None and not 1 <= args.devices <= len(jax.devices()):
-        raise InputError(f"--devices {args.devices}: this machine has {len(jax.devices())} device(s)")
+        raise InputError(f"--devices {args.devices} must be in [1, {len(jax.devices())}]: this machine has "
+                         f"{len(jax.devices())} device(s)")
     if args.out.exists() and not args.out.is_dir():
         raise InputError(f"--out {args.out} exists and is not a folder")
     path = run_sweep(cfg, args.out, restart=args.restart, num_devices=args.devices)
