@@ -14,11 +14,30 @@ import os
 from pathlib import Path
 
 _PROJECT_ROOT = Path(__file__).resolve().parents[1]
+_PACKAGE = Path(__file__).parent
 
 
 def project_root() -> Path:
     """The checkout that holds ``assets/``, ``sweeps/`` and ``results/``."""
     return _PROJECT_ROOT
+
+
+def package_file(*parts: str) -> Path:
+    """A data file the package ships: ``assets/…`` (the MJCF) or ``sweeps/…`` (the sweep configs).
+
+    In the checkout ``selfimitate_jax/assets`` and ``selfimitate_jax/sweeps`` are links to the top-level
+    folders; a wheel holds copies of their files. Either way the path is beside this module, so an
+    installed package simulates and reproduces Fig. 10 without the checkout.
+    """
+    return _PACKAGE.joinpath(*parts)
+
+
+def default_results_dir() -> Path:
+    """Where ``reproduce`` writes without ``--out``: the checkout's ``results/``, or ``./results`` for an
+    installed package (no checkout around it)."""
+    if (_PROJECT_ROOT / "pyproject.toml").is_file() and (_PROJECT_ROOT / "results").is_dir():
+        return _PROJECT_ROOT / "results"
+    return Path("results")
 
 
 def cache_dir(*parts: str) -> Path:

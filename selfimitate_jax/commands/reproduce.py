@@ -11,7 +11,6 @@ import pkgutil
 from pathlib import Path
 
 from selfimitate_jax.errors import InputError
-from selfimitate_jax.runtime import project_root
 
 NAME = "reproduce"
 HELP = "reproduce a paper figure/table (fig10, table3, fig8, fig11, ...) under results/"
@@ -28,8 +27,9 @@ def targets() -> dict[str, object]:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("target", nargs="?", help="what to reproduce (see --list)")
     p.add_argument("--list", action="store_true", help="list the targets and exit")
-    p.add_argument("--out", type=Path, default=project_root() / "results",
-                   help="folder for the outputs (default: the checkout's results/)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="folder for the outputs (default: the checkout's results/; ./results for an "
+                        "installed package)")
     p.add_argument("--quick", action="store_true",
                    help="a smaller run of the same target, for smoke tests (not the committed result)")
 
@@ -48,6 +48,10 @@ def run(args: argparse.Namespace) -> int:
         return 0 if args.list else 2
     if args.target not in found:
         raise InputError(f"unknown target {args.target!r}; valid: {', '.join(found)}")
+    if args.out is None:
+        from selfimitate_jax.runtime import default_results_dir
+
+        args.out = default_results_dir()
     args.out.mkdir(parents=True, exist_ok=True)
     for path in found[args.target].run(args):
         print(f"wrote {path}")

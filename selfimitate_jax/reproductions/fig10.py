@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 from selfimitate_jax.io import atomic_path
-from selfimitate_jax.runtime import project_root
+from selfimitate_jax.runtime import package_file
 
 NAME = "fig10"
 HELP = "compression ratio and MSE against vigilance ρ (paper Fig. 10); the README's main job"
@@ -22,7 +22,7 @@ def run(args) -> list[Path]:
     from selfimitate_jax.sweep import run_sweep
     from selfimitate_jax.sweep_config import load_config
 
-    cfg_path = project_root() / "sweeps" / "fig10.toml"
+    cfg_path = package_file("sweeps", "fig10.toml")
     cfg = load_config(cfg_path)
     if getattr(args, "quick", False):
         import dataclasses

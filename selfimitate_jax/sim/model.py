@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from selfimitate_jax.errors import InputError
-from selfimitate_jax.runtime import project_root
+from selfimitate_jax.runtime import package_file
 
 #: The 20 demonstrator joints in servo-ID order (Webots motor names): the columns of ``joints``.
 JOINT_NAMES: tuple[str, ...] = (
@@ -41,7 +41,8 @@ SOLES = ("demo/sole_r", "demo/sole_l")
 
 
 def assets_dir() -> Path:
-    return project_root() / "assets"
+    """The MJCF folder: the checkout's ``assets/``, or its copy in an installed package."""
+    return package_file("assets")
 
 
 def scene_path() -> Path:
