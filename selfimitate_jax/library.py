@@ -121,6 +121,7 @@ class LibraryInfo(NamedTuple):
     new_nodes: Array    # () int32: nodes the segment added to its model
     node_overflow: Array  # () int32: frames its model's TGARM could not learn (node buffer full)
     winners: Array      # (L,) int32: the node of that model that learned each frame (−1: not learned / padding)
+    nonfinite: Array    # () int32: frames of the segment with a NaN or inf, left out of its scores and learning
 
 
 def init(cfg: LibraryConfig, params: LibraryParams | None = None) -> LibraryState:
@@ -186,9 +187,21 @@ def _tparams(params: LibraryParams) -> tgarm.TGARMParams:
     return tgarm.TGARMParams(params.rho, params.gamma)
 
 
+def _finite_frames(segs: Array, seg_valid: Array) -> tuple[Array, Array, Array]:
+    """Segments with their non-finite frames left out: ``(segs, seg_valid, nonfinite)``, those frames
+    zeroed and no longer valid, and how many valid frames each segment lost. One NaN frame would make
+    every score of its segment NaN and poison the node it reached."""
+    finite = jnp.all(jnp.isfinite(segs), axis=-1)
+    seg_valid = jnp.asarray(seg_valid, bool)
+    nonfinite = jnp.sum((seg_valid & ~finite).astype(jnp.int32), axis=-1)
+    return jnp.where(finite[..., None], segs, 0.0), seg_valid & finite, nonfinite
+
+
 def score_segments(state: LibraryState, segs: Array, seg_valid: Array) -> Array:
-    """``(S, num_models)`` per-frame log-likelihoods; −inf for empty model slots."""
+    """``(S, num_models)`` per-frame log-likelihoods over each segment's finite frames; −inf for empty
+    model slots."""
     hmms = _all_hmms(state)
+    segs, seg_valid, _ = _finite_frames(segs, seg_valid)
 
     def one(x, v):
         ll = hmm_lib.log_likelihood_per_model(hmms, x, v, num_models=state.num_models)
@@ -235,6 +248,8 @@ def learn_segments(
         seg_valid: (S, L) bool, the real frames of each segment.
         seg_mask: (S,) bool, which segments exist (padding segments are skipped); default all.
         state: a library to continue; default an empty one.
+
+    Frames with a NaN or inf are left out of scoring and learning and counted (``info.nonfinite``).
     """
     shape = tuple(jnp.shape(segs))
     if len(shape) != 3 or shape[-1] != cfg.tgarm.dim:
@@ -249,6 +264,7 @@ def learn_segments(
         state = init(cfg, params)
     if seg_mask is None:
         seg_mask = jnp.ones(segs.shape[:1], bool)
+    segs, seg_valid, nonfinite = _finite_frames(jnp.asarray(segs, jnp.float32), seg_valid)
     tcfg = cfg.tgarm
     thr = threshold(cfg, params)
     empty = tgarm.init(tcfg)
@@ -317,11 +333,12 @@ def learn_segments(
             node_overflow=jnp.where(learn, new_t.num_overflow - old_t.num_overflow, 0).astype(jnp.int32),
             winners=jnp.full((seg_len,), -1, jnp.int32).at[: x.shape[0]].set(
                 jnp.where(learn, t_info.winner, -1).astype(jnp.int32)),
+            nonfinite=jnp.zeros((), jnp.int32),  # counted over the whole segment below
         )
         return new_lib, info
 
-    return jax.lax.scan(step, state, (segs.astype(jnp.float32), seg_valid.astype(bool),
-                                      seg_mask.astype(bool)))
+    state, info = jax.lax.scan(step, state, (segs, seg_valid, seg_mask.astype(bool)))
+    return state, info._replace(nonfinite=jnp.where(seg_mask.astype(bool), nonfinite, 0))
 
 
 def segment_mse(state: LibraryState, segs: Array, seg_valid: Array, models: Array) -> Array:

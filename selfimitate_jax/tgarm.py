@@ -108,6 +108,7 @@ class TGARMInfo(NamedTuple):
     matched: Array     # an existing node passed vigilance
     overflow: Array    # no node passed and the buffer was full: O_t not learned
     vigilance: Array  # eq. (21) match value of the learning node (1 for a new node)
+    finite: Array      # O_t was finite; a NaN or inf observation is not learned (nor counted as a sample)
 
 
 def init(cfg: TGARMConfig, params: TGARMParams | None = None) -> TGARMState:
@@ -158,7 +159,9 @@ def node_log_likelihoods(state: TGARMState, x: Array) -> tuple[Array, Array]:
 def update(
     cfg: TGARMConfig, params: TGARMParams, state: TGARMState, x: Array
 ) -> tuple[TGARMState, TGARMInfo]:
-    """Learn one observation (Algorithm 1, one pass of steps 1–17)."""
+    """Learn one observation (Algorithm 1, one pass of steps 1–17). A non-finite observation leaves the
+    map as it was (``info.finite`` False): one NaN would poison the node it reached and every score
+    against it."""
     return _update(cfg, params, state, x, jnp.ones((), bool))
 
 
@@ -168,6 +171,9 @@ def _update(cfg: TGARMConfig, params: TGARMParams, state: TGARMState, x: Array,
     state comes back unchanged). Only the learning node's slot and one edge are written, so a step costs
     O(dim²), not a copy of every node's covariance."""
     x = x.astype(jnp.float32)
+    finite = jnp.all(jnp.isfinite(x))
+    x = jnp.where(finite, x, 0.0)
+    ok = ok & finite
     loglik, d2 = node_log_likelihoods(state, x)
     vig = jnp.exp(-0.5 * d2)                                   # eq. (21)
     passes = state.active & (vig >= params.rho)
@@ -220,6 +226,7 @@ def _update(cfg: TGARMConfig, params: TGARMParams, state: TGARMState, x: Array,
         matched=matched,
         overflow=overflow,
         vigilance=jnp.where(created, 1.0, jnp.where(matched, vig[best], 0.0)).astype(jnp.float32),
+        finite=finite,
     )
     return new, info
 
@@ -231,7 +238,8 @@ def run(
     valid: Array | None = None,
     state: TGARMState | None = None,
 ) -> tuple[TGARMState, TGARMInfo]:
-    """Learn one sequence (a ``lax.scan`` of :func:`update`); padded steps (``valid`` False) are skipped.
+    """Learn one sequence (a ``lax.scan`` of :func:`update`); padded steps (``valid`` False) are skipped,
+    and so are non-finite observations (``info.finite`` False; ``state.num_samples`` does not count them).
 
     ``state`` continues an existing map (incremental learning); ``prev_winner`` is reset first, so the
     first observation of the sequence links to nothing.
@@ -243,15 +251,15 @@ def run(
     if valid is None:
         valid = jnp.ones(xs.shape[:1], bool)
     state = state._replace(prev_winner=jnp.full((), -1, jnp.int32))
+    valid = jnp.asarray(valid, bool) & jnp.all(jnp.isfinite(xs), axis=-1)
 
     def step(carry, inp):
         # A step padded in every sequence of a batch (under vmap) is skipped outright.
         return jax.lax.cond(_any_in_batch(inp[1]), learn, skip, carry, inp)
 
     def skip(carry, inp):
-        del inp
         return carry, TGARMInfo(jnp.full((), -1, jnp.int32), jnp.zeros((), bool), jnp.zeros((), bool),
-                                jnp.zeros((), bool), jnp.zeros((), jnp.float32))
+                                jnp.zeros((), bool), jnp.zeros((), jnp.float32), jnp.all(jnp.isfinite(inp[0])))
 
     def learn(carry, inp):
         x, ok = inp

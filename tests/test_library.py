@@ -123,6 +123,28 @@ def test_model_overflow_is_reported():
     assert row["model_overflow"] == int(over.sum()) and row["overflow"] == int(valid[over].sum())
 
 
+def test_non_finite_frames_are_left_out_and_counted(learned):
+    """A segment with NaN / inf frames is scored and learned on its finite frames (the same library as
+    the segments with those frames marked padding) and the frames are counted in ``info.nonfinite``.
+    Before, one NaN frame made the segment's scores NaN and poisoned the model it reached."""
+    segs, valid, labels, params, state, info = learned
+    bad, holes = segs.copy(), valid.copy()
+    for s, t in ((1, 5), (1, 30), (6, 0)):
+        bad[s, t, 2] = np.nan if t else np.inf
+        holes[s, t] = False
+    got_state, got = _learn(CFG)(params, jnp.asarray(bad), jnp.asarray(valid))
+    want_state, want = _learn(CFG)(params, jnp.asarray(segs), jnp.asarray(holes))
+    expected = np.zeros(len(segs), int)
+    expected[1], expected[6] = 2, 1
+    np.testing.assert_array_equal(np.asarray(got.nonfinite), expected)
+    np.testing.assert_array_equal(np.asarray(want.nonfinite), 0)
+    for a, b in zip(jax.tree.leaves(got_state), jax.tree.leaves(want_state)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    np.testing.assert_array_equal(np.asarray(got.model), np.asarray(want.model))
+    np.testing.assert_array_equal(np.asarray(L.score_segments(state, jnp.asarray(bad), jnp.asarray(valid))),
+                                  np.asarray(L.score_segments(state, jnp.asarray(segs), jnp.asarray(holes))))
+
+
 def test_padding_segments_are_skipped_and_state_continues(learned):
     segs, valid, labels, params, state, info = learned
     mask = np.ones(len(segs), bool)

@@ -74,6 +74,30 @@ def test_incremental_sequences_and_padding_match_reference():
     assert int(s2.num_samples) == 140
 
 
+def test_non_finite_observations_are_skipped_and_flagged():
+    """A NaN or inf observation is not learned (the map is the one the finite frames alone make, as the
+    reference learns them) and is flagged in ``info.finite``; ``num_samples`` counts the finite ones.
+    Before, the NaN became a node's mean and every later likelihood against that node was NaN."""
+    xs = random_walk(4)
+    bad = xs.copy()
+    bad[[7, 50]] = np.nan
+    bad[90, 1] = np.inf
+    params = tgarm.make_params(0.85, 0.01)
+    state, info = _run(CFG)(params, jnp.asarray(bad), jnp.ones(T, bool))
+    keep = np.ones(T, bool)
+    keep[[7, 50, 90]] = False
+    np.testing.assert_array_equal(np.asarray(info.finite), keep)
+    ref = ReferenceTGARM(0.85, 0.01, DIM, CFG.cov_floor, CFG.capacity)
+    winners = np.full(T, -1)
+    winners[keep] = ref.learn_sequence(xs[keep].astype(np.float64))
+    compare(state, info, ref, winners)
+    assert int(state.num_samples) == T - 3
+    assert all(np.isfinite(np.asarray(a, np.float64)).all() for a in (state.means, state.covs, state.log_dets))
+    one, step_info = tgarm.update(CFG, params, state, jnp.full((DIM,), jnp.nan))  # the one-step API too
+    assert not bool(step_info.finite) and int(step_info.winner) == -1
+    assert all(np.array_equal(a, b) for a, b in zip(jax.tree.leaves(one), jax.tree.leaves(state)))
+
+
 def test_reset_and_search_equals_best_passing_node():
     """The most likely node fails vigilance, a broader one passes: both versions choose the broad one,
     and the reference got there through Algorithm 1's reset (its first winner was the narrow node)."""
