@@ -349,9 +349,13 @@ def run_digest(cfg: SweepConfig) -> str:
 
 
 def _prepare_out(out: Path, cfg: SweepConfig, restart: bool) -> dict:
+    """Make ``out`` ready for ``cfg``: refuse (or, with ``restart``, clear) results of another config,
+    and write its manifest. Returns the manifest; when a sweep of the same config is resumed it keeps
+    the ``chunk`` (grid points a chunk) that sweep began with."""
     out.mkdir(parents=True, exist_ok=True)
     manifest_path = out / "manifest.json"
     digest = run_digest(cfg)
+    begun = None
     if manifest_path.exists():
         try:
             manifest = json.loads(manifest_path.read_text())
@@ -371,11 +375,46 @@ def _prepare_out(out: Path, cfg: SweepConfig, restart: bool) -> dict:
         elif restart:
             shutil.rmtree(out / "chunks", ignore_errors=True)
             (out / "results.csv").unlink(missing_ok=True)
+        else:
+            begun = manifest.get("chunk")
     (out / "chunks").mkdir(exist_ok=True)
     manifest = {"version": MANIFEST_VERSION, "digest": digest, "config": cfg.to_json()}
-    with atomic_path(manifest_path) as tmp:
-        tmp.write_text(json.dumps(manifest, indent=2, default=list))
+    if begun is not None:
+        manifest["chunk"] = begun
+    _write_manifest(out, manifest)
     return manifest
+
+
+def _write_manifest(out: Path, manifest: dict) -> None:
+    with atomic_path(out / "manifest.json") as tmp:
+        tmp.write_text(json.dumps(manifest, indent=2, default=list))
+
+
+def _chunk_size(out: Path, manifest: dict, wanted: int, n: int, num_dev: int) -> int:
+    """Grid points a chunk: ``wanted`` (at most the grid, a multiple of the devices) for a new sweep; a
+    resumed one keeps the size it began with, as its chunk files are numbered by it (saying so when it
+    differs)."""
+    chunk = _round_up(min(wanted, n), num_dev)
+    begun = manifest.get("chunk")
+    if begun is not None and begun != chunk:
+        if begun % num_dev:
+            raise InputError(f"{out} began in chunks of {begun} grid points, which {num_dev} devices cannot "
+                             f"share; resume it with --devices dividing {begun}, or pass --restart")
+        print(f"sweep: resuming in chunks of {begun} grid points, as {out} began (not {chunk})", file=sys.stderr)
+        chunk = begun
+    return chunk
+
+
+def _check_chunk(path: Path, grid: dict[str, np.ndarray], idx: np.ndarray) -> None:
+    """A finished chunk file holds the grid points ``idx`` of this sweep (ρ, γ, τ, σ), else one line."""
+    rows = _read_csv(path)
+    ok = len(rows) == len(idx)
+    for key in ("rho", "gamma", "tau", "sigma") if ok else ():
+        got = np.asarray([float(r[key]) for r in rows])
+        ok &= bool(np.allclose(got, grid[key][idx], rtol=1e-6, atol=0.0, equal_nan=True))
+    if not ok:
+        raise InputError(f"{path} does not hold grid points {idx[0]}–{idx[-1]} of this sweep (written in "
+                         "chunks of another size, or edited); pass --restart to start over")
 
 
 def run_sweep(cfg: SweepConfig, out: str | Path, *, restart: bool = False, show_progress: bool = True,
@@ -390,7 +429,7 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, restart: bool = False, show_
     t0 = time.perf_counter()
     for spec in episode_specs(cfg):  # an impossible order of actions is refused before --out is touched
         spec.schedule()
-    _prepare_out(out, cfg, restart)
+    manifest = _prepare_out(out, cfg, restart)
     timings = {}
     repeatable = deterministic_ops(jax.devices()[0].platform)
     if not repeatable:
@@ -422,9 +461,13 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, restart: bool = False, show_
     valid = jax.device_put(jnp.asarray(np.stack([t.valid for t in tables])), rep_sh)
     mask = jax.device_put(jnp.asarray(np.stack([t.mask for t in tables])), rep_sh)
 
-    chunk = _round_up(min(cfg.chunk_size, n), num_dev)
+    chunk = _chunk_size(out, manifest, cfg.chunk_size, n, num_dev)
     num_chunks = int(math.ceil(n / chunk))
     done = [c for c in range(num_chunks) if (out / "chunks" / f"chunk_{c:05d}.csv").exists()]
+    for c in done:
+        _check_chunk(out / "chunks" / f"chunk_{c:05d}.csv", grid, np.arange(c * chunk, min((c + 1) * chunk, n)))
+    if "chunk" not in manifest:  # recorded once the finished chunks are known to be of this size
+        _write_manifest(out, dict(manifest, chunk=chunk))
     if done:
         print(f"sweep: resuming in {out}: {len(done)}/{num_chunks} chunks already done", file=sys.stderr)
     # Test hook: a pause after each chunk, so a test can kill the sweep between chunks.

@@ -124,6 +124,35 @@ def test_sigkill_then_resume_gives_identical_csv(config, reference_run, tmp_path
     assert (tmp_path / "results.csv").read_bytes() == (reference_run / "results.csv").read_bytes()
 
 
+def test_a_resume_with_another_chunk_size_keeps_the_one_it_began_with(config, reference_run, tmp_path):
+    """The chunk files are numbered in the chunks a sweep began with (2 points here): a resume with
+    --chunk-size 3 goes on in chunks of 2, says so, and gives the same results (it stopped with a
+    traceback, 'assembled 6 rows for 8 grid points'). A chunk file that holds other grid points (a
+    sweep begun before the manifest kept its chunk size, or an edited one) is one line."""
+    import shutil
+
+    out = tmp_path / "run"
+    shutil.copytree(reference_run, out)
+    assert json.loads((out / "manifest.json").read_text())["chunk"] == 2
+    for name in ("results.csv", "chunks/chunk_00002.csv", "chunks/chunk_00003.csv"):
+        (out / name).unlink()
+    resumed = _sweep(config, out, "--chunk-size", "3")
+    assert "resuming in chunks of 2 grid points, as" in resumed.stderr and "(not 3)" in resumed.stderr
+    assert "2/4 chunks already done" in resumed.stderr
+    assert (out / "results.csv").read_bytes() == (reference_run / "results.csv").read_bytes()
+
+    manifest = json.loads((out / "manifest.json").read_text())
+    del manifest["chunk"]  # as a manifest written before it kept the chunk size
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    (out / "results.csv").unlink()
+    (out / "chunks" / "chunk_00003.csv").unlink()
+    proc = _sweep(config, out, "--chunk-size", "3", check=False)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert "chunk_00000.csv does not hold grid points 0–2 of this sweep" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert "chunk" not in json.loads((out / "manifest.json").read_text())  # nothing recorded on a refusal
+
+
 def test_changed_config_is_refused_unless_restart(config, reference_run, tmp_path):
     import shutil
 
