@@ -134,6 +134,33 @@ def test_unwritable_output(tmp_path, capsys):
         ro.chmod(0o700)
 
 
+def test_outputs_of_another_kind_are_refused_before_simulating(tmp_path, capsys, monkeypatch):
+    """--out x.txt wrote an .npz archive under that name, which `segment` then read as a text stream
+    ('cannot read x.txt: utf-8 codec ...'); --preview a.png wrote a file of no video (OpenCV opened the
+    writer and warned at every frame). Both are one line now, before any simulation."""
+    import selfimitate_jax.sim as sim
+
+    monkeypatch.setattr(sim, "simulate", lambda *a, **k: pytest.fail("simulated"))
+    _fails(capsys, ["simulate", *SMALL, "--out", str(tmp_path / "x.txt")],
+           "an episode is an .npz archive, read as one by its suffix; name it x.npz")
+    _fails(capsys, ["simulate", *SMALL, "--out", str(tmp_path / "x.npz"), "--preview", str(tmp_path / "a.png")],
+           "--preview .*a.png: the preview is an mp4v video; name it .mp4 / .m4v / .mov / .avi / .mkv")
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_preview_opencv_cannot_fill_is_refused(tmp_path):
+    """The read-back after writing: a name OpenCV opens a writer for but cannot fill gives one line and
+    no file."""
+    from selfimitate_jax.commands.simulate import write_preview
+    from selfimitate_jax.errors import InputError
+
+    frames = np.random.default_rng(0).integers(0, 255, (5, 120, 160), dtype=np.uint8)
+    assert cv2.VideoCapture(str(write_preview(frames, tmp_path / "ok.avi", 30.0))).read()[0]
+    with pytest.raises(InputError, match="OpenCV wrote no readable mp4v video at .*a.png"):
+        write_preview(frames, tmp_path / "a.png", 30.0)
+    assert not (tmp_path / "a.png").exists()
+
+
 def test_missing_asset(tmp_path, capsys, monkeypatch):
     from selfimitate_jax.sim import model as mdl
 

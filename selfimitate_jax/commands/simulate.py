@@ -74,6 +74,10 @@ def parse_actions(text: str) -> tuple[str, ...]:
     return labels
 
 
+#: Containers OpenCV writes the preview's mp4v video into ("": an .mp4 without the suffix).
+PREVIEW_SUFFIXES = (".mp4", ".m4v", ".mov", ".avi", ".mkv", "")
+
+
 def write_preview(frames, path: Path, fps: float, fourcc: str = "mp4v") -> Path:
     """A video of grayscale frames (OpenCV writer; each frame's grey level in B, G and R, as a colour
     camera's file holds it), written atomically. ``fourcc``: OpenCV's code of the encoder (default
@@ -92,6 +96,14 @@ def write_preview(frames, path: Path, fps: float, fourcc: str = "mp4v") -> Path:
                 writer.write(cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR))
         finally:
             writer.release()
+        # OpenCV opens a writer for some names it then cannot fill (an image suffix: one warning a frame
+        # on stderr, a file of no video): read the first frame back before the file takes the name.
+        cap = cv2.VideoCapture(str(tmp))
+        readable = cap.isOpened() and cap.read()[0]
+        cap.release()
+        if len(frames) and not readable:
+            raise InputError(f"OpenCV wrote no readable {fourcc} video at {path} (its suffix "
+                             f"{Path(path).suffix!r}); name it .mp4 or .avi")
     return path
 
 
@@ -121,7 +133,13 @@ def run(args: argparse.Namespace) -> int:
                        speed_max=args.speed_max)
     schedule = spec.schedule()  # reject bad orders before any long work
     check_writable(args.out)
+    if args.out.suffix.lower() != ".npz":  # `segment` and `learn` read an episode by its suffix
+        raise InputError(f"--out {args.out}: an episode is an .npz archive, read as one by its suffix; "
+                         f"name it {args.out.with_suffix('.npz').name}")
     if args.preview is not None:
+        if args.preview.suffix.lower() not in PREVIEW_SUFFIXES:
+            raise InputError(f"--preview {args.preview}: the preview is an mp4v video; name it "
+                             f"{' / '.join(s for s in PREVIEW_SUFFIXES if s)} (no suffix: .mp4)")
         check_writable(args.preview, outputs=[args.out])
     load_model()  # a missing or broken asset fails here, in one line
     episode = simulate(spec, cache=not args.no_cache, progress=True)
