@@ -424,6 +424,14 @@ def segments_from_bounds(joints: np.ndarray, bounds, length: int | None = None):
     return segs, valid
 
 
+def state_nbytes(cfg: LibraryConfig) -> int:
+    """Bytes of a library's state under ``cfg`` (shapes only: nothing is allocated). It grows as
+    ``num_models × capacity²`` (the transitions and edges) and ``num_models × capacity × dim²`` (the
+    covariances): 48 × 64 nodes over 20 joints is 11 MB, 48 × 5 000 is 6.8 GB."""
+    state = jax.eval_shape(lambda: init(cfg))
+    return int(sum(math.prod(leaf.shape) * leaf.dtype.itemsize for leaf in jax.tree.leaves(state)))
+
+
 def default_config(dim: int = 20, num_models: int = 48, capacity: int = 64,
                    cov_floor: float = 1e-4) -> LibraryConfig:
     """The library the CLI and the sweep use: 48 model slots of 64 nodes over 20 joint angles."""

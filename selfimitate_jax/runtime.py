@@ -40,6 +40,14 @@ def default_results_dir() -> Path:
     return Path("results")
 
 
+def physical_memory_bytes() -> int | None:
+    """This machine's memory in bytes (None where the system does not say)."""
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
 def cache_dir(*parts: str) -> Path:
     """A folder under the project's cache, created on first use."""
     root = Path(os.environ.get("SELFIMITATE_CACHE", Path.home() / ".cache" / "selfimitate_jax"))

@@ -137,8 +137,9 @@ def test_learn_reads_segments_from_standard_input(tmp_path, capsys, monkeypatch)
 
 
 @pytest.mark.parametrize("argv,msg", [
-    (["--rho", "1.5"], "--rho"),
-    (["--gamma", "0"], "--gamma"),
+    (["--rho", "1.5"], "--rho 1.5 is out of range (0 < ρ < 1)"),
+    (["--gamma", "0"], "--gamma 0.0 is out of range (γ > 0)"),
+    (["--capacity", "100000"], "a library of 48 models × 100000 nodes over 20 channels holds 2,415.8 GB"),
     (["--segments", "SEG", "--segments", "SEG"], "--segments files for 1 episodes"),
 ])
 def test_learn_cli_bad_input(tmp_path, capsys, argv, msg):
@@ -148,6 +149,26 @@ def test_learn_cli_bad_input(tmp_path, capsys, argv, msg):
     argv = [str(seg) if a == "SEG" else a for a in argv]
     assert main(["learn", str(ep), "--out", str(tmp_path / "x.npz"), *argv]) == 2
     assert msg in capsys.readouterr().err
+
+
+def test_a_library_too_large_for_the_memory_is_one_line(monkeypatch):
+    """The size check counts the state exactly (the bytes of an allocated library) and refuses only what
+    passes the share of the memory: --capacity 100 000 was killed by the kernel, with no message."""
+    import jax
+
+    from selfimitate_jax.commands import learn
+    from selfimitate_jax.errors import InputError
+
+    cfg = L.default_config(dim=5, num_models=3, capacity=16)
+    assert L.state_nbytes(cfg) == sum(leaf.nbytes for leaf in jax.tree.leaves(L.init(cfg)))
+    assert L.state_nbytes(L.default_config()) == pytest.approx(11.1e6, rel=0.01)
+    monkeypatch.setattr("selfimitate_jax.runtime.physical_memory_bytes", lambda: 3 * L.state_nbytes(cfg) + 3)
+    learn.check_memory(cfg)  # within the share: learned
+    monkeypatch.setattr("selfimitate_jax.runtime.physical_memory_bytes", lambda: 3 * L.state_nbytes(cfg) - 3)
+    with pytest.raises(InputError, match="more than this machine's 0.0 GB of memory; lower --capacity"):
+        learn.check_memory(cfg)
+    monkeypatch.setattr("selfimitate_jax.runtime.physical_memory_bytes", lambda: None)
+    learn.check_memory(L.default_config(capacity=100000))  # a system that does not say: not refused
 
 
 def test_learn_cli_bad_files(tmp_path, capsys):

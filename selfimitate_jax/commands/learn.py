@@ -302,6 +302,28 @@ def learn_library(cfg, params, segs: np.ndarray, valid: np.ndarray, show_progres
     return state, info
 
 
+#: The settings' ranges, as the out-of-range line gives them.
+RANGES = {"--rho": "0 < ρ < 1", "--gamma": "γ > 0", "--margin": "a finite number", "--num-models": "≥ 1",
+          "--capacity": "≥ 1", "--cov-floor": "> 0"}
+
+#: Learning holds the library's state a few times over (the scan's carry, the updated model, its
+#: Baum–Welch step): a library whose state alone takes more than this share of the memory is refused.
+MEMORY_SHARE = 1 / 3
+
+
+def check_memory(cfg) -> None:
+    """Refuse a library that cannot be learned in this machine's memory, in one line naming its size
+    (--capacity 100 000 was killed by the kernel after half a minute, with no message)."""
+    from selfimitate_jax import library
+    from selfimitate_jax.runtime import physical_memory_bytes
+
+    need, have = library.state_nbytes(cfg), physical_memory_bytes()
+    if have is not None and need > MEMORY_SHARE * have:
+        raise InputError(f"a library of {cfg.num_models} models × {cfg.tgarm.capacity} nodes over {cfg.tgarm.dim} "
+                         f"channels holds {need / 1e9:,.1f} GB, and learning needs a few times that: more than "
+                         f"this machine's {have / 1e9:,.1f} GB of memory; lower --capacity or --num-models")
+
+
 def run(args: argparse.Namespace) -> int:
     import jax
     import jax.numpy as jnp
@@ -319,7 +341,7 @@ def run(args: argparse.Namespace) -> int:
                           ("--capacity", args.capacity, args.capacity >= 1),
                           ("--cov-floor", args.cov_floor, args.cov_floor > 0)):
         if not (np.isfinite(val) and ok):
-            raise InputError(f"{name} out of range: {val}")
+            raise InputError(f"{name} {val} is out of range ({RANGES[name]})")
     from selfimitate_jax import streams
     from selfimitate_jax.stream_text import metadata_file
 
@@ -394,6 +416,7 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = library.LibraryConfig(args.num_models, tgarm.TGARMConfig(args.capacity, dim, args.cov_floor),
                                 args.blend)
+    check_memory(cfg)
     params = library.make_params(args.rho, args.gamma, loglik_margin=args.margin)
     length = max(len(x) for x in pieces)
     length = -(-length // 16) * 16  # a few compiled shapes, not one per data set
