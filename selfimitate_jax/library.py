@@ -432,6 +432,26 @@ def state_nbytes(cfg: LibraryConfig) -> int:
     return int(sum(math.prod(leaf.shape) * leaf.dtype.itemsize for leaf in jax.tree.leaves(state)))
 
 
+#: Learning holds a library's state a few times over (the scan's carry, the updated model, its
+#: Baum–Welch step): libraries whose states alone take more than this share of the memory are refused.
+MEMORY_SHARE = 1 / 3
+
+
+def check_memory(cfg: LibraryConfig, memory: int | None, where: str, hint: str, copies: int = 1) -> None:
+    """Raise :class:`InputError` naming the size when ``copies`` libraries of ``cfg`` (a vmapped grid's
+    points on one device) would take more than :data:`MEMORY_SHARE` of ``memory`` bytes (``where``: whose
+    memory, for the message; None: not known, nothing is refused)."""
+    need = copies * state_nbytes(cfg)
+    if memory is not None and need > MEMORY_SHARE * memory:
+        what = f"{copies} libraries" if copies > 1 else "a library"
+        def size(b: float) -> str:
+            return f"{b / 1e9:,.1f} GB" if b >= 1e9 else f"{b / 1e6:,.1f} MB"
+
+        raise InputError(f"{what} of {cfg.num_models} models × {cfg.tgarm.capacity} nodes over {cfg.tgarm.dim} "
+                         f"channels hold{'' if copies > 1 else 's'} {size(need)}, and learning needs a few "
+                         f"times that: more than {where} {size(memory)} of memory; {hint}")
+
+
 def default_config(dim: int = 20, num_models: int = 48, capacity: int = 64,
                    cov_floor: float = 1e-4) -> LibraryConfig:
     """The library the CLI and the sweep use: 48 model slots of 64 nodes over 20 joint angles."""

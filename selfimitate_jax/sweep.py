@@ -390,6 +390,16 @@ def _write_manifest(out: Path, manifest: dict) -> None:
         tmp.write_text(json.dumps(manifest, indent=2, default=list))
 
 
+def _device_memory() -> int | None:
+    """Bytes of memory of the first JAX device (a GPU says; for a CPU, the machine's)."""
+    import jax
+
+    from selfimitate_jax.runtime import physical_memory_bytes
+
+    stats = jax.devices()[0].memory_stats() or {}
+    return stats.get("bytes_limit") or (physical_memory_bytes() if jax.devices()[0].platform == "cpu" else None)
+
+
 def _chunk_size(out: Path, manifest: dict, wanted: int, n: int, num_dev: int) -> int:
     """Grid points a chunk: ``wanted`` (at most the grid, a multiple of the devices) for a new sweep; a
     resumed one keeps the size it began with, as its chunk files are numbered by it (saying so when it
@@ -462,6 +472,8 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, restart: bool = False, show_
     mask = jax.device_put(jnp.asarray(np.stack([t.mask for t in tables])), rep_sh)
 
     chunk = _chunk_size(out, manifest, cfg.chunk_size, n, num_dev)
+    library.check_memory(lib_cfg, _device_memory(), "one device's", "lower --chunk-size (or [run] chunk_size)",
+                         copies=chunk // num_dev)
     num_chunks = int(math.ceil(n / chunk))
     done = [c for c in range(num_chunks) if (out / "chunks" / f"chunk_{c:05d}.csv").exists()]
     for c in done:

@@ -165,7 +165,7 @@ def test_a_library_too_large_for_the_memory_is_one_line(monkeypatch):
     monkeypatch.setattr("selfimitate_jax.runtime.physical_memory_bytes", lambda: 3 * L.state_nbytes(cfg) + 3)
     learn.check_memory(cfg)  # within the share: learned
     monkeypatch.setattr("selfimitate_jax.runtime.physical_memory_bytes", lambda: 3 * L.state_nbytes(cfg) - 3)
-    with pytest.raises(InputError, match="more than this machine's 0.0 GB of memory; lower --capacity"):
+    with pytest.raises(InputError, match="more than this machine's .* MB of memory; lower --capacity"):
         learn.check_memory(cfg)
     monkeypatch.setattr("selfimitate_jax.runtime.physical_memory_bytes", lambda: None)
     learn.check_memory(L.default_config(capacity=100000))  # a system that does not say: not refused

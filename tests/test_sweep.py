@@ -153,6 +153,26 @@ def test_a_resume_with_another_chunk_size_keeps_the_one_it_began_with(config, re
     assert "chunk" not in json.loads((out / "manifest.json").read_text())  # nothing recorded on a refusal
 
 
+def test_chunks_too_large_for_the_device_are_one_line(config, reference_run, tmp_path, monkeypatch):
+    """A chunk is a vmapped batch of libraries on each device: chunks whose libraries would take more than
+    a third of the device's memory are refused in one line that names the size and the flag (an
+    out-of-memory kill or XLA's RESOURCE_EXHAUSTED before)."""
+    from selfimitate_jax import library, sweep
+    from selfimitate_jax.errors import InputError
+    from selfimitate_jax.sweep_config import load_config
+
+    one = library.state_nbytes(library.default_config())
+    assert sweep._device_memory() is not None  # a CPU: the machine's memory
+    monkeypatch.setattr(sweep, "_device_memory", lambda: 3 * one + 3)  # one library fits, two do not
+    with pytest.raises(InputError, match=r"^2 libraries of 48 models × 64 nodes over 20 channels hold 22.2 MB, "
+                                         r"and .* more than one device's 33.3 MB of memory; lower --chunk-size"):
+        sweep.run_sweep(load_config(config), tmp_path / "big", show_progress=False)
+    assert not list((tmp_path / "big" / "chunks").iterdir())
+    monkeypatch.setattr(sweep, "_device_memory", lambda: 3 * 2 * one + 6)
+    sweep.run_sweep(load_config(config), tmp_path / "fits", show_progress=False)
+    assert (tmp_path / "fits" / "results.csv").read_bytes() == (reference_run / "results.csv").read_bytes()
+
+
 def test_changed_config_is_refused_unless_restart(config, reference_run, tmp_path):
     import shutil
 

@@ -306,22 +306,13 @@ def learn_library(cfg, params, segs: np.ndarray, valid: np.ndarray, show_progres
 RANGES = {"--rho": "0 < ρ < 1", "--gamma": "γ > 0", "--margin": "a finite number", "--num-models": "≥ 1",
           "--capacity": "≥ 1", "--cov-floor": "> 0"}
 
-#: Learning holds the library's state a few times over (the scan's carry, the updated model, its
-#: Baum–Welch step): a library whose state alone takes more than this share of the memory is refused.
-MEMORY_SHARE = 1 / 3
-
-
 def check_memory(cfg) -> None:
     """Refuse a library that cannot be learned in this machine's memory, in one line naming its size
     (--capacity 100 000 was killed by the kernel after half a minute, with no message)."""
     from selfimitate_jax import library
     from selfimitate_jax.runtime import physical_memory_bytes
 
-    need, have = library.state_nbytes(cfg), physical_memory_bytes()
-    if have is not None and need > MEMORY_SHARE * have:
-        raise InputError(f"a library of {cfg.num_models} models × {cfg.tgarm.capacity} nodes over {cfg.tgarm.dim} "
-                         f"channels holds {need / 1e9:,.1f} GB, and learning needs a few times that: more than "
-                         f"this machine's {have / 1e9:,.1f} GB of memory; lower --capacity or --num-models")
+    library.check_memory(cfg, physical_memory_bytes(), "this machine's", "lower --capacity or --num-models")
 
 
 def run(args: argparse.Namespace) -> int:
