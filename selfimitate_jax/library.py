@@ -444,12 +444,13 @@ def check_memory(cfg: LibraryConfig, memory: int | None, where: str, hint: str, 
     need = copies * state_nbytes(cfg)
     if memory is not None and need > MEMORY_SHARE * memory:
         what = f"{copies} libraries" if copies > 1 else "a library"
-        def size(b: float) -> str:
-            return f"{b / 1e9:,.1f} GB" if b >= 1e9 else f"{b / 1e6:,.1f} MB"
-
         raise InputError(f"{what} of {cfg.num_models} models × {cfg.tgarm.capacity} nodes over {cfg.tgarm.dim} "
-                         f"channels hold{'' if copies > 1 else 's'} {size(need)}, and learning needs a few "
-                         f"times that: more than {where} {size(memory)} of memory; {hint}")
+                         f"channels hold{'' if copies > 1 else 's'} {_size(need)}, and learning needs a few "
+                         f"times that: more than {where} {_size(memory)} of memory; {hint}")
+
+
+def _size(nbytes: float) -> str:
+    return f"{nbytes / 1e9:,.1f} GB" if nbytes >= 1e9 else f"{nbytes / 1e6:,.1f} MB"
 
 
 def default_config(dim: int = 20, num_models: int = 48, capacity: int = 64,

@@ -306,6 +306,7 @@ def learn_library(cfg, params, segs: np.ndarray, valid: np.ndarray, show_progres
 RANGES = {"--rho": "0 < ρ < 1", "--gamma": "γ > 0", "--margin": "a finite number", "--num-models": "≥ 1",
           "--capacity": "≥ 1", "--cov-floor": "> 0"}
 
+
 def check_memory(cfg) -> None:
     """Refuse a library that cannot be learned in this machine's memory, in one line naming its size
     (--capacity 100 000 was killed by the kernel after half a minute, with no message)."""
