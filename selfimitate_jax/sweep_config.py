@@ -146,7 +146,8 @@ def parse_config(raw: dict, *, source: str = "config") -> SweepConfig:
             raise InputError(f"{source}: [{table}] must be a table")
         for key in body:
             if key not in _TABLES[table]:
-                raise InputError(f"{source}: unknown key {key!r} in [{table}]; valid: {', '.join(sorted(_TABLES[table]))}")
+                raise InputError(f"{source}: unknown key {key!r} in [{table}]; valid: "
+                                 f"{', '.join(sorted(_TABLES[table]))}")
     ep = raw.get("episodes", {})
     grid = raw.get("grid", {})
     run = raw.get("run", {})
@@ -156,7 +157,8 @@ def parse_config(raw: dict, *, source: str = "config") -> SweepConfig:
     actions = ep.get("actions", "all")
     if actions != "all":
         if not isinstance(actions, list) or not actions or not all(isinstance(a, str) for a in actions):
-            raise InputError(f"{source}: [episodes] actions = {actions!r} must be \"all\" or a non-empty list of labels")
+            raise InputError(f"{source}: [episodes] actions = {actions!r} must be \"all\" or a non-empty list of "
+                             "labels")
         from selfimitate_jax.sim import ACTION_LABELS
 
         unknown = [a for a in actions if a not in ACTION_LABELS]
