@@ -440,6 +440,23 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, restart: bool = False, show_
     for spec in episode_specs(cfg):  # an impossible order of actions is refused before --out is touched
         spec.schedule()
     manifest = _prepare_out(out, cfg, restart)
+    # The grid, its chunks and their memory are known from the config: settled before any episode is made.
+    from selfimitate_jax.sim.model import NUM_JOINTS
+
+    sigmas, taus = ((float("nan"),), (float("nan"),)) if cfg.segments == "truth" else sigma_tau_axes(cfg)
+    grid = grid_points(cfg.rho, cfg.gamma, taus, sigmas)
+    n = len(grid["rho"])
+    num_dev = len(jax.devices()[: num_devices or len(jax.devices())])  # as learn_program takes them
+    chunk = _chunk_size(out, manifest, cfg.chunk_size, n, num_dev)
+    lib_cfg = library.default_config(dim=NUM_JOINTS)
+    library.check_memory(lib_cfg, _device_memory(), "one device's", "lower --chunk-size (or [run] chunk_size)",
+                         copies=chunk // num_dev)
+    num_chunks = int(math.ceil(n / chunk))
+    done = [c for c in range(num_chunks) if (out / "chunks" / f"chunk_{c:05d}.csv").exists()]
+    for c in done:
+        _check_chunk(out / "chunks" / f"chunk_{c:05d}.csv", grid, np.arange(c * chunk, min((c + 1) * chunk, n)))
+    if "chunk" not in manifest:  # recorded once the finished chunks are known to be of this size
+        _write_manifest(out, dict(manifest, chunk=chunk))
     timings = {}
     repeatable = deterministic_ops(jax.devices()[0].platform)
     if not repeatable:
@@ -450,36 +467,23 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, restart: bool = False, show_
     timings["episodes_s"] = time.perf_counter() - t0
 
     if cfg.segments == "truth":
-        sigmas, taus = (float("nan"),), (float("nan"),)
         per_key = [truth_segments(episodes)]
     else:
-        sigmas, taus = sigma_tau_axes(cfg)
         t = time.perf_counter()
         zetas, turns, energies = zeta_for_rule(episodes, sigmas, cfg.rule, show_progress)
         timings["zeta_s"] = time.perf_counter() - t
         per_key = [seg for z in zetas for seg in detect_segments(z, turns, taus, cfg.rule, energies)]
     tables = build_tables(episodes, per_key)  # key index = i_sigma * len(taus) + i_tau
 
-    grid = grid_points(cfg.rho, cfg.gamma, taus, sigmas)
-    n = len(grid["rho"])
     # grid order is (σ, τ, γ, ρ): the (σ, τ) table of point g is g // (|γ| |ρ|).
     key_index = np.repeat(np.arange(len(sigmas) * len(taus)), len(cfg.gamma) * len(cfg.rho))
 
-    lib_cfg = library.default_config(dim=tables[0].segs.shape[-1])
-    program, num_dev, (grid_sh, rep_sh) = learn_program(lib_cfg, num_devices)
+    assert tables[0].segs.shape[-1] == lib_cfg.tgarm.dim  # the episodes' joints
+    program, _, (grid_sh, rep_sh) = learn_program(lib_cfg, num_devices)
     segs = jax.device_put(jnp.asarray(np.stack([t.segs for t in tables])), rep_sh)
     valid = jax.device_put(jnp.asarray(np.stack([t.valid for t in tables])), rep_sh)
     mask = jax.device_put(jnp.asarray(np.stack([t.mask for t in tables])), rep_sh)
 
-    chunk = _chunk_size(out, manifest, cfg.chunk_size, n, num_dev)
-    library.check_memory(lib_cfg, _device_memory(), "one device's", "lower --chunk-size (or [run] chunk_size)",
-                         copies=chunk // num_dev)
-    num_chunks = int(math.ceil(n / chunk))
-    done = [c for c in range(num_chunks) if (out / "chunks" / f"chunk_{c:05d}.csv").exists()]
-    for c in done:
-        _check_chunk(out / "chunks" / f"chunk_{c:05d}.csv", grid, np.arange(c * chunk, min((c + 1) * chunk, n)))
-    if "chunk" not in manifest:  # recorded once the finished chunks are known to be of this size
-        _write_manifest(out, dict(manifest, chunk=chunk))
     if done:
         print(f"sweep: resuming in {out}: {len(done)}/{num_chunks} chunks already done", file=sys.stderr)
     # Test hook: a pause after each chunk, so a test can kill the sweep between chunks.

@@ -146,7 +146,7 @@ def test_a_resume_with_another_chunk_size_keeps_the_one_it_began_with(config, re
     (out / "manifest.json").write_text(json.dumps(manifest))
     (out / "results.csv").unlink()
     (out / "chunks" / "chunk_00003.csv").unlink()
-    proc = _sweep(config, out, "--chunk-size", "3", check=False)
+    proc = _sweep(config, out, "--chunk-size", "3", check=False)  # refused before any episode is loaded
     assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
     assert "chunk_00000.csv does not hold grid points 0–2 of this sweep" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
@@ -164,10 +164,13 @@ def test_chunks_too_large_for_the_device_are_one_line(config, reference_run, tmp
     one = library.state_nbytes(library.default_config())
     assert sweep._device_memory() is not None  # a CPU: the machine's memory
     monkeypatch.setattr(sweep, "_device_memory", lambda: 3 * one + 3)  # one library fits, two do not
+    load = sweep.load_episodes
+    monkeypatch.setattr(sweep, "load_episodes", lambda *a: pytest.fail("refused only after simulating"))
     with pytest.raises(InputError, match=r"^2 libraries of 48 models × 64 nodes over 20 channels hold 22.2 MB, "
                                          r"and .* more than one device's 33.3 MB of memory; lower --chunk-size"):
         sweep.run_sweep(load_config(config), tmp_path / "big", show_progress=False)
     assert not list((tmp_path / "big" / "chunks").iterdir())
+    monkeypatch.setattr(sweep, "load_episodes", load)
     monkeypatch.setattr(sweep, "_device_memory", lambda: 3 * 2 * one + 6)
     sweep.run_sweep(load_config(config), tmp_path / "fits", show_progress=False)
     assert (tmp_path / "fits" / "results.csv").read_bytes() == (reference_run / "results.csv").read_bytes()
