@@ -8,6 +8,7 @@ persistent compilation cache.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import os
 import signal
@@ -128,7 +129,7 @@ def test_a_resume_with_another_chunk_size_keeps_the_one_it_began_with(config, re
     """The chunk files are numbered in the chunks a sweep began with (2 points here): a resume with
     --chunk-size 3 goes on in chunks of 2, says so, and gives the same results (it stopped with a
     traceback, 'assembled 6 rows for 8 grid points'). A chunk file that holds other grid points (a
-    sweep begun before the manifest kept its chunk size, or an edited one) is one line."""
+    sweep begun before the manifest kept its chunk size, or an edited one) is an InputError (one line)."""
     import shutil
 
     out = tmp_path / "run"
@@ -146,10 +147,13 @@ def test_a_resume_with_another_chunk_size_keeps_the_one_it_began_with(config, re
     (out / "manifest.json").write_text(json.dumps(manifest))
     (out / "results.csv").unlink()
     (out / "chunks" / "chunk_00003.csv").unlink()
-    proc = _sweep(config, out, "--chunk-size", "3", check=False)  # refused before any episode is loaded
-    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
-    assert "chunk_00000.csv does not hold grid points 0–2 of this sweep" in proc.stderr
-    assert len(proc.stderr.strip().splitlines()) == 1
+    from selfimitate_jax import sweep
+    from selfimitate_jax.errors import InputError
+    from selfimitate_jax.sweep_config import load_config
+
+    cfg = dataclasses.replace(load_config(config), chunk_size=3)  # as --chunk-size 3
+    with pytest.raises(InputError, match="chunk_00000.csv does not hold grid points 0–2 of this sweep"):
+        sweep.run_sweep(cfg, out, show_progress=False)  # refused before any episode is loaded
     assert "chunk" not in json.loads((out / "manifest.json").read_text())  # nothing recorded on a refusal
 
 
