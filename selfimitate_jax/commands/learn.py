@@ -302,11 +302,6 @@ def learn_library(cfg, params, segs: np.ndarray, valid: np.ndarray, show_progres
     return state, info
 
 
-#: The settings' ranges, as the out-of-range line gives them.
-RANGES = {"--rho": "0 < ρ < 1", "--gamma": "γ > 0", "--margin": "a finite number", "--num-models": "≥ 1",
-          "--capacity": "≥ 1", "--cov-floor": "> 0"}
-
-
 def check_memory(cfg) -> None:
     """Refuse a library that cannot be learned in this machine's memory, in one line naming its size
     (--capacity 100 000 was killed by the kernel after half a minute, with no message)."""
@@ -327,13 +322,14 @@ def run(args: argparse.Namespace) -> int:
     if args.library is not None:  # go on learning it: its state, settings, channels and records
         base = load_base(args.library)
     resolve_settings(args, None if base is None else base["settings"], args.library)
-    for name, val, ok in (("--rho", args.rho, 0 < args.rho < 1), ("--gamma", args.gamma, args.gamma > 0),
-                          ("--margin", args.margin, np.isfinite(args.margin)),
-                          ("--num-models", args.num_models, args.num_models >= 1),
-                          ("--capacity", args.capacity, args.capacity >= 1),
-                          ("--cov-floor", args.cov_floor, args.cov_floor > 0)):
+    for name, val, ok, bounds in (("--rho", args.rho, 0 < args.rho < 1, "0 < ρ < 1"),
+                                  ("--gamma", args.gamma, args.gamma > 0, "γ > 0"),
+                                  ("--margin", args.margin, np.isfinite(args.margin), "a finite number"),
+                                  ("--num-models", args.num_models, args.num_models >= 1, "≥ 1"),
+                                  ("--capacity", args.capacity, args.capacity >= 1, "≥ 1"),
+                                  ("--cov-floor", args.cov_floor, args.cov_floor > 0, "> 0")):
         if not (np.isfinite(val) and ok):
-            raise InputError(f"{name} {val} is out of range ({RANGES[name]})")
+            raise InputError(f"{name} {val} is out of range ({bounds})")
     from selfimitate_jax import streams
     from selfimitate_jax.stream_text import metadata_file
 
