@@ -168,7 +168,8 @@ def update(
 def _update(cfg: TGARMConfig, params: TGARMParams, state: TGARMState, x: Array,
             ok: Array) -> tuple[TGARMState, TGARMInfo]:
     """:func:`update` of an observation that is presented (``ok``) or a padded step (``ok`` False: the
-    state comes back unchanged). Only the learning node's slot and one edge are written, so a step costs
+    state comes back unchanged, and the info says nothing was learned). A non-finite observation is
+    treated as a padded one. Only the learning node's slot and one edge are written, so a step costs
     O(dim²), not a copy of every node's covariance."""
     x = x.astype(jnp.float32)
     finite = jnp.all(jnp.isfinite(x))
@@ -221,11 +222,12 @@ def _update(cfg: TGARMConfig, params: TGARMParams, state: TGARMState, x: Array,
         num_samples=state.num_samples + ok.astype(jnp.int32),
     )
     info = TGARMInfo(
-        winner=jnp.where(learned, slot, -1).astype(jnp.int32),
-        created=created,
-        matched=matched,
-        overflow=overflow,
-        vigilance=jnp.where(created, 1.0, jnp.where(matched, vig[best], 0.0)).astype(jnp.float32),
+        winner=jnp.where(write, slot, -1).astype(jnp.int32),
+        created=created & ok,
+        matched=matched & ok,
+        overflow=overflow & ok,
+        vigilance=jnp.where(ok, jnp.where(created, 1.0, jnp.where(matched, vig[best], 0.0)), 0.0).astype(
+            jnp.float32),
         finite=finite,
     )
     return new, info
@@ -251,7 +253,6 @@ def run(
     if valid is None:
         valid = jnp.ones(xs.shape[:1], bool)
     state = state._replace(prev_winner=jnp.full((), -1, jnp.int32))
-    valid = jnp.asarray(valid, bool) & jnp.all(jnp.isfinite(xs), axis=-1)
 
     def step(carry, inp):
         # A step padded in every sequence of a batch (under vmap) is skipped outright.
@@ -262,13 +263,6 @@ def run(
                                 jnp.zeros((), bool), jnp.zeros((), jnp.float32), jnp.all(jnp.isfinite(inp[0])))
 
     def learn(carry, inp):
-        x, ok = inp
-        carry, info = _update(cfg, params, carry, x, ok)
-        info = info._replace(
-            winner=jnp.where(ok, info.winner, -1), created=info.created & ok,
-            matched=info.matched & ok, overflow=info.overflow & ok,
-            vigilance=jnp.where(ok, info.vigilance, 0.0),
-        )
-        return carry, info
+        return _update(cfg, params, carry, *inp)  # padded and non-finite steps learn nothing
 
     return jax.lax.scan(step, state, (xs.astype(jnp.float32), valid.astype(bool)))

@@ -93,9 +93,11 @@ def test_non_finite_observations_are_skipped_and_flagged():
     compare(state, info, ref, winners)
     assert int(state.num_samples) == T - 3
     assert all(np.isfinite(np.asarray(a, np.float64)).all() for a in (state.means, state.covs, state.log_dets))
-    one, step_info = tgarm.update(CFG, params, state, jnp.full((DIM,), jnp.nan))  # the one-step API too
-    assert not bool(step_info.finite) and int(step_info.winner) == -1
-    assert all(np.array_equal(a, b) for a, b in zip(jax.tree.leaves(one), jax.tree.leaves(state)))
+    for start in (state, tgarm.init(CFG)):  # the one-step API too, on a full map and on one with room
+        one, step_info = tgarm.update(CFG, params, start, jnp.full((DIM,), jnp.nan))
+        assert not bool(step_info.finite) and int(step_info.winner) == -1
+        assert not (bool(step_info.created) or bool(step_info.matched) or bool(step_info.overflow))
+        assert all(np.array_equal(a, b) for a, b in zip(jax.tree.leaves(one), jax.tree.leaves(start)))
 
 
 def test_reset_and_search_equals_best_passing_node():
