@@ -35,7 +35,7 @@ import numpy as np
 
 from selfimitate_jax import imitate as im
 from selfimitate_jax.errors import InputError
-from selfimitate_jax.io import atomic_path
+from selfimitate_jax.io import atomic_path, write_text
 
 SIDECAR_FORMAT = "selfimitate-jax library segments"
 COLUMNS = ("label", "rho", "gamma", "model", "recognised", "num_demos", "recognition_score", "model_label",
@@ -139,8 +139,7 @@ def save_learned(path, learned: Learned, g: int = 0) -> tuple[Path, Path]:
            "episodes": [json.loads(s.to_json()) for s in learned.specs],
            "segments": [{"episode": e, "start": s, "end": t, "model": int(m), "label": lab}
                         for (e, s, t), m, lab in zip(learned.segments, learned.models[g], learned.labels)]}
-    with atomic_path(side) as tmp:
-        tmp.write_text(json.dumps(doc, indent=1))
+    write_text(side, json.dumps(doc, indent=1))
     return path, side
 
 
@@ -442,8 +441,7 @@ def write_csv(path, rows, columns=COLUMNS) -> Path:
         w.writerow({k: (f"{r[k]:.6g}" if isinstance(r[k], float) else int(r[k]) if isinstance(r[k], bool)
                         else r[k]) for k in columns})
     path = Path(path)
-    with atomic_path(path) as tmp:
-        tmp.write_text(buf.getvalue())
+    write_text(path, buf.getvalue())
     return path
 
 

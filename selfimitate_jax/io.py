@@ -36,6 +36,14 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
             tmp_path.unlink()
 
 
+def write_text(path: str | os.PathLike, text: str) -> Path:
+    """``text`` at ``path``, atomically (:func:`atomic_path`). Returns the path."""
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+    return path
+
+
 def write_rows_csv(path: str | os.PathLike, rows: Iterable[dict], fields: tuple[str, ...]) -> Path:
     """``rows`` (dicts with every key of ``fields``) as a CSV at ``path``, atomically; floats with 4
     decimals. Returns the path."""

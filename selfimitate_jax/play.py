@@ -254,7 +254,7 @@ def write_trajectory(path, x: np.ndarray, num: int, channels: Channels, fps: flo
     ``name [unit]`` column per channel in its recorded units (6 significant digits; the times 9, so that
     the rate read back from them is the one written). ``fps``: read at this rate (:func:`to_rate`, e.g. a
     controller's); default the library's."""
-    from selfimitate_jax.io import atomic_path
+    from selfimitate_jax.io import write_text
     from selfimitate_jax.mocap import from_si
 
     rate = channels.fps if fps is None else float(fps)
@@ -268,8 +268,7 @@ def write_trajectory(path, x: np.ndarray, num: int, channels: Channels, fps: flo
     for k in range(num):
         w.writerow([f"{t[k]:.9g}"] + [f"{v:.6g}" for v in vals[k]])
     path = Path(path)
-    with atomic_path(path) as tmp:
-        tmp.write_text(buf.getvalue())
+    write_text(path, buf.getvalue())
     return path
 
 

@@ -732,9 +732,8 @@ def episode_from_stream(path, args) -> dict:
 def write_stream_record(library_path, records: list[dict]) -> Path:
     """``LIBRARY.npz.streams.json``: which streams (rate, channel names, units as read and as learned)
     a library was learned from."""
-    from selfimitate_jax.io import atomic_path
+    from selfimitate_jax.io import write_text
 
     path = Path(str(library_path) + ".streams.json")
-    with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps({"library": str(library_path), "streams": records}, indent=1))
+    write_text(path, json.dumps({"library": str(library_path), "streams": records}, indent=1))
     return path

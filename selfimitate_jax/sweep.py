@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from selfimitate_jax.errors import InputError
-from selfimitate_jax.io import atomic_path, progress
+from selfimitate_jax.io import atomic_path, progress, write_text
 from selfimitate_jax.sweep_config import SweepConfig, grid_points
 
 COLUMNS = (
@@ -307,8 +307,7 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
     w.writeheader()
     for r in rows:
         w.writerow({k: _fmt(r[k]) for k in COLUMNS})
-    with atomic_path(path) as tmp:
-        tmp.write_text(buf.getvalue())
+    write_text(path, buf.getvalue())
 
 
 def _fmt(v):
@@ -386,8 +385,7 @@ def _prepare_out(out: Path, cfg: SweepConfig, restart: bool) -> dict:
 
 
 def _write_manifest(out: Path, manifest: dict) -> None:
-    with atomic_path(out / "manifest.json") as tmp:
-        tmp.write_text(json.dumps(manifest, indent=2, default=list))
+    write_text(out / "manifest.json", json.dumps(manifest, indent=2, default=list))
 
 
 def _device_memory() -> int | None:
@@ -530,6 +528,5 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, restart: bool = False, show_
             "segment_table_shape": list(tables[0].segs.shape), "deterministic_ops": repeatable,
             "wall_time_s": time.perf_counter() - t0,
             **timings}
-    with atomic_path(out / "meta.json") as tmp:
-        tmp.write_text(json.dumps(meta, indent=2, default=list))
+    write_text(out / "meta.json", json.dumps(meta, indent=2, default=list))
     return results

@@ -123,7 +123,7 @@ def run_method(segmenter, frames, joints, fps, true_segments) -> tuple[SegmentRe
 
 def cached_run(method: str, ep, condition: str, *, use_cache: bool = True) -> dict:
     """Segments of ``method`` on one episode under one condition (episode-level condition)."""
-    from selfimitate_jax.io import atomic_path
+    from selfimitate_jax.io import write_text
     from selfimitate_jax.runtime import cache_dir
 
     seg = make(method)
@@ -143,8 +143,7 @@ def cached_run(method: str, ep, condition: str, *, use_cache: bool = True) -> di
     rec = dict(method=method, name=seg.name, settings=seg.settings, condition=frame_cond,
                group=ep.spec.group, speed=ep.spec.speed, segments=res.segments,
                decided_at=res.decided_at, seconds=seconds, num_frames=int(ep.frames.shape[0]))
-    with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(rec, default=str))
+    write_text(path, json.dumps(rec, default=str))
     return rec
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from selfimitate_jax.io import atomic_path
+from selfimitate_jax.io import atomic_path, write_text
 
 # Paper Table 4: label -> (OF start, OF end, Inc-KSFA start, Inc-KSFA end), %.
 PAPER_TABLE4 = {
@@ -49,12 +49,6 @@ def _write_csv(path: Path, header, rows) -> Path:
             for r in rows:
                 w.writerow(["" if isinstance(v, float) and math.isnan(v) else
                             (f"{v:.3f}" if isinstance(v, float) else v) for v in r])
-    return path
-
-
-def _write_text(path: Path, text: str) -> Path:
-    with atomic_path(path) as tmp:
-        tmp.write_text(text)
     return path
 
 
@@ -207,7 +201,7 @@ spans several actions.
 
 {settings_block(methods)}
 """
-    md_path = _write_text(out / "table4.md", md)
+    md_path = write_text(out / "table4.md", md)
     return [csv_path, md_path]
 
 
@@ -289,7 +283,7 @@ started much earlier and spans several actions.
 
 {settings_block(methods)}
 """
-    md_path = _write_text(out / "robustness.md", md)
+    md_path = write_text(out / "robustness.md", md)
     return [csv_path, md_path]
 
 

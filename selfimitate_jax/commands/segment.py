@@ -56,7 +56,7 @@ from pathlib import Path
 import numpy as np
 
 from selfimitate_jax.errors import InputError
-from selfimitate_jax.io import atomic_path, read_npz
+from selfimitate_jax.io import read_npz, write_text
 
 NAME = "segment"
 HELP = "segment frames (episode .npz or video) into actions online with Inc-KSFA (ζ > τ)"
@@ -591,8 +591,7 @@ def _write_json(args, out: dict) -> None:
         sys.stdout.write(text + "\n")
         sys.stdout.flush()
         return
-    with atomic_path(args.out) as tmp:
-        tmp.write_text(text)
+    write_text(args.out, text)
 
 
 def _where(args) -> str:

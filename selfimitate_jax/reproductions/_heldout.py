@@ -67,6 +67,28 @@ def paired(rows: list[dict], base, other, same: tuple[str, ...]) -> list[tuple[d
     return [(r, next(x for x in rows if other(x) and all(x[k] == r[k] for k in same))) for r in rows if base(r)]
 
 
+#: The text columns of an encoded-files report's CSV (lossy_copies, variable_rate).
+ENCODED_TEXTS = ("set", "encoder", "writer", "pace", "mode", "group")
+
+
+def read_encoded_rows(path: Path, counts: tuple[str, ...]) -> list[dict]:
+    """The rows of an encoded-files report's CSV, typed as its ``evaluate`` makes them: the columns
+    :data:`ENCODED_TEXTS` as strings, ``counts`` and the segment and action counts as ints."""
+    from selfimitate_jax.io import read_rows_csv
+
+    return read_rows_csv(path, texts=ENCODED_TEXTS, ints=(*counts, "segments", "actions"))
+
+
+def write_encoded_report(md_path: Path, lines: list[str], rows: list[dict], notes: str) -> None:
+    """An encoded-files report at ``md_path``: ``lines`` (its title, text and summary), the per-episode
+    table of ``rows`` (an episode × encoder × camera × mode each), then ``notes``."""
+    from selfimitate_jax.io import write_text
+
+    lines = lines + per_episode_lines(rows, ("episodes", "encoder", "camera", "mode"),
+                                      lambda r: (r["set"], r["encoder"], r["pace"], r["mode"]))
+    write_text(md_path, "\n".join(lines) + "\n" + notes)
+
+
 def run_encoded(args, report) -> list[Path]:
     """``run`` of a report over episodes × cameras × encoders (lossy_copies, variable_rate: ``report`` is
     the module, with ``NAME``, ``PACES``, ``episodes``, ``evaluate`` and ``write``): every episode and

@@ -187,7 +187,7 @@ def choose_rows(rows, d: int) -> dict:
 def write(rows: list[dict], out: Path, command: str) -> list[Path]:
     """results/area_sampling.csv (one row a grid point; missed counts and held-out scores for the named
     points) and the md made from those rows alone."""
-    from selfimitate_jax.io import atomic_path
+    from selfimitate_jax.io import atomic_path, write_text
 
     csv_path, md_path = out / f"{NAME}.csv", out / f"{NAME}.md"
     fields = list(dict.fromkeys(k for r in rows for k in r))
@@ -196,8 +196,7 @@ def write(rows: list[dict], out: Path, command: str) -> list[Path]:
             w = csv.DictWriter(f, fieldnames=fields, restval="")
             w.writeheader()
             w.writerows(rows)
-    with atomic_path(md_path) as tmp:
-        tmp.write_text(markdown(rows, command))
+    write_text(md_path, markdown(rows, command))
     return [csv_path, md_path]
 
 

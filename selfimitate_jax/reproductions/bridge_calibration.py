@@ -83,7 +83,7 @@ def run(args) -> list[Path]:
 
 
 def report(pts, scores, series, held: dict, labels: dict, out: Path, *, quick: bool) -> list[Path]:
-    from selfimitate_jax.io import atomic_path
+    from selfimitate_jax.io import atomic_path, write_text
     from selfimitate_jax.reproductions import segmentation_calibration as cal
 
     obj = cal.objective(scores)
@@ -134,8 +134,7 @@ def report(pts, scores, series, held: dict, labels: dict, out: Path, *, quick: b
                              f"{float(cal.objective(s)):.4f} | {k['missed']} | {k['segments']} ({k['actions']}) | "
                              f"{_num(k['kick_start'], '.1f', '–')} / {_num(k['kick_end'], '.1f', '–')} |")
     lines += ["", NOTES.strip()]
-    with atomic_path(md_path) as tmp:
-        tmp.write_text("\n".join(lines) + "\n")
+    write_text(md_path, "\n".join(lines) + "\n")
     return [csv_path, md_path]
 
 

@@ -315,7 +315,7 @@ def written_by(rows: list[dict]) -> str:
 
 
 def write(rows: list[dict], out: Path, command: str) -> list[Path]:
-    from selfimitate_jax.io import atomic_path, write_rows_csv
+    from selfimitate_jax.io import write_rows_csv, write_text
     from selfimitate_jax.reproductions._heldout import per_episode_lines, rounded
 
     rows = rounded(rows)  # as the CSV holds them: the report is the same made from a run or from its CSV
@@ -351,8 +351,7 @@ def write(rows: list[dict], out: Path, command: str) -> list[Path]:
                      f"{s['acc_start']:.2f} | {s['acc_end']:.2f} | {s['f1']:.3f} | {s['score']:.4f} | "
                      f"{s['starts_within_1']:.2f} | {s['starts_early']} | {', '.join(map(str, s['segments']))} |")
     lines += per_episode_lines(rows, ("picture", "encoder"), lambda r: (r["picture"], r["codec"]))
-    with atomic_path(md_path) as tmp:
-        tmp.write_text("\n".join(lines) + "\n" + NOTES)
+    write_text(md_path, "\n".join(lines) + "\n" + NOTES)
     return [csv_path, md_path]
 
 

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from selfimitate_jax.io import atomic_path
+from selfimitate_jax.io import atomic_path, write_text
 
 NAME = "fig11"
 HELP = "demonstrated vs learned shoulder joints of BAR180/BAL180 and BAR90/BAL90 (paper Fig. 11)"
@@ -123,6 +123,5 @@ def run(args) -> list[Path]:
         fig.savefig(tmp, dpi=120, format="png")
     plt.close(fig)
     js = out / "fig11_original_vs_learned.json"
-    with atomic_path(js) as tmp:
-        tmp.write_text(json.dumps(record, indent=2))
+    write_text(js, json.dumps(record, indent=2))
     return [png, js]

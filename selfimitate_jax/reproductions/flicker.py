@@ -174,7 +174,7 @@ NOTES = """
 
 
 def write(rows: list[dict], out: Path, command: str) -> list[Path]:
-    from selfimitate_jax.io import atomic_path, write_rows_csv
+    from selfimitate_jax.io import write_rows_csv, write_text
     from selfimitate_jax.reproductions._heldout import mean_by, per_episode_lines, rounded
 
     out.mkdir(parents=True, exist_ok=True)
@@ -225,8 +225,7 @@ def write(rows: list[dict], out: Path, command: str) -> list[Path]:
                          f"{', '.join(map(str, s['segments']))} |")
     lines += per_episode_lines(rows, ("codec", "condition", "deflicker"),
                                lambda r: (r["codec"], r["condition"], "on" if r["deflicker"] else "off"))
-    with atomic_path(md_path) as tmp:
-        tmp.write_text("\n".join(lines) + "\n" + NOTES)
+    write_text(md_path, "\n".join(lines) + "\n" + NOTES)
     return [csv_path, md_path]
 
 

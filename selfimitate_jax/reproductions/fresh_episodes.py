@@ -159,14 +159,13 @@ def markdown(rows: list[dict], command: str) -> str:
 
 
 def write(rows: list[dict], out: Path, command: str) -> list[Path]:
-    from selfimitate_jax.io import atomic_path, write_rows_csv
+    from selfimitate_jax.io import write_rows_csv, write_text
     from selfimitate_jax.reproductions._heldout import rounded
 
     rows = rounded(rows)  # as the CSV holds them: the report is the same made from a run or from its CSV
     out.mkdir(parents=True, exist_ok=True)
     csv_path, md_path = write_rows_csv(out / "fresh_episodes.csv", rows, FIELDS), out / "fresh_episodes.md"
-    with atomic_path(md_path) as tmp:
-        tmp.write_text(markdown(rows, command))
+    write_text(md_path, markdown(rows, command))
     return [csv_path, md_path]
 
 

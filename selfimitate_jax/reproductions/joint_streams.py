@@ -132,7 +132,7 @@ def default_rule() -> tuple:
 
 
 def write(rows: list[dict], out: Path, command: str) -> list[Path]:
-    from selfimitate_jax.io import atomic_path, write_rows_csv
+    from selfimitate_jax.io import write_rows_csv, write_text
     from selfimitate_jax.reproductions._heldout import paired, rounded
 
     rows = rounded(rows)  # as the CSV holds them: the report is the same made from a run or from its CSV
@@ -184,8 +184,7 @@ def write(rows: list[dict], out: Path, command: str) -> list[Path]:
         lines.append(f"| {r['set']} | {r['group']} | {r['speed']:g} | {r['reading']} | "
                      f"{r['acc_start']:.1f} → {c['acc_start']:.1f} | {r['acc_end']:.1f} → {c['acc_end']:.1f} | "
                      f"{r['f1']:.3f} → {c['f1']:.3f} | {r['segments']} → {c['segments']} ({r['actions']}) |")
-    with atomic_path(md_path) as tmp:
-        tmp.write_text("\n".join(lines) + "\n" + NOTES)
+    write_text(md_path, "\n".join(lines) + "\n" + NOTES)
     return [csv_path, md_path]
 
 

@@ -119,7 +119,7 @@ NOTES = """
 
 
 def write(rows: list[dict], action_rows: list[dict], out: Path, command: str) -> list[Path]:
-    from selfimitate_jax.io import atomic_path, write_rows_csv
+    from selfimitate_jax.io import write_rows_csv, write_text
     from selfimitate_jax.reproductions._heldout import mean_by, rounded
 
     out.mkdir(parents=True, exist_ok=True)
@@ -159,8 +159,7 @@ def write(rows: list[dict], action_rows: list[dict], out: Path, command: str) ->
         pace = f"{LO:g}–{HI:g} drawn" if r["condition"] == "mixed" else f"{r['speed']:g}"
         lines.append(f"| {r['condition']} | {r['group']} | {pace} | {r['seed']} | {r['acc_start']:.2f} | "
                      f"{r['acc_end']:.2f} | {r['f1']:.3f} | {r['segments']} | {r['frames']} |")
-    with atomic_path(md_path) as tmp:
-        tmp.write_text("\n".join(lines) + "\n" + NOTES)
+    write_text(md_path, "\n".join(lines) + "\n" + NOTES)
     return [csv_path, act_path, md_path]
 
 

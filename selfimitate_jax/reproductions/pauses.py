@@ -146,7 +146,7 @@ NOTES = """
 
 
 def write(rows: list[dict], out: Path, command: str) -> list[Path]:
-    from selfimitate_jax.io import atomic_path, write_rows_csv
+    from selfimitate_jax.io import write_rows_csv, write_text
     from selfimitate_jax.reproductions._heldout import per_episode_lines, rounded
 
     out.mkdir(parents=True, exist_ok=True)
@@ -175,8 +175,7 @@ def write(rows: list[dict], out: Path, command: str) -> list[Path]:
                      f"{s['f1']:.3f} | {s['score']:.4f} | {s['err_start']:.2f} / {s['err_end']:.2f} | "
                      f"{s['merged']} | {s['spurious']} | {', '.join(map(str, s['segments']))} |")
     lines += per_episode_lines(rows, ("pause", "rule"), lambda r: (r["condition"], r["rule"]))
-    with atomic_path(md_path) as tmp:
-        tmp.write_text("\n".join(lines) + "\n" + NOTES)
+    write_text(md_path, "\n".join(lines) + "\n" + NOTES)
     return [csv_path, md_path]
 
 

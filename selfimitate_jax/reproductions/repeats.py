@@ -98,7 +98,7 @@ NOTES = """
 
 
 def write(rows: list[dict], out: Path, command: str) -> list[Path]:
-    from selfimitate_jax.io import atomic_path, write_rows_csv
+    from selfimitate_jax.io import write_rows_csv, write_text
     from selfimitate_jax.reproductions._heldout import mean_by, per_episode_lines, rounded
 
     out.mkdir(parents=True, exist_ok=True)
@@ -125,8 +125,7 @@ def write(rows: list[dict], out: Path, command: str) -> list[Path]:
                      f"{', '.join(str(r['admitted']) for r in sel)} | "
                      f"{', '.join(str(r['replaced']) for r in sel)} |")
     lines += per_episode_lines(rows, ("pass",), lambda r: (str(r["pass"]),))
-    with atomic_path(md_path) as tmp:
-        tmp.write_text("\n".join(lines) + "\n" + NOTES)
+    write_text(md_path, "\n".join(lines) + "\n" + NOTES)
     return [csv_path, md_path]
 
 

@@ -131,7 +131,7 @@ def labels_of(specs) -> list:
 
 
 def report(points, scores, series, held: dict, labels: dict, out: Path, *, quick: bool) -> list[Path]:
-    from selfimitate_jax.io import atomic_path
+    from selfimitate_jax.io import atomic_path, write_text
     from selfimitate_jax.reproductions import segmentation_calibration as cal
 
     obj = cal.objective(scores)
@@ -187,8 +187,7 @@ def report(points, scores, series, held: dict, labels: dict, out: Path, *, quick
     for name, w in where.items():
         lines.append(f"| {name} | {w['true']} | {w['kick']} | {w['other']} | {w['gone']} |")
     lines += ["", NOTES.strip()]
-    with atomic_path(md_path) as tmp:
-        tmp.write_text("\n".join(lines) + "\n")
+    write_text(md_path, "\n".join(lines) + "\n")
     return [csv_path, md_path]
 
 

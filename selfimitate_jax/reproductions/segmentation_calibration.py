@@ -386,7 +386,7 @@ def run(args) -> list[Path]:
 
 def report(rows, out: Path, *, quick: bool, num_points: int) -> list[Path]:
     """Choose (:func:`choose`), score the choice on the held-out sets and write the CSV and the report."""
-    from selfimitate_jax.io import atomic_path
+    from selfimitate_jax.io import atomic_path, write_text
 
     cal = calibration_specs(quick)
     # this grid's own choice: the package's Inc-KSFA setting with STAGE1_DECISION (the package's decision
@@ -481,6 +481,5 @@ def report(rows, out: Path, *, quick: bool, num_points: int) -> list[Path]:
             for label, s in by.items():
                 lines.append(f"| {name} | {label} | {s[0]:.2f} | {s[1]:.2f} | {s[2]:.3f} | "
                              f"{objective(s):.4f} |")
-    with atomic_path(md_path) as tmp:
-        tmp.write_text("\n".join(lines) + "\n")
+    write_text(md_path, "\n".join(lines) + "\n")
     return [csv_path, md_path]

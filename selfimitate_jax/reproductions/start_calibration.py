@@ -108,7 +108,7 @@ def report(points, scores, series, out: Path, *, quick: bool) -> list[Path]:
     motion cue (``turn=True``), which the reopening test (``segmentation_calibration.reopens``) decides
     with."""
     from selfimitate_jax import boundaries
-    from selfimitate_jax.io import atomic_path
+    from selfimitate_jax.io import atomic_path, write_text
     from selfimitate_jax.reproductions import segmentation_calibration as cal
 
     obj = cal.objective(scores)
@@ -204,8 +204,7 @@ def report(points, scores, series, out: Path, *, quick: bool) -> list[Path]:
                          f"{float(cal.objective(s)):.4f} | {np.median(err):+g}, "
                          f"{np.mean(np.abs(err) <= 1):.2f} |")
     lines += ["", NOTES.strip()]
-    with atomic_path(md_path) as tmp:
-        tmp.write_text("\n".join(lines) + "\n")
+    write_text(md_path, "\n".join(lines) + "\n")
     return [csv_path, md_path]
 
 

@@ -152,7 +152,7 @@ NOTES = """
 
 
 def write(rows: list[dict], out: Path, command: str) -> list[Path]:
-    from selfimitate_jax.io import atomic_path, write_rows_csv
+    from selfimitate_jax.io import write_rows_csv, write_text
     from selfimitate_jax.reproductions._heldout import paired, rounded
 
     rows = rounded(rows)  # as the CSV holds them: the report is the same made from a run or from its CSV
@@ -191,8 +191,7 @@ def write(rows: list[dict], out: Path, command: str) -> list[Path]:
         lines.append(f"| {r['sequence']} | {100 * r['share']:.0f} % | {r['seed']} | {r['segments']} → "
                      f"{c['segments']} (whole {r['full_segments']}) | {r['f1_near']:.3f} → {c['f1_near']:.3f} | "
                      f"{r['f1_wide']:.3f} → {c['f1_wide']:.3f} |")
-    with atomic_path(md_path) as tmp:
-        tmp.write_text("\n".join(lines) + "\n" + NOTES)
+    write_text(md_path, "\n".join(lines) + "\n" + NOTES)
     return [csv_path, md_path]
 
 

@@ -623,7 +623,7 @@ def _fmt(v, nd=2):
 
 def write(episodes, out: Path, command: str, visible=None, noise=None, speeds=None) -> list[Path]:
     from selfimitate_jax import boundaries, ksfa
-    from selfimitate_jax.io import atomic_path
+    from selfimitate_jax.io import atomic_path, write_text
 
     rows = per_action(episodes)
     csv_path, md_path = out / "table3.csv", out / "table3.md"
@@ -749,8 +749,7 @@ def write(episodes, out: Path, command: str, visible=None, noise=None, speeds=No
                          f"{r['spurious']} |" + (f" {_alt_cell(r['alt'])} |" if salt else "")
                          + (f" {_alt_cell(r['rev'])} |" if srev else ""))
     lines.append(NOTES)
-    with atomic_path(md_path) as tmp:
-        tmp.write_text("\n".join(lines))
+    write_text(md_path, "\n".join(lines))
     return [csv_path, md_path]
 
 

@@ -218,8 +218,8 @@ NOTES = """
 
 
 def write(rows: list[dict], out: Path, command: str) -> list[Path]:
-    from selfimitate_jax.io import atomic_path, write_rows_csv
-    from selfimitate_jax.reproductions._heldout import per_episode_lines, rounded
+    from selfimitate_jax.io import write_rows_csv
+    from selfimitate_jax.reproductions._heldout import rounded, write_encoded_report
     from selfimitate_jax.reproductions.codecs import written_by
 
     rows = rounded(rows)  # as the CSV holds them: the report is the same made from a run or from its CSV
@@ -252,19 +252,15 @@ def write(rows: list[dict], out: Path, command: str) -> list[Path]:
                      f"{s['filled']:.0f} | {s['file_fps']:.2f} | {s['acc_start']:.2f} | {s['acc_end']:.2f} | "
                      f"{s['f1']:.3f} | {s['score']:.4f} | {s['gain']:+.4f} | {s['gains'][0]} / {s['gains'][1]} | "
                      f"{', '.join(map(str, s['segments']))} |")
-    lines += per_episode_lines(rows, ("episodes", "encoder", "camera", "mode"),
-                               lambda r: (r["set"], r["encoder"], r["pace"], r["mode"]))
-    with atomic_path(md_path) as tmp:
-        tmp.write_text("\n".join(lines) + "\n" + NOTES)
+    write_encoded_report(md_path, lines, rows, NOTES)
     return [csv_path, md_path]
 
 
 def read_rows(path: Path) -> list[dict]:
     """The rows of a variable_rate CSV, typed as :func:`evaluate` makes them."""
-    from selfimitate_jax.io import read_rows_csv
+    from selfimitate_jax.reproductions._heldout import read_encoded_rows
 
-    return read_rows_csv(path, texts=("set", "encoder", "writer", "pace", "mode", "group"),
-                         ints=("missing", "filled", "segments", "actions"))
+    return read_encoded_rows(path, ("missing", "filled"))
 
 
 def run(args) -> list[Path]:
