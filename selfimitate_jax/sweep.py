@@ -413,8 +413,9 @@ def _chunk_size(out: Path, manifest: dict, wanted: int, n: int, num_dev: int) ->
     return chunk
 
 
-def _check_chunk(path: Path, grid: dict[str, np.ndarray], idx: np.ndarray) -> None:
-    """A finished chunk file holds the grid points ``idx`` of this sweep (ρ, γ, τ, σ), else one line."""
+def _check_chunk(path: Path, grid: dict[str, np.ndarray], idx: np.ndarray) -> list[dict]:
+    """The rows of a finished chunk file, which holds the grid points ``idx`` of this sweep (ρ, γ, τ, σ),
+    else one line."""
     rows = _read_csv(path)
     ok = len(rows) == len(idx)
     for key in ("rho", "gamma", "tau", "sigma") if ok else ():
@@ -423,6 +424,7 @@ def _check_chunk(path: Path, grid: dict[str, np.ndarray], idx: np.ndarray) -> No
     if not ok:
         raise InputError(f"{path} does not hold grid points {idx[0]}–{idx[-1]} of this sweep (written in "
                          "chunks of another size, or edited); pass --restart to start over")
+    return rows
 
 
 def run_sweep(cfg: SweepConfig, out: str | Path, *, restart: bool = False, show_progress: bool = True,
@@ -450,9 +452,9 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, restart: bool = False, show_
     library.check_memory(lib_cfg, _device_memory(), "one device's", "lower --chunk-size (or [run] chunk_size)",
                          copies=chunk // num_dev)
     num_chunks = int(math.ceil(n / chunk))
-    done = [c for c in range(num_chunks) if (out / "chunks" / f"chunk_{c:05d}.csv").exists()]
-    for c in done:
-        _check_chunk(out / "chunks" / f"chunk_{c:05d}.csv", grid, np.arange(c * chunk, min((c + 1) * chunk, n)))
+    chunk_file = lambda c: out / "chunks" / f"chunk_{c:05d}.csv"  # noqa: E731
+    done = {c: _check_chunk(chunk_file(c), grid, np.arange(c * chunk, min((c + 1) * chunk, n)))
+            for c in range(num_chunks) if chunk_file(c).exists()}  # the finished chunks' rows
     if "chunk" not in manifest:  # recorded once the finished chunks are known to be of this size
         _write_manifest(out, dict(manifest, chunk=chunk))
     timings = {}
@@ -488,8 +490,7 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, restart: bool = False, show_
     throttle = float(os.environ.get("SELFIMITATE_SWEEP_THROTTLE_S", "0") or 0)
     t = time.perf_counter()
     for c in progress(range(num_chunks), desc="sweep", unit="chunk", enabled=show_progress):
-        path = out / "chunks" / f"chunk_{c:05d}.csv"
-        if path.exists():
+        if c in done:
             continue
         idx = np.arange(c * chunk, min((c + 1) * chunk, n))
         pad = np.concatenate([idx, np.full(chunk - len(idx), idx[-1])])  # pad the last chunk: one shape
@@ -506,14 +507,14 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, restart: bool = False, show_
             row.update(library.summary_row(jax.tree.map(lambda a: a[j], summary), table.labels))
             row["compression_ratio"] = table.num_samples / max(int(row["num_nodes"]), 1)
             rows.append(row)
-        _write_csv(path, rows)
+        _write_csv(chunk_file(c), rows)
         if throttle:
             time.sleep(throttle)
     timings["learn_s"] = time.perf_counter() - t
 
     rows = []
-    for c in range(num_chunks):
-        rows += _read_csv(out / "chunks" / f"chunk_{c:05d}.csv")
+    for c in range(num_chunks):  # each as its file holds it (a finished one read once, when checked)
+        rows += done[c] if c in done else _read_csv(chunk_file(c))
     if len(rows) != n:
         raise RuntimeError(f"sweep assembled {len(rows)} rows for {n} grid points")
     results = out / "results.csv"
