@@ -38,9 +38,9 @@ import numpy as np
 
 from selfimitate_jax.errors import InputError
 
-__all__ = ["Channels", "joint_channels", "library_channels", "darwin_columns", "parse_models", "Played", "generate",
-           "to_rate", "mirrored", "out_of_range", "Performance", "perform", "panels", "write_trajectory",
-           "write_table", "COLUMNS"]
+__all__ = ["Channels", "joint_channels", "stream_records", "library_channels", "darwin_columns", "parse_models",
+           "Played", "generate", "to_rate", "mirrored", "out_of_range", "Performance", "perform", "panels",
+           "write_trajectory", "write_table", "COLUMNS"]
 
 COLUMNS = ("model", "segments", "nodes", "chain_states", "frames", "seconds", "performed", "upright",
            "max_tilt_deg", "min_height_fraction", "clipped_frames", "mirror", "trajectory")
@@ -69,10 +69,30 @@ def joint_channels() -> Channels:
     return Channels(tuple(JOINT_NAMES), rad, rad, float(FPS), "episodes (the DARwIn-OP's joints)")
 
 
-def library_channels(path, dim: int) -> Channels:
+def stream_records(path) -> list[dict]:
+    """The records of the streams the library at ``path`` learned from (``path`` + ``.streams.json``,
+    written by ``learn``), or ``[]`` where it has none (a library learned from episodes).
+
+    Raises:
+      InputError: a damaged record (unreadable, not JSON, or naming no stream).
+    """
+    rec = Path(str(path) + ".streams.json")
+    if not rec.is_file():
+        return []
+    try:
+        records = json.loads(rec.read_text())["streams"]
+        if not isinstance(records, list) or not records:
+            raise ValueError("its 'streams' is not a list naming a stream")
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise InputError(f"{rec} is damaged ({type(err).__name__}: {err})") from None
+    return records
+
+
+def library_channels(path, dim: int, records: list[dict] | None = None) -> Channels:
     """The channels of the library at ``path`` with ``dim`` dimensions: from its stream record
-    (``path`` + ``.streams.json``, the first stream's; every stream a library learned from has ``dim``
-    channels), else the DARwIn-OP's 20 joints in radians at 30 fps (a library learned from episodes).
+    (:func:`stream_records`, read unless ``records`` gives it; the first stream's: every stream a library
+    learned from has ``dim`` channels), else the DARwIn-OP's 20 joints in radians at 30 fps (a library
+    learned from episodes).
 
     Raises:
       InputError: a damaged record, one whose channels are not ``dim``, or no record and ``dim`` ≠ 20.
@@ -81,19 +101,20 @@ def library_channels(path, dim: int) -> Channels:
 
     path = Path(path)
     rec = Path(str(path) + ".streams.json")
-    if not rec.is_file():
+    records = stream_records(path) if records is None else records
+    if not records:
         if dim != len(JOINT_NAMES):
             raise InputError(f"{path} has {dim} channels and no stream record {rec.name} beside it: its channels "
                              f"and frame rate are unknown (a library learned from episodes has "
                              f"{len(JOINT_NAMES)} joints)")
         return joint_channels()
     try:
-        first = json.loads(rec.read_text())["streams"][0]
+        first = records[0]
         names = tuple(str(n) for n in first["channel_names"])
         units = tuple(str(u) for u in first["units"])
         learned = tuple(str(u) for u in first["learned_units"])
         fps = float(first["fps"])
-    except (OSError, ValueError, KeyError, IndexError, TypeError) as err:
+    except (ValueError, KeyError, TypeError) as err:
         raise InputError(f"{rec} is damaged ({type(err).__name__}: {err})") from None
     if not (len(names) == len(units) == len(learned) == dim):
         raise InputError(f"{rec} names {len(names)} channels, {path} has {dim}")

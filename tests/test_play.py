@@ -51,6 +51,15 @@ def test_channels_from_the_stream_record_or_the_darwin_joints(tmp_path, arm_libr
     (tmp_path / "lib.npz.streams.json").write_text("{not json")
     with pytest.raises(InputError, match="damaged"):
         play.library_channels(tmp_path / "lib.npz", 20)
+    for text in ('{"streams": []}', '{"streams": {"fps": 10}}', '{"streams": [{"fps": 10}]}'):
+        (tmp_path / "lib.npz.streams.json").write_text(text)
+        with pytest.raises(InputError, match="lib.npz.streams.json is damaged"):
+            play.library_channels(tmp_path / "lib.npz", 20)
+    # The record read once serves both: the channels from the records given equal those read.
+    records = play.stream_records(arm_library)
+    assert [r["channel_names"] for r in records] == [["sh", "el"]]
+    assert play.library_channels(arm_library, 2, records) == play.library_channels(arm_library, 2)
+    assert play.stream_records(tmp_path / "none.npz") == []
     # The joints in another order and case are found; an angle joint in metres is not a joint.
     names = tuple(reversed([j.upper() for j in JOINT_NAMES]))
     shuffled = play.Channels(names, ("deg",) * 20, ("rad",) * 20, 30.0, "x")

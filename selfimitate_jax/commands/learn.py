@@ -184,10 +184,11 @@ def load_base(path: Path) -> dict:
     (:func:`selfimitate_jax.play.library_channels`), and the records beside it (``.segments.csv``,
     ``.streams.json``), which the continued library's records extend."""
     from selfimitate_jax import library
-    from selfimitate_jax.play import library_channels
+    from selfimitate_jax.play import library_channels, stream_records
 
     state, cfg, params = library.load_library(path)
-    channels = library_channels(path, cfg.tgarm.dim)
+    records = stream_records(path)
+    channels = library_channels(path, cfg.tgarm.dim, records)
     rows_path = Path(str(path) + ".segments.csv")
     rows = []
     if rows_path.is_file():
@@ -200,10 +201,6 @@ def load_base(path: Path) -> dict:
         if set(header) != set(SEGMENT_FIELDS):
             raise InputError(f"{rows_path} is not a learn segments record (columns {header!r}; move it away "
                              "to go on without it)")
-    records = []
-    rec_path = Path(str(path) + ".streams.json")
-    if rec_path.is_file():  # library_channels read it already: it is a record
-        records = json.loads(rec_path.read_text())["streams"]
     return {"state": state, "cfg": cfg, "settings": library_settings(cfg, params), "channels": channels,
             "segment_rows": rows, "stream_records": records}
 
