@@ -56,7 +56,7 @@ from pathlib import Path
 import numpy as np
 
 from selfimitate_jax.errors import InputError
-from selfimitate_jax.io import read_npz, write_text
+from selfimitate_jax.io import check_file, read_npz, write_text
 
 NAME = "segment"
 HELP = "segment frames (episode .npz or video) into actions online with Inc-KSFA (ζ > τ)"
@@ -194,10 +194,7 @@ def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | No
 
     size = size or ksfa.default_config().frame_size
 
-    if not path.exists():
-        raise InputError(f"input {path} does not exist")
-    if path.is_dir():
-        raise InputError(f"input {path} is a folder, not an episode .npz, a video or a stream file")
+    check_file(path, "input")  # not a folder: an episode .npz, a video or a stream file
     if path.suffix.lower() == ".npz":
         data, names = read_npz(path, what="an episode .npz",
                                keys=("frames", "starts", "ends", "labels", "fps", "times_ms"))
