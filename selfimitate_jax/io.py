@@ -162,6 +162,18 @@ def read_npz(path: str | os.PathLike, *, what: str = "an .npz archive",
     return arrays, names
 
 
+def npz_frame_rate(value, path) -> float:
+    """An archive's ``fps`` entry as a float: one finite positive real number, else an :class:`InputError`
+    naming ``path`` and the value."""
+    import numpy as np
+
+    fps = np.asarray(value)
+    ok = fps.size == 1 and np.issubdtype(fps.dtype, np.number) and not np.issubdtype(fps.dtype, np.complexfloating)
+    if not ok or not np.isfinite(fps.item()) or fps.item() <= 0:
+        raise InputError(f"{path}: 'fps' must be one positive number, got {fps.tolist()!r}")
+    return float(fps.item())
+
+
 def progress(iterable=None, *, enabled: bool = True, **kwargs):
     """A tqdm progress bar on stderr; silent when ``enabled`` is false or ``SELFIMITATE_NO_PROGRESS`` is set."""
     from tqdm.auto import tqdm

@@ -91,7 +91,8 @@ def stream_records(path) -> list[dict]:
 def library_channels(path, dim: int, records: list[dict] | None = None) -> Channels:
     """The channels of the library at ``path`` with ``dim`` dimensions: from its stream record
     (:func:`stream_records`, read unless ``records`` gives it; the first stream's: every stream a library
-    learned from has ``dim`` channels), else the DARwIn-OP's 20 joints in radians at 30 fps (a library
+    learned from has ``dim`` channels, and was learned at one rate, its ``learned_fps`` where it was
+    resampled to it), else the DARwIn-OP's 20 joints in radians at 30 fps (a library
     learned from episodes).
 
     Raises:
@@ -113,7 +114,7 @@ def library_channels(path, dim: int, records: list[dict] | None = None) -> Chann
         names = tuple(str(n) for n in first["channel_names"])
         units = tuple(str(u) for u in first["units"])
         learned = tuple(str(u) for u in first["learned_units"])
-        fps = float(first["fps"])
+        fps = float(first.get("learned_fps", first["fps"]))  # the rate learned (``learn`` resamples to one)
     except (ValueError, KeyError, TypeError) as err:
         raise InputError(f"{rec} is damaged ({type(err).__name__}: {err})") from None
     if not (len(names) == len(units) == len(learned) == dim):

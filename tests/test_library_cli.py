@@ -55,6 +55,36 @@ def test_learn_cli_ground_truth_and_segments(tmp_path, capsys):
     assert "Inc-KSFA segments" in capsys.readouterr().out
 
 
+def test_an_episode_at_another_rate_is_learned_at_the_first_ones(tmp_path, capsys):
+    """An episode .npz whose ``fps`` says 60 (it was learned as 30 fps) beside a 30 fps one: resampled to
+    30 fps, its ground truth mapped; the same motion at twice the rate learns the library the 30 fps
+    episode learns, and its segments record keeps its own frames. A bad ``fps`` is one line."""
+    ep = write_episode(tmp_path / "a.npz", 0)
+    z = dict(np.load(ep))
+    t = np.arange(2 * len(z["joints"]) - 1) / 2.0  # every other frame is a.npz's, the others between
+    fast = np.stack([np.interp(t, np.arange(len(z["joints"])), col) for col in z["joints"].T], 1)
+    np.savez(tmp_path / "fast.npz", joints=fast.astype(np.float32), starts=2 * z["starts"],
+             ends=2 * z["ends"], labels=z["labels"], fps=np.float64(60.0))
+    assert main(["learn", str(ep), str(ep), "--out", str(tmp_path / "aa.npz")]) == 0
+    capsys.readouterr()
+    assert main(["learn", str(ep), str(tmp_path / "fast.npz"), "--out", str(tmp_path / "af.npz")]) == 0
+    err = capsys.readouterr().err
+    assert "fast.npz is at 60 fps, " in err and "resampled to 30 fps (linear in time, 249 frames to 125)" in err
+    za, zf = np.load(tmp_path / "aa.npz"), np.load(tmp_path / "af.npz")
+    assert za.files == zf.files and all(np.array_equal(za[k], zf[k]) for k in za.files)
+    from selfimitate_jax.io import read_rows_csv
+
+    rows = read_rows_csv(tmp_path / "af.npz.segments.csv", texts=("input", "label"),
+                         ints=("start", "end", "model", "founded"))
+    assert [(r["start"], r["end"], r["label"], r["model"]) for r in rows[2:]] == [(30, 108, "R1", 0),
+                                                                                  (140, 218, "L1", 1)]
+    assert [r["start_s"] for r in rows[2:]] == [r["start_s"] for r in rows[:2]]
+    np.savez(tmp_path / "bad.npz", joints=fast.astype(np.float32), fps=np.float64(-60.0))
+    assert main(["learn", str(ep), str(tmp_path / "bad.npz"), "--out", str(tmp_path / "x.npz")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "bad.npz: 'fps' must be one positive number, got -60.0" in err[0], err
+
+
 def test_learn_cli_goes_on_learning_a_library_of_episodes(tmp_path, capsys):
     """An episode library continued with a second episode is the library both learn in one call; its
     purity and Rand index are over every segment on record."""

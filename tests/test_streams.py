@@ -360,11 +360,15 @@ def test_learn_cli_on_a_stream_records_units(tmp_path, capsys):
 
 def test_learn_aligns_streams_by_channel_name(tmp_path, capsys):
     """Two logs of the same channels, one with its columns in another order: learned in the first's order
-    (the library equals the one learned from the first twice); other channels, or another rate, are one
-    line and exit 2 (they were learned column by column, joints mixed, steps of two rates)."""
+    (the library equals the one learned from the first twice); other channels are one line and exit 2
+    (they were learned column by column, joints mixed). A log at another rate is resampled to the first's
+    (it was refused): the same motion logged at twice the rate, its segments in its own frames, learns the
+    same library, and the first log at half the rate of a library continued is learned at the library's."""
     import json as _json
 
-    from selfimitate_jax import library
+    import jax
+
+    from selfimitate_jax import library, play
     from selfimitate_jax.cli import main
 
     t = np.arange(60) / 10.0
@@ -390,11 +394,40 @@ def test_learn_aligns_streams_by_channel_name(tmp_path, capsys):
     np.testing.assert_array_equal(np.asarray(sa.tgarm.means), np.asarray(sb.tgarm.means))
     rec = _json.loads((tmp_path / "ab.npz.streams.json").read_text())["streams"][1]
     assert rec["channel_names"] == ["sh", "el", "wr"] and rec["columns_reordered"]
-    for other, match in ((log("c.npy", [0, 1, 2], ["sh", "el", "hand"]), "c.npy's channels are not"),
-                         (log("d.npy", [0, 1, 2], ["sh", "el", "wr"], fps=20), "d.npy is at 20 fps, ")):
-        assert main(["learn", a, other, *common, "--out", str(tmp_path / "x.npz")]) == 2
-        err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and match in err[0], err
+    assert main(["learn", a, log("c.npy", [0, 1, 2], ["sh", "el", "hand"]), *common, "--out",
+                 str(tmp_path / "x.npz")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "c.npy's channels are not" in err[0], err
+    # The same motion at 20 fps (every other frame is a's), its segments in its 120 frames.
+    t20 = np.arange(120) / 20.0
+    p = tmp_path / "d.npy"
+    np.save(p, np.stack([30.0 * np.sin(t20), 10.0 * np.cos(t20), 5.0 * np.sin(2 * t20)], axis=1))
+    (tmp_path / "d.npy.json").write_text(_json.dumps({"fps": 20, "channel_names": ["sh", "el", "wr"],
+                                                       "units": ["deg"] * 3}))
+    seg20 = tmp_path / "seg20.json"
+    seg20.write_text(_json.dumps({"segments": [[0, 38], [40, 78], [80, 118]]}))
+    at20 = ["--segments", str(seg), "--segments", str(seg20), "--num-models", "4", "--capacity", "16"]
+    assert main(["learn", a, str(p), *at20, "--out", str(tmp_path / "ad.npz")]) == 0
+    err = capsys.readouterr().err
+    assert "d.npy is at 20 fps, " in err and "resampled to 10 fps (linear in time, 120 frames to 60)" in err, err
+    sd, _, _ = library.load_library(tmp_path / "ad.npz")
+    for x, y_ in zip(jax.tree.leaves(sa), jax.tree.leaves(sd)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y_))
+    rows = (tmp_path / "ad.npz.segments.csv").read_text().splitlines()
+    assert rows[4].startswith(f"{p},0,38,0.0000,2.0000,") and rows[6].startswith(f"{p},80,118,4.0000,6.0000,")
+    rec = _json.loads((tmp_path / "ad.npz.streams.json").read_text())["streams"]
+    assert rec[1]["fps"] == 20.0 and rec[1]["learned_fps"] == 10.0 and "learned_fps" not in rec[0]
+    # Continued: a library of d at 20 fps learns a (10 fps) at 20 fps; its channels keep the rate.
+    assert main(["learn", str(p), "--segments", str(seg20), "--num-models", "4", "--capacity", "16", "--out",
+                 str(tmp_path / "d.npz")]) == 0
+    assert main(["learn", a, "--segments", str(seg), "--library", str(tmp_path / "d.npz"), "--out",
+                 str(tmp_path / "d.npz")]) == 0
+    assert "a.npy is at 10 fps, " in capsys.readouterr().err
+    assert play.library_channels(tmp_path / "d.npz", 3).fps == 20.0
+    # A record resampled from its own rate gives the rate learned.
+    rec[0]["learned_fps"] = 5.0
+    (tmp_path / "ad.npz.streams.json").write_text(_json.dumps({"streams": rec}))
+    assert play.library_channels(tmp_path / "ad.npz", 3).fps == 5.0
 
 
 def test_learn_states_the_mse_in_the_streams_units():
@@ -742,7 +775,6 @@ def test_learn_goes_on_learning_a_library(tmp_path, capsys):
     go_on = ["--segments", str(seg), "--library", str(lib), "--out", str(lib)]
     for argv, match in (
             ([log("c.npy", [0, 1, 2], ["sh", "el", "hand"]), *go_on], "lib.npz's: hand is not among sh, el, wr"),
-            ([log("d.npy", [0, 1, 2], ["sh", "el", "wr"], fps=20), *go_on], "d.npy is at 20 fps, "),
             ([a, *go_on, "--rho", "0.9"], "--rho 0.9 differs from the 0.85 "),
             ([a, *go_on, "--capacity", "8"], "--capacity 8 is smaller than the 16 "),
             ([a, "--segments", str(seg), "--library", str(seg), "--out", str(tmp_path / "x.npz")],

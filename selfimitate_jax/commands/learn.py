@@ -8,7 +8,10 @@ are, per episode, the ``segments`` of a JSON written by ``selfimitate segment`` 
 episode, in order), else the episode's ground-truth actions. All of an episode's joints (a stream's
 channels) are learned. Inputs are matched by channel name (an episode's are the DARwIn-OP's joints): one
 whose columns are the first input's in another order is learned in the first's (said on stderr); other
-channels, or another frame rate (a model's step is one frame), are an error.
+channels are an error. A model's step is one frame, so a library learns one frame rate, the first
+input's (or the ``--library``'s): an input at another rate is resampled to it, linear in time, its
+segments and ground truth mapped onto the frames learned (said on stderr; its stream record keeps the
+rate it was read at).
 
 Each segment is scored against every model learned so far; it joins the best one when its per-frame
 log-likelihood clears the threshold −(D/2)·log(2πγ) + log ρ + margin, else it founds a new model
@@ -41,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from selfimitate_jax.errors import InputError
-from selfimitate_jax.io import check_file, read_npz, write_rows_csv
+from selfimitate_jax.io import check_file, npz_frame_rate, read_npz, write_rows_csv
 
 #: LIBRARY.npz.segments.csv: each learned segment, in its input's frames (as its segments JSON gives
 #: them) and seconds (on a recorder's clock where frames were missing), the model that learned it (−1: the
@@ -208,7 +211,7 @@ def load_base(path: Path) -> dict:
 def load_joints(path: Path) -> dict:
     """``joints`` (T, D) float32 and, if present, ground truth (starts, ends, labels) of an episode."""
     check_file(path, "episode file")
-    z, names = read_npz(path, what="an episode .npz", keys=("joints", "starts", "ends", "labels"))
+    z, names = read_npz(path, what="an episode .npz", keys=("joints", "starts", "ends", "labels", "fps"))
     if "joints" not in z:
         raise InputError(f"{path} has no 'joints' array (keys: {', '.join(names)})")
     j = np.asarray(z["joints"])
@@ -218,12 +221,36 @@ def load_joints(path: Path) -> dict:
     if not np.all(np.isfinite(j)):
         raise InputError(f"{path}: 'joints' holds {int((~np.isfinite(j)).sum())} non-finite values")
     out = {"joints": j}
+    if "fps" in z:  # its joints' rate (``simulate`` writes 30); else the sim's 30 fps
+        out["fps"] = npz_frame_rate(z["fps"], path)
     if "starts" in z and "ends" in z:
         from selfimitate_jax.metrics import check_ground_truth
 
         out["starts"], out["ends"], labels = check_ground_truth(z["starts"], z["ends"], z.get("labels"),
                                                                 len(j), path)
         out["labels"] = labels if labels is not None else [str(i) for i in range(len(out["starts"]))]
+    return out
+
+
+def resample_episode(ep: dict, fps_from: float, fps_to: float) -> dict:
+    """``ep`` (an input of :func:`run`) read at ``fps_to``: ``joints`` linear in time from the first frame
+    to the last one's (:func:`selfimitate_jax.play.to_rate`); ``slots``: each of the file's frames' row
+    of them, the nearest (half up; through the recorder's clock where the input has one), so its segments
+    map onto them; ground-truth ``starts`` / ``ends`` mapped the same way; a stream's record gains
+    ``learned_fps``."""
+    from selfimitate_jax.play import to_rate
+
+    n = len(ep["joints"])
+    joints = to_rate(ep["joints"], n, fps_from, fps_to).astype(np.float32)
+
+    def rows(frames) -> np.ndarray:
+        return np.minimum(np.floor(np.asarray(frames) * (fps_to / fps_from) + 0.5).astype(np.int64), len(joints) - 1)
+
+    out = {**ep, "joints": joints, "slots": rows(ep["slots"] if "slots" in ep else np.arange(n))}
+    if "starts" in ep:
+        out.update(starts=rows(ep["starts"]), ends=rows(ep["ends"]))
+    if "stream" in ep:
+        out["stream"] = {**ep["stream"], "learned_fps": float(fps_to)}
     return out
 
 
@@ -358,34 +385,41 @@ def run(args: argparse.Namespace) -> int:
         else:
             ep = load_joints(path)
             names = list(JOINT_NAMES) if ep["joints"].shape[1] == len(JOINT_NAMES) else None
-            fps = FPS
+            fps = ep.get("fps", FPS)
         if dim is None:
             dim, ref, ref_path, ref_fps = ep["joints"].shape[1], names, path, fps
         elif ep["joints"].shape[1] != dim:
             raise InputError(f"{path} has {ep['joints'].shape[1]} joints, "
                              f"{'the first episode' if base is None else ref_path} {dim}")
-        elif abs(fps / ref_fps - 1.0) > 1e-3:  # a model's step is one frame: of one rate
-            raise InputError(f"{path} is at {fps:g} fps, {ref_path} at {ref_fps:g}: a library learns "
-                             "one frame rate (resample one of them)")
         ep, order = align_channels(ep, names, path, ref, ref_path)
+        truth = list(zip(ep["starts"].tolist(), ep["ends"].tolist())) if "starts" in ep else None  # as given
+        if abs(fps / ref_fps - 1.0) > 1e-3:  # a model's step is one frame: the library's rate
+            n = len(ep["joints"])
+            ep = resample_episode(ep, fps, ref_fps)
+            print(f"selfimitate learn: {path} is at {fps:.4g} fps, {ref_path} at {ref_fps:.4g}: resampled to "
+                  f"{ref_fps:.4g} fps (linear in time, {n} frames to {len(ep['joints'])}), its segments mapped "
+                  "onto those frames", file=sys.stderr)
+            fps = ref_fps
         if order is not None:
             print(f"selfimitate learn: {path}: its channels are {ref_path}'s in another order; learned in "
                   f"{ref_path}'s", file=sys.stderr)
         if "stream" in ep:
             stream_records.append(ep["stream"])
         if args.segments is not None and "slots" in ep:  # segments in the file's frames, joints on the clock
+            # (or resampled to the library's rate): each segment on the rows its frames are
             slots = ep["slots"]
             given = load_segments(args.segments[i], len(slots))
             bounds = [(int(slots[s]), int(slots[e])) for s, e in given]
-            clk = ep["stream"]["clock"]
-            print(f"selfimitate learn: {path}: {clk['num_slots'] - len(slots)} of the {clk['num_slots']} frames "
-                  f"of its recorder's clock ({clk['fps']:.4g} fps) are missing; learned on that clock, "
-                  f"{clk['filled']} blended from the frames either side"
-                  + (f", {clk['held']} held in stalls" if clk["held"] else ""), file=sys.stderr)
+            clk = ep.get("stream", {}).get("clock")
+            if clk is not None:
+                print(f"selfimitate learn: {path}: {clk['num_slots'] - len(slots)} of the {clk['num_slots']} "
+                      f"frames of its recorder's clock ({clk['fps']:.4g} fps) are missing; learned on that clock, "
+                      f"{clk['filled']} blended from the frames either side"
+                      + (f", {clk['held']} held in stalls" if clk["held"] else ""), file=sys.stderr)
         elif args.segments is not None:
             bounds = given = load_segments(args.segments[i], len(ep["joints"]))
         elif "starts" in ep:
-            bounds = given = list(zip(ep["starts"].tolist(), ep["ends"].tolist()))
+            bounds, given = list(zip(ep["starts"].tolist(), ep["ends"].tolist())), truth
         else:
             raise InputError(f"{path} has no ground-truth starts/ends: pass --segments")
         # frames as given (the file's), seconds from the frames learned (on a recorder's clock, its times)
@@ -433,7 +467,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         rec = streams.write_stream_record(args.out, stream_records)
         r0 = stream_records[0]
-        print(f"streams: {len(stream_records)} at {r0['fps']:g} fps, channels "
+        print(f"streams: {len(stream_records)} at {r0.get('learned_fps', r0['fps']):g} fps, channels "
               f"{', '.join(f'{n} [{u}]' for n, u in zip(r0['channel_names'], r0['learned_units']))} "
               f"(as learned; recorded in {rec})")
 

@@ -56,7 +56,7 @@ from pathlib import Path
 import numpy as np
 
 from selfimitate_jax.errors import InputError
-from selfimitate_jax.io import check_file, read_npz, write_text
+from selfimitate_jax.io import check_file, npz_frame_rate, read_npz, write_text
 
 NAME = "segment"
 HELP = "segment frames (episode .npz or video) into actions online with Inc-KSFA (ζ > τ)"
@@ -210,7 +210,7 @@ def load_input(path: Path, size: tuple[int, int] | None = None, stats: dict | No
             truth = {"starts": starts.tolist(), "ends": ends.tolist(), "labels": labels}
         times = _frame_times(data["times_ms"], len(frames), path) if "times_ms" in data else None
         if "fps" in data:
-            fps = _frame_rate(data["fps"], path)
+            fps = npz_frame_rate(data["fps"], path)
         elif times is not None and len(times) > 1:  # the rate the times show
             from selfimitate_jax.rate import clock
 
@@ -241,14 +241,6 @@ def _frame_times(value, num_frames: int, path) -> np.ndarray:
     from selfimitate_jax.rate import check_times
 
     return check_times(t, f"{path}: 'times_ms'")
-
-
-def _frame_rate(value, path) -> float:
-    fps = np.asarray(value)
-    ok = fps.size == 1 and np.issubdtype(fps.dtype, np.number) and not np.issubdtype(fps.dtype, np.complexfloating)
-    if not ok or not np.isfinite(fps.item()) or fps.item() <= 0:
-        raise InputError(f"{path}: 'fps' must be one positive number, got {fps.tolist()!r}")
-    return float(fps.item())
 
 
 def segment_frames(frames: np.ndarray, *, fps: float = 30.0, native_rate: bool = False,
