@@ -8,16 +8,20 @@ branch taken, equals the other branch's (e.g. an exact fallback that leaves rows
 or a padded step that leaves a member's carry unchanged either way): then a member's result never
 depends on the rest of the batch.
 
-:func:`broadcast_together` makes the fields of a parameter grid one shape, so ``vmap`` maps them all.
+:func:`broadcast_together` makes the fields of a parameter grid one shape, so ``vmap`` maps them all;
+:func:`check_params` checks their values before they become arrays.
 """
 
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
-__all__ = ["any_in_batch", "max_in_batch", "any_each_in_batch", "broadcast_together"]
+from selfimitate_jax.errors import InputError
+
+__all__ = ["any_in_batch", "max_in_batch", "any_each_in_batch", "broadcast_together", "check_params"]
 
 
 def broadcast_together(arrays) -> list:
@@ -25,6 +29,25 @@ def broadcast_together(arrays) -> list:
     a grid (a leading axis) and the rest scalars, so that ``jax.vmap`` maps every field."""
     shape = jnp.broadcast_shapes(*(jnp.shape(a) for a in arrays))
     return [jnp.broadcast_to(a, shape) for a in arrays]
+
+
+def check_params(checks) -> None:
+    """Each ``(name, value, ok, bounds)`` of ``checks``: ``value`` (a number or an array of them: a grid)
+    finite, and ``ok`` (of it as a float64 NumPy array) true everywhere, else an :class:`InputError`
+    "``name`` must be ``bounds``, got ``value``". A NaN fails every ``ok`` (its comparisons are false).
+    Traced values (a ``make_params`` called inside ``jit`` or ``vmap``) cannot be read and are not
+    checked."""
+    for name, value, ok, bounds in checks:
+        if any(isinstance(v, jax.core.Tracer) for v in jax.tree.leaves(value)):
+            continue
+        a = np.asarray(value, np.float64)
+        if not (np.all(np.isfinite(a)) and np.all(ok(a))):
+            raise InputError(f"{name} must be {bounds}, got {value!r}")
+
+
+def whole(a: np.ndarray) -> np.ndarray:
+    """Where ``a`` holds whole numbers (a frame count given as 6.0 is 6; 2.5 is not one)."""
+    return a == np.round(a)
 
 
 def _over_whole_batch(reduce, name: str, doc: str):

@@ -72,7 +72,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from selfimitate_jax._batch import broadcast_together
+from selfimitate_jax._batch import broadcast_together, check_params, whole
 from selfimitate_jax.errors import InputError
 
 STILL, PENDING_START, ACTION, PENDING_END = 0, 1, 2, 3
@@ -195,36 +195,24 @@ def make_params(tau=0.1, hysteresis=0.7, noise_gate=1.5, noise_rate=0.05, noise_
     """Build :class:`BoundaryParams`, checking ranges (InputError names the bad value). Array values make
     a grid: every field is broadcast to one common shape, so ``jax.vmap`` maps each along its leading
     axis (``jax.vmap(lambda p: detect(zeta, valid, p, turn))(make_params(tau=jnp.array([...])))``)."""
-    if np.any(np.asarray(tau) < 0) or not np.all(np.isfinite(np.asarray(tau, np.float64))):
-        raise InputError(f"tau must be a finite number ≥ 0, got {tau!r}")
-    if np.any(np.asarray(hysteresis) <= 0) or np.any(np.asarray(hysteresis) > 1):
-        raise InputError(f"hysteresis must be in (0, 1], got {hysteresis!r}")
-    if np.any(np.asarray(noise_gate) < 0):
-        raise InputError(f"noise_gate must be ≥ 0, got {noise_gate!r}")
-    if np.any(np.asarray(noise_rate) <= 0) or np.any(np.asarray(noise_rate) > 1):
-        raise InputError(f"noise_rate must be in (0, 1], got {noise_rate!r}")
-    if np.any(np.asarray(noise_init) < 0):
-        raise InputError(f"noise_init must be ≥ 0, got {noise_init!r}")
-    if np.any(np.asarray(onset_gate) < 0):
-        raise InputError(f"onset_gate must be ≥ 0, got {onset_gate!r}")
-    if np.any(np.asarray(min_duration) < 1):
-        raise InputError(f"min_duration must be ≥ 1 frame, got {min_duration!r}")
-    if np.any(np.asarray(smooth) < 1) or np.any(np.asarray(smooth) > HISTORY - 2):
-        raise InputError(f"smooth must be in [1, {HISTORY - 2}] frames, got {smooth!r}")
-    if np.any(np.asarray(join_gap) < 0):
-        raise InputError(f"join_gap must be ≥ 0 frames, got {join_gap!r}")
-    if np.any(np.asarray(min_gap) < 1):
-        raise InputError(f"min_gap must be ≥ 1 frame, got {min_gap!r}")
-    if np.any(np.asarray(start_lead) < 0) or np.any(np.asarray(start_lead) > HISTORY - 2):
-        raise InputError(f"start_lead must be in [0, {HISTORY - 2}] frames, got {start_lead!r}")
-    r = np.asarray(reversal, np.float64)
-    if np.any(~np.isfinite(r)) or np.any(r < -1) or np.any(r > 1):
-        raise InputError(f"reversal must be a cosine in [-1, 1] (-1: off), got {reversal!r}")
-    b = np.asarray(bridge, np.float64)
-    if np.any(~np.isfinite(b)) or np.any(b < 0):
-        raise InputError(f"bridge must be a finite factor ≥ 0 (0: off), got {bridge!r}")
-    if np.any(np.asarray(bridge_rest) < 1):
-        raise InputError(f"bridge_rest must be ≥ 1 frame, got {bridge_rest!r}")
+    last = HISTORY - 2
+    check_params((
+        ("tau", tau, lambda a: a >= 0, "a finite number ≥ 0"),
+        ("hysteresis", hysteresis, lambda a: (a > 0) & (a <= 1), "in (0, 1]"),
+        ("noise_gate", noise_gate, lambda a: a >= 0, "a finite number ≥ 0"),
+        ("noise_rate", noise_rate, lambda a: (a > 0) & (a <= 1), "in (0, 1]"),
+        ("noise_init", noise_init, lambda a: a >= 0, "a finite number ≥ 0"),
+        ("onset_gate", onset_gate, lambda a: a >= 0, "a finite number ≥ 0"),
+        ("min_duration", min_duration, lambda a: whole(a) & (a >= 1), "≥ 1 frame (a whole number)"),
+        ("smooth", smooth, lambda a: whole(a) & (a >= 1) & (a <= last), f"in [1, {last}] frames (a whole number)"),
+        ("join_gap", join_gap, lambda a: whole(a) & (a >= 0), "≥ 0 frames (a whole number)"),
+        ("min_gap", min_gap, lambda a: whole(a) & (a >= 1), "≥ 1 frame (a whole number)"),
+        ("start_lead", start_lead, lambda a: whole(a) & (a >= 0) & (a <= last),
+         f"in [0, {last}] frames (a whole number)"),
+        ("reversal", reversal, lambda a: (a >= -1) & (a <= 1), "a cosine in [-1, 1] (-1: off)"),
+        ("bridge", bridge, lambda a: a >= 0, "a finite factor ≥ 0 (0: off)"),
+        ("bridge_rest", bridge_rest, lambda a: whole(a) & (a >= 1), "≥ 1 frame (a whole number)"),
+    ))
     f = lambda v: jnp.asarray(v, dtype)  # noqa: E731
     i = lambda v: jnp.asarray(v, jnp.int32)  # noqa: E731
     fields = BoundaryParams(f(tau), f(hysteresis), f(noise_gate), f(noise_rate), f(noise_init),

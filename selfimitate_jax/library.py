@@ -37,7 +37,7 @@ import numpy as np
 from jax import Array
 
 from selfimitate_jax import hmm as hmm_lib
-from selfimitate_jax._batch import broadcast_together
+from selfimitate_jax._batch import broadcast_together, check_params
 from selfimitate_jax._batch import max_in_batch as _max_in_batch
 from selfimitate_jax import tgarm
 from selfimitate_jax.errors import InputError
@@ -93,7 +93,12 @@ class LibraryParams(NamedTuple):
 
 
 def make_params(rho=0.85, gamma=0.01, pi0=1.0, a0=1.0, loglik_margin=0.0) -> LibraryParams:
-    """``LibraryParams`` of float32 arrays broadcast to one common shape."""
+    """``LibraryParams`` of float32 arrays broadcast to one common shape; a value out of range (a NaN or
+    inf, ρ outside (0, 1), γ, π0 or a0 ≤ 0) is an :class:`InputError` naming it."""
+    check_params((*tgarm.vigilance_checks(rho, gamma),
+                  ("pi0", pi0, lambda a: a > 0, "a finite number > 0 (a new state's π before normalising)"),
+                  ("a0", a0, lambda a: a > 0, "a finite number > 0 (a new transition's weight before normalising)"),
+                  ("loglik_margin", loglik_margin, np.isfinite, "a finite number of nats per frame")))
     return LibraryParams(*broadcast_together([jnp.asarray(v, jnp.float32) for v in (rho, gamma, pi0, a0,
                                                                                      loglik_margin)]))
 

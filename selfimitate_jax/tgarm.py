@@ -35,7 +35,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from selfimitate_jax._batch import any_in_batch as _any_in_batch
-from selfimitate_jax._batch import broadcast_together
+from selfimitate_jax._batch import broadcast_together, check_params
 from selfimitate_jax.errors import InputError
 
 __all__ = [
@@ -79,8 +79,17 @@ class TGARMParams(NamedTuple):
     gamma: Array  # () f32
 
 
+def vigilance_checks(rho, gamma) -> tuple:
+    """:func:`selfimitate_jax._batch.check_params` rows of ρ (eq. 21's vigilance, in (0, 1)) and γ (the new
+    node's covariance γ·I, > 0), shared by the library's parameters."""
+    return (("rho", rho, lambda a: (a > 0) & (a < 1), "in (0, 1) (the vigilance of eq. 21)"),
+            ("gamma", gamma, lambda a: a > 0, "a finite number > 0 (a new node's covariance γ·I)"))
+
+
 def make_params(rho=0.85, gamma=0.01) -> TGARMParams:
-    """``TGARMParams`` as float32 arrays broadcast to one common shape (a grid is a leading axis)."""
+    """``TGARMParams`` as float32 arrays broadcast to one common shape (a grid is a leading axis); a value
+    out of range (a NaN, ρ outside (0, 1), γ ≤ 0) is an :class:`InputError` naming it."""
+    check_params(vigilance_checks(rho, gamma))
     return TGARMParams(*broadcast_together([jnp.asarray(v, jnp.float32) for v in (rho, gamma)]))
 
 

@@ -117,6 +117,42 @@ def test_start_lead_moves_starts_after_a_pause_not_shared_boundaries():
         bd.make_params(start_lead=-1)
 
 
+NAN, INF = float("nan"), float("inf")
+
+
+@pytest.mark.parametrize("field,value,says", [
+    ("hysteresis", NAN, "hysteresis must be in (0, 1], got nan"),
+    ("noise_gate", INF, "noise_gate must be a finite number ≥ 0, got inf"),
+    ("noise_gate", NAN, "noise_gate must be a finite number ≥ 0, got nan"),
+    ("noise_rate", NAN, "noise_rate must be in (0, 1], got nan"),
+    ("noise_init", INF, "noise_init must be a finite number ≥ 0, got inf"),
+    ("onset_gate", NAN, "onset_gate must be a finite number ≥ 0, got nan"),
+    ("min_duration", 2.5, "min_duration must be ≥ 1 frame (a whole number), got 2.5"),
+    ("min_duration", NAN, "min_duration must be ≥ 1 frame (a whole number), got nan"),
+    ("join_gap", INF, "join_gap must be ≥ 0 frames (a whole number), got inf"),
+    ("smooth", 1.5, "smooth must be in [1, 30] frames (a whole number), got 1.5"),
+    ("bridge", NAN, "bridge must be a finite factor ≥ 0 (0: off), got nan"),
+    ("bridge_rest", 2.5, "bridge_rest must be ≥ 1 frame (a whole number), got 2.5"),
+    ("tau", [0.1, NAN], "tau must be a finite number ≥ 0, got [0.1, nan]"),
+])
+def test_make_params_names_a_non_finite_or_fractional_setting(field, value, says):
+    """A NaN or inf setting, or a fractional frame count, is one InputError naming it: a NaN passed every
+    check written as ``x < 0`` into the program, an inf went on as a gate or a count, and 2.5 frames was
+    cut to 2 without a word."""
+    import re
+
+    with pytest.raises(InputError, match=re.escape(says)):
+        bd.make_params(**{field: value})
+
+
+def test_make_params_takes_whole_floats_and_traced_values():
+    """6.0 frames is 6; inside ``jit`` / ``vmap`` (a grid built in the program) the values, which cannot
+    be read there, are taken unchecked (reading them raised a tracer error before)."""
+    assert int(bd.make_params(min_duration=6.0).min_duration) == 6
+    taus = jax.jit(jax.vmap(lambda t: bd.make_params(tau=t).tau))(jnp.asarray([0.1, 0.3]))
+    np.testing.assert_allclose(np.asarray(taus), [0.1, 0.3])
+
+
 def test_noise_reference_suppresses_opening_stillness_of_order_one():
     """Before any action ζ ≈ 1 (δ and its mean are both noise): the noise gate keeps it still."""
     rng = np.random.default_rng(3)

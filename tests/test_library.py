@@ -70,6 +70,28 @@ def learned():
     return segs, valid, labels, params, state, info
 
 
+
+@pytest.mark.parametrize("make,kw,says", [
+    ("tgarm", {"rho": 1.0}, "rho must be in (0, 1) (the vigilance of eq. 21), got 1.0"),
+    ("tgarm", {"rho": float("nan")}, "rho must be in (0, 1)"),
+    ("tgarm", {"gamma": 0.0}, "gamma must be a finite number > 0 (a new node's covariance γ·I), got 0.0"),
+    ("library", {"rho": [0.5, 1.5]}, "rho must be in (0, 1) (the vigilance of eq. 21), got [0.5, 1.5]"),
+    ("library", {"gamma": float("inf")}, "gamma must be a finite number > 0"),
+    ("library", {"pi0": -1.0}, "pi0 must be a finite number > 0"),
+    ("library", {"a0": float("nan")}, "a0 must be a finite number > 0"),
+    ("library", {"loglik_margin": float("-inf")}, "loglik_margin must be a finite number of nats per frame"),
+])
+def test_parameters_out_of_range_are_named(make, kw, says):
+    """``tgarm.make_params`` and ``library.make_params`` took any value: ρ = 1.5 or a NaN γ learned a map
+    of nonsense (or NaN scores) without a word; now one InputError names the value."""
+    import re
+
+    with pytest.raises(InputError, match=re.escape(says)):
+        (tgarm if make == "tgarm" else L).make_params(**kw)
+    ok = (tgarm if make == "tgarm" else L).make_params(rho=jnp.asarray([0.5, 0.9]), gamma=0.01)
+    assert ok.rho.shape == ok.gamma.shape == (2,)
+
+
 def test_each_action_gets_its_own_model_across_speeds(learned):
     segs, valid, labels, params, state, info = learned
     models = np.asarray(info.model)
