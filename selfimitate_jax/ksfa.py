@@ -52,7 +52,7 @@ import numpy as np
 from jax import Array
 
 from selfimitate_jax._batch import any_in_batch as _any_in_batch
-from selfimitate_jax._batch import broadcast_together
+from selfimitate_jax._batch import broadcast_together, check_params
 from selfimitate_jax.errors import InputError
 
 KERNELS = ("rbf", "linear")
@@ -203,16 +203,10 @@ def make_params(sigma=0.1, admit=0.8, noise_floor=1e-7, forget=1.0, dtype=jnp.fl
     The keyword defaults are the earlier releases' (and the feature streams' noise floor), not the values
     chosen for frames: for a grid around those, :func:`replace_params` on :func:`default_params`."""
     vals = dict(sigma=sigma, admit=admit, noise_floor=noise_floor, forget=forget)
-    for name, v in vals.items():
-        a = np.asarray(v, dtype=np.float64)
-        if not np.all(np.isfinite(a)):
-            raise InputError(f"KSFA parameter {name} must be finite, got {v!r}")
-    if np.any(np.asarray(sigma) <= 0):
-        raise InputError(f"sigma must be > 0, got {sigma!r}")
-    if np.any(np.asarray(forget) <= 0) or np.any(np.asarray(forget) > 1):
-        raise InputError(f"forget must be in (0, 1], got {forget!r}")
-    if np.any(np.asarray(noise_floor) < 0):
-        raise InputError(f"noise_floor must be ≥ 0, got {noise_floor!r}")
+    check_params((("sigma", sigma, lambda a: a > 0, "> 0 (a finite kernel width)"),
+                  ("admit", admit, np.isfinite, "a finite coherence threshold"),
+                  ("noise_floor", noise_floor, lambda a: a >= 0, "a finite number ≥ 0"),
+                  ("forget", forget, lambda a: (a > 0) & (a <= 1), "in (0, 1]")))
     return KSFAParams(*broadcast_together([jnp.asarray(vals[k], dtype) for k in KSFAParams._fields]))
 
 
