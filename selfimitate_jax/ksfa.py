@@ -53,7 +53,7 @@ from jax import Array
 
 from selfimitate_jax._batch import any_in_batch as _any_in_batch
 from selfimitate_jax._batch import broadcast_together, check_params
-from selfimitate_jax.errors import InputError
+from selfimitate_jax.errors import InputError, check_whole
 
 KERNELS = ("rbf", "linear")
 FULL_POLICIES = ("replace_lru", "freeze")
@@ -99,7 +99,11 @@ class KSFAConfig:
             raise InputError(f"delta_with must be one of {DELTA_WITH}, got {self.delta_with!r}")
         if self.dtype not in ("float32", "float64"):
             raise InputError(f"dtype must be float32 or float64, got {self.dtype!r}")
+        if len(self.frame_size) != 2:
+            raise InputError(f"frame_size must be (width, height), got {self.frame_size!r}")
         w, h = self.frame_size
+        check_whole("", frame_width=w, frame_height=h, capacity=self.capacity, rank=self.rank,
+                    num_slow=self.num_slow, lag=self.lag)
         if w < 1 or h < 1:
             raise InputError(f"frame_size must be positive, got {self.frame_size}")
         if self.lag < 1:

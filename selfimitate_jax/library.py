@@ -40,7 +40,7 @@ from selfimitate_jax import hmm as hmm_lib
 from selfimitate_jax._batch import broadcast_together, check_params
 from selfimitate_jax._batch import max_in_batch as _max_in_batch
 from selfimitate_jax import tgarm
-from selfimitate_jax.errors import InputError
+from selfimitate_jax.errors import InputError, check_whole
 from selfimitate_jax.io import check_file, read_npz
 
 __all__ = [
@@ -76,6 +76,7 @@ class LibraryConfig:
     blend: str = "seen"
 
     def __post_init__(self):
+        check_whole("library ", num_models=self.num_models)
         if int(self.num_models) < 1:
             raise InputError(f"library num_models must be >= 1, got {self.num_models}")
         if self.blend not in BLENDS:

@@ -36,7 +36,7 @@ from jax import Array
 
 from selfimitate_jax._batch import any_in_batch as _any_in_batch
 from selfimitate_jax._batch import broadcast_together, check_params
-from selfimitate_jax.errors import InputError
+from selfimitate_jax.errors import InputError, check_whole
 
 __all__ = [
     "TGARMConfig", "TGARMParams", "TGARMState", "TGARMInfo",
@@ -59,6 +59,7 @@ class TGARMConfig:
     cov_floor: float = 1e-4
 
     def __post_init__(self):
+        check_whole("TGARM ", capacity=self.capacity, dim=self.dim)
         if int(self.capacity) < 1:
             raise InputError(f"TGARM capacity must be >= 1, got {self.capacity}")
         if int(self.dim) < 1:

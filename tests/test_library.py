@@ -71,6 +71,23 @@ def learned():
 
 
 
+def test_static_sizes_must_be_whole_numbers():
+    """A size given as a float (8.0 node slots, 2.5 models) or a bool is one InputError naming it; it was
+    taken, and failed later inside ``jnp.zeros`` with a shape error (or built a one-slot map of True)."""
+    import re
+
+    from selfimitate_jax import ksfa
+
+    for make, says in ((lambda: tgarm.TGARMConfig(8.0, 3), "TGARM capacity must be a whole number, got 8.0"),
+                       (lambda: tgarm.TGARMConfig(True, 3), "TGARM capacity must be a whole number, got True"),
+                       (lambda: L.LibraryConfig(num_models=2.5), "library num_models must be a whole number"),
+                       (lambda: ksfa.KSFAConfig(capacity=256.0), "capacity must be a whole number, got 256.0"),
+                       (lambda: ksfa.KSFAConfig(frame_size=(40.0, 30)), "frame_width must be a whole number")):
+        with pytest.raises(InputError, match=re.escape(says)):
+            make()
+    assert tgarm.TGARMConfig(np.int64(8), np.int32(3)).capacity == 8  # NumPy integers are whole numbers
+
+
 @pytest.mark.parametrize("make,kw,says", [
     ("tgarm", {"rho": 1.0}, "rho must be in (0, 1) (the vigilance of eq. 21), got 1.0"),
     ("tgarm", {"rho": float("nan")}, "rho must be in (0, 1)"),
