@@ -21,7 +21,7 @@ from jax import Array
 
 from selfimitate_jax.errors import InputError
 
-__all__ = ["any_in_batch", "max_in_batch", "any_each_in_batch", "broadcast_together", "check_params"]
+__all__ = ["any_in_batch", "max_in_batch", "any_each_in_batch", "broadcast_together", "check_params", "is_whole"]
 
 
 def broadcast_together(arrays) -> list:
@@ -38,14 +38,15 @@ def check_params(checks) -> None:
     Traced values (a ``make_params`` called inside ``jit`` or ``vmap``) cannot be read and are not
     checked."""
     for name, value, ok, bounds in checks:
-        if any(isinstance(v, jax.core.Tracer) for v in jax.tree.leaves(value)):
+        try:
+            a = np.asarray(value, np.float64)
+        except jax.errors.TracerArrayConversionError:
             continue
-        a = np.asarray(value, np.float64)
         if not (np.all(np.isfinite(a)) and np.all(ok(a))):
             raise InputError(f"{name} must be {bounds}, got {value!r}")
 
 
-def whole(a: np.ndarray) -> np.ndarray:
+def is_whole(a: np.ndarray) -> np.ndarray:
     """Where ``a`` holds whole numbers (a frame count given as 6.0 is 6; 2.5 is not one)."""
     return a == np.round(a)
 

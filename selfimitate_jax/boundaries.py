@@ -72,7 +72,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from selfimitate_jax._batch import broadcast_together, check_params, whole
+from selfimitate_jax._batch import broadcast_together, check_params, is_whole
 from selfimitate_jax.errors import InputError
 
 STILL, PENDING_START, ACTION, PENDING_END = 0, 1, 2, 3
@@ -203,15 +203,15 @@ def make_params(tau=0.1, hysteresis=0.7, noise_gate=1.5, noise_rate=0.05, noise_
         ("noise_rate", noise_rate, lambda a: (a > 0) & (a <= 1), "in (0, 1]"),
         ("noise_init", noise_init, lambda a: a >= 0, "a finite number ≥ 0"),
         ("onset_gate", onset_gate, lambda a: a >= 0, "a finite number ≥ 0"),
-        ("min_duration", min_duration, lambda a: whole(a) & (a >= 1), "≥ 1 frame (a whole number)"),
-        ("smooth", smooth, lambda a: whole(a) & (a >= 1) & (a <= last), f"in [1, {last}] frames (a whole number)"),
-        ("join_gap", join_gap, lambda a: whole(a) & (a >= 0), "≥ 0 frames (a whole number)"),
-        ("min_gap", min_gap, lambda a: whole(a) & (a >= 1), "≥ 1 frame (a whole number)"),
-        ("start_lead", start_lead, lambda a: whole(a) & (a >= 0) & (a <= last),
+        ("min_duration", min_duration, lambda a: is_whole(a) & (a >= 1), "≥ 1 frame (a whole number)"),
+        ("smooth", smooth, lambda a: is_whole(a) & (a >= 1) & (a <= last), f"in [1, {last}] frames (a whole number)"),
+        ("join_gap", join_gap, lambda a: is_whole(a) & (a >= 0), "≥ 0 frames (a whole number)"),
+        ("min_gap", min_gap, lambda a: is_whole(a) & (a >= 1), "≥ 1 frame (a whole number)"),
+        ("start_lead", start_lead, lambda a: is_whole(a) & (a >= 0) & (a <= last),
          f"in [0, {last}] frames (a whole number)"),
         ("reversal", reversal, lambda a: (a >= -1) & (a <= 1), "a cosine in [-1, 1] (-1: off)"),
         ("bridge", bridge, lambda a: a >= 0, "a finite factor ≥ 0 (0: off)"),
-        ("bridge_rest", bridge_rest, lambda a: whole(a) & (a >= 1), "≥ 1 frame (a whole number)"),
+        ("bridge_rest", bridge_rest, lambda a: is_whole(a) & (a >= 1), "≥ 1 frame (a whole number)"),
     ))
     f = lambda v: jnp.asarray(v, dtype)  # noqa: E731
     i = lambda v: jnp.asarray(v, jnp.int32)  # noqa: E731
