@@ -62,7 +62,8 @@ def run(args) -> list[Path]:
         ax.set_xlim(a, b)
         ax.set_ylim(floor, 1e4)
         ax.set_ylabel("significance ratio ζ")
-    axes[0, 0].legend(loc="upper right", fontsize=8, ncol=3)
+    # above the first panel, clear of the actions' labels in it
+    axes[0, 0].legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), fontsize=8, ncol=3, frameon=False)
     axes[-1, 0].set_xlabel("frame (30 fps)")
     fig.suptitle("Inc-KSFA significance ratio — shaded: detected actions; dotted: ground truth "
                  "(2.5 rad/s, fixed interval, noise σ = 0.01)")
