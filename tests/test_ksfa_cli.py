@@ -47,7 +47,8 @@ def test_npz_with_ground_truth(tmp_path, capsys):
     assert "accuracy start" in capsys.readouterr().out
     # --noise-gate reaches the rule and the JSON; ζ does not depend on it
     from selfimitate_jax import boundaries
-    assert res["settings"]["boundary_params"]["noise_gate"] == pytest.approx(float(boundaries.default_params().noise_gate))
+    assert res["settings"]["boundary_params"]["noise_gate"] == \
+        pytest.approx(float(boundaries.default_params().noise_gate))
     assert main(["segment", str(path), "--noise-gate", "5", "--out", str(out)]) == 0
     gated = json.loads(out.read_text())
     assert gated["settings"]["boundary_params"]["noise_gate"] == pytest.approx(5.0)

@@ -308,7 +308,8 @@ def test_per_action_speeds_and_a_seeded_speed_range():
         (slow.t_end - slow.t_start)[0], (fast.t_end - fast.t_start)[1], (fast.t_end - fast.t_start)[2],
         (slow.t_end - slow.t_start)[3]])
     _assert_same_schedule(act.build_schedule(labels, [2.5] * 4, "fixed"), act.build_schedule(labels, 2.5, "fixed"))
-    _assert_same_schedule(act.build_schedule(labels, np.float32(2.5), "fixed"), act.build_schedule(labels, 2.5, "fixed"))
+    _assert_same_schedule(act.build_schedule(labels, np.float32(2.5), "fixed"),
+                          act.build_schedule(labels, 2.5, "fixed"))
     with pytest.raises(InputError, match="4 actions need 1 or 4 speeds, got 3"):
         act.build_schedule(labels, [1.0, 2.0, 3.0], "fixed")
     with pytest.raises(InputError, match="speed must be a positive number of rad/s, got -1"):

@@ -80,6 +80,7 @@ def run(args) -> list[Path]:
                                  "median_ratio": round(float(np.median(ratios)), 4)})
                     r = rows[-1]
                     print(f"{name}, γ {gamma:g}, {kind} segments, blend {blend}: {r['short']}/{r['actions']} "
-                          f"actions play under {SHORT:g} of their demonstrations (median ratio {r['median_ratio']:.2f})")
+                          f"actions play under {SHORT:g} of their demonstrations "
+                          f"(median ratio {r['median_ratio']:.2f})")
     args.out.mkdir(parents=True, exist_ok=True)
     return [write_rows_csv(args.out / "chain_lengths.csv", rows, FIELDS)]

@@ -316,7 +316,8 @@ def _plot(path: Path, seqs, labels, scores) -> Path:
     handles = [Patch(color=cols[k], label=n) for k, n in enumerate(names)]
     handles += [Patch(color=grey, label="unmatched label"), Patch(color=black, label="no action")]
     fig.legend(handles=handles, loc="lower center", ncol=7, fontsize=7, frameon=False)
-    fig.suptitle("mocap6: true vs inferred labels (inferred coloured by their per-sequence Hungarian match)", fontsize=10)
+    fig.suptitle("mocap6: true vs inferred labels (inferred coloured by their per-sequence Hungarian match)",
+                 fontsize=10)
     fig.tight_layout(rect=(0, 0.06, 1, 0.97))
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
