@@ -98,10 +98,12 @@ def check_creatable_folder(path: str | os.PathLike) -> Path:
 
 def check_file(path: str | os.PathLike, what: str) -> Path:
     """``path`` as a :class:`Path` when it is a file; else an :class:`InputError` saying that it is a
-    folder or that it does not exist (``what``: "episode file", "library file", …)."""
+    folder, that it does not exist, or that it is a pipe or a device, which the readers here do not take
+    (``what``: "episode file", "library file", …)."""
     path = Path(path)
     if not path.is_file():
-        state = "is a folder" if path.is_dir() else "does not exist"
+        state = ("is a folder" if path.is_dir() else "does not exist" if not path.exists() else
+                 "is not a file but a pipe or a device: write it to a file and give that")
         raise InputError(f"{what} {path} {state}" if what else f"{path} {state}")
     return path
 

@@ -115,3 +115,19 @@ def test_a_folder_given_as_a_file_is_said_to_be_one(tmp_path, capsys, argv):
     assert len(err) == 1 and f"{d} is a folder" in err[0] and "does not exist" not in err[0], err
     with pytest.raises(InputError, match=f"episode file {tmp_path / 'x.npz'} does not exist"):
         check_file(tmp_path / "x.npz", "episode file")
+
+
+@pytest.mark.parametrize("argv", [
+    ["segment", "{p}", "--out", "{t}/o.json"],
+    ["learn", "{p}", "--out", "{t}/l.npz"],
+])
+def test_a_pipe_given_as_a_file_is_said_to_be_one(tmp_path, capsys, argv):
+    """A named pipe (or ``<(...)``'s /dev/fd/N) where a file belongs is one line saying so: it read "does
+    not exist", of a path that does. Nothing is read from it (no writer is ever attached here)."""
+    import os
+
+    fifo = tmp_path / "clip.avi"
+    os.mkfifo(fifo)
+    assert main([a.format(p=fifo, t=tmp_path) for a in argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{fifo} is not a file but a pipe or a device" in err[0], err
