@@ -64,7 +64,7 @@ def test_an_episode_at_another_rate_is_learned_at_the_first_ones(tmp_path, capsy
     t = np.arange(2 * len(z["joints"]) - 1) / 2.0  # every other frame is a.npz's, the others between
     fast = np.stack([np.interp(t, np.arange(len(z["joints"])), col) for col in z["joints"].T], 1)
     np.savez(tmp_path / "fast.npz", joints=fast.astype(np.float32), starts=2 * z["starts"],
-             ends=2 * z["ends"], labels=z["labels"], fps=np.float64(60.0))
+             ends=2 * z["ends"] + 1, labels=z["labels"], fps=np.float64(60.0))
     assert main(["learn", str(ep), str(ep), "--out", str(tmp_path / "aa.npz")]) == 0
     capsys.readouterr()
     assert main(["learn", str(ep), str(tmp_path / "fast.npz"), "--out", str(tmp_path / "af.npz")]) == 0
@@ -76,13 +76,30 @@ def test_an_episode_at_another_rate_is_learned_at_the_first_ones(tmp_path, capsy
 
     rows = read_rows_csv(tmp_path / "af.npz.segments.csv", texts=("input", "label"),
                          ints=("start", "end", "model", "founded"))
-    assert [(r["start"], r["end"], r["label"], r["model"]) for r in rows[2:]] == [(30, 108, "R1", 0),
-                                                                                  (140, 218, "L1", 1)]
+    assert [(r["start"], r["end"], r["label"], r["model"]) for r in rows[2:]] == [(30, 109, "R1", 0),
+                                                                                  (140, 219, "L1", 1)]
     assert [r["start_s"] for r in rows[2:]] == [r["start_s"] for r in rows[:2]]
     np.savez(tmp_path / "bad.npz", joints=fast.astype(np.float32), fps=np.float64(-60.0))
     assert main(["learn", str(ep), str(tmp_path / "bad.npz"), "--out", str(tmp_path / "x.npz")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "bad.npz: 'fps' must be one positive number, got -60.0" in err[0], err
+
+
+def test_resampled_frames_map_onto_the_rows_of_their_time():
+    """Each file frame's first and last row at the new rate: 30 → 60 fps, frame k is rows 2k, 2k + 1; 60 →
+    30 fps, frames 2k and 2k + 1 are row k (the odd one has none of its own: it ends on the row before);
+    ground truth too, a one-frame action keeping its start's row."""
+    from selfimitate_jax.commands.learn import resample_episode
+
+    x = np.arange(10, dtype=np.float32)[:, None]
+    up = resample_episode({"joints": x, "starts": np.array([0, 4]), "ends": np.array([3, 9])}, 30.0, 60.0)
+    assert len(up["joints"]) == 19 and up["slots"].tolist() == list(range(0, 19, 2))[:10]
+    assert up["end_slots"].tolist() == [1, 3, 5, 7, 9, 11, 13, 15, 17, 18]  # the last frame's time is the last row
+    assert (up["starts"].tolist(), up["ends"].tolist()) == ([0, 8], [7, 18])
+    down = resample_episode({"joints": x, "starts": np.array([0, 3, 5]), "ends": np.array([1, 3, 9])}, 60.0, 30.0)
+    assert len(down["joints"]) == 5 and down["slots"].tolist() == [0, 1, 1, 2, 2, 3, 3, 4, 4, 4]
+    assert down["end_slots"].tolist() == [0, 0, 1, 1, 2, 2, 3, 3, 4, 4]
+    assert (down["starts"].tolist(), down["ends"].tolist()) == ([0, 2, 3], [0, 2, 4])  # [3, 3]: no row, keeps 2
 
 
 def test_learn_cli_goes_on_learning_a_library_of_episodes(tmp_path, capsys):

@@ -234,21 +234,30 @@ def load_joints(path: Path) -> dict:
 
 def resample_episode(ep: dict, fps_from: float, fps_to: float) -> dict:
     """``ep`` (an input of :func:`run`) read at ``fps_to``: ``joints`` linear in time from the first frame
-    to the last one's (:func:`selfimitate_jax.play.to_rate`); ``slots``: each of the file's frames' row
-    of them, the nearest (half up; through the recorder's clock where the input has one), so its segments
-    map onto them; ground-truth ``starts`` / ``ends`` mapped the same way; a stream's record gains
+    to the last one's (:func:`selfimitate_jax.play.to_rate`), and where each of the file's frames lies
+    among those rows, so that its segments and ground truth map onto them: ``slots``, the first row at or
+    after the frame's time, and ``end_slots``, the last row before the next frame's (through the
+    recorder's clock where the input has one). Adjacent segments stay adjacent (a 60 fps frame pair 2k,
+    2k + 1 is the 30 fps row k; a 30 fps frame k the 60 fps rows 2k, 2k + 1); a segment too short to hold
+    a row of its own, at a lower rate, keeps the row after its start. A stream's record gains
     ``learned_fps``."""
     from selfimitate_jax.play import to_rate
 
     n = len(ep["joints"])
     joints = to_rate(ep["joints"], n, fps_from, fps_to).astype(np.float32)
+    r, last = fps_to / fps_from, len(joints) - 1
 
-    def rows(frames) -> np.ndarray:
-        return np.minimum(np.floor(np.asarray(frames) * (fps_to / fps_from) + 0.5).astype(np.int64), len(joints) - 1)
+    def first_row(frames) -> np.ndarray:
+        return np.clip(np.ceil(np.asarray(frames, np.float64) * r - 1e-9).astype(np.int64), 0, last)
 
-    out = {**ep, "joints": joints, "slots": rows(ep["slots"] if "slots" in ep else np.arange(n))}
+    def end_row(frames) -> np.ndarray:
+        return np.clip(np.ceil((np.asarray(frames, np.float64) + 1) * r - 1e-9).astype(np.int64) - 1, 0, last)
+
+    frames = ep["slots"] if "slots" in ep else np.arange(n)
+    out = {**ep, "joints": joints, "slots": first_row(frames), "end_slots": end_row(frames)}
     if "starts" in ep:
-        out.update(starts=rows(ep["starts"]), ends=rows(ep["ends"]))
+        starts = first_row(ep["starts"])
+        out.update(starts=starts, ends=np.maximum(end_row(ep["ends"]), starts))
     if "stream" in ep:
         out["stream"] = {**ep["stream"], "learned_fps": float(fps_to)}
     return out
@@ -408,8 +417,9 @@ def run(args: argparse.Namespace) -> int:
         if args.segments is not None and "slots" in ep:  # segments in the file's frames, joints on the clock
             # (or resampled to the library's rate): each segment on the rows its frames are
             slots = ep["slots"]
+            ends = ep.get("end_slots", slots)
             given = load_segments(args.segments[i], len(slots))
-            bounds = [(int(slots[s]), int(slots[e])) for s, e in given]
+            bounds = [(int(slots[s]), max(int(ends[e]), int(slots[s]))) for s, e in given]
             clk = ep.get("stream", {}).get("clock")
             if clk is not None:
                 print(f"selfimitate learn: {path}: {clk['num_slots'] - len(slots)} of the {clk['num_slots']} "
