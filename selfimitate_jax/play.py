@@ -92,8 +92,8 @@ def library_channels(path, dim: int, records: list[dict] | None = None) -> Chann
     """The channels of the library at ``path`` with ``dim`` dimensions: from its stream record
     (:func:`stream_records`, read unless ``records`` gives it; the first stream's: every stream a library
     learned from has ``dim`` channels, and was learned at one rate, its ``learned_fps`` where it was
-    resampled to it), else the DARwIn-OP's 20 joints in radians at 30 fps (a library
-    learned from episodes).
+    resampled to it), else the DARwIn-OP's 20 joints in radians at 30 fps (a library learned from
+    episodes).
 
     Raises:
       InputError: a damaged record, one whose channels are not ``dim``, or no record and ``dim`` ≠ 20.

@@ -415,7 +415,7 @@ def run(args: argparse.Namespace) -> int:
         if "stream" in ep:
             stream_records.append(ep["stream"])
         if args.segments is not None and "slots" in ep:  # segments in the file's frames, joints on the clock
-            # (or resampled to the library's rate): each segment on the rows its frames are
+            # (or resampled to the library's rate): each segment on the rows of its frames' times
             slots = ep["slots"]
             ends = ep.get("end_slots", slots)
             given = load_segments(args.segments[i], len(slots))
