@@ -85,7 +85,11 @@ def check_ground_truth(starts, ends, labels, num_frames: int, source) -> tuple[n
 
 
 def _as_segments(segments) -> np.ndarray:
-    arr = np.asarray(segments, dtype=np.int64).reshape(-1, 2) if len(segments) else np.zeros((0, 2), np.int64)
+    raw = np.asarray(segments, dtype=np.float64).reshape(-1, 2) if len(segments) else np.zeros((0, 2))
+    if not np.all(np.isfinite(raw)) or np.any(raw != np.round(raw)):
+        bad = raw[~(np.isfinite(raw) & (raw == np.round(raw))).all(axis=1)][0]
+        raise InputError(f"segment [{bad[0]:g}, {bad[1]:g}] is not two whole frame indices")
+    arr = raw.astype(np.int64)
     if np.any(arr[:, 1] < arr[:, 0]):
         bad = arr[arr[:, 1] < arr[:, 0]][0]
         raise InputError(f"segment [{bad[0]}, {bad[1]}] ends before it starts")

@@ -44,6 +44,12 @@ def test_bad_input():
         score_segments([[10, 5]], [0], [3])
     with pytest.raises(InputError, match="decided_at"):
         score_segments([[0, 3]], [0], [3], decided_at=[1, 2])
+    # A NaN or fractional bound is named (a NaN raised numpy's ValueError; 2.5 was cut to 2)
+    with pytest.raises(InputError, match=r"segment \[0, nan\] is not two whole frame indices"):
+        score_segments([[0, float("nan")]], [0], [3])
+    with pytest.raises(InputError, match=r"segment \[0, 2.5\] is not two whole frame indices"):
+        score_segments([[0, 3]], [0], [2.5])
+    assert score_segments([[0.0, 3.0]], [0], [3]).f1 == score_segments([[0, 3]], [0], [3]).f1
     with pytest.raises(InputError, match="margin"):
         score_segments([[0, 3]], [0], [3], margin=-1)
 
