@@ -99,8 +99,11 @@ class KSFAConfig:
             raise InputError(f"delta_with must be one of {DELTA_WITH}, got {self.delta_with!r}")
         if self.dtype not in ("float32", "float64"):
             raise InputError(f"dtype must be float32 or float64, got {self.dtype!r}")
-        if len(self.frame_size) != 2:
+        if isinstance(self.frame_size, (str, bytes)) or not hasattr(self.frame_size, "__len__") \
+                or len(self.frame_size) != 2:
             raise InputError(f"frame_size must be (width, height), got {self.frame_size!r}")
+        # a list ([40, 30], as JSON gives it) as the tuple a static argument must be (hashable)
+        object.__setattr__(self, "frame_size", tuple(self.frame_size))
         w, h = self.frame_size
         check_whole("", frame_width=w, frame_height=h, capacity=self.capacity, rank=self.rank,
                     num_slow=self.num_slow, lag=self.lag)

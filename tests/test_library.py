@@ -73,7 +73,8 @@ def learned():
 
 def test_static_sizes_must_be_whole_numbers():
     """A size given as a float (8.0 node slots, 2.5 models) or a bool is one InputError naming it; it was
-    taken, and failed later inside ``jnp.zeros`` with a shape error (or built a one-slot map of True)."""
+    taken, and failed later inside ``jnp.zeros`` with a shape error (or built a one-slot map of True). A
+    frame size given as a list is taken as its tuple (it made a config no jit could take: unhashable)."""
     import re
 
     from selfimitate_jax import ksfa
@@ -82,9 +83,12 @@ def test_static_sizes_must_be_whole_numbers():
                        (lambda: tgarm.TGARMConfig(True, 3), "TGARM capacity must be a whole number, got True"),
                        (lambda: L.LibraryConfig(num_models=2.5), "library num_models must be a whole number"),
                        (lambda: ksfa.KSFAConfig(capacity=256.0), "capacity must be a whole number, got 256.0"),
-                       (lambda: ksfa.KSFAConfig(frame_size=(40.0, 30)), "frame_width must be a whole number")):
+                       (lambda: ksfa.KSFAConfig(frame_size=(40.0, 30)), "frame_width must be a whole number"),
+                       (lambda: ksfa.KSFAConfig(frame_size=40), "frame_size must be (width, height), got 40")):
         with pytest.raises(InputError, match=re.escape(says)):
             make()
+    # a frame size as a list (as JSON gives it) is the tuple a static argument must be
+    assert ksfa.KSFAConfig(frame_size=[40, 30]) == ksfa.KSFAConfig() and hash(ksfa.KSFAConfig(frame_size=[40, 30]))
     assert tgarm.TGARMConfig(np.int64(8), np.int32(3)).capacity == 8  # NumPy integers are whole numbers
 
 
