@@ -76,7 +76,9 @@ def stream_records(path) -> list[dict]:
     Raises:
       InputError: a damaged record (unreadable, not JSON, or naming no stream).
     """
-    rec = Path(str(path) + ".streams.json")
+    from selfimitate_jax.streams import stream_record_path
+
+    rec = stream_record_path(path)
     if not rec.is_file():
         return []
     try:
@@ -99,9 +101,10 @@ def library_channels(path, dim: int, records: list[dict] | None = None) -> Chann
       InputError: a damaged record, one whose channels are not ``dim``, or no record and ``dim`` ≠ 20.
     """
     from selfimitate_jax.sim.model import JOINT_NAMES
+    from selfimitate_jax.streams import stream_record_path
 
     path = Path(path)
-    rec = Path(str(path) + ".streams.json")
+    rec = stream_record_path(path)
     records = stream_records(path) if records is None else records
     if not records:
         if dim != len(JOINT_NAMES):

@@ -729,11 +729,16 @@ def episode_from_stream(path, args) -> dict:
     return out
 
 
+def stream_record_path(library_path) -> Path:
+    """Where the stream record of the library at ``library_path`` lies: ``LIBRARY.npz.streams.json``."""
+    return Path(str(library_path) + ".streams.json")
+
+
 def write_stream_record(library_path, records: list[dict]) -> Path:
     """``LIBRARY.npz.streams.json``: which streams (rate, channel names, units as read and as learned)
     a library was learned from."""
     from selfimitate_jax.io import write_text
 
-    path = Path(str(library_path) + ".streams.json")
+    path = stream_record_path(library_path)
     write_text(path, json.dumps({"library": str(library_path), "streams": records}, indent=1))
     return path

@@ -473,7 +473,7 @@ def run(args: argparse.Namespace) -> int:
     table = write_rows_csv(Path(str(args.out) + ".segments.csv"), before + seg_rows, SEGMENT_FIELDS)
     stream_records = ([] if base is None else base["stream_records"]) + stream_records
     if not stream_records:  # a record left by a library this one replaced would describe other channels
-        Path(str(args.out) + ".streams.json").unlink(missing_ok=True)
+        streams.stream_record_path(args.out).unlink(missing_ok=True)
     else:
         rec = streams.write_stream_record(args.out, stream_records)
         r0 = stream_records[0]
