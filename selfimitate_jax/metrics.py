@@ -86,8 +86,9 @@ def check_ground_truth(starts, ends, labels, num_frames: int, source) -> tuple[n
 
 def _as_segments(segments) -> np.ndarray:
     raw = np.asarray(segments, dtype=np.float64).reshape(-1, 2) if len(segments) else np.zeros((0, 2))
-    if not np.all(np.isfinite(raw)) or np.any(raw != np.round(raw)):
-        bad = raw[~(np.isfinite(raw) & (raw == np.round(raw))).all(axis=1)][0]
+    whole = (np.isfinite(raw) & (raw == np.round(raw))).all(axis=1)
+    if not np.all(whole):
+        bad = raw[~whole][0]
         raise InputError(f"segment [{bad[0]:g}, {bad[1]:g}] is not two whole frame indices")
     arr = raw.astype(np.int64)
     if np.any(arr[:, 1] < arr[:, 0]):
