@@ -453,7 +453,8 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, restart: bool = False, show_
                          copies=chunk // num_dev)
     num_chunks = int(math.ceil(n / chunk))
     chunk_file = lambda c: out / "chunks" / f"chunk_{c:05d}.csv"  # noqa: E731
-    done = {c: _check_chunk(chunk_file(c), grid, np.arange(c * chunk, min((c + 1) * chunk, n)))
+    chunk_points = lambda c: np.arange(c * chunk, min((c + 1) * chunk, n))  # noqa: E731
+    done = {c: _check_chunk(chunk_file(c), grid, chunk_points(c))
             for c in range(num_chunks) if chunk_file(c).exists()}  # the finished chunks' rows
     if "chunk" not in manifest:  # recorded once the finished chunks are known to be of this size
         _write_manifest(out, dict(manifest, chunk=chunk))
@@ -492,7 +493,7 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, restart: bool = False, show_
     for c in progress(range(num_chunks), desc="sweep", unit="chunk", enabled=show_progress):
         if c in done:
             continue
-        idx = np.arange(c * chunk, min((c + 1) * chunk, n))
+        idx = chunk_points(c)
         pad = np.concatenate([idx, np.full(chunk - len(idx), idx[-1])])  # pad the last chunk: one shape
         f32 = lambda x: jax.device_put(jnp.asarray(x, jnp.float32), grid_sh)  # noqa: E731
         summary = program(f32(grid["rho"][pad]), f32(grid["gamma"][pad]),
