@@ -446,6 +446,12 @@ def test_load_errors(tmp_path):
     np.savez(tmp_path / "other.npz", x=np.zeros(3))
     with pytest.raises(InputError, match="cannot read"):
         load_episode(tmp_path / "other.npz")
+    # a rate that cannot be one (it was taken as float(fps) whatever it was)
+    with np.load(save_episode(_fake_episode(), tmp_path / "ep.npz"), allow_pickle=False) as z:
+        arrays = dict(z)
+    np.savez(tmp_path / "nan_fps.npz", **{**arrays, "fps": np.float64("nan")})
+    with pytest.raises(InputError, match="'fps' must be one positive number, got nan"):
+        load_episode(tmp_path / "nan_fps.npz")
 
 
 def test_spec_key_is_stable_and_distinguishes():

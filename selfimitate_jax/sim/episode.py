@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from selfimitate_jax.errors import InputError
-from selfimitate_jax.io import check_file, read_npz
+from selfimitate_jax.io import check_file, npz_frame_rate, read_npz
 from selfimitate_jax.sim import actions as act
 from selfimitate_jax.sim.model import FPS, JOINT_NAMES, STEPS_PER_FRAME, Indices, assets_dir
 
@@ -245,7 +245,7 @@ def load_episode(path: str | Path) -> Episode:
     arrays = {k: z[k] for k in _ARRAY_KEYS}
     try:
         labels = tuple(str(s) for s in z["labels"])
-        fps = float(z["fps"])
+        fps = npz_frame_rate(z["fps"], path)
         spec = EpisodeSpec.from_json(str(z["spec"]))
     except InputError:
         raise
