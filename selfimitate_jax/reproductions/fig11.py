@@ -106,7 +106,8 @@ def run(args) -> list[Path]:
                         label=f"{j} demonstrated")
                 ax.plot(t, np.degrees(motion[:, c]), color=color, lw=lw, ls="--", alpha=0.6 if lw > 2 else 1.0,
                         label=f"{j} learned")
-                ax.plot(t, np.degrees(recon[:, c]), color=color, lw=0.8, ls=":", alpha=0.8)
+                ax.plot(t, np.degrees(recon[:, c]), color=color, lw=0.8, ls=":", alpha=0.8,
+                        label=f"{j} Viterbi M_s")
             ax.set_title(f"({tag}) {label}: model {model}, {entry['nodes']} nodes, "
                          f"{len(members)} segments\nMSE generated {mse_gen:.2g}, Viterbi {mse_vit:.2g} rad²",
                          fontsize=9)
