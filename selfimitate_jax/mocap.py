@@ -304,7 +304,8 @@ CMU_LENGTH_M = 0.0254 / 0.45  # CMU ASF files declare `length 0.45`: one unit is
 
 
 def to_si(stream):
-    """Degrees to radians and CMU length units to metres (what TGAR-HMM's γ, in rad², expects)."""
+    """Degrees and servo steps to radians and CMU length units to metres (what TGAR-HMM's γ, in rad²,
+    expects)."""
     stream = stream.to_radians()
     data = stream.data.astype(np.float64)
     units = list(stream.units)
@@ -317,15 +318,18 @@ def to_si(stream):
 
 def from_si(data, units) -> np.ndarray:
     """The inverse of :func:`to_si`: ``(T, C)`` values in SI units back to the channels' own ``units`` (as
-    recorded: radians to degrees, metres to CMU lengths, others as they are), float64."""
-    from selfimitate_jax.streams import _DEG_UNITS
+    recorded: radians to degrees or servo steps, metres to CMU lengths, others as they are), float64."""
+    from selfimitate_jax.streams import _DEG_UNITS, servo_unit
 
     data = np.array(data, np.float64)
     if data.ndim != 2 or data.shape[1] != len(units):
         raise InputError(f"from_si needs (T, {len(units)}) data for units {list(units)}, got shape {data.shape}")
     for i, u in enumerate(units):
+        servo = servo_unit(u)
         if str(u).lower() in _DEG_UNITS:
             data[:, i] = np.rad2deg(data[:, i])
+        elif servo is not None:
+            data[:, i] = data[:, i] / servo[1] + servo[0]
         elif u == "cmu_length":
             data[:, i] /= CMU_LENGTH_M
     return data

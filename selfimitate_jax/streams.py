@@ -34,6 +34,10 @@ Non-finite values are an :class:`InputError` naming the first one, unless ``nonf
 each is replaced by the channel's previous finite value (the first finite value for a leading run) and
 the number replaced is kept in :attr:`Stream.num_filled`, so nothing is silently altered.
 
+Units: a channel in degrees, or in a servo's position steps (``mx28``, the DARwIn-OP's MX-28: 4096 a turn,
+2048 at zero; ``rx28``: 1024 over 300°, :data:`SERVO_UNITS`), is learned in radians
+(:meth:`Stream.to_radians`) and written back in its own unit; any other unit is kept as it is.
+
 Preprocessing for Inc-KSFA lives here too, because it is the same for every stream:
 :func:`delay_embed` (causal time-delay embedding, so the online segmenter sees a few frames of motion at
 once) and :func:`rms_scale` (one scalar amplitude of the stream, for a kernel width stated relative to
@@ -57,6 +61,19 @@ from selfimitate_jax.stream_text import read_sidecar, read_text
 SUFFIXES = (".dat", ".txt", ".csv", ".npy")
 _DEG_UNITS = ("deg", "degree", "degrees", "°")
 _RAD_UNITS = ("rad", "radian", "radians")
+#: A Dynamixel servo's present-position register read as an angle: ``(zero, radians a step, steps)``.
+#: ``mx28``: an MX-28, the DARwIn-OP's servo (4096 steps a turn, 2048 at the joint's zero); ``rx28``: an
+#: RX-28 or AX-12, and the DARwIn-OP framework built for them (``MX28_1024``): 1024 steps over 300°, 512
+#: at zero (ROBOTIS' e-manual; the framework's ``MX28::Value2Angle``). A hyphen may be written
+#: (``MX-28``).
+SERVO_UNITS = {"mx28": (2048.0, 2.0 * math.pi / 4096.0, 4096), "rx28": (512.0, math.radians(300.0) / 1024.0, 1024)}
+
+
+def servo_unit(unit: str) -> tuple[float, float, int] | None:
+    """The :data:`SERVO_UNITS` entry that ``unit`` names (case and a hyphen aside; ``ax12`` is ``rx28``'s),
+    None for any other unit."""
+    key = str(unit).lower().replace("-", "")
+    return SERVO_UNITS.get("rx28" if key == "ax12" else key)
 #: Column names read as the frames' times (case-insensitive; a unit after ``_`` as in ``time_ms``):
 #: ``t``, ``time``, ``timestamp``, ``stamp``, ``%time`` (``rostopic echo -p``'s, in nanoseconds).
 _TIME_NAME = re.compile(r"^(?P<ros>%)?(?:t|time|times|timestamp|time_stamp|stamp)(?:_(?P<unit>s|ms|us|ns))?$",
@@ -156,12 +173,27 @@ class Stream:
         return max(1, int(round(seconds * self.fps)))
 
     def to_radians(self) -> "Stream":
-        """Channels in degrees converted to radians (others unchanged): TGAR-HMM's γ is in rad²."""
-        deg = np.asarray([u.lower() in _DEG_UNITS for u in self.units])
+        """Channels in degrees or in servo steps (:data:`SERVO_UNITS`) converted to radians (others
+        unchanged): TGAR-HMM's γ is in rad². A servo value outside its register's range (0 … steps − 1)
+        is an :class:`InputError` naming it: that channel is in another unit."""
         data = self.data.astype(np.float64)
-        data[:, deg] = np.deg2rad(data[:, deg])
-        units = tuple("rad" if d else u for d, u in zip(deg, self.units))
-        return dataclasses.replace(self, data=data.astype(np.float32), units=units)
+        units = list(self.units)
+        for i, u in enumerate(self.units):
+            servo = servo_unit(u)
+            if u.lower() in _DEG_UNITS:
+                data[:, i] = np.deg2rad(data[:, i])
+            elif servo is not None:
+                zero, step, steps = servo
+                bad = np.flatnonzero((data[:, i] < 0) | (data[:, i] > steps - 1))
+                if len(bad):
+                    raise InputError(f"{self.source or 'stream'}: channel {self.channel_names[i]} in {u} has "
+                                     f"{data[bad[0], i]:g} at frame {bad[0]}, outside the servo's 0 … {steps - 1} "
+                                     f"(give that channel's unit, e.g. deg or rad)")
+                data[:, i] = (data[:, i] - zero) * step
+            else:
+                continue
+            units[i] = "rad"
+        return dataclasses.replace(self, data=data.astype(np.float32), units=tuple(units))
 
     def select(self, channels: Sequence[str]) -> "Stream":
         """A stream of the named channels only, in the given order."""
@@ -575,7 +607,8 @@ def add_stream_arguments(p, fps_help: str = ""):
     g.add_argument("--channels", default=None, metavar="A,B,...",
                    help="channel names, comma-separated, one for each column (a time column too)")
     g.add_argument("--units", default=None, metavar="U[,U...]",
-                   help="channel units, comma-separated (a time column's too), or one for all (e.g. deg)")
+                   help="channel units, comma-separated (a time column's too), or one for all (e.g. deg; "
+                        "mx28 / rx28: a Dynamixel's position register, learned as radians)")
     g.add_argument("--nonfinite", choices=("raise", "hold"), default=None,
                    help="NaN/inf values: an error (default) or hold the previous value (counted)")
     g.add_argument("--time-column", default=None, metavar="NAME",

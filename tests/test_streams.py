@@ -64,6 +64,65 @@ def test_degrees_to_radians_only_where_degrees(tmp_path):
     assert r.units == ("rad", "m", "rad")
 
 
+def test_servo_steps_to_radians_and_back():
+    """A Dynamixel position register (MX-28: 4096 steps a turn, 2048 at zero; RX-28 / AX-12: 1024 over 300°,
+    512 at zero) is read as radians, and written back in its steps."""
+    from selfimitate_jax import mocap
+
+    s = streams.Stream(data=np.asarray([[2048.0, 3072.0, 0.0, 512.0, 1023.0, 90.0],
+                                        [1024.0, 2048.0, 4095.0, 0.0, 512.0, 0.0]]), fps=10,
+                       channel_names=tuple("abcdef"), units=("mx28", "MX-28", "Mx28", "rx28", "AX-12", "deg"))
+    r = s.to_radians()
+    step = np.radians(300.0) / 1024
+    np.testing.assert_allclose(r.data, [[0.0, np.pi / 2, -np.pi, 0.0, 511 * step, np.pi / 2],
+                                        [-np.pi / 2, 0.0, 2047 * np.pi / 2048, -512 * step, 0.0, 0.0]],
+                               rtol=1e-6, atol=1e-7)
+    assert r.units == ("rad",) * 6
+    np.testing.assert_allclose(mocap.from_si(r.data, s.units), s.data, atol=2e-3)  # float32 radians
+
+
+@pytest.mark.parametrize("value, unit, top", [(4096.0, "mx28", 4095), (-1.0, "mx28", 4095), (1024.0, "rx28", 1023)])
+def test_a_servo_value_outside_its_register_is_an_error(value, unit, top):
+    s = streams.Stream(data=np.asarray([[100.0, 1000.0], [101.0, value]]), fps=10, channel_names=("a", "b"),
+                       units=("deg", unit), source="log.csv")
+    with pytest.raises(InputError, match=f"log.csv: channel b in {unit} has {value:g} at frame 1, outside the "
+                                         f"servo's 0 … {top}"):
+        s.to_radians()
+
+
+def test_learn_cli_reads_servo_steps_as_the_angles_they_are(tmp_path, capsys):
+    """The same motion logged in MX-28 steps and in degrees (each step 360/4096°, exact) learns the same
+    library; its record keeps the unit it was logged in, and its models play back in it."""
+    import json as _json
+
+    from selfimitate_jax import library
+    from selfimitate_jax.cli import main
+
+    t = np.arange(60) / 10.0
+    steps = np.round(2048 + np.stack([30.0 * np.sin(t), 10.0 * np.cos(t)], axis=1) * 4096 / 360)
+    seg = tmp_path / "seg.json"
+    seg.write_text(_json.dumps({"segments": [[0, 19], [20, 39], [40, 59]]}))
+    libs = {}
+    for unit, values in (("mx28", steps), ("deg", (steps - 2048) * 360 / 4096)):
+        p = tmp_path / f"arm_{unit}.csv"
+        p.write_text("# fps: 10\n" + f"sh [{unit}],el [{unit}]\n" + "".join(f"{a:.9g},{b:.9g}\n" for a, b in values))
+        out = tmp_path / f"lib_{unit}.npz"
+        assert main(["learn", str(p), "--segments", str(seg), "--gamma", "0.05", "--num-models", "4",
+                     "--capacity", "8", "--out", str(out)]) == 0
+        rec = _json.loads((tmp_path / f"lib_{unit}.npz.streams.json").read_text())["streams"][0]
+        assert rec["units"] == [unit, unit] and rec["learned_units"] == ["rad", "rad"]
+        libs[unit] = library.load_library(out)[0]
+    assert "channels sh [rad], el [rad]" in capsys.readouterr().out
+    assert int(libs["mx28"].num_models) == int(libs["deg"].num_models) >= 1
+    np.testing.assert_allclose(np.asarray(libs["mx28"].tgarm.means), np.asarray(libs["deg"].tgarm.means),
+                               rtol=1e-5, atol=1e-6)
+    # Played back, a model is written in the steps it was logged in (a controller's register values).
+    assert main(["imitate", str(tmp_path / "lib_mx28.npz"), "--play", "0", "--out", str(tmp_path / "o")]) == 0
+    back = streams.load_stream(tmp_path / "o" / "model_0.csv")
+    assert back.units == ("mx28", "mx28") and back.channel_names == ("sh", "el")
+    assert 2048 - 30 * 4096 / 360 - 1 < back.data.min() and back.data.max() < 2048 + 30 * 4096 / 360 + 1
+
+
 @pytest.mark.parametrize("content, match", [
     ("1 2 3\n4 5\n", "expected 3"),
     ("1 2 x\n", "'x' is not a number"),

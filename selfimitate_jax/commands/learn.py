@@ -3,7 +3,8 @@
 EPISODES are episode .npz files as written by ``selfimitate simulate`` (``joints`` (T, 20) rad; with
 ``starts``/``ends``/``labels`` when they carry ground truth) or feature streams (.dat/.txt/.csv/.npy: a
 robot's joint log or any (T, C) signal, read as ``selfimitate segment`` reads them, in SI units, degrees
-to radians; a recorder's dropped frames blended on its clock; see selfimitate_jax.streams). The segments
+and servo steps (``--units mx28``) to radians; a recorder's dropped frames blended on its clock; see
+selfimitate_jax.streams). The segments
 are, per episode, the ``segments`` of a JSON written by ``selfimitate segment`` (``--segments``, one per
 episode, in order), else the episode's ground-truth actions. All of an episode's joints (a stream's
 channels) are learned. Inputs are matched by channel name (an episode's are the DARwIn-OP's joints): one
