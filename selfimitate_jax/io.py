@@ -108,6 +108,74 @@ def check_file(path: str | os.PathLike, what: str) -> Path:
     return path
 
 
+def input_kind(head: bytes, whole: bool = True) -> tuple[str, str]:
+    """What a file's first bytes ``head`` (``whole``: the whole file) say it is, as ``(kind, suffix)`` (the
+    suffix its readers go by): an .npz (a zip archive), an .npy (NumPy's magic), a text stream (UTF-8
+    without NUL bytes; ``.csv`` where its first line that is not a comment holds a comma or a semicolon,
+    else ``.txt``), else a video, which OpenCV recognises by its content (no suffix)."""
+    if head.startswith((b"PK\x03\x04", b"PK\x05\x06")):
+        return "an episode .npz", ".npz"
+    if head.startswith(b"\x93NUMPY"):
+        return "an .npy stream", ".npy"
+    text = head.removeprefix(b"\xef\xbb\xbf")
+    if b"\0" not in text:
+        import codecs
+
+        try:  # a character cut at the end of a full head is not an error
+            lines = codecs.getincrementaldecoder("utf-8")().decode(text, final=whole).splitlines()
+        except UnicodeDecodeError:
+            lines = None
+        if lines is not None:
+            first = next((ln for ln in lines if ln.strip() and not ln.lstrip().startswith("#")), "")
+            return "a text stream", ".csv" if ("," in first or ";" in first) else ".txt"
+    return "a video", ""
+
+
+@contextlib.contextmanager
+def spooled_input(path: str | os.PathLike, what: str = "input") -> Iterator[tuple[Path, str | None]]:
+    """``path`` as a file its readers can open more than once, and a line saying what was done (None where
+    nothing was): ``(path, note)``.
+
+    ``-`` (standard input) or a named pipe (``<(ffmpeg … -f matroska -)``, ``mkfifo``) is read to its end
+    into a temporary folder, under the suffix its first bytes give (:func:`input_kind`), and removed
+    after the ``with`` body; a video is read twice (its rate, then its frames) and seeked. Any other path
+    is yielded as it is. A terminal as standard input, an empty pipe, or a device (a camera's
+    ``/dev/video0``, which never ends) is an :class:`InputError`.
+    """
+    import stat
+
+    name = str(path)
+    path = Path(path)
+    if name != "-":
+        try:
+            fifo = stat.S_ISFIFO(path.stat().st_mode)
+        except OSError:  # does not exist (or cannot be read): the readers' own check says which
+            fifo = False
+        if not fifo:
+            yield path, None
+            return
+    source = "standard input" if name == "-" else f"{what} {name}"
+    if name == "-" and sys.stdin.isatty():
+        raise InputError(f"{what} '-' is standard input, which is a terminal: pipe a file into it "
+                         "(… | selfimitate segment - …)")
+    with tempfile.TemporaryDirectory(prefix="selfimitate-input-") as folder:
+        spool = Path(folder) / "input"
+        pipe = contextlib.nullcontext(sys.stdin.buffer) if name == "-" else open(path, "rb")
+        with pipe as src, open(spool, "wb") as out, \
+                progress(desc=f"reading {source}", unit="B", unit_scale=True) as bar:
+            while chunk := src.read(1 << 20):
+                out.write(chunk)
+                bar.update(len(chunk))
+        size = spool.stat().st_size
+        if size == 0:
+            raise InputError(f"{source} is empty (nothing came through the pipe)")
+        with open(spool, "rb") as f:
+            kind, suffix = input_kind(f.read(1 << 16), whole=size <= 1 << 16)
+        if suffix:
+            spool = spool.rename(spool.with_suffix(suffix))
+        yield spool, f"{source} ({size / 1e6:.3g} MB) read as {kind} into {spool} (removed at the end)"
+
+
 def check_writable(path: str | os.PathLike, *, inputs: Iterable = (), outputs: Iterable = ()) -> Path:
     """Fail early (before long work) if ``path`` cannot be written, or is, under any name, one of the
     command's ``inputs`` (writing it would destroy what the command reads) or its other ``outputs``

@@ -118,12 +118,13 @@ def test_a_folder_given_as_a_file_is_said_to_be_one(tmp_path, capsys, argv):
 
 
 @pytest.mark.parametrize("argv", [
-    ["segment", "{p}", "--out", "{t}/o.json"],
     ["learn", "{p}", "--out", "{t}/l.npz"],
+    ["imitate", "{p}", "--play", "--out", "{t}/o"],
 ])
 def test_a_pipe_given_as_a_file_is_said_to_be_one(tmp_path, capsys, argv):
-    """A named pipe (or ``<(...)``'s /dev/fd/N) where a file belongs is one line saying so: it read "does
-    not exist", of a path that does. Nothing is read from it (no writer is ever attached here)."""
+    """A named pipe (or ``<(...)``'s /dev/fd/N) where a file belongs, except ``segment``'s INPUT, is one line
+    saying so: it read "does not exist", of a path that does. Nothing is read from it (no writer is ever
+    attached here)."""
     import os
 
     fifo = tmp_path / "clip.avi"
@@ -131,3 +132,121 @@ def test_a_pipe_given_as_a_file_is_said_to_be_one(tmp_path, capsys, argv):
     assert main([a.format(p=fifo, t=tmp_path) for a in argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"{fifo} is not a file but a pipe or a device" in err[0], err
+
+
+def _video_bytes(tmp_path) -> bytes:
+    """A small MJPG .avi of a bar moving right and back, as bytes."""
+    import cv2
+
+    path = tmp_path / "clip.avi"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30, (64, 48))
+    for k in range(90):
+        im = np.zeros((48, 64, 3), np.uint8)
+        x = 10 + min(k, 90 - k) // 2
+        im[10:30, x:x + 8] = 255
+        w.write(im)
+    w.release()
+    return path.read_bytes()
+
+
+def test_input_kind_from_the_first_bytes(tmp_path):
+    import io as _io
+
+    from selfimitate_jax.io import input_kind
+
+    buf = _io.BytesIO()
+    np.savez(buf, frames=np.zeros((2, 3, 3), np.uint8))
+    assert input_kind(buf.getvalue()) == ("an episode .npz", ".npz")
+    buf = _io.BytesIO()
+    np.save(buf, np.zeros((4, 2)))
+    assert input_kind(buf.getvalue()) == ("an .npy stream", ".npy")
+    assert input_kind(b"# fps: 30\na [deg],b [deg]\n1,2\n") == ("a text stream", ".csv")
+    assert input_kind("\ufeff# fps: 30\na;b\n1,5;2\n".encode()) == ("a text stream", ".csv")
+    assert input_kind(b"1.0 2.0\n3.0 4.0\n") == ("a text stream", ".txt")
+    cut = b"0.5 1.5\n" * 8191 + b"# abcde" + "\u00b0".encode()[:1]  # a two-byte character cut at the end
+    assert len(cut) == 1 << 16 and input_kind(cut, whole=False) == ("a text stream", ".txt")
+    assert input_kind(cut, whole=True)[0] == "a video"  # the whole file, so not UTF-8
+    assert input_kind(_video_bytes(tmp_path)) == ("a video", "")
+
+
+def test_spooled_input_leaves_a_file_as_it_is(tmp_path):
+    from selfimitate_jax.io import spooled_input
+
+    for path in (tmp_path / "x.csv", tmp_path / "missing.avi", tmp_path):
+        if path.suffix == ".csv":
+            path.write_text("1,2\n")
+        with spooled_input(path) as (got, note):
+            assert got == path and note is None
+
+
+def _segment_json(tmp_path, capsys, argv) -> tuple[dict, str]:
+    import json
+
+    out = tmp_path / "o.json"
+    assert main(["segment", *argv, "--out", str(out)]) == 0
+    return json.loads(out.read_text()), capsys.readouterr().err
+
+
+def test_segment_reads_a_video_from_standard_input_and_a_named_pipe(tmp_path, capsys, monkeypatch):
+    """``segment -`` and ``segment <(cat clip.avi)`` read the pipe to its end into a temporary file and
+    segment it as the file itself; the JSON names the input as given, and nothing is left behind."""
+    import io as _io
+    import os
+    import sys
+    import tempfile
+    import threading
+
+    data = _video_bytes(tmp_path)
+    (tmp_path / "clip.avi").write_bytes(data)
+    ref, _ = _segment_json(tmp_path, capsys, [str(tmp_path / "clip.avi")])
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "spool"))
+    (tmp_path / "spool").mkdir()
+    monkeypatch.setattr(sys, "stdin", _io.TextIOWrapper(_io.BytesIO(data)))
+    got, err = _segment_json(tmp_path, capsys, ["-"])
+    assert f"standard input ({len(data) / 1e6:.3g} MB) read as a video into" in err
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    writer = threading.Thread(target=fifo.write_bytes, args=(data,))
+    writer.start()
+    piped, err = _segment_json(tmp_path, capsys, [str(fifo)])
+    writer.join()
+    assert f"input {fifo} ({len(data) / 1e6:.3g} MB) read as a video" in err
+    assert got["input"] == "-" and piped["input"] == str(fifo)
+    for key in ("segments", "zeta", "video", "settings"):
+        assert got[key] == ref[key] == piped[key], key
+    assert list((tmp_path / "spool").iterdir()) == []
+
+
+def test_segment_reads_a_stream_from_standard_input(tmp_path, capsys, monkeypatch):
+    import io as _io
+    import sys
+
+    t = np.arange(200) / 20.0
+    rows = "".join(f"{a:.6f},{b:.6f}\n" for a, b in zip(np.sin(t) * (t > 3), np.cos(t) * (t > 6)))
+    text = "# fps: 20\nsh [deg],el [deg]\n" + rows
+    (tmp_path / "arm.csv").write_text(text)
+    ref, _ = _segment_json(tmp_path, capsys, [str(tmp_path / "arm.csv")])
+    monkeypatch.setattr(sys, "stdin", _io.TextIOWrapper(_io.BytesIO(text.encode())))
+    got, err = _segment_json(tmp_path, capsys, ["-"])
+    assert "read as a text stream" in err
+    assert got["input"] == got["stream"]["source"] == "-"
+    assert got["segments"] == ref["segments"] and got["zeta"] == ref["zeta"] and got["fps"] == 20.0
+
+
+@pytest.mark.parametrize("data, tty, match", [
+    (b"", False, "standard input is empty"),
+    (b"", True, "input '-' is standard input, which is a terminal"),
+])
+def test_segment_from_an_empty_or_terminal_standard_input_is_one_line(tmp_path, capsys, monkeypatch, data,
+                                                                       tty, match):
+    import io as _io
+    import sys
+
+    stdin = _io.TextIOWrapper(_io.BytesIO(data))
+    if tty:
+        monkeypatch.setattr(stdin, "isatty", lambda: True, raising=False)
+    monkeypatch.setattr(sys, "stdin", stdin)
+    assert main(["segment", "-", "--out", str(tmp_path / "o.json")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and match in err[-1], err
+    assert not (tmp_path / "o.json").exists()

@@ -7,6 +7,9 @@ size), or a feature stream (.dat/.txt/.csv/.npy: joint angles or any (T, C) sign
 the frames' times, not a channel: --time-column; see selfimitate_jax.streams; a stream that repeats
 most of its values exactly, as a robot's joint log does, is told on stderr the rule chosen for one). Every
 frame input is converted the same way (grayscale, INTER_AREA resize to the Inc-KSFA frame size, [0,1]).
+INPUT ``-`` (standard input) or a named pipe is read to its end into a temporary file, taken by its
+first bytes as an .npz, an .npy, a text stream or a video (said on stderr; the JSON names INPUT as
+given); a stream's rate then comes from --fps, a comment or its time column (no sidecar beside it).
 
 The JSON written holds ``segments`` ([[start, end], ...] inclusive frame indices), the frames at which
 each start and end was decided online, the ζ series, the settings used (frame size, dictionary, rank,
@@ -44,6 +47,7 @@ examples:
   selfimitate segment lab_lights.mp4 --deflicker --out seg.json
   selfimitate segment walk.csv --fps 30 --units deg --out seg.json
   selfimitate segment robot_joints.csv --tau 0.002 --min-gap 1 --lags 1 --out seg.json
+  ffmpeg -i cam.mp4 -f matroska - | selfimitate segment - --out - | jq .segments
 """
 
 from __future__ import annotations
@@ -70,7 +74,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     kp, bp = ksfa.default_params(), boundaries.default_params()
     so = streams.StreamSegmentOptions()
     p.add_argument("input", type=Path, metavar="INPUT",
-                   help="episode .npz, video file or feature stream (.dat/.txt/.csv/.npy)")
+                   help="episode .npz, video file or feature stream (.dat/.txt/.csv/.npy); '-': standard "
+                        "input (a pipe, read to its end first)")
     # None = not given: frames and feature streams have their own defaults (a stream's are pinned)
     p.add_argument("--tau", type=float, default=None,
                    help=f"threshold τ on ζ (default: {float(bp.tau):g}; a feature stream's {so.tau:g})")
@@ -429,6 +434,20 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, cfg=None, kp
 
 
 def run(args: argparse.Namespace) -> int:
+    """``segment``; an INPUT of ``-`` (standard input) or a named pipe is read into a temporary file first
+    (:func:`selfimitate_jax.io.spooled_input`), and the JSON names it as given."""
+    from selfimitate_jax.io import spooled_input
+
+    given = args.input
+    with spooled_input(given) as (path, note):
+        if note is None:
+            return _run(args)
+        print(f"selfimitate segment: {note}", file=sys.stderr)
+        args.input, args.input_given = path, str(given)
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     from selfimitate_jax.io import check_writable
     from selfimitate_jax.metrics import score_segments
 
@@ -575,6 +594,11 @@ def _to_stdout(args) -> bool:
 
 
 def _write_json(args, out: dict) -> None:
+    given = getattr(args, "input_given", None)  # a pipe's name, not the temporary file read
+    if given is not None:
+        out = {**out, "input": given}
+        if "stream" in out:
+            out["stream"] = {**out["stream"], "source": given}
     text = json.dumps(_clean(out), allow_nan=False)
     if _to_stdout(args):
         sys.stdout.write(text + "\n")
