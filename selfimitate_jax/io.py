@@ -131,6 +131,19 @@ def input_kind(head: bytes, whole: bool = True) -> tuple[str, str]:
     return "a video", ""
 
 
+def is_pipe(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is ``-`` (standard input) or a named pipe (what :func:`spooled_input` reads into a
+    file); a path that does not exist is not."""
+    import stat
+
+    if str(path) == "-":
+        return True
+    try:
+        return stat.S_ISFIFO(Path(path).stat().st_mode)
+    except OSError:  # does not exist (or cannot be read): the readers' own check says which
+        return False
+
+
 @contextlib.contextmanager
 def spooled_input(path: str | os.PathLike, what: str = "input") -> Iterator[tuple[Path, str | None]]:
     """``path`` as a file its readers can open more than once, and a line saying what was done (None where
@@ -142,18 +155,11 @@ def spooled_input(path: str | os.PathLike, what: str = "input") -> Iterator[tupl
     is yielded as it is. A terminal as standard input, an empty pipe, or a device (a camera's
     ``/dev/video0``, which never ends) is an :class:`InputError`.
     """
-    import stat
-
     name = str(path)
     path = Path(path)
-    if name != "-":
-        try:
-            fifo = stat.S_ISFIFO(path.stat().st_mode)
-        except OSError:  # does not exist (or cannot be read): the readers' own check says which
-            fifo = False
-        if not fifo:
-            yield path, None
-            return
+    if not is_pipe(path):
+        yield path, None
+        return
     source = "standard input" if name == "-" else f"{what} {name}"
     if name == "-" and sys.stdin.isatty():
         raise InputError(f"{what} '-' is standard input, which is a terminal: pipe a file into it "

@@ -626,10 +626,13 @@ STREAM_FLAGS = ("fps", "channels", "units", "nonfinite", "time_column", "lags")
 def check_stream_flags(args, inputs, frames_take: tuple[str, ...] = ()) -> None:
     """The feature-stream flags apply to stream inputs only: given with none of ``inputs`` a stream (an
     episode .npz, a video), they would be ignored, so that is an InputError naming them. Those in
-    ``frames_take`` are the command's for frame inputs too (``segment``'s ``--fps``)."""
+    ``frames_take`` are the command's for frame inputs too (``segment``'s ``--fps``). A pipe may hold a
+    stream (:func:`selfimitate_jax.io.is_pipe`): check again once it is read."""
+    from selfimitate_jax.io import is_pipe
+
     given = [f"--{k.replace('_', '-')}" for k in STREAM_FLAGS
              if k not in frames_take and getattr(args, k, None) is not None]
-    if given and not any(is_stream_path(x) for x in inputs):
+    if given and not any(is_stream_path(x) or is_pipe(x) for x in inputs):
         raise InputError(f"{', '.join(given)} appl{'ies' if len(given) == 1 else 'y'} to feature streams "
                          f"({', '.join(SUFFIXES)}) only, and {', '.join(str(x) for x in inputs)} "
                          f"{'is' if len(inputs) == 1 else 'are'} not")

@@ -118,17 +118,18 @@ def test_a_folder_given_as_a_file_is_said_to_be_one(tmp_path, capsys, argv):
 
 
 @pytest.mark.parametrize("argv", [
-    ["learn", "{p}", "--out", "{t}/l.npz"],
     ["imitate", "{p}", "--play", "--out", "{t}/o"],
+    ["learn", "{t}/ep.npz", "--library", "{p}", "--out", "{t}/o.npz"],
 ])
 def test_a_pipe_given_as_a_file_is_said_to_be_one(tmp_path, capsys, argv):
-    """A named pipe (or ``<(...)``'s /dev/fd/N) where a file belongs, except ``segment``'s INPUT, is one line
-    saying so: it read "does not exist", of a path that does. Nothing is read from it (no writer is ever
-    attached here)."""
+    """A named pipe (or ``<(...)``'s /dev/fd/N) where a file belongs, except the inputs of ``segment`` and
+    ``learn``, is one line saying so: it read "does not exist", of a path that does. Nothing is read from it
+    (no writer is ever attached here)."""
     import os
 
     fifo = tmp_path / "clip.avi"
     os.mkfifo(fifo)
+    np.savez(tmp_path / "ep.npz", joints=np.zeros((30, 20), np.float32), starts=[0], ends=[29])
     assert main([a.format(p=fifo, t=tmp_path) for a in argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"{fifo} is not a file but a pipe or a device" in err[0], err
@@ -250,3 +251,33 @@ def test_segment_from_an_empty_or_terminal_standard_input_is_one_line(tmp_path, 
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and match in err[-1], err
     assert not (tmp_path / "o.json").exists()
+
+
+def test_learn_reads_a_stream_from_standard_input(tmp_path, capsys, monkeypatch):
+    """``learn -`` learns a piped stream as the file itself, its records naming it ``-``; a stream flag is
+    checked once the pipe is read; standard input is read once."""
+    import io as _io
+    import json
+    import sys
+
+    t = np.arange(60) / 10.0
+    text = "sh [deg],el [deg]\n" + "".join(f"{a:.6f},{b:.6f}\n" for a, b in zip(30 * np.sin(t), 10 * np.cos(t)))
+    (tmp_path / "arm.csv").write_text(text)
+    (tmp_path / "seg.json").write_text(json.dumps({"segments": [[0, 19], [20, 39], [40, 59]]}))
+    flags = ["--segments", str(tmp_path / "seg.json"), "--fps", "10", "--num-models", "4", "--capacity", "8"]
+    assert main(["learn", str(tmp_path / "arm.csv"), *flags, "--out", str(tmp_path / "a.npz")]) == 0
+    monkeypatch.setattr(sys, "stdin", _io.TextIOWrapper(_io.BytesIO(text.encode())))
+    assert main(["learn", "-", *flags, "--out", str(tmp_path / "b.npz")]) == 0
+    assert "standard input (" in capsys.readouterr().err
+    a, b = (np.load(tmp_path / f"{k}.npz") for k in "ab")
+    assert sorted(a.files) == sorted(b.files) and all(np.array_equal(a[k], b[k]) for k in a.files)
+    rec = json.loads((tmp_path / "b.npz.streams.json").read_text())["streams"][0]
+    assert rec["source"] == "-" and rec["units"] == ["deg", "deg"]
+    assert (tmp_path / "b.npz.segments.csv").read_text().splitlines()[1].startswith("-,0,19,")
+    episode = tmp_path / "ep.npz"
+    np.savez(episode, joints=np.zeros((30, 2), np.float32), starts=[0], ends=[29])
+    monkeypatch.setattr(sys, "stdin", _io.TextIOWrapper(_io.BytesIO(episode.read_bytes())))
+    assert main(["learn", "-", "--fps", "10", "--out", str(tmp_path / "c.npz")]) == 2
+    assert "--fps applies to feature streams" in capsys.readouterr().err
+    assert main(["learn", "-", "--segments", "-", "--out", str(tmp_path / "c.npz")]) == 2
+    assert "standard input ('-') can be read once" in capsys.readouterr().err

@@ -180,7 +180,7 @@ def test_learn_reads_segments_from_standard_input(tmp_path, capsys, monkeypatch)
     assert "standard input: segment [0, 500] is outside the episode's frames 0..124" in capsys.readouterr().err
     assert main(["learn", str(ep), str(ep), "--segments", "-", "--segments", "-", "--out",
                  str(tmp_path / "x.npz")]) == 2
-    assert "--segments - (standard input) can be given once" in capsys.readouterr().err
+    assert "standard input ('-') can be read once: as one episode or as one --segments" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("argv,msg", [

@@ -37,6 +37,7 @@ examples:
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import json
 import sys
@@ -45,7 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from selfimitate_jax.errors import InputError
-from selfimitate_jax.io import check_file, npz_frame_rate, read_npz, write_rows_csv
+from selfimitate_jax.io import check_file, npz_frame_rate, read_npz, spooled_input, write_rows_csv
 
 #: LIBRARY.npz.segments.csv: each learned segment, in its input's frames (as its segments JSON gives
 #: them) and seconds (on a recorder's clock where frames were missing), the model that learned it (−1: the
@@ -154,7 +155,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from selfimitate_jax import library
 
     d = defaults()
-    p.add_argument("episodes", nargs="+", type=Path, metavar="EPISODES", help="episode .npz files or feature streams")
+    p.add_argument("episodes", nargs="+", type=Path, metavar="EPISODES",
+                   help="episode .npz files or feature streams ('-': standard input, or a named pipe: read to "
+                        "its end first)")
     p.add_argument("--segments", type=Path, action="append", default=None, metavar="SEG.json",
                    help="segments of an episode from `selfimitate segment` (repeat once per episode, in "
                         "order; '-': standard input, from `segment --out -`); default: the episodes' "
@@ -368,8 +371,8 @@ def run(args: argparse.Namespace) -> int:
     from selfimitate_jax.stream_text import metadata_file
 
     segment_files = [p for p in (args.segments or ()) if str(p) != "-"]
-    if len(args.segments or ()) - len(segment_files) > 1:
-        raise InputError("--segments - (standard input) can be given once")
+    if len(args.segments or ()) - len(segment_files) + sum(str(p) == "-" for p in args.episodes) > 1:
+        raise InputError("standard input ('-') can be read once: as one episode or as one --segments")
     check_writable(args.out, inputs=[*args.episodes, *segment_files,
                                    *(metadata_file(p) for p in args.episodes if streams.is_stream_path(p))])
     if args.segments is not None and len(args.segments) != len(args.episodes):
@@ -387,60 +390,68 @@ def run(args: argparse.Namespace) -> int:
         ch = base["channels"]
         dim, ref, ref_path, ref_fps = len(ch.names), list(ch.names) if _named(ch.names) else None, args.library, \
             ch.fps
-    for i, path in enumerate(args.episodes):
-        if streams.is_stream_path(path):  # a joint-angle (feature) stream, not an episode .npz
-            ep = streams.episode_from_stream(path, args)
-            names = ep["stream"]["channel_names"] if _named(ep["stream"]["channel_names"]) else None
-            fps = float(ep["stream"].get("clock", {}).get("fps", ep["stream"]["fps"]))
-        else:
-            ep = load_joints(path)
-            names = list(JOINT_NAMES) if ep["joints"].shape[1] == len(JOINT_NAMES) else None
-            fps = ep.get("fps", FPS)
-        if dim is None:
-            dim, ref, ref_path, ref_fps = ep["joints"].shape[1], names, path, fps
-        elif ep["joints"].shape[1] != dim:
-            raise InputError(f"{path} has {ep['joints'].shape[1]} joints, "
-                             f"{'the first episode' if base is None else ref_path} {dim}")
-        ep, order = align_channels(ep, names, path, ref, ref_path)
-        truth = list(zip(ep["starts"].tolist(), ep["ends"].tolist())) if "starts" in ep else None  # as given
-        if abs(fps / ref_fps - 1.0) > 1e-3:  # a model's step is one frame: the library's rate
-            n = len(ep["joints"])
-            ep = resample_episode(ep, fps, ref_fps)
-            print(f"selfimitate learn: {path} is at {fps:.4g} fps, {ref_path} at {ref_fps:.4g}: resampled to "
-                  f"{ref_fps:.4g} fps (linear in time, {n} frames to {len(ep['joints'])}), its segments mapped "
-                  "onto those frames", file=sys.stderr)
-            fps = ref_fps
-        if order is not None:
-            print(f"selfimitate learn: {path}: its channels are {ref_path}'s in another order; learned in "
-                  f"{ref_path}'s", file=sys.stderr)
-        if "stream" in ep:
-            stream_records.append(ep["stream"])
-        if args.segments is not None and "slots" in ep:  # segments in the file's frames, joints on the clock
-            # (or resampled to the library's rate): each segment on the rows of its frames' times
-            slots = ep["slots"]
-            ends = ep.get("end_slots", slots)
-            given = load_segments(args.segments[i], len(slots))
-            bounds = [(int(slots[s]), max(int(ends[e]), int(slots[s]))) for s, e in given]
-            clk = ep.get("stream", {}).get("clock")
-            if clk is not None:
-                print(f"selfimitate learn: {path}: {clk['num_slots'] - len(slots)} of the {clk['num_slots']} "
-                      f"frames of its recorder's clock ({clk['fps']:.4g} fps) are missing; learned on that clock, "
-                      f"{clk['filled']} blended from the frames either side"
-                      + (f", {clk['held']} held in stalls" if clk["held"] else ""), file=sys.stderr)
-        elif args.segments is not None:
-            bounds = given = load_segments(args.segments[i], len(ep["joints"]))
-        elif "starts" in ep:
-            bounds, given = list(zip(ep["starts"].tolist(), ep["ends"].tolist())), truth
-        else:
-            raise InputError(f"{path} has no ground-truth starts/ends: pass --segments")
-        # frames as given (the file's), seconds from the frames learned (on a recorder's clock, its times)
-        seg_rows += [{"input": str(path), "start": int(s), "end": int(e), "start_s": a / fps,
-                      "end_s": (b + 1) / fps} for (s, e), (a, b) in zip(given, bounds)]
-        if "starts" in ep:
-            labels += label_segments(bounds, ep["starts"], ep["ends"], ep["labels"])
-        else:
-            have_labels = False
-        pieces += [ep["joints"][s:e + 1] for s, e in bounds]
+    read_paths = []  # what was read: a pipe's temporary file in its place
+    with contextlib.ExitStack() as inputs:  # a pipe's temporary files are removed when every input is read
+        for i, path in enumerate(args.episodes):
+            read, note = inputs.enter_context(spooled_input(path, "episode file"))  # '-' or a pipe: a file
+            read_paths.append(read)
+            if note is not None:
+                print(f"selfimitate learn: {note}", file=sys.stderr)
+            if streams.is_stream_path(read):  # a joint-angle (feature) stream, not an episode .npz
+                ep = streams.episode_from_stream(read, args)
+                ep["stream"]["source"] = str(path)  # as given, not a pipe's temporary file
+                names = ep["stream"]["channel_names"] if _named(ep["stream"]["channel_names"]) else None
+                fps = float(ep["stream"].get("clock", {}).get("fps", ep["stream"]["fps"]))
+            else:
+                ep = load_joints(read)
+                names = list(JOINT_NAMES) if ep["joints"].shape[1] == len(JOINT_NAMES) else None
+                fps = ep.get("fps", FPS)
+            if dim is None:
+                dim, ref, ref_path, ref_fps = ep["joints"].shape[1], names, path, fps
+            elif ep["joints"].shape[1] != dim:
+                raise InputError(f"{path} has {ep['joints'].shape[1]} joints, "
+                                 f"{'the first episode' if base is None else ref_path} {dim}")
+            ep, order = align_channels(ep, names, path, ref, ref_path)
+            truth = list(zip(ep["starts"].tolist(), ep["ends"].tolist())) if "starts" in ep else None  # as given
+            if abs(fps / ref_fps - 1.0) > 1e-3:  # a model's step is one frame: the library's rate
+                n = len(ep["joints"])
+                ep = resample_episode(ep, fps, ref_fps)
+                print(f"selfimitate learn: {path} is at {fps:.4g} fps, {ref_path} at {ref_fps:.4g}: resampled to "
+                      f"{ref_fps:.4g} fps (linear in time, {n} frames to {len(ep['joints'])}), its segments mapped "
+                      "onto those frames", file=sys.stderr)
+                fps = ref_fps
+            if order is not None:
+                print(f"selfimitate learn: {path}: its channels are {ref_path}'s in another order; learned in "
+                      f"{ref_path}'s", file=sys.stderr)
+            if "stream" in ep:
+                stream_records.append(ep["stream"])
+            if args.segments is not None and "slots" in ep:  # segments in the file's frames, joints on the clock
+                # (or resampled to the library's rate): each segment on the rows of its frames' times
+                slots = ep["slots"]
+                ends = ep.get("end_slots", slots)
+                given = load_segments(args.segments[i], len(slots))
+                bounds = [(int(slots[s]), max(int(ends[e]), int(slots[s]))) for s, e in given]
+                clk = ep.get("stream", {}).get("clock")
+                if clk is not None:
+                    print(f"selfimitate learn: {path}: {clk['num_slots'] - len(slots)} of the {clk['num_slots']} "
+                          f"frames of its recorder's clock ({clk['fps']:.4g} fps) are missing; learned on that clock, "
+                          f"{clk['filled']} blended from the frames either side"
+                          + (f", {clk['held']} held in stalls" if clk["held"] else ""), file=sys.stderr)
+            elif args.segments is not None:
+                bounds = given = load_segments(args.segments[i], len(ep["joints"]))
+            elif "starts" in ep:
+                bounds, given = list(zip(ep["starts"].tolist(), ep["ends"].tolist())), truth
+            else:
+                raise InputError(f"{path} has no ground-truth starts/ends: pass --segments")
+            # frames as given (the file's), seconds from the frames learned (on a recorder's clock, its times)
+            seg_rows += [{"input": str(path), "start": int(s), "end": int(e), "start_s": a / fps,
+                          "end_s": (b + 1) / fps} for (s, e), (a, b) in zip(given, bounds)]
+            if "starts" in ep:
+                labels += label_segments(bounds, ep["starts"], ep["ends"], ep["labels"])
+            else:
+                have_labels = False
+            pieces += [ep["joints"][s:e + 1] for s, e in bounds]
+    streams.check_stream_flags(args, read_paths)  # a pipe is known once read
     if not pieces:
         raise InputError("no segments to learn")
 
