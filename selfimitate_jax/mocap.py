@@ -318,7 +318,8 @@ def to_si(stream):
 
 def from_si(data, units) -> np.ndarray:
     """The inverse of :func:`to_si`: ``(T, C)`` values in SI units back to the channels' own ``units`` (as
-    recorded: radians to degrees or servo steps, metres to CMU lengths, others as they are), float64."""
+    recorded: radians to degrees or servo steps, metres to CMU lengths, others as they are), float64. A
+    full-turn servo's angle past ±180° is written as its register reads it (4096 steps on: 0 … 4095)."""
     from selfimitate_jax.streams import _DEG_UNITS, servo_unit
 
     data = np.array(data, np.float64)
@@ -328,8 +329,11 @@ def from_si(data, units) -> np.ndarray:
         servo = servo_unit(u)
         if str(u).lower() in _DEG_UNITS:
             data[:, i] = np.rad2deg(data[:, i])
-        elif servo is not None:
-            data[:, i] = data[:, i] / servo[1] + servo[0]
+        elif servo is not None:  # to a hundredth of a step, on the register's turn (0 ≤ v < 4096) for an MX-28
+            zero, step, steps = servo
+            data[:, i] = np.round(data[:, i] / step + zero, 2)
+            if math.isclose(step * steps, 2.0 * math.pi):
+                data[:, i] = np.mod(data[:, i], steps)
         elif u == "cmu_length":
             data[:, i] /= CMU_LENGTH_M
     return data

@@ -103,6 +103,8 @@ class Stream:
         unit they were read in (``"s"``, ``"ms"``, ``"us"``, ``"ns"``).
       fps_from: where ``fps`` came from: ``"given"`` (the caller, a sidecar, a comment, the header or a
         known layout) or ``"times"`` (the period the times show, :func:`selfimitate_jax.rate.clock`).
+      num_wraps: how often a channel in a full-turn servo's steps (``mx28``) crossed its register's wrap
+        (4095 ↔ 0) and was unwrapped on reading (:func:`load_stream`), and ``wrapped`` those channels.
     """
 
     data: np.ndarray
@@ -115,6 +117,8 @@ class Stream:
     time_column: str | None = None
     time_unit: str | None = None
     fps_from: str = "given"
+    num_wraps: int = 0
+    wrapped: tuple[str, ...] = ()
 
     def __post_init__(self):
         data = np.asarray(self.data)
@@ -173,9 +177,9 @@ class Stream:
         return max(1, int(round(seconds * self.fps)))
 
     def to_radians(self) -> "Stream":
-        """Channels in degrees or in servo steps (:data:`SERVO_UNITS`) converted to radians (others
-        unchanged): TGAR-HMM's γ is in rad². A servo value outside its register's range (0 … steps − 1)
-        is an :class:`InputError` naming it: that channel is in another unit."""
+        """Channels in degrees or in servo steps (:data:`SERVO_UNITS`, ``(step − zero)`` radians a step)
+        converted to radians (others unchanged): TGAR-HMM's γ is in rad². The register's range is
+        checked, and a full turn's wrap unwrapped, where a file is read (:func:`load_stream`)."""
         data = self.data.astype(np.float64)
         units = list(self.units)
         for i, u in enumerate(self.units):
@@ -183,13 +187,7 @@ class Stream:
             if u.lower() in _DEG_UNITS:
                 data[:, i] = np.deg2rad(data[:, i])
             elif servo is not None:
-                zero, step, steps = servo
-                bad = np.flatnonzero((data[:, i] < 0) | (data[:, i] > steps - 1))
-                if len(bad):
-                    raise InputError(f"{self.source or 'stream'}: channel {self.channel_names[i]} in {u} has "
-                                     f"{data[bad[0], i]:g} at frame {bad[0]}, outside the servo's 0 … {steps - 1} "
-                                     f"(give that channel's unit, e.g. deg or rad)")
-                data[:, i] = (data[:, i] - zero) * step
+                data[:, i] = (data[:, i] - servo[0]) * servo[1]
             else:
                 continue
             units[i] = "rad"
@@ -209,7 +207,8 @@ class Stream:
         return {"source": self.source, "num_frames": self.num_frames, "fps": self.fps,
                 "duration_s": round(self.duration_s, 6), "channel_names": list(self.channel_names),
                 "units": list(self.units), "num_filled": int(self.num_filled), "fps_from": self.fps_from,
-                "time_column": self.time_column, "time_unit": self.time_unit}
+                "time_column": self.time_column, "time_unit": self.time_unit, "num_wraps": int(self.num_wraps),
+                "wrapped": list(self.wrapped)}
 
 
 # ----------------------------------------------------------------------------------------- loading
@@ -338,9 +337,41 @@ def load_stream(path, *, fps: float | None = None, channel_names: Sequence[str] 
     except (TypeError, ValueError):
         raise InputError(f"{path}: fps must be a number, got {fps_v!r}") from None
     data, filled = _fill_nonfinite(data, path, nonfinite)
+    data, wraps = _servo_turns(data, names_v, units_v, path)
     return Stream(data=data, fps=fps_v, channel_names=tuple(names_v), units=tuple(units_v),
                   source=str(path), num_filled=filled, times_s=times, time_column=time_name,
-                  time_unit=time_unit, fps_from=fps_from)
+                  time_unit=time_unit, fps_from=fps_from, num_wraps=sum(wraps.values()), wrapped=tuple(wraps))
+
+
+def _servo_turns(data: np.ndarray, names, units, path) -> tuple[np.ndarray, dict[str, int]]:
+    """The channels in a servo's steps (:data:`SERVO_UNITS`) checked against the register (0 ≤ v < steps:
+    else an :class:`InputError` naming channel, value and frame: that channel is in another unit) and, for
+    a full-turn servo (``mx28``), unwrapped where they cross the register's wrap: a step of more than half
+    a turn from one sample to the next (4095 → 0 as a joint turns past ±180°; at the MX-28's 12.3 rad/s
+    no joint turns that far between samples 0.26 s apart) is that joint going on turning. Returns the
+    data and the wraps crossed, per channel that crossed any."""
+    wraps: dict[str, int] = {}
+    out = data
+    for i, u in enumerate(units):
+        servo = servo_unit(u)
+        if servo is None:
+            continue
+        _, step, steps = servo
+        col = data[:, i]
+        bad = np.flatnonzero((col < 0) | (col >= steps))
+        if len(bad):
+            raise InputError(f"{path}: channel {names[i]} in {u} has {col[bad[0]]:g} at frame {bad[0]}, outside "
+                             f"the servo's register (0 ≤ value < {steps}; give that channel's unit, e.g. deg or "
+                             "rad)")
+        if not math.isclose(step * steps, 2.0 * math.pi):
+            continue
+        jump = np.diff(col)
+        cross = np.abs(jump) > steps / 2
+        if cross.any():
+            out = out.copy() if out is data else out
+            out[1:, i] = col[1:] - steps * np.cumsum(np.where(cross, np.sign(jump), 0.0))
+            wraps[str(names[i])] = int(cross.sum())
+    return out, wraps
 
 
 def _split_time(path, data: np.ndarray, names: list[str], units: list[str], which, one_unit: bool = False):
@@ -673,6 +704,17 @@ def repeated_share(data: np.ndarray) -> float:
     """The share of a ``(T, C)`` stream's sample-to-sample values that repeat exactly (0 for T < 2)."""
     data = np.asarray(data)
     return float(np.mean(data[1:] == data[:-1])) if len(data) > 1 else 0.0
+
+
+def wraps_note(record: dict, path) -> str | None:
+    """The stderr line where a stream's servo channels crossed their register's wrap (``record``: a
+    :meth:`Stream.describe`), None where none did."""
+    if not record.get("num_wraps"):
+        return None
+    names = record["wrapped"]
+    return (f"{path}: {', '.join(names[:4])}{', ...' if len(names) > 4 else ''} crossed the servo register's "
+            f"wrap (4095 <-> 0) {record['num_wraps']} time{'s' if record['num_wraps'] > 1 else ''}: read as "
+            "turning on past ±180°, unwrapped (a step of more than half a turn between two samples)")
 
 
 def joint_log_hint(stream_json: dict, path) -> str | None:

@@ -81,13 +81,48 @@ def test_servo_steps_to_radians_and_back():
     np.testing.assert_allclose(mocap.from_si(r.data, s.units), s.data, atol=2e-3)  # float32 radians
 
 
-@pytest.mark.parametrize("value, unit, top", [(4096.0, "mx28", 4095), (-1.0, "mx28", 4095), (1024.0, "rx28", 1023)])
-def test_a_servo_value_outside_its_register_is_an_error(value, unit, top):
-    s = streams.Stream(data=np.asarray([[100.0, 1000.0], [101.0, value]]), fps=10, channel_names=("a", "b"),
-                       units=("deg", unit), source="log.csv")
+@pytest.mark.parametrize("value, unit, top", [(4096.0, "mx28", 4096), (-1.0, "mx28", 4096), (1024.0, "rx28", 1024)])
+def test_a_servo_value_outside_its_register_is_an_error(tmp_path, value, unit, top):
+    p = tmp_path / "log.csv"
+    p.write_text(f"# fps: 10\na [deg],b [{unit}]\n100,1000\n101,{value:g}\n")
     with pytest.raises(InputError, match=f"log.csv: channel b in {unit} has {value:g} at frame 1, outside the "
-                                         f"servo's 0 … {top}"):
-        s.to_radians()
+                                         f"servo's register \\(0 ≤ value < {top};"):
+        streams.load_stream(p)
+    p.write_text(f"# fps: 10\na [deg],b [{unit}]\n100,{top - 9}\n101,{top - 0.5:g}\n")  # between steps: a reading
+    assert streams.load_stream(p).data[1, 1] == top - 0.5
+
+
+def test_a_full_turn_servo_is_unwrapped_where_it_crosses_its_register(tmp_path, capsys):
+    """An MX-28 turning past ±180° reads 4095 → 0 (or 0 → 4095): read on as one angle, each crossing
+    counted; an RX-28 (300°, no full turn) and a channel in degrees are kept as they are."""
+    up = [4000, 4090, 10, 100, 4080, 4000]  # on past +180°, then back
+    down = [100, 5, 4090, 4000, 4000, 4000]  # on past −180°
+    p = tmp_path / "log.csv"
+    p.write_text("# fps: 10\nup [mx28],down [MX-28],rx [rx28],d [deg]\n"
+                 + "".join(f"{a},{b},{c},{c}\n" for a, b, c in zip(up, down, [0, 1023, 0, 1023, 0, 1023])))
+    s = streams.load_stream(p)
+    np.testing.assert_array_equal(s.data[:, 0], [4000, 4090, 4106, 4196, 4080, 4000])
+    np.testing.assert_array_equal(s.data[:, 1], [100, 5, -6, -96, -96, -96])
+    np.testing.assert_array_equal(s.data[:, 2:], np.asarray([[0, 1023] * 3] * 2, np.float32).T)
+    assert s.num_wraps == 3 and s.wrapped == ("up", "down")
+    assert s.describe()["num_wraps"] == 3 and s.describe()["wrapped"] == ["up", "down"]
+    r = s.to_radians()
+    assert r.data[3, 0] == pytest.approx((4196 - 2048) * 2 * np.pi / 4096, rel=1e-6) and r.data[3, 0] > np.pi
+    from selfimitate_jax import mocap
+
+    np.testing.assert_allclose(mocap.from_si(r.data, s.units)[:, :2], np.stack([up, down], 1))  # as the register
+    assert streams.wraps_note(s.describe(), "log.csv").startswith("log.csv: up, down crossed the servo "
+                                                                   "register's wrap (4095 <-> 0) 3 times")
+    assert streams.wraps_note(streams.Stream(np.zeros((2, 1)), 10, ("a",), ("mx28",)).describe(), "x") is None
+    from selfimitate_jax.cli import main
+
+    (tmp_path / "seg.json").write_text('{"segments": [[0, 5]]}')
+    for argv in (["segment", str(p), "--out", str(tmp_path / "o.json")],
+                 ["learn", str(p), "--segments", str(tmp_path / "seg.json"), "--num-models", "2", "--capacity", "8",
+                  "--out", str(tmp_path / "lib.npz")]):
+        assert main(argv) == 0
+        err = capsys.readouterr().err
+        assert f"selfimitate {argv[0]}: {p}: up, down crossed the servo register's wrap (4095 <-> 0) 3 times" in err
 
 
 def test_learn_cli_reads_servo_steps_as_the_angles_they_are(tmp_path, capsys):

@@ -400,6 +400,8 @@ def run(args: argparse.Namespace) -> int:
             if streams.is_stream_path(read):  # a joint-angle (feature) stream, not an episode .npz
                 ep = streams.episode_from_stream(read, args)
                 ep["stream"]["source"] = str(path)  # as given, not a pipe's temporary file
+                if (note := streams.wraps_note(ep["stream"], path)) is not None:
+                    print(f"selfimitate learn: {note}", file=sys.stderr)
                 names = ep["stream"]["channel_names"] if _named(ep["stream"]["channel_names"]) else None
                 fps = float(ep["stream"].get("clock", {}).get("fps", ep["stream"]["fps"]))
             else:

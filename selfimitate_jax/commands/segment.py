@@ -482,6 +482,8 @@ def _run(args: argparse.Namespace) -> int:
                              "feature stream")
         out = streams.segment_to_json(args)
         _write_json(args, out)
+        if (note := streams.wraps_note(out["stream"], args.input)) is not None:
+            print(f"selfimitate segment: {note}", file=sys.stderr)
         if "clock" in out:
             _say_clock(args.input, out["clock"], out["num_frames"], False,
                        out["stream"]["fps_from"] == "given", stream=True)
