@@ -36,7 +36,9 @@ the number replaced is kept in :attr:`Stream.num_filled`, so nothing is silently
 
 Units: a channel in degrees, or in a servo's position steps (``mx28``, the DARwIn-OP's MX-28: 4096 a turn,
 2048 at zero; ``rx28``: 1024 over 300°, :data:`SERVO_UNITS`), is learned in radians
-(:meth:`Stream.to_radians`) and written back in its own unit; any other unit is kept as it is.
+(:meth:`Stream.to_radians`) and written back in its own unit; any other unit is kept as it is. An angle
+(degrees, radians, an MX-28's steps) that wraps around at ±180° between two samples is unwrapped on
+reading, counted in :attr:`Stream.num_wraps`.
 
 Preprocessing for Inc-KSFA lives here too, because it is the same for every stream:
 :func:`delay_embed` (causal time-delay embedding, so the online segmenter sees a few frames of motion at
@@ -103,8 +105,8 @@ class Stream:
         unit they were read in (``"s"``, ``"ms"``, ``"us"``, ``"ns"``).
       fps_from: where ``fps`` came from: ``"given"`` (the caller, a sidecar, a comment, the header or a
         known layout) or ``"times"`` (the period the times show, :func:`selfimitate_jax.rate.clock`).
-      num_wraps: how often a channel in a full-turn servo's steps (``mx28``) crossed its register's wrap
-        (4095 ↔ 0) and was unwrapped on reading (:func:`load_stream`), and ``wrapped`` those channels.
+      num_wraps: how often an angle channel (degrees, radians, an ``mx28``'s steps) wrapped around at ±180°
+        (an MX-28's 4095 ↔ 0) and was unwrapped on reading (:func:`load_stream`); ``wrapped``: those channels.
     """
 
     data: np.ndarray
@@ -179,7 +181,7 @@ class Stream:
     def to_radians(self) -> "Stream":
         """Channels in degrees or in servo steps (:data:`SERVO_UNITS`, ``(step − zero)`` radians a step)
         converted to radians (others unchanged): TGAR-HMM's γ is in rad². The register's range is
-        checked, and a full turn's wrap unwrapped, where a file is read (:func:`load_stream`)."""
+        checked, and an angle's wrap at ±180° unwrapped, where a file is read (:func:`load_stream`)."""
         data = self.data.astype(np.float64)
         units = list(self.units)
         for i, u in enumerate(self.units):
@@ -337,39 +339,41 @@ def load_stream(path, *, fps: float | None = None, channel_names: Sequence[str] 
     except (TypeError, ValueError):
         raise InputError(f"{path}: fps must be a number, got {fps_v!r}") from None
     data, filled = _fill_nonfinite(data, path, nonfinite)
-    data, wraps = _servo_turns(data, names_v, units_v, path)
+    data, wraps = _angle_turns(data, names_v, units_v, path)
     return Stream(data=data, fps=fps_v, channel_names=tuple(names_v), units=tuple(units_v),
                   source=str(path), num_filled=filled, times_s=times, time_column=time_name,
                   time_unit=time_unit, fps_from=fps_from, num_wraps=sum(wraps.values()), wrapped=tuple(wraps))
 
 
-def _servo_turns(data: np.ndarray, names, units, path) -> tuple[np.ndarray, dict[str, int]]:
+def _angle_turns(data: np.ndarray, names, units, path) -> tuple[np.ndarray, dict[str, int]]:
     """The channels in a servo's steps (:data:`SERVO_UNITS`) checked against the register (0 ≤ v < steps:
-    else an :class:`InputError` naming channel, value and frame: that channel is in another unit) and, for
-    a full-turn servo (``mx28``), unwrapped where they cross the register's wrap: a step of more than half
-    a turn from one sample to the next (4095 → 0 as a joint turns past ±180°; at the MX-28's 12.3 rad/s
-    no joint turns that far between samples 0.26 s apart) is that joint going on turning. Returns the
-    data and the wraps crossed, per channel that crossed any."""
+    else an :class:`InputError` naming channel, value and frame: that channel is in another unit), and the
+    angles of a full turn (degrees, radians, an ``mx28``'s steps) unwrapped where they wrap around: a step
+    of more than half a turn from one sample to the next (an MX-28's 4095 → 0, a logger's 179° → −180°,
+    as a joint turns past ±180°; at the servo's 12.3 rad/s no joint turns that far between samples 0.26 s
+    apart) is that joint going on turning. Returns the data and the wraps, per channel that had any."""
     wraps: dict[str, int] = {}
     out = data
     for i, u in enumerate(units):
         servo = servo_unit(u)
-        if servo is None:
-            continue
-        _, step, steps = servo
         col = data[:, i]
-        bad = np.flatnonzero((col < 0) | (col >= steps))
-        if len(bad):
-            raise InputError(f"{path}: channel {names[i]} in {u} has {col[bad[0]]:g} at frame {bad[0]}, outside "
-                             f"the servo's register (0 ≤ value < {steps}; give that channel's unit, e.g. deg or "
-                             "rad)")
-        if not math.isclose(step * steps, 2.0 * math.pi):
+        if servo is not None:
+            _, step, steps = servo
+            bad = np.flatnonzero((col < 0) | (col >= steps))
+            if len(bad):
+                raise InputError(f"{path}: channel {names[i]} in {u} has {col[bad[0]]:g} at frame {bad[0]}, "
+                                 f"outside the servo's register (0 ≤ value < {steps}; give that channel's unit, "
+                                 "e.g. deg or rad)")
+            turn = steps if math.isclose(step * steps, 2.0 * math.pi) else None
+        else:
+            turn = 360.0 if u.lower() in _DEG_UNITS else 2.0 * math.pi if u.lower() in _RAD_UNITS else None
+        if turn is None:
             continue
         jump = np.diff(col)
-        cross = np.abs(jump) > steps / 2
+        cross = np.abs(jump) > turn / 2
         if cross.any():
             out = out.copy() if out is data else out
-            out[1:, i] = col[1:] - steps * np.cumsum(np.where(cross, np.sign(jump), 0.0))
+            out[1:, i] = col[1:] - turn * np.cumsum(np.where(cross, np.sign(jump), 0.0))
             wraps[str(names[i])] = int(cross.sum())
     return out, wraps
 
@@ -712,9 +716,10 @@ def wraps_note(record: dict, path) -> str | None:
     if not record.get("num_wraps"):
         return None
     names = record["wrapped"]
-    return (f"{path}: {', '.join(names[:4])}{', ...' if len(names) > 4 else ''} crossed the servo register's "
-            f"wrap (4095 <-> 0) {record['num_wraps']} time{'s' if record['num_wraps'] > 1 else ''}: read as "
-            "turning on past ±180°, unwrapped (a step of more than half a turn between two samples)")
+    n = record["num_wraps"]
+    return (f"{path}: {', '.join(names[:4])}{', ...' if len(names) > 4 else ''} wrapped around at ±180° {n} "
+            f"time{'s' if n > 1 else ''} (a step of more than half a turn between two samples; an MX-28's 4095 "
+            "<-> 0): read as turning on past it, unwrapped")
 
 
 def joint_log_hint(stream_json: dict, path) -> str | None:

@@ -92,27 +92,34 @@ def test_a_servo_value_outside_its_register_is_an_error(tmp_path, value, unit, t
     assert streams.load_stream(p).data[1, 1] == top - 0.5
 
 
-def test_a_full_turn_servo_is_unwrapped_where_it_crosses_its_register(tmp_path, capsys):
-    """An MX-28 turning past ±180° reads 4095 → 0 (or 0 → 4095): read on as one angle, each crossing
-    counted; an RX-28 (300°, no full turn) and a channel in degrees are kept as they are."""
+def test_an_angle_is_unwrapped_where_it_wraps_around(tmp_path, capsys):
+    """An MX-28 turning past ±180° reads 4095 → 0 (or 0 → 4095), a logger's degrees 179 → −180 and its
+    radians π → −π: each is read on as one angle, each wrap counted; an RX-28 (300°, no full turn) and a
+    channel of no angle unit are kept as they are, and so is an angle that moves less than half a turn."""
     up = [4000, 4090, 10, 100, 4080, 4000]  # on past +180°, then back
     down = [100, 5, 4090, 4000, 4000, 4000]  # on past −180°
+    deg = [170, 179, -179, -170, -170, 10]  # on past +180°; then 180° in one step: not a wrap
+    rad = [3.0, 3.1, -3.1, -3.0, -3.0, -3.0]
+    still = [0, 1023, 0, 1023, 0, 1023]
     p = tmp_path / "log.csv"
-    p.write_text("# fps: 10\nup [mx28],down [MX-28],rx [rx28],d [deg]\n"
-                 + "".join(f"{a},{b},{c},{c}\n" for a, b, c in zip(up, down, [0, 1023, 0, 1023, 0, 1023])))
+    p.write_text("# fps: 10\nup [mx28],down [MX-28],d [deg],r [rad],rx [rx28],m [m]\n"
+                 + "".join(f"{a},{b},{c},{d},{e},{e}\n" for a, b, c, d, e in zip(up, down, deg, rad, still)))
     s = streams.load_stream(p)
     np.testing.assert_array_equal(s.data[:, 0], [4000, 4090, 4106, 4196, 4080, 4000])
     np.testing.assert_array_equal(s.data[:, 1], [100, 5, -6, -96, -96, -96])
-    np.testing.assert_array_equal(s.data[:, 2:], np.asarray([[0, 1023] * 3] * 2, np.float32).T)
-    assert s.num_wraps == 3 and s.wrapped == ("up", "down")
-    assert s.describe()["num_wraps"] == 3 and s.describe()["wrapped"] == ["up", "down"]
+    np.testing.assert_array_equal(s.data[:, 2], [170, 179, 181, 190, 190, 370])
+    np.testing.assert_allclose(s.data[:, 3], [3.0, 3.1, 2 * np.pi - 3.1, 2 * np.pi - 3.0, 2 * np.pi - 3.0,
+                                              2 * np.pi - 3.0], rtol=1e-6)
+    np.testing.assert_array_equal(s.data[:, 4:], np.asarray([still] * 2, np.float32).T)
+    assert s.num_wraps == 5 and s.wrapped == ("up", "down", "d", "r")
+    assert s.describe()["num_wraps"] == 5 and s.describe()["wrapped"] == ["up", "down", "d", "r"]
     r = s.to_radians()
     assert r.data[3, 0] == pytest.approx((4196 - 2048) * 2 * np.pi / 4096, rel=1e-6) and r.data[3, 0] > np.pi
     from selfimitate_jax import mocap
 
     np.testing.assert_allclose(mocap.from_si(r.data, s.units)[:, :2], np.stack([up, down], 1))  # as the register
-    assert streams.wraps_note(s.describe(), "log.csv").startswith("log.csv: up, down crossed the servo "
-                                                                   "register's wrap (4095 <-> 0) 3 times")
+    assert streams.wraps_note(s.describe(), "log.csv").startswith("log.csv: up, down, d, r wrapped around at "
+                                                                   "±180° 5 times")
     assert streams.wraps_note(streams.Stream(np.zeros((2, 1)), 10, ("a",), ("mx28",)).describe(), "x") is None
     from selfimitate_jax.cli import main
 
@@ -122,7 +129,7 @@ def test_a_full_turn_servo_is_unwrapped_where_it_crosses_its_register(tmp_path, 
                   "--out", str(tmp_path / "lib.npz")]):
         assert main(argv) == 0
         err = capsys.readouterr().err
-        assert f"selfimitate {argv[0]}: {p}: up, down crossed the servo register's wrap (4095 <-> 0) 3 times" in err
+        assert f"selfimitate {argv[0]}: {p}: up, down, d, r wrapped around at ±180° 5 times" in err
 
 
 def test_learn_cli_reads_servo_steps_as_the_angles_they_are(tmp_path, capsys):
