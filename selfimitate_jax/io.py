@@ -152,8 +152,8 @@ def spooled_input(path: str | os.PathLike, what: str = "input") -> Iterator[tupl
     ``-`` (standard input) or a named pipe (``<(ffmpeg … -f matroska -)``, ``mkfifo``) is read to its end
     into a temporary folder, under the suffix its first bytes give (:func:`input_kind`), and removed
     after the ``with`` body; a video is read twice (its rate, then its frames) and seeked. Any other path
-    is yielded as it is. A terminal as standard input, an empty pipe, or a device (a camera's
-    ``/dev/video0``, which never ends) is an :class:`InputError`.
+    is yielded as it is: a device (a camera's ``/dev/video0``, which never ends) is then its reader's
+    :func:`check_file` error. A terminal as standard input or an empty pipe is an :class:`InputError`.
     """
     name = str(path)
     path = Path(path)
@@ -163,7 +163,7 @@ def spooled_input(path: str | os.PathLike, what: str = "input") -> Iterator[tupl
     source = "standard input" if name == "-" else f"{what} {name}"
     if name == "-" and sys.stdin.isatty():
         raise InputError(f"{what} '-' is standard input, which is a terminal: pipe a file into it "
-                         "(… | selfimitate segment - …)")
+                         "(cat FILE | selfimitate … -)")
     with tempfile.TemporaryDirectory(prefix="selfimitate-input-") as folder:
         spool = Path(folder) / "input"
         pipe = contextlib.nullcontext(sys.stdin.buffer) if name == "-" else open(path, "rb")
