@@ -76,6 +76,8 @@ def servo_unit(unit: str) -> tuple[float, float, int] | None:
     None for any other unit."""
     key = str(unit).lower().replace("-", "")
     return SERVO_UNITS.get("rx28" if key == "ax12" else key)
+
+
 #: Column names read as the frames' times (case-insensitive; a unit after ``_`` as in ``time_ms``):
 #: ``t``, ``time``, ``timestamp``, ``stamp``, ``%time`` (``rostopic echo -p``'s, in nanoseconds).
 _TIME_NAME = re.compile(r"^(?P<ros>%)?(?:t|time|times|timestamp|time_stamp|stamp)(?:_(?P<unit>s|ms|us|ns))?$",
@@ -179,7 +181,7 @@ class Stream:
         return max(1, int(round(seconds * self.fps)))
 
     def to_radians(self) -> "Stream":
-        """Channels in degrees or in servo steps (:data:`SERVO_UNITS`, ``(step − zero)`` radians a step)
+        """Channels in degrees or in servo steps (:data:`SERVO_UNITS`: ``(value − zero) · step`` radians)
         converted to radians (others unchanged): TGAR-HMM's γ is in rad². The register's range is
         checked, and an angle's wrap at ±180° unwrapped, where a file is read (:func:`load_stream`)."""
         data = self.data.astype(np.float64)
