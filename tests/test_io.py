@@ -279,5 +279,9 @@ def test_learn_reads_a_stream_from_standard_input(tmp_path, capsys, monkeypatch)
     monkeypatch.setattr(sys, "stdin", _io.TextIOWrapper(_io.BytesIO(episode.read_bytes())))
     assert main(["learn", "-", "--fps", "10", "--out", str(tmp_path / "c.npz")]) == 2
     assert "--fps applies to feature streams" in capsys.readouterr().err
+    monkeypatch.setattr(sys, "stdin", _io.TextIOWrapper(_io.BytesIO(episode.read_bytes())))
+    assert main(["learn", "-", "--num-models", "2", "--capacity", "8", "--out", str(tmp_path / "c.npz")]) == 0
+    assert "standard input (" in capsys.readouterr().err and (tmp_path / "c.npz").is_file()
+    assert not (tmp_path / "c.npz.streams.json").exists()  # an episode, not a stream
     assert main(["learn", "-", "--segments", "-", "--out", str(tmp_path / "c.npz")]) == 2
     assert "standard input ('-') can be read once" in capsys.readouterr().err
