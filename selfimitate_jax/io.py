@@ -165,7 +165,7 @@ def spooled_input(path: str | os.PathLike, what: str = "input") -> Iterator[tupl
         raise InputError(f"{what} '-' is standard input, which is a terminal: pipe a file into it "
                          "(cat FILE | selfimitate … -)")
     with tempfile.TemporaryDirectory(prefix="selfimitate-input-") as folder:
-        spool = Path(folder) / "input"
+        spool = Path(folder) / ("stdin" if name == "-" else path.name)  # what the readers' messages name
         pipe = contextlib.nullcontext(sys.stdin.buffer) if name == "-" else open(path, "rb")
         with pipe as src, open(spool, "wb") as out, \
                 progress(desc=f"reading {source}", unit="B", unit_scale=True) as bar:
@@ -177,9 +177,10 @@ def spooled_input(path: str | os.PathLike, what: str = "input") -> Iterator[tupl
             raise InputError(f"{source} is empty (nothing came through the pipe)")
         with open(spool, "rb") as f:
             kind, suffix = input_kind(f.read(1 << 16), whole=size <= 1 << 16)
-        if suffix:
+        if spool.suffix != suffix:  # the readers go by it ("": a video, which OpenCV knows by its content)
             spool = spool.rename(spool.with_suffix(suffix))
-        yield spool, f"{source} ({size / 1e6:.3g} MB) read as {kind} into {spool} (removed at the end)"
+        unit = next(((d, u) for d, u in ((1e9, "GB"), (1e6, "MB"), (1e3, "kB")) if size >= d), (1, "bytes"))
+        yield spool, f"{source} ({size / unit[0]:.3g} {unit[1]}) read as {kind} into {spool} (removed at the end)"
 
 
 def check_writable(path: str | os.PathLike, *, inputs: Iterable = (), outputs: Iterable = ()) -> Path:

@@ -204,14 +204,14 @@ def test_segment_reads_a_video_from_standard_input_and_a_named_pipe(tmp_path, ca
     (tmp_path / "spool").mkdir()
     monkeypatch.setattr(sys, "stdin", _io.TextIOWrapper(_io.BytesIO(data)))
     got, err = _segment_json(tmp_path, capsys, ["-"])
-    assert f"standard input ({len(data) / 1e6:.3g} MB) read as a video into" in err
+    assert f"standard input ({len(data) / 1e3:.3g} kB) read as a video into" in err
     fifo = tmp_path / "pipe"
     os.mkfifo(fifo)
     writer = threading.Thread(target=fifo.write_bytes, args=(data,))
     writer.start()
     piped, err = _segment_json(tmp_path, capsys, [str(fifo)])
     writer.join()
-    assert f"input {fifo} ({len(data) / 1e6:.3g} MB) read as a video" in err
+    assert f"input {fifo} ({len(data) / 1e3:.3g} kB) read as a video" in err
     assert got["input"] == "-" and piped["input"] == str(fifo)
     for key in ("segments", "zeta", "video", "settings"):
         assert got[key] == ref[key] == piped[key], key
