@@ -207,7 +207,7 @@ def test_segment_reads_a_video_from_standard_input_and_a_named_pipe(tmp_path, ca
     assert f"standard input ({len(data) / 1e3:.3g} kB) read as a video into" in err
     fifo = tmp_path / "pipe"
     os.mkfifo(fifo)
-    writer = threading.Thread(target=fifo.write_bytes, args=(data,))
+    writer = threading.Thread(target=fifo.write_bytes, args=(data,), daemon=True)  # no hang should segment fail
     writer.start()
     piped, err = _segment_json(tmp_path, capsys, [str(fifo)])
     writer.join()
