@@ -466,17 +466,41 @@ def _preprocess(frames, width: int, height: int, crop, state: StabilizeState | N
 
 
 
-def _capture(path: Path):
-    """``cv2.VideoCapture`` of ``path``, with FFmpeg's own console messages off (``OPENCV_FFMPEG_LOGLEVEL``
-    −8, quiet, unless the environment sets it): a damaged file is reported once, by our error or by the
-    frame counts of :func:`iter_video`'s ``stats``, not by lines of FFmpeg's on stderr. OpenCV reads the
-    variable when its FFmpeg backend first opens a file in the process."""
+def _capture(path: Path | int):
+    """``cv2.VideoCapture`` of ``path`` (an ``int``: a camera index), with FFmpeg's own console messages
+    off (``OPENCV_FFMPEG_LOGLEVEL`` −8, quiet, unless the environment sets it): a damaged file is reported
+    once, by our error or by the frame counts of :func:`iter_video`'s ``stats``, not by lines of FFmpeg's
+    on stderr. OpenCV reads the variable when its FFmpeg backend first opens a file in the process."""
     import os
 
     import cv2
 
     os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
-    return cv2.VideoCapture(str(path))
+    return cv2.VideoCapture(path if isinstance(path, int) else str(path))
+
+
+def read_frames(cap, what: str):
+    """The frames of an open ``cv2.VideoCapture`` one at a time, as they come, until it ends:
+    ``(gray uint8 (H, W), time in ms)`` (``CAP_PROP_POS_MSEC``); frames that change size are an
+    :class:`InputError` naming ``what`` ("video clip.mp4")."""
+    import cv2
+
+    shape = None
+    count = 0
+    while True:
+        ok, frame = cap.read()
+        if not ok:
+            return
+        time_ms = float(cap.get(cv2.CAP_PROP_POS_MSEC))
+        if frame.ndim == 3:
+            frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        if shape is None:
+            shape = frame.shape
+        elif frame.shape != shape:
+            raise InputError(f"{what} has frames of different sizes: frame {count} is {frame.shape}, the first "
+                             f"{shape}")
+        count += 1
+        yield frame, time_ms
 
 
 def iter_video(path: str | Path, max_frames: int | None = None, chunk_bytes: int = CHUNK_BYTES,
@@ -508,19 +532,13 @@ def iter_video(path: str | Path, max_frames: int | None = None, chunk_bytes: int
         shape = None
         count = 0
         times: list[float] = []
-        while max_frames is None or count < max_frames:
-            ok, frame = cap.read()
-            if not ok:
+        for frame, time_ms in read_frames(cap, f"video {path}"):
+            if max_frames is not None and count >= max_frames:
                 break
-            times.append(float(cap.get(cv2.CAP_PROP_POS_MSEC)))
-            if frame.ndim == 3:
-                frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+            times.append(time_ms)
             if shape is None:
                 shape = frame.shape
                 per_chunk = max(1, chunk_bytes // (4 * frame.size))
-            elif frame.shape != shape:
-                raise InputError(f"video {path} has frames of different sizes: frame {count} is "
-                                 f"{frame.shape}, the first {shape}")
             chunk.append(frame)
             count += 1
             if len(chunk) >= per_chunk:

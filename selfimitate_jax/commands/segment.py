@@ -10,6 +10,8 @@ frame input is converted the same way (grayscale, INTER_AREA resize to the Inc-K
 INPUT ``-`` (standard input) or a named pipe is read to its end into a temporary file, taken by its
 first bytes as an .npz, an .npy, a text stream or a video (said on stderr; the JSON names INPUT as
 given); a stream's rate then comes from --fps, a comment or its time column (no sidecar beside it).
+With --live, INPUT is a camera (an index, a device), a URL or a video file, segmented as its frames
+come, each decision a JSON line when it is made (selfimitate_jax.live).
 
 The JSON written holds ``segments`` ([[start, end], ...] inclusive frame indices), the frames at which
 each start and end was decided online, the ζ series, the settings used (frame size, dictionary, rank,
@@ -48,6 +50,7 @@ examples:
   selfimitate segment walk.csv --fps 30 --units deg --out seg.json
   selfimitate segment robot_joints.csv --tau 0.002 --min-gap 1 --lags 1 --out seg.json
   ffmpeg -i cam.mp4 -f matroska - | selfimitate segment - --out - | jq .segments
+  selfimitate segment 0 --live --out seg.json
 """
 
 from __future__ import annotations
@@ -149,6 +152,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "median over its mid-grey pixels), against flickering lights and auto-exposure; "
                         "the defaults see a 0.5 %% frame-to-frame flicker as motion "
                         "(results/flicker.md). Default: off (the gain is measured and reported either way)")
+    p.add_argument("--live", action="store_true",
+                   help="segment INPUT as its frames come: a camera index (0), a device (/dev/video0), a URL "
+                        "or a video file; each start and end is one JSON line on stdout when it is decided "
+                        "(stderr with --out -), Ctrl-C ends it, and --out gets the JSON "
+                        "(selfimitate_jax.live). Held copies are not blended nor frame times placed on a "
+                        "clock, which need frames not yet seen")
     p.add_argument("--margin", type=int, default=None, metavar="FRAMES",
                    help="F1 tolerance in the input's frames (default: ±0.1 s, 3 frames at 30 fps)")
     p.add_argument("--out", type=Path, required=True, metavar="SEG.json",
@@ -438,6 +447,8 @@ def run(args: argparse.Namespace) -> int:
     (:func:`selfimitate_jax.io.spooled_input`), and the JSON names it as given."""
     from selfimitate_jax.io import spooled_input
 
+    if args.live:
+        return _run_live(args)
     given = args.input
     with spooled_input(given) as (path, note):
         if note is None:
@@ -447,10 +458,8 @@ def run(args: argparse.Namespace) -> int:
         return _run(args)
 
 
-def _run(args: argparse.Namespace) -> int:
-    from selfimitate_jax.io import check_writable
-    from selfimitate_jax.metrics import score_segments
-
+def _check_flags(args: argparse.Namespace) -> None:
+    """The values of the rule's and the kernel's flags, --margin and --fps (one line naming a bad one)."""
     for name, (rule, ok) in FLAG_RULES.items():
         value = getattr(args, name)
         if value is not None and not (np.isfinite(value) and ok(value)):  # None: not given
@@ -459,6 +468,13 @@ def _run(args: argparse.Namespace) -> int:
         raise InputError(f"--margin must be ≥ 0, got {args.margin}")
     if args.fps is not None and not (np.isfinite(args.fps) and args.fps > 0):
         raise InputError(f"--fps must be a positive number of frames per second, got {args.fps}")
+
+
+def _run(args: argparse.Namespace) -> int:
+    from selfimitate_jax.io import check_writable
+    from selfimitate_jax.metrics import score_segments
+
+    _check_flags(args)
     from selfimitate_jax import frames as fr
 
     crop = None if args.crop is None else fr.parse_crop(args.crop)
@@ -587,6 +603,57 @@ def _run(args: argparse.Namespace) -> int:
         msg += (f"; accuracy start {m['acc_start']:.2f}% end {m['acc_end']:.2f}%, "
                 f"F1@±{margin} {m['f1']:.3f}")
     print(msg, file=_summary_stream(args))
+    return 0
+
+
+def _run_live(args: argparse.Namespace) -> int:
+    """``segment --live``: :func:`selfimitate_jax.live.segment_live` of a camera, a URL or a video file."""
+    from selfimitate_jax import live, streams
+    from selfimitate_jax import frames as fr
+    from selfimitate_jax.io import check_writable
+
+    _check_flags(args)
+    source = str(args.input)
+    if streams.is_stream_path(source) or source.lower().endswith(".npz"):
+        raise InputError(f"--live reads a camera, a URL or a video file as its frames come, and {source} is "
+                         f"{'a feature stream' if streams.is_stream_path(source) else 'an episode .npz'}: "
+                         "segment it without --live")
+    refused = [f for f, on in (("--native-rate", args.native_rate), ("--stabilize", args.stabilize),
+                               ("--deflicker", args.deflicker), ("--margin", args.margin is not None),
+                               *((f"--{k.replace('_', '-')}", getattr(args, k, None) is not None)
+                                 for k in (*streams.STREAM_FLAGS, *streams.STREAM_ONLY_FLAGS) if k != "fps"))
+               if on]
+    if refused:
+        raise InputError(f"{', '.join(refused)} {'is' if len(refused) == 1 else 'are'} not taken with --live")
+    crop = None if args.crop is None else fr.parse_crop(args.crop)
+    if not _to_stdout(args):
+        check_writable(args.out, inputs=[args.input])
+    cap = live.open_capture(source)
+    try:
+        fps = args.fps or live.capture_fps(cap)
+        if not fps:
+            fps = 30.0
+            print(f"selfimitate segment: warning: {source} reports no frame rate; taking 30 fps (--fps sets it)",
+                  file=sys.stderr)
+        events = sys.stderr if _to_stdout(args) else sys.stdout
+        print(f"selfimitate segment: live from {source} at {fps:g} fps; each decision a JSON line on "
+              f"{'stderr' if events is sys.stderr else 'stdout'}; Ctrl-C ends it", file=sys.stderr)
+
+        def on_event(ev):
+            print(json.dumps(ev.to_json()), file=events, flush=True)
+
+        rule = {k: v for k in RULE_FLAGS if (v := getattr(args, k)) is not None}
+        res = live.segment_live(live.capture_frames(cap, f"live source {source}"), fps, sigma=args.sigma, rule=rule, crop=crop,
+                                on_event=on_event)
+    finally:
+        cap.release()
+    res["settings"]["given"] = sorted("--" + k.replace("_", "-") for k in (*FLAG_RULES, "fps", "crop")
+                                      if getattr(args, k) not in (None, False))
+    res["settings"]["crop"] = None if crop is None else list(crop)
+    out = {"input": source, "live": True, "fps": fps, **res, "zeta_fps": res["rate"]["seen_fps"]}
+    _write_json(args, out)
+    print(f"{len(res['segments'])} segments in {res['num_frames']} frames"
+          + (" (interrupted)" if res["interrupted"] else "") + f" -> {_where(args)}", file=_summary_stream(args))
     return 0
 
 
