@@ -643,8 +643,8 @@ def _run_live(args: argparse.Namespace) -> int:
             print(json.dumps(ev.to_json()), file=events, flush=True)
 
         rule = {k: v for k in RULE_FLAGS if (v := getattr(args, k)) is not None}
-        res = live.segment_live(live.capture_frames(cap, f"live source {source}"), fps, sigma=args.sigma, rule=rule, crop=crop,
-                                on_event=on_event)
+        res = live.segment_live(live.capture_frames(cap, f"live source {source}"), fps, sigma=args.sigma,
+                                rule=rule, crop=crop, on_event=on_event)
     finally:
         cap.release()
     res["settings"]["given"] = sorted("--" + k.replace("_", "-") for k in (*FLAG_RULES, "fps", "crop")
