@@ -84,7 +84,9 @@ def segment_live(images: Iterable[np.ndarray], fps: float, *, sigma: float | Non
     ``rule``: :func:`selfimitate_jax.boundaries.make_params` values by name, frame counts in the input's
     frames (as ``segment``'s flags); ``sigma``: Inc-KSFA's kernel width; ``crop``: (x, y, w, h) of each
     frame. ``on_event`` is called with each :class:`LiveEvent` when it is decided. Reading stops at the
-    end of ``images`` or at Ctrl-C (``interrupted``), and an action still open is closed at the last frame.
+    end of ``images`` or at Ctrl-C (``interrupted``: after the frame being segmented; a second Ctrl-C, or a
+    :class:`KeyboardInterrupt` where the frames are read, at once), and an action still open is closed at
+    the last frame.
 
     Returns a dict: ``segments`` and ``decided`` (the frames at which each start and end was decided) in
     the input's frames, ``events``, ``zeta`` (one a frame seen), ``num_frames``, ``interrupted``, ``rate``
@@ -136,15 +138,20 @@ def segment_live(images: Iterable[np.ndarray], fps: float, *, sigma: float | Non
         return t
 
     interrupted = False
+    stop = _StopOnInterrupt()
     try:
-        for image in images:
-            group.append(fr.preprocess(np.asarray(image)[None], cfg.frame_size, crop)[0])
-            num += 1
-            if len(group) == k:
-                feed(group, num - 1)
-                group = []
-    except KeyboardInterrupt:
+        with stop:
+            for image in images:
+                group.append(fr.preprocess(np.asarray(image)[None], cfg.frame_size, crop)[0])
+                num += 1
+                if len(group) == k:
+                    feed(group, num - 1)
+                    group = []
+                if stop.asked:
+                    break
+    except KeyboardInterrupt:  # raised where the frames are read (a second Ctrl-C, or the caller's)
         interrupted = True
+    interrupted = interrupted or stop.asked
     if group:
         feed(group, num - 1)
     if not decisions:
@@ -166,6 +173,35 @@ def segment_live(images: Iterable[np.ndarray], fps: float, *, sigma: float | Non
                          "energy_lag": energy_lag,
                          "ksfa_params": {n: float(v) for n, v in kparams._asdict().items()},
                          "boundary_params": boundaries.to_python(bparams)}}
+
+
+class _StopOnInterrupt:
+    """While entered (in the main thread), a first Ctrl-C asks the loop to stop after the frame it is on
+    (``asked``), so that no step is cut in half; a second one raises :class:`KeyboardInterrupt` at once."""
+
+    def __init__(self):
+        self.asked = False
+        self._old = None
+
+    def _handle(self, signum, frame):
+        if self.asked:
+            raise KeyboardInterrupt
+        self.asked = True
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def __exit__(self, *exc):
+        import signal
+
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+        return False
 
 
 def _decided(d, final, num_seen: int) -> list[tuple[int, int]]:

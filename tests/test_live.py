@@ -131,3 +131,26 @@ def test_live_with_no_frame_is_an_error():
 
     with pytest.raises(InputError, match="the live source gave no frame"):
         live.segment_live(iter(()), 30.0)
+
+
+def test_a_ctrl_c_while_a_frame_is_segmented_stops_after_it(clips):
+    """SIGINT in the middle of the loop asks it to stop after that frame, none cut in half; the handler
+    the caller had is put back."""
+    import os
+    import signal
+
+    from selfimitate_jax import frames as fr
+    from selfimitate_jax import live
+
+    images = fr.read_video(clips[30])
+    before = signal.getsignal(signal.SIGINT)
+
+    def camera():
+        for k, image in enumerate(images):
+            if k == 120:
+                os.kill(os.getpid(), signal.SIGINT)
+            yield image
+
+    got = live.segment_live(camera(), 30.0)
+    assert got["interrupted"] and got["num_frames"] == 121 and len(got["zeta"]) == 121
+    assert signal.getsignal(signal.SIGINT) is before
