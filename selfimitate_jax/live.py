@@ -122,7 +122,6 @@ def segment_live(images: Iterable[np.ndarray], fps: float, *, sigma: float | Non
 
     def feed(xs, last_input: int):
         nonlocal state
-        t = len(decisions)  # the seen frame this is
         state, info = step(kparams, bparams, state, jnp.asarray(rate.group_frames(np.stack(xs), k)[0]))
         d = jax.device_get(info.decision)
         decisions.append(d)
@@ -135,7 +134,6 @@ def segment_live(images: Iterable[np.ndarray], fps: float, *, sigma: float | Non
             say("start", int(d.start) * k, last_input)
         if d.ended:
             say("end", min(last_input, int(d.end) * k + k - 1), last_input)
-        return t
 
     interrupted = False
     stop = _StopOnInterrupt()
