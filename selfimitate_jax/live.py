@@ -11,7 +11,8 @@ the decisions kept for the JSON (a few bytes a frame).
 On a video file whose frames come at its stated rate, the segments are those of ``segment --native-rate``
 at 30 fps and of ``segment`` without held copies and clock otherwise (tests/test_live.py): what live
 leaves out is what needs frames not yet seen. Held copies (a camera that repeats pictures) are segmented
-as they come, not blended; frame times are not placed on a clock.
+as they come, not blended; frame times are not placed on a clock. ``deflicker`` divides out the
+brightness changes as ``segment --deflicker`` does, frame by frame.
 """
 
 from __future__ import annotations
@@ -78,19 +79,21 @@ def capture_frames(cap, source: str = "the live source") -> Iterable[np.ndarray]
 
 def segment_live(images: Iterable[np.ndarray], fps: float, *, sigma: float | None = None,
                  rule: dict | None = None, crop: tuple[int, int, int, int] | None = None,
-                 on_event: Callable[[LiveEvent], None] | None = None) -> dict:
+                 deflicker: bool = False, on_event: Callable[[LiveEvent], None] | None = None) -> dict:
     """Segment ``images`` (any size, gray uint8 or float) as they come, at ``fps`` frames per second.
 
     ``rule``: :func:`selfimitate_jax.boundaries.make_params` values by name, frame counts in the input's
     frames (as ``segment``'s flags); ``sigma``: Inc-KSFA's kernel width; ``crop``: (x, y, w, h) of each
-    frame. ``on_event`` is called with each :class:`LiveEvent` when it is decided. Reading stops at the
+    frame; ``deflicker``: each frame divided by its brightness gain against the stream's reference frame
+    (:func:`selfimitate_jax.frames.normalize_gain`, its state carried), which is measured either way.
+    ``on_event`` is called with each :class:`LiveEvent` when it is decided. Reading stops at the
     end of ``images`` or at Ctrl-C (``interrupted``: after the frame being segmented; a second Ctrl-C, or a
     :class:`KeyboardInterrupt` where the frames are read, at once), and an action still open is closed at
     the last frame.
 
     Returns a dict: ``segments`` and ``decided`` (the frames at which each start and end was decided) in
-    the input's frames, ``events``, ``zeta`` (one a frame seen), ``num_frames``, ``interrupted``, ``rate``
-    and the ``settings``.
+    the input's frames, ``events``, ``zeta`` (one a frame seen), ``num_frames``, ``interrupted``, ``rate``,
+    ``brightness`` (:func:`selfimitate_jax.frames.gain_report`) and the ``settings``.
     """
     import jax
     import jax.numpy as jnp
@@ -111,7 +114,8 @@ def segment_live(images: Iterable[np.ndarray], fps: float, *, sigma: float | Non
     jax.block_until_ready(step(kparams, bparams, state, jnp.zeros(cfg.input_dim, jnp.float32)))  # compiled
     k = p.group
     events: list[LiveEvent] = []
-    decisions, zeta, group = [], [], []
+    decisions, zeta, group, gains = [], [], [], []
+    gstate = fr.gain_init()
     num = 0
 
     def say(kind, frame, at, moved_from=-1):
@@ -140,7 +144,10 @@ def segment_live(images: Iterable[np.ndarray], fps: float, *, sigma: float | Non
     try:
         with stop:
             for image in images:
-                group.append(fr.preprocess(np.asarray(image)[None], cfg.frame_size, crop)[0])
+                x = fr.preprocess(np.asarray(image)[None], cfg.frame_size, crop)
+                normalised, g, gstate = fr.normalize_gain(x, gstate)
+                gains.append(g)
+                group.append((normalised if deflicker else x)[0])
                 num += 1
                 if len(group) == k:
                     feed(group, num - 1)
@@ -163,6 +170,7 @@ def segment_live(images: Iterable[np.ndarray], fps: float, *, sigma: float | Non
     segs, decided = rate.to_input_frames(p, num, segs, decided)
     return {"segments": segs, "decided": decided, "events": [e.to_json() for e in events],
             "zeta": zeta, "num_frames": num, "interrupted": interrupted,
+            "brightness": fr.gain_report(np.concatenate(gains), gstate, deflicker),
             "rate": {**p.to_json(), "num_seen": len(decisions), "counts_stated": stated,
                      "counts": rate.counts(cfg, bparams, energy_lag)},
             "settings": {"ksfa_config": {"frame_size": list(cfg.frame_size), "capacity": cfg.capacity,

@@ -22,14 +22,17 @@ def _move(a: float, b: float, n: int) -> list[int]:
 SCHEDULE = [20] * 30 + _move(20, 100, 60) + _move(100, 30, 60) + [30] * 40 + _move(30, 120, 25) + [120] * 30
 
 
-def _write_video(path, schedule, fps, seed=0):
+def _write_video(path, schedule, fps, seed=0, flicker=0.0):
+    """An MJPG video of a bar at the ``schedule``'s positions on a noisy grey wall, its brightness
+    beating by ±``flicker`` at 10 Hz (mains lighting seen by a camera)."""
     import cv2
 
     rng = np.random.default_rng(seed)
     w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps, (160, 120))
-    for x in schedule:
-        im = np.full((120, 160), 60.0) + rng.normal(0, 3, (120, 160))
+    for k, x in enumerate(schedule):
+        im = np.full((120, 160), 90.0) + rng.normal(0, 3, (120, 160))
         im[30:90, x:x + 20] = 200
+        im *= 1.0 + flicker * np.sin(2 * np.pi * 10.0 * k / fps)
         w.write(cv2.cvtColor(np.clip(im, 0, 255).astype(np.uint8), cv2.COLOR_GRAY2BGR))
     w.release()
     return path
@@ -39,7 +42,8 @@ def _write_video(path, schedule, fps, seed=0):
 def clips(tmp_path_factory):
     d = tmp_path_factory.mktemp("live")
     slow = np.repeat(SCHEDULE, 2)  # the same motion filmed at 60 fps
-    return {30: _write_video(d / "clip30.avi", SCHEDULE, 30), 60: _write_video(d / "clip60.avi", slow, 60, 1)}
+    return {30: _write_video(d / "clip30.avi", SCHEDULE, 30), 60: _write_video(d / "clip60.avi", slow, 60, 1),
+            "flicker": _write_video(d / "flicker.avi", SCHEDULE, 30, 2, flicker=0.03)}
 
 
 def _run(argv, capsys) -> tuple[dict, str, str]:
@@ -62,6 +66,7 @@ def test_live_is_the_whole_file_path(tmp_path, capsys, clips, fps, batch_flags):
     assert len(live["segments"]) >= 3
     assert live["segments"] == batch["segments"] and live["decided"] == batch["decided"]
     np.testing.assert_array_equal(live["zeta"], batch["zeta"])
+    assert live["brightness"] == batch["brightness"]
     assert live["rate"]["group"] == fps // 30 and live["settings"]["boundary_params"] == \
         batch["settings"]["boundary_params"]
     events = [json.loads(line) for line in printed.splitlines() if line.startswith("{")]
@@ -78,6 +83,21 @@ def test_live_is_the_whole_file_path(tmp_path, capsys, clips, fps, batch_flags):
     assert [list(s) for s in zip(starts, ends)] == live["segments"]
     if fps == 30:
         assert any(e["event"] == "end_moved" for e in events)  # the two moves that meet
+
+
+def test_live_divides_out_a_flicker_as_segment_does(tmp_path, capsys, clips):
+    """``--deflicker`` live, frame by frame with the gain's state carried, is ``segment --deflicker``; without
+    it the flicker is measured and said, as ``segment`` says it."""
+    clip = str(clips["flicker"])
+    live, _, _ = _run(["segment", clip, "--live", "--deflicker", "--out", str(tmp_path / "l.json")], capsys)
+    batch, _, _ = _run(["segment", clip, "--native-rate", "--deflicker", "--out", str(tmp_path / "b.json")],
+                       capsys)
+    assert live["segments"] == batch["segments"] and live["decided"] == batch["decided"]
+    np.testing.assert_array_equal(live["zeta"], batch["zeta"])
+    assert live["brightness"] == batch["brightness"] and live["brightness"]["normalised"]
+    assert live["settings"]["deflicker"] and "--deflicker" in live["settings"]["given"]
+    plain, _, err = _run(["segment", clip, "--live", "--out", str(tmp_path / "p.json")], capsys)
+    assert "the picture's brightness changes by a median" in err and not plain["brightness"]["normalised"]
 
 
 def test_live_stops_at_ctrl_c_and_keeps_what_it_saw(clips):
@@ -113,6 +133,7 @@ def test_live_events_go_to_stderr_with_the_json_on_stdout(tmp_path, capsys, clip
     (["{t}/log.csv", "--live"], "--live reads a camera, a URL or a video file as its frames come, and "
                                 "{t}/log.csv is a feature stream"),
     (["{clip}", "--live", "--stabilize", "--margin", "4"], "--stabilize, --margin are not taken with --live"),
+    (["{clip}", "--live", "--native-rate"], "--native-rate is not taken with --live"),
     (["{clip}", "--live", "--units", "deg"], "--units is not taken with --live"),
     (["{clip}", "--live", "--tau", "-1"], "--tau must be a finite number ≥ 0, got -1.0"),
 ])

@@ -157,7 +157,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "or a video file; each start and end is one JSON line on stdout when it is decided "
                         "(stderr with --out -), Ctrl-C ends it, and --out gets the JSON "
                         "(selfimitate_jax.live). Held copies are not blended nor frame times placed on a "
-                        "clock, which need frames not yet seen")
+                        "clock, which need frames not yet seen; --stabilize is not taken")
     p.add_argument("--margin", type=int, default=None, metavar="FRAMES",
                    help="F1 tolerance in the input's frames (default: ±0.1 s, 3 frames at 30 fps)")
     p.add_argument("--out", type=Path, required=True, metavar="SEG.json",
@@ -619,7 +619,7 @@ def _run_live(args: argparse.Namespace) -> int:
                          f"{'a feature stream' if streams.is_stream_path(source) else 'an episode .npz'}: "
                          "segment it without --live")
     refused = [f for f, on in (("--native-rate", args.native_rate), ("--stabilize", args.stabilize),
-                               ("--deflicker", args.deflicker), ("--margin", args.margin is not None),
+                               ("--margin", args.margin is not None),
                                *((f"--{k.replace('_', '-')}", getattr(args, k, None) is not None)
                                  for k in (*streams.STREAM_FLAGS, *streams.STREAM_ONLY_FLAGS) if k != "fps"))
                if on]
@@ -644,12 +644,14 @@ def _run_live(args: argparse.Namespace) -> int:
 
         rule = {k: v for k in RULE_FLAGS if (v := getattr(args, k)) is not None}
         res = live.segment_live(live.capture_frames(cap, f"live source {source}"), fps, sigma=args.sigma,
-                                rule=rule, crop=crop, on_event=on_event)
+                                rule=rule, crop=crop, deflicker=args.deflicker, on_event=on_event)
     finally:
         cap.release()
-    res["settings"]["given"] = sorted("--" + k.replace("_", "-") for k in (*FLAG_RULES, "fps", "crop")
+    _say_brightness(res["brightness"])
+    res["settings"]["given"] = sorted("--" + k.replace("_", "-") for k in (*FLAG_RULES, "fps", "crop", "deflicker")
                                       if getattr(args, k) not in (None, False))
     res["settings"]["crop"] = None if crop is None else list(crop)
+    res["settings"]["deflicker"] = bool(args.deflicker)
     out = {"input": source, "live": True, "fps": fps, **res, "zeta_fps": res["rate"]["seen_fps"]}
     _write_json(args, out)
     print(f"{len(res['segments'])} segments in {res['num_frames']} frames"
