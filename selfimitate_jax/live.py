@@ -165,8 +165,7 @@ def segment_live(images: Iterable[np.ndarray], fps: float, *, sigma: float | Non
     if final.ended:
         say("end", min(num - 1, int(final.end) * k + k - 1), num - 1)
     stacked = jax.tree.map(lambda *a: np.stack(a), *decisions)
-    segs = segmenter.segments(stacked, final)
-    decided = _decided(stacked, final, len(decisions))
+    segs, decided = segmenter.decided_segments(stacked, final)
     segs, decided = rate.to_input_frames(p, num, segs, decided)
     return {"segments": segs, "decided": decided, "events": [e.to_json() for e in events],
             "zeta": zeta, "num_frames": num, "interrupted": interrupted,
@@ -208,24 +207,3 @@ class _StopOnInterrupt:
         if self._old is not None:
             signal.signal(signal.SIGINT, self._old)
         return False
-
-
-def _decided(d, final, num_seen: int) -> list[tuple[int, int]]:
-    """The seen frame at which each segment's start and end were decided, replaying the decisions as
-    :func:`selfimitate_jax.segmenter.segments` does: a start when it was confirmed, an end when it was
-    confirmed or moved by a joining start (the last end, closed at the end of the stream, at the last
-    frame)."""
-    starts: list[int] = []
-    ends: list[int] = []
-    for t in np.nonzero(d.started | d.ended | d.resumed)[0]:
-        if d.resumed[t]:
-            ends.pop()
-        if d.started[t]:
-            if d.joined[t]:
-                ends[-1] = int(t)
-            starts.append(int(t))
-        if d.ended[t]:
-            ends.append(int(t))
-    if bool(final.ended):
-        ends.append(num_seen - 1)
-    return list(zip(starts, ends))

@@ -140,26 +140,40 @@ def segments(decisions: boundaries.Decision, final: boundaries.Decision | None =
     Raises ``RuntimeError`` if the decisions are inconsistent (an end without a start, a join or a resume
     that does not name the last end), which the rule never produces.
     """
+    return decided_segments(decisions, final)[0]
+
+
+def decided_segments(decisions: boundaries.Decision, final: boundaries.Decision | None = None
+                     ) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
+    """:func:`segments`, and for each the frame at which its start and its end were decided: a start when
+    it was confirmed, an end when it was confirmed or moved by a joining start; an end closed by
+    ``final``, at the last frame."""
     d = jax.tree.map(np.asarray, decisions)
     starts: list[int] = []
     ends: list[int] = []
+    at_start: list[int] = []
+    at_end: list[int] = []
     for t in np.nonzero(d.started | d.ended | d.resumed)[0]:
         if d.resumed[t]:  # a bridged gap: the last action goes on, its end withdrawn
             if not ends or ends[-1] != int(d.moved_end[t]):
                 raise RuntimeError(f"frame {t}: a resume withdraws end {int(d.moved_end[t])}, "
                                    f"but the last end is {ends[-1] if ends else None}")
             ends.pop()
+            at_end.pop()
         if d.started[t]:
             if d.joined[t]:
                 if not ends or ends[-1] != int(d.moved_end[t]):
                     raise RuntimeError(f"frame {t}: a join moves end {int(d.moved_end[t])}, "
                                        f"but the last end is {ends[-1] if ends else None}")
-                ends[-1] = int(d.start[t]) - 1
+                ends[-1], at_end[-1] = int(d.start[t]) - 1, int(t)
             starts.append(int(d.start[t]))
+            at_start.append(int(t))
         if d.ended[t]:
             ends.append(int(d.end[t]))
+            at_end.append(int(t))
     if final is not None and bool(np.asarray(final.ended)):
         ends.append(int(np.asarray(final.end)))
+        at_end.append(len(d.started) - 1)
     if len(starts) != len(ends) or any(e < s for s, e in zip(starts, ends)):
         raise RuntimeError(f"decisions gave {len(starts)} starts and {len(ends)} ends")
-    return list(zip(starts, ends))
+    return list(zip(starts, ends)), list(zip(at_start, at_end))
