@@ -102,13 +102,9 @@ def segment_live(images: Iterable[np.ndarray], fps: float, *, sigma: float | Non
     from selfimitate_jax import frames as fr
 
     p = rate.plan(fps)
-    cfg = rate.match_config(ksfa.default_config(), p)
-    base = boundaries.default_params()
-    stated = {**rate.counts(ksfa.default_config(), base),
-              **{k: int(v) for k, v in (rule or {}).items() if k in rate.RULE_COUNTS}}
-    bparams = rate.match_rule(base, p, rule)
+    m = rate.match(p, ksfa.default_config(), boundaries.default_params(), rule)
+    cfg, bparams, energy_lag = m.cfg, m.bparams, m.energy_lag
     kparams = ksfa.default_params() if sigma is None else ksfa.replace_params(ksfa.default_params(), sigma=sigma)
-    energy_lag = rate.match_energy_lag(p)
     step = jax.jit(functools.partial(segmenter.update, cfg))
     state = segmenter.init(cfg, kparams, bparams, energy_lag)
     jax.block_until_ready(step(kparams, bparams, state, jnp.zeros(cfg.input_dim, jnp.float32)))  # compiled
@@ -170,14 +166,8 @@ def segment_live(images: Iterable[np.ndarray], fps: float, *, sigma: float | Non
     return {"segments": segs, "decided": decided, "events": [e.to_json() for e in events],
             "zeta": zeta, "num_frames": num, "interrupted": interrupted,
             "brightness": fr.gain_report(np.concatenate(gains), gstate, deflicker),
-            "rate": {**p.to_json(), "num_seen": len(decisions), "counts_stated": stated,
-                     "counts": rate.counts(cfg, bparams, energy_lag)},
-            "settings": {"ksfa_config": {"frame_size": list(cfg.frame_size), "capacity": cfg.capacity,
-                                         "rank": cfg.rank, "num_slow": cfg.num_slow, "kernel": cfg.kernel,
-                                         "lag": cfg.lag},
-                         "energy_lag": energy_lag,
-                         "ksfa_params": {n: float(v) for n, v in kparams._asdict().items()},
-                         "boundary_params": boundaries.to_python(bparams)}}
+            "rate": m.report(p, len(decisions)),
+            "settings": segmenter.settings_json(cfg, kparams, bparams, energy_lag)}
 
 
 class _StopOnInterrupt:

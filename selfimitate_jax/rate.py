@@ -160,6 +160,29 @@ def match_rule(bparams, p: RatePlan, given: dict | None = None):
     return boundaries.replace_params(bparams, **values)
 
 
+class Matched(NamedTuple):
+    """Inc-KSFA's config, the rule and the bridge's energy lag at a plan's seen rate (:func:`match`), and
+    the frame counts asked for (``stated``: the defaults', and a rule's given in the input's frames)."""
+
+    cfg: object
+    bparams: object
+    energy_lag: int
+    stated: dict
+
+    def report(self, p: RatePlan, num_seen: int) -> dict:
+        """What ``segment``'s JSON says of the rate: the plan, the frames seen, the counts asked for and
+        those used."""
+        return {**p.to_json(), "num_seen": int(num_seen), "counts_stated": self.stated,
+                "counts": counts(self.cfg, self.bparams, self.energy_lag)}
+
+
+def match(p: RatePlan, cfg, bparams, rule: dict | None = None) -> Matched:
+    """:func:`match_config`, :func:`match_rule` (with ``rule``'s values, its counts in the input's frames)
+    and :func:`match_energy_lag` at once."""
+    stated = {**counts(cfg, bparams), **{k: int(v) for k, v in (rule or {}).items() if k in RULE_COUNTS}}
+    return Matched(match_config(cfg, p), match_rule(bparams, p, rule), match_energy_lag(p), stated)
+
+
 def to_input_frames(p: RatePlan, num_frames: int, segments, decided):
     """Segments ``[[start, end], ...]`` and their decision frames ``[[at_start, at_end], ...]`` on the
     seen frames, in the input's ``num_frames`` frames: a start at the first frame of its group, an end

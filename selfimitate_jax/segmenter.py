@@ -103,6 +103,17 @@ def update(cfg: ksfa.KSFAConfig, kparams: ksfa.KSFAParams, bparams: boundaries.B
     return SegmenterState(kstate, dstate, tstate, estate), SegmenterInfo(kinfo, dec)
 
 
+def settings_json(cfg: ksfa.KSFAConfig, kparams: ksfa.KSFAParams, bparams: boundaries.BoundaryParams,
+                  energy_lag: int) -> dict:
+    """The settings a segmentation ran with, as ``selfimitate segment``'s JSON holds them."""
+    return {"ksfa_config": {"frame_size": list(cfg.frame_size), "capacity": cfg.capacity, "rank": cfg.rank,
+                            "num_slow": cfg.num_slow, "kernel": cfg.kernel, "full_policy": cfg.full_policy,
+                            "delta_with": cfg.delta_with, "lag": cfg.lag},
+            "energy_lag": int(energy_lag),
+            "ksfa_params": {k: float(v) for k, v in kparams._asdict().items()},
+            "boundary_params": boundaries.to_python(bparams)}
+
+
 def finish(state: SegmenterState) -> boundaries.Decision:
     """The end of the stream: the decision that closes an action still open (``ended`` False if none)."""
     return boundaries.close(state.decision)

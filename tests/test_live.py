@@ -69,6 +69,8 @@ def test_live_is_the_whole_file_path(tmp_path, capsys, clips, fps, batch_flags):
     assert live["brightness"] == batch["brightness"]
     assert live["rate"]["group"] == fps // 30 and live["settings"]["boundary_params"] == \
         batch["settings"]["boundary_params"]
+    assert all(live["rate"][k] == batch["rate"][k] for k in ("group", "num_seen", "counts", "counts_stated"))
+    assert live["settings"]["ksfa_config"] == batch["settings"]["ksfa_config"]
     events = [json.loads(line) for line in printed.splitlines() if line.startswith("{")]
     assert events == live["events"] and all(e["at"] >= e["frame"] for e in events)
     starts, ends = [], []

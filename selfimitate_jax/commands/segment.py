@@ -377,15 +377,10 @@ def _at_rate(xs, fps, native, sigma, rule, cfg, kparams, bparams, progress):
     from selfimitate_jax import boundaries, ksfa, rate
 
     p = rate.plan(fps, native)
-    cfg, bparams = cfg or ksfa.default_config(), bparams or boundaries.default_params()
-    stated = {**rate.counts(cfg, bparams),
-              **{k: int(v) for k, v in (rule or {}).items() if k in rate.RULE_COUNTS}}
-    cfg, bparams = rate.match_config(cfg, p), rate.match_rule(bparams, p, rule)
-    energy_lag = rate.match_energy_lag(p)
-    res = segment_features(rate.group_frames(xs, p.group), sigma=sigma, cfg=cfg, kparams=kparams,
-                           bparams=bparams, energy_lag=energy_lag, progress=progress)
-    res["rate"] = {**p.to_json(), "num_seen": res["num_frames"], "counts_stated": stated,
-                   "counts": rate.counts(cfg, bparams, energy_lag)}
+    m = rate.match(p, cfg or ksfa.default_config(), bparams or boundaries.default_params(), rule)
+    res = segment_features(rate.group_frames(xs, p.group), sigma=sigma, cfg=m.cfg, kparams=kparams,
+                           bparams=m.bparams, energy_lag=m.energy_lag, progress=progress)
+    res["rate"] = m.report(p, res["num_frames"])
     res["segments"], res["decided"] = rate.to_input_frames(p, len(xs), res["segments"], res["decided"])
     res["num_frames"] = len(xs)
     return res
@@ -402,7 +397,7 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, cfg=None, kp
     ``energy_lag`` frames, default :data:`~selfimitate_jax.boundaries.BRIDGE_LAG`), the KSFA state
     counters and the settings.
     """
-    from selfimitate_jax import boundaries, ksfa
+    from selfimitate_jax import boundaries, ksfa, segmenter
     from selfimitate_jax.io import progress as pbar
 
     cfg = cfg or ksfa.default_config()
@@ -430,15 +425,7 @@ def segment_features(xs: np.ndarray, *, sigma: float | None = None, cfg=None, kp
         "dictionary": {"num_active": int(state.num_active), "num_admitted": int(state.num_admitted),
                        "num_replaced": int(state.num_replaced), "num_refused": int(state.num_refused),
                        "num_nonfinite": int(state.num_nonfinite)},
-        "settings": {
-            "ksfa_config": {"frame_size": list(cfg.frame_size), "capacity": cfg.capacity,
-                            "rank": cfg.rank, "num_slow": cfg.num_slow, "kernel": cfg.kernel,
-                            "full_policy": cfg.full_policy, "delta_with": cfg.delta_with,
-                            "lag": cfg.lag},
-            "energy_lag": energy_lag,
-            "ksfa_params": {k: float(v) for k, v in kparams._asdict().items()},
-            "boundary_params": boundaries.to_python(bparams),
-        },
+        "settings": segmenter.settings_json(cfg, kparams, bparams, energy_lag),
     }
 
 
