@@ -320,7 +320,7 @@ def from_si(data, units) -> np.ndarray:
     """The inverse of :func:`to_si`: ``(T, C)`` values in SI units back to the channels' own ``units`` (as
     recorded: radians to degrees or servo steps, metres to CMU lengths, others as they are), float64. A
     full-turn servo's angle past ±180° is written as its register reads it (4096 steps on: 0 … 4095)."""
-    from selfimitate_jax.streams import _DEG_UNITS, servo_unit
+    from selfimitate_jax.streams import _DEG_UNITS, full_turn, servo_unit
 
     data = np.array(data, np.float64)
     if data.ndim != 2 or data.shape[1] != len(units):
@@ -330,10 +330,10 @@ def from_si(data, units) -> np.ndarray:
         if str(u).lower() in _DEG_UNITS:
             data[:, i] = np.rad2deg(data[:, i])
         elif servo is not None:  # to a hundredth of a step, on the register's turn (0 ≤ v < 4096) for an MX-28
-            zero, step, steps = servo
+            zero, step, _ = servo
             data[:, i] = np.round(data[:, i] / step + zero, 2)
-            if math.isclose(step * steps, 2.0 * math.pi):
-                data[:, i] = np.mod(data[:, i], steps)
+            if (turn := full_turn(u)) is not None:
+                data[:, i] = np.mod(data[:, i], turn)
         elif u == "cmu_length":
             data[:, i] /= CMU_LENGTH_M
     return data

@@ -78,6 +78,16 @@ def servo_unit(unit: str) -> tuple[float, float, int] | None:
     return SERVO_UNITS.get("rx28" if key == "ax12" else key)
 
 
+def full_turn(unit: str) -> float | None:
+    """One turn in ``unit``'s own values: 360 for degrees, 2π for radians, a full-turn servo's steps
+    (4096 for ``mx28``); None for any other unit (an ``rx28``'s 1024 steps span 300°)."""
+    servo = servo_unit(unit)
+    if servo is not None:
+        return float(servo[2]) if math.isclose(servo[1] * servo[2], 2.0 * math.pi) else None
+    u = str(unit).lower()
+    return 360.0 if u in _DEG_UNITS else 2.0 * math.pi if u in _RAD_UNITS else None
+
+
 #: Column names read as the frames' times (case-insensitive; a unit after ``_`` as in ``time_ms``):
 #: ``t``, ``time``, ``timestamp``, ``stamp``, ``%time`` (``rostopic echo -p``'s, in nanoseconds).
 _TIME_NAME = re.compile(r"^(?P<ros>%)?(?:t|time|times|timestamp|time_stamp|stamp)(?:_(?P<unit>s|ms|us|ns))?$",
@@ -360,15 +370,13 @@ def _angle_turns(data: np.ndarray, names, units, path) -> tuple[np.ndarray, dict
         servo = servo_unit(u)
         col = data[:, i]
         if servo is not None:
-            _, step, steps = servo
+            steps = servo[2]
             bad = np.flatnonzero((col < 0) | (col >= steps))
             if len(bad):
                 raise InputError(f"{path}: channel {names[i]} in {u} has {col[bad[0]]:g} at frame {bad[0]}, "
                                  f"outside the servo's register (0 ≤ value < {steps}; give that channel's unit, "
                                  "e.g. deg or rad)")
-            turn = steps if math.isclose(step * steps, 2.0 * math.pi) else None
-        else:
-            turn = 360.0 if u.lower() in _DEG_UNITS else 2.0 * math.pi if u.lower() in _RAD_UNITS else None
+        turn = full_turn(u)
         if turn is None:
             continue
         jump = np.diff(col)
