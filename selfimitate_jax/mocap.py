@@ -320,7 +320,7 @@ def from_si(data, units) -> np.ndarray:
     """The inverse of :func:`to_si`: ``(T, C)`` values in SI units back to the channels' own ``units`` (as
     recorded: radians to degrees or servo steps, metres to CMU lengths, others as they are), float64. A
     full-turn servo's angle past ±180° is written as its register reads it (4096 steps on: 0 … 4095)."""
-    from selfimitate_jax.streams import _DEG_UNITS, full_turn, servo_unit
+    from selfimitate_jax.stream_units import _DEG_UNITS, full_turn, servo_unit
 
     data = np.array(data, np.float64)
     if data.ndim != 2 or data.shape[1] != len(units):

@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from selfimitate_jax import boundaries, mocap, streams
+from selfimitate_jax import boundaries, mocap, stream_units, streams
 from selfimitate_jax.errors import InputError
 
 DATA = mocap.data_dir(must_exist=False)
@@ -118,9 +118,9 @@ def test_an_angle_is_unwrapped_where_it_wraps_around(tmp_path, capsys):
     from selfimitate_jax import mocap
 
     np.testing.assert_allclose(mocap.from_si(r.data, s.units)[:, :2], np.stack([up, down], 1))  # as the register
-    assert streams.wraps_note(s.describe(), "log.csv").startswith("log.csv: up, down, d, r wrapped around at "
+    assert stream_units.wraps_note(s.describe(), "log.csv").startswith("log.csv: up, down, d, r wrapped around at "
                                                                    "±180° 5 times")
-    assert streams.wraps_note(streams.Stream(np.zeros((2, 1)), 10, ("a",), ("mx28",)).describe(), "x") is None
+    assert stream_units.wraps_note(streams.Stream(np.zeros((2, 1)), 10, ("a",), ("mx28",)).describe(), "x") is None
     from selfimitate_jax.cli import main
 
     (tmp_path / "seg.json").write_text('{"segments": [[0, 5]]}')

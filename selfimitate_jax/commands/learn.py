@@ -369,6 +369,7 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"{name} {val} is out of range ({bounds})")
     from selfimitate_jax import streams
     from selfimitate_jax.stream_text import metadata_file
+    from selfimitate_jax.stream_units import wraps_note
 
     segment_files = [p for p in (args.segments or ()) if str(p) != "-"]
     if len(args.segments or ()) - len(segment_files) + sum(str(p) == "-" for p in args.episodes) > 1:
@@ -400,7 +401,7 @@ def run(args: argparse.Namespace) -> int:
             if streams.is_stream_path(read):  # a joint-angle (feature) stream, not an episode .npz
                 ep = streams.episode_from_stream(read, args)
                 ep["stream"]["source"] = str(path)  # as given, not a pipe's temporary file
-                if (note := streams.wraps_note(ep["stream"], path)) is not None:
+                if (note := wraps_note(ep["stream"], path)) is not None:
                     print(f"selfimitate learn: {note}", file=sys.stderr)
                 names = ep["stream"]["channel_names"] if _named(ep["stream"]["channel_names"]) else None
                 fps = float(ep["stream"].get("clock", {}).get("fps", ep["stream"]["fps"]))

@@ -466,6 +466,7 @@ def _run(args: argparse.Namespace) -> int:
 
     crop = None if args.crop is None else fr.parse_crop(args.crop)
     from selfimitate_jax import ksfa, streams
+    from selfimitate_jax.stream_units import wraps_note
     from selfimitate_jax.stream_text import metadata_file
 
     is_stream = streams.is_stream_path(args.input)
@@ -485,7 +486,7 @@ def _run(args: argparse.Namespace) -> int:
                              "feature stream")
         out = streams.segment_to_json(args)
         _write_json(args, out)
-        if (note := streams.wraps_note(out["stream"], args.input)) is not None:
+        if (note := wraps_note(out["stream"], args.input)) is not None:
             print(f"selfimitate segment: {note}", file=sys.stderr)
         if "clock" in out:
             _say_clock(args.input, out["clock"], out["num_frames"], False,
