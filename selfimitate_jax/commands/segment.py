@@ -62,6 +62,8 @@ from pathlib import Path
 
 import numpy as np
 
+from selfimitate_jax.commands._segment_say import (
+    say_bridge_gaps, say_brightness, say_clock, say_rate, say_repeats, say_too_short, say_upscaled)
 from selfimitate_jax.errors import InputError
 from selfimitate_jax.io import check_file, npz_frame_rate, read_npz, write_text
 
@@ -489,7 +491,7 @@ def _run(args: argparse.Namespace) -> int:
         if (note := wraps_note(out["stream"], args.input)) is not None:
             print(f"selfimitate segment: {note}", file=sys.stderr)
         if "clock" in out:
-            _say_clock(args.input, out["clock"], out["num_frames"], False,
+            say_clock(args.input, out["clock"], out["num_frames"], False,
                        out["stream"]["fps_from"] == "given", stream=True)
         n = out["num_frames"]
         lag, min_duration = int(ksfa.KSFAConfig.lag), int(out["settings"]["boundary_params"]["min_duration"])
@@ -497,7 +499,7 @@ def _run(args: argparse.Namespace) -> int:
             print(f"selfimitate segment: warning: {args.input} never changes (every channel constant over its "
                   f"{n} frames): no action in it", file=sys.stderr)
         elif n < lag + min_duration:
-            _say_too_short(args.input, n, out["fps"], lag, min_duration)
+            say_too_short(args.input, n, out["fps"], lag, min_duration)
         elif (hint := streams.joint_log_hint(out, args.input)) is not None:
             print(f"selfimitate segment: {hint}", file=sys.stderr)
         column = out["stream"]["time_column"]
@@ -511,7 +513,7 @@ def _run(args: argparse.Namespace) -> int:
                                 deflicker=args.deflicker)
     steady = video.pop("stabilize", None)
     light = video.pop("brightness")
-    _say_upscaled(args.input, video.pop("source_size", None), crop)
+    say_upscaled(args.input, video.pop("source_size", None), crop)
     times = video.pop("times_ms", None)  # what is left in video: a video file's stats ({} for an .npz)
     if args.fps is not None:
         fps = args.fps
@@ -538,7 +540,7 @@ def _run(args: argparse.Namespace) -> int:
               f"{video['frames_reported']} frames {args.input} reports (decoding stopped early); "
               f"segmenting those", file=sys.stderr)
     if clk is not None:
-        _say_clock(args.input, clk, video.get("frames_read", len(xs)), args.native_rate, args.fps is not None)
+        say_clock(args.input, clk, video.get("frames_read", len(xs)), args.native_rate, args.fps is not None)
     flags = (*FLAG_RULES, "fps", "native_rate", "crop", "stabilize", "deflicker")
     result["settings"]["given"] = sorted("--" + k.replace("_", "-") for k in flags
                                          if getattr(args, k) not in (None, False))
@@ -552,18 +554,18 @@ def _run(args: argparse.Namespace) -> int:
               f"where the demonstrator moves as a whole; first {first}); each kept the shift before it"
               + (f"; the reference was renewed {steady['renewed']} times" if steady["renewed"] else ""),
               file=sys.stderr)
-    _say_brightness(light)
+    say_brightness(light)
     rate = result["rate"]
     if rate["num_seen"] < rate["counts"]["lag"] + rate["counts"]["min_duration"]:
-        _say_too_short(args.input, rate["num_seen"], rate["seen_fps"], rate["counts"]["lag"],
+        say_too_short(args.input, rate["num_seen"], rate["seen_fps"], rate["counts"]["lag"],
                        rate["counts"]["min_duration"])
     if rate["group"] > 1 or rate["counts"] != rate["counts_stated"]:
-        _say_rate(fps, rate)
+        say_rate(fps, rate)
     if clk is not None and clk["placed"]:  # the copies were looked for on the clock's frames
-        _say_repeats(f"the clock of {args.input}", result["repeats"], clk["num_slots"])
+        say_repeats(f"the clock of {args.input}", result["repeats"], clk["num_slots"])
     else:
-        _say_repeats(args.input, result["repeats"], result["num_frames"])
-    _say_bridge_gaps(result["settings"]["boundary_params"], rate["counts"])
+        say_repeats(args.input, result["repeats"], result["num_frames"])
+    say_bridge_gaps(result["settings"]["boundary_params"], rate["counts"])
     out = {"input": str(args.input), "fps": fps, "num_frames": result["num_frames"],
            "segments": result["segments"], "decided": result["decided"], "rate": rate,
            "repeats": result["repeats"],
@@ -635,7 +637,7 @@ def _run_live(args: argparse.Namespace) -> int:
                                 rule=rule, crop=crop, deflicker=args.deflicker, on_event=on_event)
     finally:
         cap.release()
-    _say_brightness(res["brightness"])
+    say_brightness(res["brightness"])
     res["settings"]["given"] = sorted("--" + k.replace("_", "-") for k in (*FLAG_RULES, "fps", "crop", "deflicker")
                                       if getattr(args, k) not in (None, False))
     res["settings"]["crop"] = None if crop is None else list(crop)
@@ -672,132 +674,6 @@ def _where(args) -> str:
 
 def _summary_stream(args):
     return sys.stderr if _to_stdout(args) else sys.stdout
-
-
-def _say_upscaled(path, source, crop) -> None:
-    """A stderr line where the picture (or its crop) is smaller than Inc-KSFA's frame: it is enlarged,
-    and its motions are coarser than the defaults were chosen on."""
-    from selfimitate_jax import ksfa
-
-    if source is None:
-        return
-    width, height = (crop[2], crop[3]) if crop is not None else source
-    fw, fh = ksfa.default_config().frame_size
-    if width < fw or height < fh:
-        what = "crop" if crop is not None else "picture"
-        print(f"selfimitate segment: warning: the {what} of {path} is {width}×{height} pixels, smaller "
-              f"than the {fw}×{fh} frames Inc-KSFA segments: it is enlarged, and the defaults were "
-              f"chosen on 160×120 pictures", file=sys.stderr)
-
-
-def _say_repeats(path, rep: dict, num_frames: int) -> None:
-    """A stderr line where held copies were blended (a live camera's picture, or a slower camera's), one
-    where a lossy file's near copies were, or, with --native-rate, where the picture repeats in runs
-    longer than Inc-KSFA's temporal difference spans and was kept as it is."""
-    if rep["filled"]:
-        why = (f", in a live camera's picture (its noise changes {100 * rep['changed']:.0f} % of the values "
-               f"between pictures; the picture changes every {rep['every']:.3g} frames)" if rep["live"] else
-               f" (the picture changes every {rep['every']:.3g} frames, a slower camera's)")
-        print(f"selfimitate segment: {rep['repeated']} of {num_frames} frames of {path} repeat the frame "
-              f"before them{why}: {rep['filled']} held copies are blended from the pictures either side "
-              "(a slower camera, or frames a recorder dropped; --native-rate keeps them)", file=sys.stderr)
-    if rep["near"]:
-        print(f"selfimitate segment: {rep['near']} frames of {path} nearly repeat the picture before them "
-              "while the scene moves on both sides (a lossy encoder's copies of frames a recorder dropped or "
-              "of a slower camera's pictures): blended from the pictures either side (--native-rate keeps "
-              "them)", file=sys.stderr)
-    if rep["filled"] or rep["near"]:
-        return
-    if rep["slow"]:  # the CLI blends a slow picture's copies: kept, they are --native-rate's
-        print(f"selfimitate segment: warning: {rep['repeated']} of {num_frames} frames of {path} repeat the "
-              f"frame before them (the picture changes every {rep['every']:.3g} frames, more than the "
-              f"{rep['span']} Inc-KSFA's temporal difference spans): with --native-rate every frame is kept, "
-              "and ζ is 0 where it compares a picture with its own copy", file=sys.stderr)
-
-
-def _say_too_short(path, n: int, fps: float, lag: int, min_duration: int) -> None:
-    """The warning for an input of ``n`` frames (seen at ``fps``), fewer than an action needs."""
-    print(f"selfimitate segment: warning: {path} gives {n} frame{'' if n == 1 else 's'} at {fps:g} fps, fewer "
-          f"than the {lag + min_duration} an action needs to be found (Inc-KSFA's lag {lag} + the rule's "
-          f"minimum duration {min_duration})", file=sys.stderr)
-
-
-def _say_clock(path, clk: dict, num_frames: int, native: bool, fps_given: bool = False,
-               stream: bool = False) -> None:
-    """A stderr line where a video's frames come unevenly in time (a variable frame rate): how they were
-    placed on the camera's clock, or, with --native-rate, that they were not; one where the rate given
-    (--fps) is slower than the frames' times say. The same for a feature ``stream``'s time column (a
-    recorder's clock; its seconds are ``segments_s``; there is no --native-rate)."""
-    from selfimitate_jax.rate import CLOCK_BLEND
-
-    if not clk["variable"]:
-        if fps_given and clk["late"]:
-            given = f"the rate given, {clk['fps']:g} fps," if stream else f"--fps {clk['fps']:g}"
-            print(f"selfimitate segment: warning: {clk['late']} of the {num_frames} frames of {path} come less "
-                  f"than a frame period of {given} after the frame before (their times say a faster "
-                  f"{'recorder' if stream else 'camera'}); its frames are segmented as they come, at that rate",
-                  file=sys.stderr)
-        return
-    gaps = clk["num_slots"] - num_frames
-    head = (f"selfimitate segment: {path} has a variable frame rate: its {num_frames} frames span "
-            f"{clk['num_slots']} frame periods of {clk['period_ms']:.4g} ms ({clk['fps']:.4g} fps), {gaps} "
-            f"frames missing (a {'recorder' if stream else 'camera'} that dropped them)")
-    if native:
-        print(f"{head}; with --native-rate its frames are segmented as they come, as if evenly spaced",
-              file=sys.stderr)
-        return
-    what = [f"{clk['filled']} blended from the frames either side"] if clk["filled"] else []
-    if clk["held"]:
-        what.append(f"{clk['held']} in gaps longer than {CLOCK_BLEND} frames held as the frame before "
-                    "(a stall)")
-    if clk["late"]:
-        what.append(f"{clk['late']} frames placed after their time (they came faster than the clock)")
-    tail = ("segments_s: in seconds" if stream
-            else "segment_times: in seconds; --native-rate takes the frames as they come")
-    print(f"{head}: segmented on that clock, {'; '.join(what)}; segments are in the file's frames ({tail})",
-          file=sys.stderr)
-
-
-def _say_brightness(light: dict) -> None:
-    """A stderr line where the picture's brightness flickers or moves and --deflicker is off, or where
-    frames could not be normalised."""
-    from selfimitate_jax.frames import FLICKER_RANGE, FLICKER_STEP
-
-    step, span = light["median_step"], light["range"]
-    if not light["normalised"] and step is not None and (step > FLICKER_STEP or span > FLICKER_RANGE):
-        print(f"selfimitate segment: warning: the picture's brightness changes by a median "
-              f"{100 * step:.2g} % from frame to frame and by {100 * span:.2g} % over the stream "
-              f"(flicker, auto-exposure, a light switched on; above {100 * FLICKER_STEP:g} % or "
-              f"{100 * FLICKER_RANGE:g} % the defaults read such changes as motion: results/flicker.md); "
-              "--deflicker divides them out", file=sys.stderr)
-    left = light["unreferenced"] + light["dark"] if light["normalised"] else 0
-    if left:
-        print(f"selfimitate segment: warning: {left} of {light['frames']} frames kept their brightness "
-              f"({light['unreferenced']} before the first frame with enough mid-grey pixels to be the "
-              f"reference, {light['dark']} nearly black)", file=sys.stderr)
-
-
-def _say_bridge_gaps(rule: dict, counts: dict) -> None:
-    """One stderr line where the bridge is on with a join gap so short that some gaps it bridges cannot
-    show a rest (:func:`~selfimitate_jax.boundaries.short_join_gap`)."""
-    from selfimitate_jax import boundaries
-
-    why = boundaries.short_join_gap(rule["bridge"], counts["bridge_rest"], counts["join_gap"],
-                                    counts["energy_lag"])
-    if why:
-        print(f"selfimitate segment: warning: {why}", file=sys.stderr)
-
-
-def _say_rate(fps: float, rate: dict) -> None:
-    """One stderr line on how a frame input off 30 fps was matched (nothing changes silently)."""
-    stated = rate["counts_stated"]
-    what = [f"frames averaged in groups of {rate['group']}"] if rate["group"] > 1 else []
-    what.append(f"seen at {rate['seen_fps']:g} fps")
-    changed = [f"{k.replace('_', ' ')} {stated[k]} → {v}" for k, v in rate["counts"].items() if v != stated[k]]
-    if changed:
-        what.append("frame counts " + ", ".join(changed))
-    print(f"selfimitate segment: {fps:g} fps input: {'; '.join(what)} (--native-rate keeps every frame "
-          "and the counts as stated)", file=sys.stderr)
 
 
 def _clean(v):
